@@ -1,0 +1,4 @@
+pub mod control;
+pub mod description;
+pub mod plant;
+pub mod trajectory;
