@@ -1,0 +1,90 @@
+//! Writes `.fmu` archives: `modelDescription.xml`, `binaries/<platform>/<id>.<ext>` and
+//! `resources/start_values.toml`.
+//!
+//! Archives are deterministic: entries in a fixed order, forward slashes and no `./`
+//! prefix, a fixed timestamp (1980-01-01) and fixed permissions, so the same inputs give
+//! byte-identical files. Each archive is written to a temporary file in the output folder
+//! and renamed into place, so a failure never leaves a partial archive behind.
+
+use crate::description::xml::{render, DefaultExperiment};
+use crate::description::{ModelMeta, Start};
+use crate::fmi2::resources::{StartValues, START_VALUES_FILE};
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use zip::write::SimpleFileOptions;
+use zip::{CompressionMethod, DateTime, ZipWriter};
+
+/// One binary to place in the archive.
+#[derive(Debug, Clone)]
+pub struct Binary {
+    /// FMI platform folder, e.g. `linux64` or `win64`.
+    pub platform: &'static str,
+    /// File extension of the shared library on that platform (`so`, `dll`).
+    pub extension: &'static str,
+    pub bytes: Vec<u8>,
+}
+
+/// Everything that goes into one archive.
+#[derive(Debug, Clone)]
+pub struct ArchiveSpec<'a> {
+    pub model: &'static ModelMeta,
+    pub overrides: BTreeMap<String, Start>,
+    pub experiment: Option<DefaultExperiment>,
+    pub binaries: &'a [Binary],
+    /// Extra files: (path inside the archive, contents).
+    pub extra: Vec<(String, Vec<u8>)>,
+}
+
+/// The archive's bytes.
+pub fn build(spec: &ArchiveSpec) -> Result<Vec<u8>, String> {
+    let mut entries: Vec<(String, Vec<u8>, u32)> = vec![(
+        "modelDescription.xml".into(),
+        render(spec.model, &spec.overrides, spec.experiment).into_bytes(),
+        0o644,
+    )];
+    for b in spec.binaries {
+        entries.push((
+            format!("binaries/{}/{}.{}", b.platform, spec.model.model_identifier, b.extension),
+            b.bytes.clone(),
+            0o755,
+        ));
+    }
+    entries.push((
+        format!("resources/{START_VALUES_FILE}"),
+        StartValues::render(spec.model, &spec.overrides).into_bytes(),
+        0o644,
+    ));
+    for (path, bytes) in &spec.extra {
+        entries.push((path.clone(), bytes.clone(), 0o644));
+    }
+    let mut zip = ZipWriter::new(std::io::Cursor::new(Vec::new()));
+    for (path, bytes, mode) in entries {
+        let options = SimpleFileOptions::default()
+            .compression_method(CompressionMethod::Deflated)
+            .last_modified_time(DateTime::default())
+            .unix_permissions(mode);
+        zip.start_file(path.as_str(), options).map_err(|e| format!("zip entry {path}: {e}"))?;
+        zip.write_all(&bytes).map_err(|e| format!("zip entry {path}: {e}"))?;
+    }
+    let cursor = zip.finish().map_err(|e| format!("finishing the archive: {e}"))?;
+    Ok(cursor.into_inner())
+}
+
+/// Writes `bytes` to `path` through a temporary file in the same folder and a rename.
+pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), String> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    let mut tmp = tempfile::Builder::new()
+        .prefix(".partial-")
+        .tempfile_in(dir)
+        .map_err(|e| format!("cannot write to {}: {e}", dir.display()))?;
+    tmp.write_all(bytes).map_err(|e| format!("writing {}: {e}", path.display()))?;
+    tmp.as_file().sync_all().map_err(|e| format!("writing {}: {e}", path.display()))?;
+    tmp.persist(path).map_err(|e| format!("renaming into {}: {}", path.display(), e.error))?;
+    Ok(())
+}
+
+/// The path of a model's archive in `out`.
+pub fn archive_path(out: &Path, model: &ModelMeta) -> PathBuf {
+    out.join(format!("{}.fmu", model.model_identifier))
+}

@@ -1,0 +1,739 @@
+//! The exported FMI 2.0 Co-Simulation functions: the only place with `extern "C"`,
+//! raw pointers and `unsafe`.
+//!
+//! Every function goes through [`call`]: it catches panics (none may cross the boundary),
+//! checks the instance pointer, checks the state against the function's mask, turns the
+//! C arrays into slices (a NULL array with n > 0 is refused, n = 0 needs no array), and
+//! converts a refusal into its status and a logged message. Output arguments are written
+//! only when the call succeeds.
+
+#![allow(non_snake_case, clippy::missing_safety_doc)]
+
+use super::instance::{mask, CallResult, Component, Instance, Refusal};
+use super::logger::{Category, Logger};
+use super::model::Model;
+use super::resources::{resource_dir, StartValues, START_VALUES_FILE};
+use super::types::*;
+use crate::description::{ModelMeta, VarStore};
+use crate::models::{ControllerModel, PlantModel, TrajectoryModel};
+use std::any::Any;
+use std::ffi::{CStr, CString};
+use std::os::raw::{c_char, c_int};
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::ptr;
+
+const LIVE: u64 = 0x5746_4d55_4c49_5645; // "WFMULIVE"
+const DEAD: u64 = 0x5746_4d55_4445_4144; // "WFMUDEAD"
+const STATE_LIVE: u64 = 0x5746_4d55_5354_4154; // "WFMUSTAT"
+
+struct Handle {
+    magic: u64,
+    component: Box<dyn Component>,
+}
+
+struct StateHandle {
+    magic: u64,
+    guid: &'static str,
+    snapshot: Box<dyn Any + Send>,
+}
+
+/// The instance behind `c`, if `c` is one of ours and alive (best effort: a pointer that
+/// was never an instance or was freed cannot always be recognised).
+unsafe fn handle<'a>(c: fmi2Component) -> Option<&'a mut Handle> {
+    let h = c as *mut Handle;
+    if h.is_null() || (h as usize) % std::mem::align_of::<Handle>() != 0 {
+        return None;
+    }
+    // SAFETY: non-NULL and aligned; the host promises it came from fmi2Instantiate.
+    let h = unsafe { &mut *h };
+    (h.magic == LIVE).then_some(h)
+}
+
+fn status_of(r: CallResult, logger: &Logger) -> fmi2Status {
+    match r {
+        Ok(false) => fmi2Status::fmi2OK,
+        Ok(true) => fmi2Status::fmi2Warning,
+        Err(Refusal { status, message }) => {
+            logger.log(
+                if status >= fmi2Status::fmi2Error { Category::Error } else { Category::Warning },
+                &message,
+            );
+            status
+        }
+    }
+}
+
+fn panic_text(p: &(dyn Any + Send)) -> String {
+    p.downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| p.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown panic".into())
+}
+
+/// The boundary of every function that takes an instance.
+fn call(
+    c: fmi2Component,
+    function: &'static str,
+    allowed: u8,
+    f: impl FnOnce(&mut dyn Component) -> CallResult,
+) -> fmi2Status {
+    // SAFETY: see `handle`.
+    let Some(h) = (unsafe { handle(c) }) else { return fmi2Status::fmi2Error };
+    let component: &mut dyn Component = &mut *h.component;
+    let result = catch_unwind(AssertUnwindSafe(|| {
+        component.check_state(function, allowed)?;
+        f(component)
+    }));
+    match result {
+        Ok(r) => status_of(r, h.component.logger()),
+        Err(p) => {
+            let msg = format!("{function}: internal error ({}); please report it", panic_text(&*p));
+            h.component.logger().log(Category::Error, &msg);
+            fmi2Status::fmi2Error
+        }
+    }
+}
+
+unsafe fn slice<'a, T>(p: *const T, n: usize, function: &str, what: &str) -> Result<&'a [T], Refusal> {
+    if n == 0 {
+        Ok(&[])
+    } else if p.is_null() {
+        Err(Refusal::error(format!("{function}: {what} is NULL but {n} values were announced")))
+    } else {
+        // SAFETY: the host promises `n` valid elements at `p`.
+        Ok(unsafe { std::slice::from_raw_parts(p, n) })
+    }
+}
+
+unsafe fn slice_mut<'a, T>(p: *mut T, n: usize, function: &str, what: &str) -> Result<&'a mut [T], Refusal> {
+    if n == 0 {
+        Ok(&mut [])
+    } else if p.is_null() {
+        Err(Refusal::error(format!("{function}: {what} is NULL but {n} values were announced")))
+    } else {
+        // SAFETY: the host promises `n` writable elements at `p`.
+        Ok(unsafe { std::slice::from_raw_parts_mut(p, n) })
+    }
+}
+
+unsafe fn c_str<'a>(p: fmi2String) -> Option<&'a str> {
+    if p.is_null() {
+        None
+    } else {
+        // SAFETY: non-NULL, and the host promises a NUL-terminated string.
+        unsafe { CStr::from_ptr(p) }.to_str().ok()
+    }
+}
+
+fn null(function: &str, what: &str) -> Refusal {
+    Refusal::error(format!("{function}: {what} is NULL"))
+}
+
+// ---------------------------------------------------------------- inquiry
+
+#[no_mangle]
+pub extern "C" fn fmi2GetTypesPlatform() -> *const c_char {
+    c"default".as_ptr()
+}
+
+#[no_mangle]
+pub extern "C" fn fmi2GetVersion() -> *const c_char {
+    c"2.0".as_ptr()
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetDebugLogging(
+    c: fmi2Component,
+    loggingOn: fmi2Boolean,
+    nCategories: usize,
+    categories: *const fmi2String,
+) -> fmi2Status {
+    call(c, "fmi2SetDebugLogging", mask::ANY, |inst| {
+        let f = "fmi2SetDebugLogging";
+        let cats = unsafe { slice(categories, nCategories, f, "categories[]")? };
+        let mut names = Vec::with_capacity(cats.len());
+        for (i, &p) in cats.iter().enumerate() {
+            names.push(unsafe { c_str(p) }.ok_or_else(|| null(f, &format!("categories[{i}]")))?);
+        }
+        inst.logger_mut()
+            .set_debug_logging(loggingOn != FMI2_FALSE, &names)
+            .map_err(|e| Refusal::error(format!("{f}: {e}")))?;
+        Ok(false)
+    })
+}
+
+// ---------------------------------------------------------------- life cycle
+
+fn create<M: Model>(logger: Logger, start: &StartValues) -> Result<Box<dyn Component>, String> {
+    let mut vars = M::Vars::default();
+    for (name, value) in &start.values {
+        vars.set_start(name, *value)?;
+    }
+    Ok(Box::new(Instance::<M>::new(logger, vars)))
+}
+
+fn instantiate(
+    instance_name: fmi2String,
+    fmu_type: c_int,
+    guid: fmi2String,
+    resources: fmi2String,
+    functions: &fmi2CallbackFunctions,
+    logging_on: bool,
+) -> Option<Box<dyn Component>> {
+    let name = unsafe { c_str(instance_name) }.unwrap_or("");
+    let logger = Logger::new(
+        functions.logger,
+        functions.componentEnvironment,
+        CString::new(if name.is_empty() { "?" } else { name }).unwrap_or_default(),
+        logging_on,
+    );
+    let fail = |msg: String| {
+        logger.log(Category::Error, &format!("fmi2Instantiate: {msg}"));
+        None
+    };
+    if instance_name.is_null() || name.is_empty() {
+        return fail("instanceName is NULL or empty; expected a non-empty name".into());
+    }
+    if fmu_type != FMI2_CO_SIMULATION {
+        return fail(format!(
+            "fmuType = {fmu_type}; this FMU supports only Co-Simulation (fmi2CoSimulation = {FMI2_CO_SIMULATION})"
+        ));
+    }
+    let Some(guid) = (unsafe { c_str(guid) }) else { return fail("fmuGUID is NULL".into()) };
+    let Some(meta) = ModelMeta::by_guid(guid) else {
+        let known: Vec<String> =
+            ModelMeta::all().iter().map(|m| format!("{} {}", m.model_identifier, m.guid)).collect();
+        return fail(format!("fmuGUID {guid} is not one of this binary's models ({})", known.join("; ")));
+    };
+    let start = match unsafe { c_str(resources) } {
+        None | Some("") => {
+            logger.log(Category::Events, "no resource location: using the compiled start values");
+            StartValues::default()
+        }
+        Some(uri) => {
+            let dir = match resource_dir(uri) {
+                Ok(d) => d,
+                Err(e) => return fail(e),
+            };
+            let file = dir.join(START_VALUES_FILE);
+            match std::fs::read_to_string(&file) {
+                Ok(text) => match StartValues::parse(meta, &text) {
+                    Ok(s) => s,
+                    Err(e) => return fail(format!("{}: {e}", file.display())),
+                },
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                    logger.log(
+                        Category::Events,
+                        &format!("{} not found: using the compiled start values", file.display()),
+                    );
+                    StartValues::default()
+                }
+                Err(e) => return fail(format!("cannot read {}: {e}", file.display())),
+            }
+        }
+    };
+    let id = meta.model_identifier;
+    let created = if id == <ControllerModel as Model>::Vars::meta().model_identifier {
+        create::<ControllerModel>(logger, &start)
+    } else if id == <PlantModel as Model>::Vars::meta().model_identifier {
+        create::<PlantModel>(logger, &start)
+    } else {
+        create::<TrajectoryModel>(logger, &start)
+    };
+    match created {
+        Ok(c) => {
+            c.logger().log(Category::Events, &format!("instantiated {id}"));
+            Some(c)
+        }
+        Err(e) => {
+            // The logger moved into the failed instance; report through a fresh one.
+            let l = Logger::new(
+                functions.logger,
+                functions.componentEnvironment,
+                CString::new(name).unwrap_or_default(),
+                true,
+            );
+            l.log(Category::Error, &format!("fmi2Instantiate: {e}"));
+            None
+        }
+    }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2Instantiate(
+    instanceName: fmi2String,
+    fmuType: c_int,
+    fmuGUID: fmi2String,
+    fmuResourceLocation: fmi2String,
+    functions: *const fmi2CallbackFunctions,
+    _visible: fmi2Boolean,
+    loggingOn: fmi2Boolean,
+) -> fmi2Component {
+    if functions.is_null() {
+        return ptr::null_mut();
+    }
+    // SAFETY: non-NULL; the host promises a valid fmi2CallbackFunctions.
+    let functions = unsafe { *functions };
+    let r = catch_unwind(AssertUnwindSafe(|| {
+        instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &functions, loggingOn != FMI2_FALSE)
+    }));
+    match r {
+        Ok(Some(component)) => Box::into_raw(Box::new(Handle { magic: LIVE, component })) as fmi2Component,
+        _ => ptr::null_mut(),
+    }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2FreeInstance(c: fmi2Component) {
+    // SAFETY: see `handle`.
+    if unsafe { handle(c) }.is_none() {
+        return;
+    }
+    let _ = catch_unwind(AssertUnwindSafe(|| {
+        // SAFETY: a live handle created by Box::into_raw in fmi2Instantiate.
+        let mut h = unsafe { Box::from_raw(c as *mut Handle) };
+        h.magic = DEAD;
+        h.component.logger().log(Category::Events, "freed");
+        drop(h);
+    }));
+}
+
+#[no_mangle]
+pub extern "C" fn fmi2SetupExperiment(
+    c: fmi2Component,
+    toleranceDefined: fmi2Boolean,
+    tolerance: fmi2Real,
+    startTime: fmi2Real,
+    stopTimeDefined: fmi2Boolean,
+    stopTime: fmi2Real,
+) -> fmi2Status {
+    call(c, "fmi2SetupExperiment", mask::SETUP_EXPERIMENT, |i| {
+        i.setup_experiment(
+            (toleranceDefined != FMI2_FALSE).then_some(tolerance),
+            startTime,
+            (stopTimeDefined != FMI2_FALSE).then_some(stopTime),
+        )
+    })
+}
+
+#[no_mangle]
+pub extern "C" fn fmi2EnterInitializationMode(c: fmi2Component) -> fmi2Status {
+    call(c, "fmi2EnterInitializationMode", mask::ENTER_INIT, |i| i.enter_initialization_mode())
+}
+
+#[no_mangle]
+pub extern "C" fn fmi2ExitInitializationMode(c: fmi2Component) -> fmi2Status {
+    call(c, "fmi2ExitInitializationMode", mask::EXIT_INIT, |i| i.exit_initialization_mode())
+}
+
+#[no_mangle]
+pub extern "C" fn fmi2Terminate(c: fmi2Component) -> fmi2Status {
+    call(c, "fmi2Terminate", mask::TERMINATE, |i| i.terminate())
+}
+
+#[no_mangle]
+pub extern "C" fn fmi2Reset(c: fmi2Component) -> fmi2Status {
+    call(c, "fmi2Reset", mask::RESET, |i| i.reset())
+}
+
+// ---------------------------------------------------------------- values
+
+macro_rules! getter {
+    ($name:ident, $t:ty, $method:ident) => {
+        #[no_mangle]
+        pub unsafe extern "C" fn $name(
+            c: fmi2Component,
+            vr: *const fmi2ValueReference,
+            nvr: usize,
+            value: *mut $t,
+        ) -> fmi2Status {
+            call(c, stringify!($name), mask::GET, |i| {
+                let f = stringify!($name);
+                let vr = unsafe { slice(vr, nvr, f, "vr[]")? };
+                let out = unsafe { slice_mut(value, nvr, f, "value[]")? };
+                i.$method(vr, out)
+            })
+        }
+    };
+}
+
+macro_rules! setter {
+    ($name:ident, $t:ty, $method:ident, $mask:expr) => {
+        #[no_mangle]
+        pub unsafe extern "C" fn $name(
+            c: fmi2Component,
+            vr: *const fmi2ValueReference,
+            nvr: usize,
+            value: *const $t,
+        ) -> fmi2Status {
+            call(c, stringify!($name), $mask, |i| {
+                let f = stringify!($name);
+                let vr = unsafe { slice(vr, nvr, f, "vr[]")? };
+                let values = unsafe { slice(value, nvr, f, "value[]")? };
+                i.$method(vr, values)
+            })
+        }
+    };
+}
+
+getter!(fmi2GetReal, fmi2Real, get_real);
+getter!(fmi2GetInteger, fmi2Integer, get_integer);
+getter!(fmi2GetBoolean, fmi2Boolean, get_boolean);
+setter!(fmi2SetReal, fmi2Real, set_real, mask::SET_REAL);
+setter!(fmi2SetInteger, fmi2Integer, set_integer, mask::SET_OTHER);
+setter!(fmi2SetBoolean, fmi2Boolean, set_boolean, mask::SET_OTHER);
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetString(
+    c: fmi2Component,
+    vr: *const fmi2ValueReference,
+    nvr: usize,
+    value: *mut fmi2String,
+) -> fmi2Status {
+    call(c, "fmi2GetString", mask::GET, |i| {
+        let f = "fmi2GetString";
+        let vr = unsafe { slice(vr, nvr, f, "vr[]")? };
+        unsafe { slice_mut(value, nvr, f, "value[]")? };
+        i.check_string_refs(f, vr)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetString(
+    c: fmi2Component,
+    vr: *const fmi2ValueReference,
+    nvr: usize,
+    value: *const fmi2String,
+) -> fmi2Status {
+    call(c, "fmi2SetString", mask::SET_OTHER, |i| {
+        let f = "fmi2SetString";
+        let vr = unsafe { slice(vr, nvr, f, "vr[]")? };
+        unsafe { slice(value, nvr, f, "value[]")? };
+        i.check_string_refs(f, vr)
+    })
+}
+
+// ---------------------------------------------------------------- FMU state
+
+unsafe fn state_handle<'a>(
+    s: fmi2FMUstate,
+    function: &str,
+    guid: &str,
+) -> Result<&'a mut StateHandle, Refusal> {
+    let p = s as *mut StateHandle;
+    if p.is_null() {
+        return Err(null(function, "FMUstate"));
+    }
+    if (p as usize) % std::mem::align_of::<StateHandle>() != 0 {
+        return Err(Refusal::error(format!("{function}: FMUstate is not a state of this FMU")));
+    }
+    // SAFETY: non-NULL, aligned; the host promises it came from fmi2GetFMUstate or
+    // fmi2DeSerializeFMUstate of this FMU.
+    let h = unsafe { &mut *p };
+    if h.magic != STATE_LIVE {
+        return Err(Refusal::error(format!("{function}: FMUstate is not a live state of this FMU (freed?)")));
+    }
+    if h.guid != guid {
+        return Err(Refusal::error(format!(
+            "{function}: FMUstate was taken from the model with GUID {}; this instance is {guid}",
+            h.guid
+        )));
+    }
+    Ok(h)
+}
+
+/// Stores `snapshot` in `*out`: a new state when `*out` is NULL, else in place.
+unsafe fn put_state(
+    out: *mut fmi2FMUstate,
+    guid: &'static str,
+    snapshot: Box<dyn Any + Send>,
+    function: &str,
+) -> CallResult {
+    // SAFETY: `out` was checked to be non-NULL by the caller.
+    let current = unsafe { *out };
+    if current.is_null() {
+        let h = Box::new(StateHandle { magic: STATE_LIVE, guid, snapshot });
+        unsafe { *out = Box::into_raw(h) as fmi2FMUstate };
+    } else {
+        let h = unsafe { state_handle(current, function, guid)? };
+        h.snapshot = snapshot;
+    }
+    Ok(false)
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetFMUstate(c: fmi2Component, FMUstate: *mut fmi2FMUstate) -> fmi2Status {
+    call(c, "fmi2GetFMUstate", mask::FMU_STATE, |i| {
+        if FMUstate.is_null() {
+            return Err(null("fmi2GetFMUstate", "FMUstate"));
+        }
+        let snap = i.snapshot();
+        unsafe { put_state(FMUstate, i.meta().guid, snap, "fmi2GetFMUstate") }
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetFMUstate(c: fmi2Component, FMUstate: fmi2FMUstate) -> fmi2Status {
+    call(c, "fmi2SetFMUstate", mask::FMU_STATE, |i| {
+        let h = unsafe { state_handle(FMUstate, "fmi2SetFMUstate", i.meta().guid)? };
+        i.restore(&*h.snapshot)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2FreeFMUstate(c: fmi2Component, FMUstate: *mut fmi2FMUstate) -> fmi2Status {
+    call(c, "fmi2FreeFMUstate", mask::FMU_STATE, |i| {
+        if FMUstate.is_null() {
+            return Err(null("fmi2FreeFMUstate", "FMUstate"));
+        }
+        let s = unsafe { *FMUstate };
+        if s.is_null() {
+            return Ok(false);
+        }
+        let h = unsafe { state_handle(s, "fmi2FreeFMUstate", i.meta().guid)? };
+        h.magic = DEAD;
+        // SAFETY: a live state created by Box::into_raw in put_state.
+        drop(unsafe { Box::from_raw(h as *mut StateHandle) });
+        unsafe { *FMUstate = ptr::null_mut() };
+        Ok(false)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SerializedFMUstateSize(
+    c: fmi2Component,
+    FMUstate: fmi2FMUstate,
+    size: *mut usize,
+) -> fmi2Status {
+    call(c, "fmi2SerializedFMUstateSize", mask::FMU_STATE, |i| {
+        let f = "fmi2SerializedFMUstateSize";
+        if size.is_null() {
+            return Err(null(f, "size"));
+        }
+        let h = unsafe { state_handle(FMUstate, f, i.meta().guid)? };
+        let bytes = i.serialize(&*h.snapshot)?;
+        unsafe { *size = bytes.len() };
+        Ok(false)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SerializeFMUstate(
+    c: fmi2Component,
+    FMUstate: fmi2FMUstate,
+    serializedState: *mut fmi2Byte,
+    size: usize,
+) -> fmi2Status {
+    call(c, "fmi2SerializeFMUstate", mask::FMU_STATE, |i| {
+        let f = "fmi2SerializeFMUstate";
+        if serializedState.is_null() {
+            return Err(null(f, "serializedState"));
+        }
+        let h = unsafe { state_handle(FMUstate, f, i.meta().guid)? };
+        let bytes = i.serialize(&*h.snapshot)?;
+        if size < bytes.len() {
+            return Err(Refusal::error(format!(
+                "{f}: the buffer holds {size} bytes; the state needs {} (ask fmi2SerializedFMUstateSize)",
+                bytes.len()
+            )));
+        }
+        let out = unsafe { slice_mut(serializedState as *mut u8, bytes.len(), f, "serializedState")? };
+        out.copy_from_slice(&bytes);
+        Ok(false)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2DeSerializeFMUstate(
+    c: fmi2Component,
+    serializedState: *const fmi2Byte,
+    size: usize,
+    FMUstate: *mut fmi2FMUstate,
+) -> fmi2Status {
+    call(c, "fmi2DeSerializeFMUstate", mask::FMU_STATE, |i| {
+        let f = "fmi2DeSerializeFMUstate";
+        if serializedState.is_null() {
+            return Err(null(f, "serializedState"));
+        }
+        if FMUstate.is_null() {
+            return Err(null(f, "FMUstate"));
+        }
+        let bytes = unsafe { slice(serializedState as *const u8, size, f, "serializedState")? };
+        let snap = i.deserialize(bytes)?;
+        unsafe { put_state(FMUstate, i.meta().guid, snap, f) }
+    })
+}
+
+// ---------------------------------------------------------------- derivatives
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetDirectionalDerivative(
+    c: fmi2Component,
+    vUnknown_ref: *const fmi2ValueReference,
+    nUnknown: usize,
+    vKnown_ref: *const fmi2ValueReference,
+    nKnown: usize,
+    dvKnown: *const fmi2Real,
+    dvUnknown: *mut fmi2Real,
+) -> fmi2Status {
+    call(c, "fmi2GetDirectionalDerivative", mask::DIRECTIONAL_DERIVATIVE, |_| {
+        let f = "fmi2GetDirectionalDerivative";
+        unsafe {
+            slice(vUnknown_ref, nUnknown, f, "vUnknown_ref[]")?;
+            slice(vKnown_ref, nKnown, f, "vKnown_ref[]")?;
+            slice(dvKnown, nKnown, f, "dvKnown[]")?;
+            slice_mut(dvUnknown, nUnknown, f, "dvUnknown[]")?;
+        }
+        Err(Refusal::error(format!(
+            "{f} is not provided by this FMU (providesDirectionalDerivative=\"false\")"
+        )))
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetRealInputDerivatives(
+    c: fmi2Component,
+    vr: *const fmi2ValueReference,
+    nvr: usize,
+    order: *const fmi2Integer,
+    value: *const fmi2Real,
+) -> fmi2Status {
+    call(c, "fmi2SetRealInputDerivatives", mask::INPUT_DERIVATIVES, |_| {
+        let f = "fmi2SetRealInputDerivatives";
+        unsafe {
+            slice(vr, nvr, f, "vr[]")?;
+            slice(order, nvr, f, "order[]")?;
+            slice(value, nvr, f, "value[]")?;
+        }
+        Err(Refusal::error(format!(
+            "{f}: this FMU cannot interpolate inputs (canInterpolateInputs=\"false\"); inputs are held over each step"
+        )))
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetRealOutputDerivatives(
+    c: fmi2Component,
+    vr: *const fmi2ValueReference,
+    nvr: usize,
+    order: *const fmi2Integer,
+    value: *mut fmi2Real,
+) -> fmi2Status {
+    call(c, "fmi2GetRealOutputDerivatives", mask::OUTPUT_DERIVATIVES, |_| {
+        let f = "fmi2GetRealOutputDerivatives";
+        unsafe {
+            slice(vr, nvr, f, "vr[]")?;
+            slice(order, nvr, f, "order[]")?;
+            slice_mut(value, nvr, f, "value[]")?;
+        }
+        Err(Refusal::error(format!(
+            "{f}: this FMU provides no output derivatives (maxOutputDerivativeOrder=\"0\")"
+        )))
+    })
+}
+
+// ---------------------------------------------------------------- stepping
+
+#[no_mangle]
+pub extern "C" fn fmi2DoStep(
+    c: fmi2Component,
+    currentCommunicationPoint: fmi2Real,
+    communicationStepSize: fmi2Real,
+    _noSetFMUStatePriorToCurrentPoint: fmi2Boolean,
+) -> fmi2Status {
+    call(c, "fmi2DoStep", mask::DO_STEP, |i| {
+        if i.logger().wants(Category::Calls) {
+            i.logger().log(
+                Category::Calls,
+                &format!("fmi2DoStep(currentCommunicationPoint = {currentCommunicationPoint}, communicationStepSize = {communicationStepSize})"),
+            );
+        }
+        i.do_step(currentCommunicationPoint, communicationStepSize)
+    })
+}
+
+#[no_mangle]
+pub extern "C" fn fmi2CancelStep(c: fmi2Component) -> fmi2Status {
+    // Never allowed: doStep is synchronous (canRunAsynchronuously="false"), so no step is
+    // ever in progress; the mask check refuses it with a message.
+    call(c, "fmi2CancelStep", mask::CANCEL_STEP, |_| Ok(false))
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetStatus(c: fmi2Component, s: c_int, value: *mut fmi2Status) -> fmi2Status {
+    call(c, "fmi2GetStatus", mask::STATUS, |_| {
+        if value.is_null() {
+            return Err(null("fmi2GetStatus", "value"));
+        }
+        Err(Refusal::error(format!(
+            "fmi2GetStatus: status kind {s} is not available; fmi2DoStepStatus and fmi2PendingStatus only exist while an asynchronous doStep is pending, and this FMU's doStep is synchronous"
+        )))
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetRealStatus(c: fmi2Component, s: c_int, value: *mut fmi2Real) -> fmi2Status {
+    call(c, "fmi2GetRealStatus", mask::STATUS, |i| {
+        if value.is_null() {
+            return Err(null("fmi2GetRealStatus", "value"));
+        }
+        if s != FMI2_LAST_SUCCESSFUL_TIME {
+            return Err(Refusal::error(format!(
+                "fmi2GetRealStatus: status kind {s} has no Real value; expected fmi2LastSuccessfulTime ({FMI2_LAST_SUCCESSFUL_TIME})"
+            )));
+        }
+        unsafe { *value = i.time() };
+        Ok(false)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetIntegerStatus(
+    c: fmi2Component,
+    s: c_int,
+    value: *mut fmi2Integer,
+) -> fmi2Status {
+    call(c, "fmi2GetIntegerStatus", mask::STATUS, |_| {
+        if value.is_null() {
+            return Err(null("fmi2GetIntegerStatus", "value"));
+        }
+        Err(Refusal::error(format!("fmi2GetIntegerStatus: status kind {s} has no Integer value in FMI 2.0")))
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetBooleanStatus(
+    c: fmi2Component,
+    s: c_int,
+    value: *mut fmi2Boolean,
+) -> fmi2Status {
+    call(c, "fmi2GetBooleanStatus", mask::STATUS, |_| {
+        if value.is_null() {
+            return Err(null("fmi2GetBooleanStatus", "value"));
+        }
+        if s != FMI2_TERMINATED {
+            return Err(Refusal::error(format!(
+                "fmi2GetBooleanStatus: status kind {s} has no Boolean value; expected fmi2Terminated ({FMI2_TERMINATED})"
+            )));
+        }
+        // The slave never asks the master to end the simulation.
+        unsafe { *value = FMI2_FALSE };
+        Ok(false)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetStringStatus(
+    c: fmi2Component,
+    s: c_int,
+    value: *mut fmi2String,
+) -> fmi2Status {
+    call(c, "fmi2GetStringStatus", mask::STATUS, |_| {
+        if value.is_null() {
+            return Err(null("fmi2GetStringStatus", "value"));
+        }
+        Err(Refusal::error(format!(
+            "fmi2GetStringStatus: status kind {s} is not available; fmi2PendingStatus only exists while an asynchronous doStep is pending"
+        )))
+    })
+}

@@ -1,0 +1,524 @@
+//! The generic instance: FMI 2.0 Co-Simulation state machine, argument checks and the
+//! variable store, shared by every model. Safe Rust; `api.rs` turns C arguments into the
+//! slices used here.
+
+use super::logger::{Category, Logger};
+use super::model::Model;
+use super::state;
+use crate::description::{Causality, Initial, Kind, ModelMeta, VarMeta, VarStore, Variability};
+use serde::{Deserialize, Serialize};
+use std::any::Any;
+
+/// Co-simulation states of the standard (section 4.2.4) that a synchronous slave reaches.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum FsmState {
+    Instantiated = 1,
+    InitializationMode = 2,
+    StepComplete = 4,
+    StepFailed = 8,
+    Terminated = 16,
+    Error = 32,
+}
+
+impl FsmState {
+    fn name(self) -> &'static str {
+        match self {
+            FsmState::Instantiated => "Instantiated",
+            FsmState::InitializationMode => "InitializationMode",
+            FsmState::StepComplete => "StepComplete",
+            FsmState::StepFailed => "StepFailed",
+            FsmState::Terminated => "Terminated",
+            FsmState::Error => "Error",
+        }
+    }
+}
+
+/// States in which each function may be called (a bit mask of [`FsmState`]).
+pub mod mask {
+    use super::FsmState::*;
+    pub const ANY: u8 = Instantiated as u8
+        | InitializationMode as u8
+        | StepComplete as u8
+        | StepFailed as u8
+        | Terminated as u8
+        | Error as u8;
+    pub const SETUP_EXPERIMENT: u8 = Instantiated as u8;
+    pub const ENTER_INIT: u8 = Instantiated as u8;
+    pub const EXIT_INIT: u8 = InitializationMode as u8;
+    pub const TERMINATE: u8 = StepComplete as u8 | StepFailed as u8;
+    pub const RESET: u8 = ANY;
+    pub const GET: u8 =
+        InitializationMode as u8 | StepComplete as u8 | StepFailed as u8 | Terminated as u8 | Error as u8;
+    pub const SET_REAL: u8 = Instantiated as u8 | InitializationMode as u8 | StepComplete as u8;
+    pub const SET_OTHER: u8 = SET_REAL;
+    pub const FMU_STATE: u8 = ANY;
+    pub const INPUT_DERIVATIVES: u8 = Instantiated as u8 | InitializationMode as u8 | StepComplete as u8;
+    pub const OUTPUT_DERIVATIVES: u8 = StepComplete as u8 | StepFailed as u8 | Terminated as u8 | Error as u8;
+    pub const DIRECTIONAL_DERIVATIVE: u8 = GET;
+    pub const DO_STEP: u8 = StepComplete as u8;
+    pub const STATUS: u8 = StepComplete as u8 | StepFailed as u8 | Terminated as u8;
+    /// fmi2CancelStep is only allowed while an asynchronous step is in progress, which a
+    /// synchronous slave never has.
+    pub const CANCEL_STEP: u8 = 0;
+}
+
+/// A refused call: the status to return and the message to log.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Refusal {
+    pub status: super::types::fmi2Status,
+    pub message: String,
+}
+
+impl Refusal {
+    pub fn error(message: impl Into<String>) -> Self {
+        Refusal { status: super::types::fmi2Status::fmi2Error, message: message.into() }
+    }
+}
+
+/// Result of a call: Ok(true) means "OK with a warning already logged".
+pub type CallResult = Result<bool, Refusal>;
+
+/// Relative and absolute tolerance of `currentCommunicationPoint` against the
+/// instance's time (as the Reference FMUs).
+pub const TIME_TOLERANCE: f64 = 1e-9;
+
+/// Snapshot of everything that evolves: what `fmi2GetFMUstate` copies.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(bound = "")]
+pub struct Snapshot<M: Model> {
+    fsm: FsmState,
+    time: f64,
+    start_time: f64,
+    stop_time: Option<f64>,
+    vars: M::Vars,
+    model: Option<M>,
+    dirty: bool,
+}
+
+/// The type-erased interface of an instance, used by `api.rs`.
+pub trait Component {
+    fn meta(&self) -> &'static ModelMeta;
+    fn logger(&self) -> &Logger;
+    fn logger_mut(&mut self) -> &mut Logger;
+    fn check_state(&self, function: &str, allowed: u8) -> Result<(), Refusal>;
+    fn setup_experiment(&mut self, tolerance: Option<f64>, start: f64, stop: Option<f64>) -> CallResult;
+    fn enter_initialization_mode(&mut self) -> CallResult;
+    fn exit_initialization_mode(&mut self) -> CallResult;
+    fn terminate(&mut self) -> CallResult;
+    fn reset(&mut self) -> CallResult;
+    fn get_real(&mut self, vr: &[u32], out: &mut [f64]) -> CallResult;
+    fn get_integer(&mut self, vr: &[u32], out: &mut [i32]) -> CallResult;
+    fn get_boolean(&mut self, vr: &[u32], out: &mut [i32]) -> CallResult;
+    fn set_real(&mut self, vr: &[u32], values: &[f64]) -> CallResult;
+    fn set_integer(&mut self, vr: &[u32], values: &[i32]) -> CallResult;
+    fn set_boolean(&mut self, vr: &[u32], values: &[i32]) -> CallResult;
+    /// Checks value references for String access (no model has String variables).
+    fn check_string_refs(&self, function: &str, vr: &[u32]) -> CallResult;
+    fn do_step(&mut self, t: f64, h: f64) -> CallResult;
+    fn time(&self) -> f64;
+    fn snapshot(&self) -> Box<dyn Any + Send>;
+    fn restore(&mut self, snapshot: &(dyn Any + Send)) -> CallResult;
+    fn serialize(&self, snapshot: &(dyn Any + Send)) -> Result<Vec<u8>, Refusal>;
+    fn deserialize(&self, bytes: &[u8]) -> Result<Box<dyn Any + Send>, Refusal>;
+}
+
+/// One instance of model `M`.
+pub struct Instance<M: Model> {
+    logger: Logger,
+    /// Start values (the description's, overridden by the archive's resources): what
+    /// `fmi2Reset` returns to.
+    start_vars: M::Vars,
+    s: Snapshot<M>,
+}
+
+impl<M: Model> Instance<M> {
+    pub fn new(logger: Logger, start_vars: M::Vars) -> Self {
+        let s = Snapshot {
+            fsm: FsmState::Instantiated,
+            time: 0.0,
+            start_time: 0.0,
+            stop_time: None,
+            vars: start_vars.clone(),
+            model: None,
+            dirty: true,
+        };
+        Instance { logger, start_vars, s }
+    }
+
+    fn meta_of() -> &'static ModelMeta {
+        M::Vars::meta()
+    }
+
+    fn lookup(&self, function: &str, kind: Kind, vr: u32) -> Result<&'static VarMeta, Refusal> {
+        Self::meta_of().lookup(kind, vr).ok_or_else(|| {
+            let n = match kind {
+                Kind::Real => Self::meta_of().reals.len(),
+                Kind::Integer => Self::meta_of().integers.len(),
+                Kind::Boolean => Self::meta_of().booleans.len(),
+            };
+            Refusal::error(format!(
+                "{function}: unknown value reference {vr}; {} has {} {} variables, value references 0 to {}",
+                Self::meta_of().model_identifier,
+                n,
+                kind.name(),
+                n.saturating_sub(1)
+            ))
+        })
+    }
+
+    /// In initialization mode, outputs and calculated parameters are computed on demand.
+    fn refresh(&mut self, function: &str) -> CallResult {
+        if self.s.fsm == FsmState::InitializationMode && self.s.dirty {
+            let mut warnings = Vec::new();
+            let mut vars = self.s.vars.clone();
+            let model = M::initialize(&mut vars, self.s.start_time, &mut warnings)
+                .map_err(|e| Refusal::error(format!("{function}: cannot compute the initial values: {e}")))?;
+            self.s.vars = vars;
+            self.s.model = Some(model);
+            self.s.dirty = false;
+        }
+        Ok(false)
+    }
+
+    /// Whether `v` may be set in the current state (FMI 2.0, section 4.2.4 table).
+    fn check_settable(&self, function: &str, v: &VarMeta) -> Result<(), Refusal> {
+        let fsm = self.s.fsm;
+        let ok = match (v.causality, v.variability) {
+            (_, Variability::Constant) => false,
+            (Causality::Input, _) => true,
+            (Causality::Parameter, Variability::Tunable) => true,
+            (Causality::Parameter, _) => fsm != FsmState::StepComplete,
+            (Causality::Output, _) => fsm != FsmState::StepComplete && v.initial == Some(Initial::Exact),
+            _ => false,
+        };
+        if ok {
+            return Ok(());
+        }
+        let why = match (v.causality, v.variability) {
+            (_, Variability::Constant) => "it is a constant".to_string(),
+            (Causality::Parameter, Variability::Fixed) => {
+                "it is a fixed parameter, settable only before fmi2ExitInitializationMode".to_string()
+            }
+            (c, _) => format!("its causality is {}", c.name()),
+        };
+        Err(Refusal::error(format!("{function}: {} cannot be set in state {}: {why}", v.name, fsm.name())))
+    }
+
+    fn check_real_value(&self, function: &str, v: &VarMeta, x: f64) -> Result<(), Refusal> {
+        if !x.is_finite() {
+            return Err(Refusal::error(format!(
+                "{function}: {} = {x} is not finite; expected a finite number",
+                v.name
+            )));
+        }
+        if v.causality == Causality::Parameter {
+            v.check_range(x).map_err(|e| Refusal::error(format!("{function}: {e}")))?;
+        }
+        Ok(())
+    }
+
+    fn after_set(&mut self) -> CallResult {
+        if self.s.fsm != FsmState::StepComplete {
+            self.s.dirty = true;
+        }
+        Ok(false)
+    }
+
+    fn set_values<T: Copy>(
+        &mut self,
+        function: &str,
+        kind: Kind,
+        vr: &[u32],
+        values: &[T],
+        check: impl Fn(&Self, &VarMeta, T) -> Result<(), Refusal>,
+        store: impl Fn(&mut M::Vars, u32, T) -> bool,
+    ) -> CallResult {
+        // Check everything first: a refused call changes nothing.
+        for (&r, &x) in vr.iter().zip(values) {
+            let v = self.lookup(function, kind, r)?;
+            self.check_settable(function, v)?;
+            check(self, v, x)?;
+        }
+        for (&r, &x) in vr.iter().zip(values) {
+            store(&mut self.s.vars, r, x);
+        }
+        self.after_set()
+    }
+
+    fn get_values<T: Copy>(
+        &mut self,
+        function: &str,
+        kind: Kind,
+        vr: &[u32],
+        out: &mut [T],
+        load: impl Fn(&M::Vars, u32) -> Option<T>,
+    ) -> CallResult {
+        self.refresh(function)?;
+        for &r in vr {
+            self.lookup(function, kind, r)?;
+        }
+        for (o, &r) in out.iter_mut().zip(vr) {
+            if let Some(x) = load(&self.s.vars, r) {
+                *o = x;
+            }
+        }
+        Ok(false)
+    }
+
+    fn log_warnings(&self, warnings: &[String]) -> bool {
+        for w in warnings {
+            self.logger.log(Category::Warning, w);
+        }
+        !warnings.is_empty()
+    }
+}
+
+impl<M: Model> Component for Instance<M> {
+    fn meta(&self) -> &'static ModelMeta {
+        Self::meta_of()
+    }
+
+    fn logger(&self) -> &Logger {
+        &self.logger
+    }
+
+    fn logger_mut(&mut self) -> &mut Logger {
+        &mut self.logger
+    }
+
+    fn check_state(&self, function: &str, allowed: u8) -> Result<(), Refusal> {
+        if allowed & self.s.fsm as u8 != 0 {
+            return Ok(());
+        }
+        let expected: Vec<&str> = [
+            FsmState::Instantiated,
+            FsmState::InitializationMode,
+            FsmState::StepComplete,
+            FsmState::StepFailed,
+            FsmState::Terminated,
+            FsmState::Error,
+        ]
+        .into_iter()
+        .filter(|s| allowed & *s as u8 != 0)
+        .map(FsmState::name)
+        .collect();
+        Err(Refusal::error(format!(
+            "{function} must not be called in state {}; allowed in: {}",
+            self.s.fsm.name(),
+            if expected.is_empty() {
+                "none (not supported by this slave)".to_string()
+            } else {
+                expected.join(", ")
+            }
+        )))
+    }
+
+    fn setup_experiment(&mut self, tolerance: Option<f64>, start: f64, stop: Option<f64>) -> CallResult {
+        if !start.is_finite() {
+            return Err(Refusal::error(format!(
+                "fmi2SetupExperiment: startTime = {start}; expected a finite number"
+            )));
+        }
+        if let Some(tol) = tolerance {
+            if !(tol.is_finite() && tol > 0.0) {
+                return Err(Refusal::error(format!("fmi2SetupExperiment: tolerance = {tol}; expected > 0")));
+            }
+        }
+        if let Some(stop) = stop {
+            if !(stop.is_finite() && stop >= start) {
+                return Err(Refusal::error(format!(
+                    "fmi2SetupExperiment: stopTime = {stop}; expected a finite number >= startTime = {start}"
+                )));
+            }
+        }
+        self.s.start_time = start;
+        self.s.time = start;
+        self.s.stop_time = stop;
+        self.s.dirty = true;
+        Ok(false)
+    }
+
+    fn enter_initialization_mode(&mut self) -> CallResult {
+        self.s.fsm = FsmState::InitializationMode;
+        self.s.time = self.s.start_time;
+        self.s.dirty = true;
+        self.logger.log(Category::Events, "entered initialization mode");
+        Ok(false)
+    }
+
+    fn exit_initialization_mode(&mut self) -> CallResult {
+        let mut warnings = Vec::new();
+        let mut vars = self.s.vars.clone();
+        let model = M::initialize(&mut vars, self.s.start_time, &mut warnings)
+            .map_err(|e| Refusal::error(format!("fmi2ExitInitializationMode: {e}")))?;
+        self.s.vars = vars;
+        self.s.model = Some(model);
+        self.s.dirty = false;
+        self.s.fsm = FsmState::StepComplete;
+        let warned = self.log_warnings(&warnings);
+        self.logger.log(Category::Events, "initialized");
+        Ok(warned)
+    }
+
+    fn terminate(&mut self) -> CallResult {
+        self.s.fsm = FsmState::Terminated;
+        self.logger.log(Category::Events, "terminated");
+        Ok(false)
+    }
+
+    fn reset(&mut self) -> CallResult {
+        self.s = Snapshot {
+            fsm: FsmState::Instantiated,
+            time: 0.0,
+            start_time: 0.0,
+            stop_time: None,
+            vars: self.start_vars.clone(),
+            model: None,
+            dirty: true,
+        };
+        self.logger.log(Category::Events, "reset to the instantiated state with the start values");
+        Ok(false)
+    }
+
+    fn get_real(&mut self, vr: &[u32], out: &mut [f64]) -> CallResult {
+        self.get_values("fmi2GetReal", Kind::Real, vr, out, |v, r| v.get_real(r))
+    }
+
+    fn get_integer(&mut self, vr: &[u32], out: &mut [i32]) -> CallResult {
+        self.get_values("fmi2GetInteger", Kind::Integer, vr, out, |v, r| v.get_integer(r))
+    }
+
+    fn get_boolean(&mut self, vr: &[u32], out: &mut [i32]) -> CallResult {
+        self.get_values("fmi2GetBoolean", Kind::Boolean, vr, out, |v, r| v.get_boolean(r).map(i32::from))
+    }
+
+    fn set_real(&mut self, vr: &[u32], values: &[f64]) -> CallResult {
+        self.set_values(
+            "fmi2SetReal",
+            Kind::Real,
+            vr,
+            values,
+            |s, v, x| s.check_real_value("fmi2SetReal", v, x),
+            |vars, r, x| vars.set_real(r, x),
+        )
+    }
+
+    fn set_integer(&mut self, vr: &[u32], values: &[i32]) -> CallResult {
+        self.set_values(
+            "fmi2SetInteger",
+            Kind::Integer,
+            vr,
+            values,
+            |_, v, x| {
+                if v.causality == Causality::Parameter {
+                    v.check_range(f64::from(x))
+                        .map_err(|e| Refusal::error(format!("fmi2SetInteger: {e}")))?;
+                }
+                Ok(())
+            },
+            |vars, r, x| vars.set_integer(r, x),
+        )
+    }
+
+    /// fmi2Boolean is a C int: 0 is false, any other value true.
+    fn set_boolean(&mut self, vr: &[u32], values: &[i32]) -> CallResult {
+        self.set_values(
+            "fmi2SetBoolean",
+            Kind::Boolean,
+            vr,
+            values,
+            |_, _, _| Ok(()),
+            |vars, r, x| vars.set_boolean(r, x != 0),
+        )
+    }
+
+    fn check_string_refs(&self, function: &str, vr: &[u32]) -> CallResult {
+        match vr.first() {
+            None => Ok(false),
+            Some(r) => Err(Refusal::error(format!(
+                "{function}: unknown value reference {r}; {} has no String variables",
+                Self::meta_of().model_identifier
+            ))),
+        }
+    }
+
+    fn do_step(&mut self, t: f64, h: f64) -> CallResult {
+        if !t.is_finite() {
+            return Err(Refusal::error(format!(
+                "fmi2DoStep: currentCommunicationPoint = {t}; expected a finite number"
+            )));
+        }
+        if !(h.is_finite() && h > 0.0) {
+            return Err(Refusal::error(format!(
+                "fmi2DoStep: communicationStepSize = {h}; expected a finite number > 0"
+            )));
+        }
+        let now = self.s.time;
+        if (t - now).abs() > TIME_TOLERANCE * now.abs().max(1.0) {
+            return Err(Refusal::error(format!(
+                "fmi2DoStep: expected currentCommunicationPoint = {now:.16} but was {t:.16}"
+            )));
+        }
+        let end = t + h;
+        if !end.is_finite() {
+            return Err(Refusal::error(format!("fmi2DoStep: t + h = {end} is not finite")));
+        }
+        if let Some(stop) = self.s.stop_time {
+            if end > stop + TIME_TOLERANCE * stop.abs().max(1.0) {
+                return Err(Refusal::error(format!(
+                    "fmi2DoStep: the step from {t} to {end} goes past the stop time {stop} given in fmi2SetupExperiment"
+                )));
+            }
+        }
+        let Some(model) = self.s.model.as_mut() else {
+            return Err(Refusal::error("fmi2DoStep: the model is not initialized"));
+        };
+        match model.do_step(&mut self.s.vars, t, h) {
+            Ok(()) => {
+                self.s.time = end;
+                Ok(false)
+            }
+            Err(e) => {
+                self.s.fsm = FsmState::Error;
+                Err(Refusal::error(format!(
+                    "fmi2DoStep from t = {t}: {e}; the instance is now in the Error state (fmi2Reset or fmi2SetFMUstate recover it)"
+                )))
+            }
+        }
+    }
+
+    fn time(&self) -> f64 {
+        self.s.time
+    }
+
+    fn snapshot(&self) -> Box<dyn Any + Send> {
+        Box::new(self.s.clone())
+    }
+
+    fn restore(&mut self, snapshot: &(dyn Any + Send)) -> CallResult {
+        let s = snapshot.downcast_ref::<Snapshot<M>>().ok_or_else(|| {
+            Refusal::error(format!(
+                "fmi2SetFMUstate: the state was taken from another model, not {}",
+                Self::meta_of().model_identifier
+            ))
+        })?;
+        self.s.clone_from(s);
+        Ok(false)
+    }
+
+    fn serialize(&self, snapshot: &(dyn Any + Send)) -> Result<Vec<u8>, Refusal> {
+        let s = snapshot.downcast_ref::<Snapshot<M>>().ok_or_else(|| {
+            Refusal::error(format!(
+                "the FMU state was taken from another model, not {}",
+                Self::meta_of().model_identifier
+            ))
+        })?;
+        state::serialize(Self::meta_of().guid, s).map_err(Refusal::error)
+    }
+
+    fn deserialize(&self, bytes: &[u8]) -> Result<Box<dyn Any + Send>, Refusal> {
+        let s: Snapshot<M> = state::deserialize(Self::meta_of().guid, bytes)
+            .map_err(|e| Refusal::error(format!("fmi2DeSerializeFMUstate: {e}")))?;
+        Ok(Box::new(s))
+    }
+}

@@ -1,0 +1,107 @@
+//! Messages to the host's logger, with the categories of `fmi2SetDebugLogging`.
+//!
+//! Errors always reach the logger; warnings, events and call traces only when logging
+//! is on for their category. The logger is called with the format `"%s"` and the text as
+//! its argument, so a '%' in a message cannot be read as a conversion.
+
+use super::types::*;
+use crate::description::xml::LOG_CATEGORIES;
+use std::ffi::CString;
+
+/// Message categories (the names declared in `LogCategories`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Category {
+    Error = 0,
+    Warning = 1,
+    Events = 2,
+    Calls = 3,
+}
+
+impl Category {
+    fn name(self) -> &'static str {
+        LOG_CATEGORIES[self as usize].0
+    }
+
+    fn status(self) -> fmi2Status {
+        match self {
+            Category::Error => fmi2Status::fmi2Error,
+            Category::Warning => fmi2Status::fmi2Warning,
+            _ => fmi2Status::fmi2OK,
+        }
+    }
+}
+
+/// The host's logger and what it wants to hear.
+#[derive(Debug)]
+pub struct Logger {
+    callback: fmi2CallbackLogger,
+    environment: fmi2ComponentEnvironment,
+    instance_name: CString,
+    logging_on: bool,
+    /// Bit i set: category i enabled.
+    enabled: u8,
+}
+
+const ALL: u8 = (1 << LOG_CATEGORIES.len()) - 1;
+
+impl Logger {
+    pub fn new(
+        callback: fmi2CallbackLogger,
+        environment: fmi2ComponentEnvironment,
+        instance_name: CString,
+        logging_on: bool,
+    ) -> Self {
+        Logger { callback, environment, instance_name, logging_on, enabled: ALL }
+    }
+
+    /// The instance name given at instantiation (copied).
+    pub fn instance_name(&self) -> &str {
+        self.instance_name.to_str().unwrap_or("?")
+    }
+
+    /// `fmi2SetDebugLogging`: `categories` empty means all of them.
+    pub fn set_debug_logging(&mut self, on: bool, categories: &[&str]) -> Result<(), String> {
+        let mut mask = 0u8;
+        for c in categories {
+            match LOG_CATEGORIES.iter().position(|(n, _)| n == c) {
+                Some(i) => mask |= 1 << i,
+                None => {
+                    let names: Vec<&str> = LOG_CATEGORIES.iter().map(|(n, _)| *n).collect();
+                    return Err(format!("unknown log category {c:?}; expected one of {}", names.join(", ")));
+                }
+            }
+        }
+        self.logging_on = on;
+        self.enabled = if categories.is_empty() { ALL } else { mask };
+        Ok(())
+    }
+
+    /// Whether a message of this category would be passed on.
+    pub fn wants(&self, category: Category) -> bool {
+        self.callback.is_some()
+            && (category == Category::Error || (self.logging_on && self.enabled & (1 << category as u8) != 0))
+    }
+
+    /// Passes `message` to the host if it wants this category.
+    pub fn log(&self, category: Category, message: &str) {
+        if !self.wants(category) {
+            return;
+        }
+        let Some(cb) = self.callback else { return };
+        let text = CString::new(message.replace('\0', " ")).unwrap_or_default();
+        let cat = CString::new(category.name()).unwrap_or_default();
+        // SAFETY: the host gave us this callback for this purpose; every pointer passed is
+        // a valid NUL-terminated string that outlives the call, and the format "%s" takes
+        // exactly the one string argument supplied.
+        unsafe {
+            cb(
+                self.environment,
+                self.instance_name.as_ptr(),
+                category.status() as std::os::raw::c_int,
+                cat.as_ptr(),
+                c"%s".as_ptr(),
+                text.as_ptr(),
+            );
+        }
+    }
+}

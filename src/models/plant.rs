@@ -1,0 +1,76 @@
+//! `WaferStagePlant`: [`crate::plant::Plant`] with the current and external force held
+//! over each communication step, integrated to exactly `t + h`.
+
+use crate::description::wafer_stage_plant::Vars;
+use crate::fmi2::model::Model;
+use crate::plant::{Plant, PlantParams};
+use serde::{Deserialize, Serialize};
+
+/// The FMU model of the stage.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlantModel {
+    plant: Plant,
+}
+
+impl PlantModel {
+    /// The parameters held in the variable store.
+    pub fn params(vars: &Vars) -> Result<PlantParams, String> {
+        let noise_seed = u64::try_from(vars.noise_seed).map_err(|_| {
+            format!("parameter noise_seed = {} is out of range; expected >= 0", vars.noise_seed)
+        })?;
+        Ok(PlantParams {
+            mass: vars.mass,
+            force_constant: vars.force_constant,
+            viscous_friction: vars.viscous_friction,
+            coulomb_friction: vars.coulomb_friction,
+            coulomb_velocity: vars.coulomb_velocity,
+            cogging_force: vars.cogging_force,
+            ripple_factor: vars.ripple_factor,
+            magnet_pitch: vars.magnet_pitch,
+            cable_force: vars.cable_force,
+            cable_stiffness: vars.cable_stiffness,
+            disturbance_amplitude: vars.disturbance_amplitude,
+            disturbance_frequency: vars.disturbance_frequency,
+            current_limit: vars.current_limit,
+            sensor_resolution: vars.sensor_resolution,
+            sensor_noise: vars.sensor_noise,
+            noise_seed,
+            sensor_period: vars.sensor_period,
+            integrator_step: vars.integrator_step,
+            initial_position: vars.initial_position,
+            initial_velocity: vars.initial_velocity,
+        })
+    }
+
+    fn write(&self, vars: &mut Vars) {
+        vars.position = self.plant.position();
+        vars.velocity = self.plant.velocity();
+        vars.position_measured = self.plant.measured_position();
+        vars.applied_current = self.plant.applied_current();
+    }
+}
+
+impl Model for PlantModel {
+    type Vars = Vars;
+
+    fn initialize(vars: &mut Vars, start_time: f64, _warnings: &mut Vec<String>) -> Result<Self, String> {
+        let mut plant = Plant::new(Self::params(vars)?, start_time).map_err(|e| e.to_string())?;
+        plant.set_inputs(vars.current, vars.external_force);
+        let m = PlantModel { plant };
+        m.write(vars);
+        Ok(m)
+    }
+
+    fn do_step(&mut self, vars: &mut Vars, t: f64, h: f64) -> Result<(), String> {
+        self.plant.set_inputs(vars.current, vars.external_force);
+        self.plant.set_disturbance(vars.disturbance_amplitude, vars.disturbance_frequency);
+        let before = self.plant.clone();
+        self.plant.advance_to(t + h);
+        if !(self.plant.position().is_finite() && self.plant.velocity().is_finite()) {
+            self.plant = before;
+            return Err(format!("the plant state became non-finite between t = {t} and {}", t + h));
+        }
+        self.write(vars);
+        Ok(())
+    }
+}
