@@ -31,6 +31,25 @@ enum Command {
         #[arg(long)]
         library: Option<PathBuf>,
     },
+    /// Run one closed loop through exported archives and write its trace as CSV.
+    Simulate {
+        /// Folder with the three archives.
+        #[arg(long, default_value = "dist")]
+        fmus: PathBuf,
+        /// Parameter or start value: MODEL.NAME=VALUE with MODEL one of trajectory,
+        /// plant, controller (e.g. controller.algorithm=PID, plant.noise_seed=3).
+        #[arg(long = "set", value_name = "MODEL.NAME=VALUE")]
+        set: Vec<String>,
+        /// Communication step [s].
+        #[arg(long, default_value_t = 1e-3)]
+        step: f64,
+        /// Stop time [s] (default: the trajectory's duration).
+        #[arg(long)]
+        stop: Option<f64>,
+        /// Output CSV (time, reference, measured, position, error, current), full precision.
+        #[arg(long)]
+        csv: Option<PathBuf>,
+    },
     /// Export to dist/ and run the closed loop through the archives (the default).
     Run {
         #[arg(long)]
@@ -96,11 +115,57 @@ fn run(config: Option<&PathBuf>, out: &PathBuf) -> Result<(), String> {
     Ok(())
 }
 
+/// Parses MODEL.NAME=VALUE settings into a configuration-file text and checks it
+/// like one.
+fn settings(set: &[String]) -> Result<Config, String> {
+    let mut sections: std::collections::BTreeMap<&str, Vec<String>> = Default::default();
+    for s in set {
+        let (key, value) = s.split_once('=').ok_or_else(|| format!("--set {s}: expected MODEL.NAME=VALUE"))?;
+        let (model, name) = key.split_once('.').ok_or_else(|| format!("--set {s}: expected MODEL.NAME=VALUE"))?;
+        let value = value.trim();
+        let is_literal = value.parse::<f64>().is_ok() || value == "true" || value == "false";
+        let v = if is_literal { value.to_string() } else { format!("{value:?}") };
+        sections.entry(model).or_default().push(format!("{name} = {v}"));
+    }
+    let mut text = String::new();
+    for (m, lines) in sections {
+        text.push_str(&format!("[{m}]\n{}\n", lines.join("\n")));
+    }
+    Config::parse(&text, "--set")
+}
+
+fn simulate_cmd(fmus: &PathBuf, set: &[String], step: f64, stop: Option<f64>, csv: Option<&PathBuf>) -> Result<(), String> {
+    let cfg = settings(set)?;
+    let loaded = LoopFmus::open(fmus)?;
+    let setup = LoopSetup {
+        trajectory: cfg.of("ScanTrajectory"),
+        controller: cfg.of("WaferStageController"),
+        plant: cfg.of("WaferStagePlant"),
+        step,
+        stop,
+    };
+    let trace = simulate(&loaded, &setup).map_err(|e| e.to_string())?;
+    let s = trace.summary();
+    println!("rms_error_m={:e} peak_error_m={:e} rms_current_a={:e}", s.rms_error, s.peak_error, s.rms_current);
+    if let Some(path) = csv {
+        let mut out = String::from("time,reference,measured,position,error,current\n");
+        for i in 0..trace.time.len() {
+            out.push_str(&format!(
+                "{:e},{:e},{:e},{:e},{:e},{:e}\n",
+                trace.time[i], trace.reference[i], trace.measured[i], trace.position[i], trace.error[i], trace.current[i]
+            ));
+        }
+        std::fs::write(path, out).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
         None => run(None, &PathBuf::from("dist")),
         Some(Command::Run { config, out }) => run(config.as_ref(), out),
+        Some(Command::Simulate { fmus, set, step, stop, csv }) => simulate_cmd(fmus, set, *step, *stop, csv.as_ref()),
         Some(Command::Export { config, out, library }) => {
             do_export(config.as_ref(), out, library.as_ref()).map(|_| ())
         }

@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# Runs every test: Rust (unit, C-API, integration) and Python (fmpy, fmutool, pythonfmu,
+# libcosimpy). Creates the Python virtualenv from the pinned requirements when missing.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+echo "== Rust tests"
+cargo test --release --all-targets
+
+echo "== Export the FMUs for the Python tests"
+cargo build --release
+dist=target/test-fmus
+./target/release/wafer-fmu export --out "$dist"
+
+echo "== Python virtualenv"
+venv=.venv
+req=tests/python/requirements.txt
+stamp="$venv/.requirements.sha256"
+want=$(sha256sum "$req" | cut -d' ' -f1)
+if [ ! -x "$venv/bin/python" ] || [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
+  python3 -m venv "$venv"
+  "$venv/bin/pip" install --quiet --disable-pip-version-check -r "$req"
+  echo "$want" > "$stamp"
+fi
+
+echo "== Python tests"
+export WAFER_FMU_DIST="$PWD/$dist"
+export WAFER_FMU_BIN="$PWD/target/release/wafer-fmu"
+"$venv/bin/python" -m pytest -q tests/python
