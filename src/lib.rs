@@ -14,3 +14,4 @@ pub mod master;
 pub mod models;
 pub mod plant;
 pub mod trajectory;
+pub mod experiment;

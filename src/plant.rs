@@ -267,7 +267,8 @@ impl Plant {
         let y = self.x[0] + self.noise(self.sensor_index(self.time));
         let q = self.params.sensor_resolution;
         if q > 0.0 {
-            (y / q).round() * q
+            // `+ 0.0` turns a rounded -0.0 into 0.0.
+            (y / q).round() * q + 0.0
         } else {
             y
         }

@@ -57,7 +57,8 @@ pub fn export(cfg: &Config, library: &Path, out: &Path) -> Result<Vec<PathBuf>, 
     let bytes =
         std::fs::read(library).map_err(|e| format!("cannot read the library {}: {e}", library.display()))?;
     let binaries = [Binary { platform: "linux64", extension: "so", bytes }];
-    let duration = trajectory_of(cfg)?.duration();
+    // Rounded to 1 ns so that the XML shows 6.796, not 6.795999999999999.
+    let duration = (trajectory_of(cfg)?.duration() * 1e9).round() / 1e9;
     let experiment = DefaultExperiment { start_time: 0.0, stop_time: duration, step_size: 1e-3 };
     let mut archives = Vec::new();
     for model in ModelMeta::all() {

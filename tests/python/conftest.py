@@ -1,0 +1,297 @@
+"""Shared fixtures of the Python test suite.
+
+* where the archives and the `wafer-fmu` binary are (``WAFER_FMU_DIST``, ``WAFER_FMU_BIN``;
+  fallback ``target/test-fmus`` and ``target/release/wafer-fmu`` under the repository root),
+* ``run_native``: runs the native master (``wafer-fmu simulate``) and loads its CSV,
+* ``jacobi_loop``: a hand-written fmpy ``FMU2Slave`` master that follows exactly the native
+  master's scheme (src/master.rs) and returns the same columns.
+
+Nothing here skips: a missing archive, binary or tool is a test failure.
+"""
+
+from __future__ import annotations
+
+import atexit
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+REPO = Path(__file__).resolve().parents[2]
+VENV_BIN = Path(sys.executable).parent
+
+MODELS = ("ScanTrajectory", "WaferStagePlant", "WaferStageController")
+ALGORITHMS = ("PID", "SMC", "FOSTA", "ANN_FSA")
+COLUMNS = ("time", "reference", "measured", "position", "error", "current")
+
+# The plant's "linear" configuration: M p'' = Ke sat(i) - Kv p' (saturation far away).
+LINEAR_PLANT = {
+    "coulomb_friction": 0.0,
+    "cogging_force": 0.0,
+    "ripple_factor": 0.0,
+    "cable_force": 0.0,
+    "cable_stiffness": 0.0,
+    "sensor_noise": 0.0,
+    "sensor_resolution": 0.0,
+    "current_limit": 1e4,
+}
+
+
+def dist_dir() -> Path:
+    return Path(os.environ.get("WAFER_FMU_DIST", REPO / "target" / "test-fmus"))
+
+
+def bin_path() -> Path:
+    return Path(os.environ.get("WAFER_FMU_BIN", REPO / "target" / "release" / "wafer-fmu"))
+
+
+def tool(name: str) -> str:
+    """A console script of the virtualenv (or on PATH); fails when missing."""
+    cand = VENV_BIN / name
+    if cand.exists():
+        return str(cand)
+    found = shutil.which(name)
+    assert found, f"tool {name!r} not found beside {sys.executable} nor on PATH"
+    return found
+
+
+@pytest.fixture(scope="session")
+def fmus() -> dict[str, Path]:
+    """Model identifier -> archive path; fails when an archive is missing."""
+    d = dist_dir()
+    paths = {m: d / f"{m}.fmu" for m in MODELS}
+    missing = [str(p) for p in paths.values() if not p.is_file()]
+    assert not missing, f"missing archives (set WAFER_FMU_DIST or run the export): {missing}"
+    return paths
+
+
+@pytest.fixture(scope="session")
+def wafer_bin() -> Path:
+    b = bin_path()
+    assert b.is_file() and os.access(b, os.X_OK), f"wafer-fmu binary not found at {b} (set WAFER_FMU_BIN)"
+    return b
+
+
+# --------------------------------------------------------------------------------------
+# Native master
+# --------------------------------------------------------------------------------------
+
+
+def load_csv(path: Path) -> dict[str, np.ndarray]:
+    with open(path) as f:
+        header = f.readline().strip().split(",")
+    assert tuple(header) == COLUMNS, f"unexpected CSV header {header}"
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return {name: data[:, i] for i, name in enumerate(header)}
+
+
+def settings_args(settings: dict[str, dict[str, object]]) -> list[str]:
+    args = []
+    for model, values in settings.items():
+        for name, value in values.items():
+            args += ["--set", f"{model}.{name}={value}"]
+    return args
+
+
+@pytest.fixture
+def run_native(wafer_bin, fmus, tmp_path):
+    """run_native(settings, step=None, stop=None) -> columns of the native master's CSV.
+
+    ``settings`` is {"controller"|"plant"|"trajectory": {name: value}}; fails (with the
+    master's stderr) when the master exits non-zero.
+    """
+    counter = iter(range(1_000_000))
+
+    def run(settings, step=None, stop=None):
+        out = tmp_path / f"native_{next(counter)}.csv"
+        cmd = [str(wafer_bin), "simulate", "--fmus", str(fmus["WaferStagePlant"].parent)]
+        cmd += settings_args(settings)
+        if step is not None:
+            cmd += ["--step", repr(float(step))]
+        if stop is not None:
+            cmd += ["--stop", repr(float(stop))]
+        cmd += ["--csv", str(out)]
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+        assert p.returncode == 0, f"{' '.join(cmd)} failed ({p.returncode}):\n{p.stdout}\n{p.stderr}"
+        return load_csv(out)
+
+    return run
+
+
+# --------------------------------------------------------------------------------------
+# fmpy FMU2Slave Jacobi master
+# --------------------------------------------------------------------------------------
+
+_EXTRACTED: dict[Path, tuple[str, object]] = {}
+_UNZIP_ROOT = Path(tempfile.mkdtemp(prefix="wafer-fmu-tests-"))
+atexit.register(shutil.rmtree, _UNZIP_ROOT, ignore_errors=True)
+
+
+def extracted(path: Path):
+    """(unzip directory, model description) of an archive, extracted once per session."""
+    path = Path(path).resolve()
+    if path not in _EXTRACTED:
+        unzipdir = _UNZIP_ROOT / f"{len(_EXTRACTED)}_{path.stem}"
+        _EXTRACTED[path] = (extract(str(path), unzipdir=str(unzipdir)), read_model_description(str(path)))
+    return _EXTRACTED[path]
+
+
+@dataclass
+class Slave:
+    """An instantiated FMU2Slave with name-based access."""
+
+    fmu: FMU2Slave
+    md: object
+    vrs: dict = field(default_factory=dict)
+    running: bool = False
+
+    @classmethod
+    def open(cls, path: Path, instance_name: str) -> "Slave":
+        unzipdir, md = extracted(path)
+        fmu = FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=unzipdir,
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=instance_name,
+        )
+        fmu.instantiate()
+        return cls(fmu, md, {v.name: v for v in md.modelVariables})
+
+    def vr(self, name: str) -> int:
+        assert name in self.vrs, f"{self.md.modelName} has no variable {name!r}"
+        return self.vrs[name].valueReference
+
+    def set(self, name: str, value) -> None:
+        """Sets a Real, Integer, Enumeration (value or item name) or Boolean variable."""
+        v = self.vrs[name] if name in self.vrs else None
+        assert v is not None, f"{self.md.modelName} has no variable {name!r}"
+        if v.type == "Real":
+            self.fmu.setReal([v.valueReference], [float(value)])
+        elif v.type == "Enumeration":
+            if isinstance(value, str):
+                items = {i.name: int(i.value) for i in v.declaredType.items}
+                assert value in items, f"{name}: {value!r} is none of {sorted(items)}"
+                value = items[value]
+            self.fmu.setInteger([v.valueReference], [int(value)])
+        elif v.type == "Integer":
+            self.fmu.setInteger([v.valueReference], [int(value)])
+        elif v.type == "Boolean":
+            if isinstance(value, str):
+                value = value == "true"
+            self.fmu.setBoolean([v.valueReference], [bool(value)])
+        else:
+            raise AssertionError(f"{name}: type {v.type} not handled")
+
+    def set_all(self, values: dict) -> None:
+        for k, val in values.items():
+            self.set(k, val)
+
+    def get(self, name: str) -> float:
+        return self.fmu.getReal([self.vr(name)])[0]
+
+    def initialize(self, stop_time: float) -> None:
+        self.fmu.setupExperiment(startTime=0.0, stopTime=stop_time)
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+        self.running = True
+
+    def close(self) -> None:
+        """terminate (when initialized; an instance in the error state may refuse) and free."""
+        try:
+            if self.running:
+                self.fmu.terminate()
+        except Exception:
+            pass
+        self.fmu.freeInstance()
+
+
+def jacobi_loop(
+    fmus: dict[str, Path],
+    controller: dict | None = None,
+    plant: dict | None = None,
+    trajectory: dict | None = None,
+    step: float = 1e-3,
+    stop: float | None = None,
+    plant_fmu: Path | None = None,
+    time_of=None,
+) -> dict[str, np.ndarray]:
+    """The closed loop trajectory -> controller <- plant, controller -> plant, exactly as
+    the native master (src/master.rs) runs it:
+
+    * parameters are set after instantiation, before setupExperiment;
+    * the stop time is given or the trajectory's calculated parameter ``duration``, read
+      in initialization mode, after which the trajectory is reset and set up again;
+    * N = round(stop / h); setupExperiment(0, N h), enter/exitInitializationMode;
+    * at every t_n = n h (n an integer) read all outputs, record, set all inputs from the
+      outputs at t_n, doStep(t_n, h) the trajectory, the controller and the plant.
+
+    ``plant_fmu`` replaces WaferStagePlant by another archive with the same port names.
+    Returns the native CSV's columns. ``time_of(n)`` replaces t_n = n * step, and then each step is
+    doStep(t_n, t_{n+1} - t_n): this reproduces a master that represents time differently
+    (libcosim: integer nanoseconds, converted to double per call).
+    """
+    traj = Slave.open(fmus["ScanTrajectory"], "trajectory")
+    ctrl = Slave.open(fmus["WaferStageController"], "controller")
+    plnt = Slave.open(plant_fmu or fmus["WaferStagePlant"], "plant")
+    slaves = (traj, ctrl, plnt)
+    try:
+        for s, values in ((traj, trajectory), (ctrl, controller), (plnt, plant)):
+            s.set_all(values or {})
+        if stop is None:
+            traj.fmu.setupExperiment(startTime=0.0)
+            traj.fmu.enterInitializationMode()
+            stop = traj.get("duration")
+            traj.fmu.reset()
+            traj.set_all(trajectory or {})
+        n_steps = int(round(stop / step))
+        for s in slaves:
+            s.initialize(n_steps * step)
+
+        r_vr = [traj.vr(n) for n in ("position", "velocity", "acceleration")]
+        y_vr = [plnt.vr(n) for n in ("position_measured", "position")]
+        u_vr = [ctrl.vr("current")]
+        ctrl_in = [ctrl.vr(n) for n in ("position_measured", "reference_position", "reference_velocity", "reference_acceleration")]
+        plant_in = [plnt.vr("current")]
+
+        rows = np.empty((n_steps + 1, len(COLUMNS)))
+        for n in range(n_steps + 1):
+            t = n * step if time_of is None else time_of(n)
+            r = traj.fmu.getReal(r_vr)
+            y = plnt.fmu.getReal(y_vr)
+            u = ctrl.fmu.getReal(u_vr)
+            rows[n] = (t, r[0], y[0], y[1], y[0] - r[0], u[0])
+            if n == n_steps:
+                break
+            ctrl.fmu.setReal(ctrl_in, [y[0], r[0], r[1], r[2]])
+            plnt.fmu.setReal(plant_in, u)
+            h = step if time_of is None else time_of(n + 1) - t
+            traj.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+            ctrl.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+            plnt.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+    finally:
+        for s in slaves:
+            s.close()
+    return {name: rows[:, i] for i, name in enumerate(COLUMNS)}
+
+
+def rms(x) -> float:
+    x = np.asarray(x)
+    return float(np.sqrt(np.mean(x * x)))
+
+
+@pytest.fixture(scope="session")
+def loop(fmus):
+    """loop(**kwargs): jacobi_loop bound to the archives under test."""
+
+    def run(**kwargs):
+        return jacobi_loop(fmus, **kwargs)
+
+    return run

@@ -1,0 +1,100 @@
+"""The closed loop: the hand-written fmpy Jacobi master (conftest.jacobi_loop) against the
+native master (`wafer-fmu simulate`), and a variable communication step.
+
+Agreement criterion, fmpy vs native: absolute, 1e-12 m on reference, measured, position and
+error (metres), and 1e-12 x the largest |current| on the current. Both masters follow the
+same scheme through the same binary, so the measured deviation is 0 (bit-identical).
+"""
+
+import numpy as np
+import pytest
+from conftest import ALGORITHMS, COLUMNS, rms
+
+SEED = 3
+SHORT = 1.0  # s: dwell, the first acceleration and the start of the constant velocity
+
+
+def settings(algorithm):
+    return {"controller": {"algorithm": algorithm}, "plant": {"noise_seed": SEED}}
+
+
+def assert_same_trace(fmpy_trace, native):
+    assert np.array_equal(fmpy_trace["time"], native["time"])
+    for col in ("reference", "measured", "position", "error"):
+        dev = np.max(np.abs(fmpy_trace[col] - native[col]))
+        assert dev <= 1e-12, f"{col}: fmpy vs native differ by {dev} m"
+    scale = max(np.max(np.abs(native["current"])), 1e-12)
+    dev = np.max(np.abs(fmpy_trace["current"] - native["current"]))
+    assert dev <= 1e-12 * scale, f"current: fmpy vs native differ by {dev} A (scale {scale} A)"
+
+
+def assert_plausible(trace, n_expected):
+    assert len(trace["time"]) == n_expected
+    for col in COLUMNS:
+        assert np.all(np.isfinite(trace[col])), col
+    assert np.array_equal(trace["error"], trace["measured"] - trace["reference"])
+    assert trace["current"][0] == 0.0  # the controller's first output is due at t = T
+    assert np.max(np.abs(trace["current"])) > 0
+    assert rms(trace["error"]) < 1e-4, "the loop does not track"
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_fmpy_master_equals_native_master_short_scan(algorithm, loop, run_native):
+    s = settings(algorithm)
+    native = run_native(s, stop=SHORT)
+    ours = loop(controller=s["controller"], plant=s["plant"], stop=SHORT)
+    assert_plausible(native, 1001)
+    assert_same_trace(ours, native)
+
+
+def test_fmpy_master_equals_native_master_full_scan(loop, run_native):
+    s = settings("PID")
+    native = run_native(s)  # stop: the trajectory's duration
+    ours = loop(controller=s["controller"], plant=s["plant"])
+    assert_plausible(native, 6797)
+    assert native["time"][-1] == pytest.approx(6.796, abs=1e-12)
+    assert native["reference"][-1] == 0.0 and np.max(native["reference"]) == 0.04
+    assert_same_trace(ours, native)
+
+
+# SPEC 8: a Python prototype of exactly this spec (defaults, one seed), full scan, um.
+PROTOTYPE = {"PID": (11.82, 47.4), "SMC": (4.70, 7.5), "FOSTA": (1.89, 3.7), "ANN_FSA": (1.82, 3.9)}
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_full_scan_matches_the_spec_prototype(algorithm, run_native):
+    """RMS within 3 % and peak within 5 % of the SPEC's independent prototype (the 1 nm
+    noise moves these figures by far less from seed to seed)."""
+    native = run_native(settings(algorithm))
+    e = native["error"] * 1e6
+    want_rms, want_peak = PROTOTYPE[algorithm]
+    assert rms(e) == pytest.approx(want_rms, rel=0.03)
+    assert np.max(np.abs(e)) == pytest.approx(want_peak, rel=0.05)
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_half_millisecond_step_gives_the_same_loop(algorithm, loop, run_native):
+    """h = 0.5 ms against h = 1 ms. The controller samples at 1 kHz with the inputs of the
+    sample instant and holds its output; the plant integrates on the same 0.1 ms substep
+    grid; the noise depends on the sensor sample only. So at the common 1 ms points the
+    loops agree to rounding (measured with PID over 2 s: RMS 4.4e-15 relative, current
+    3.6e-13 A, identical sensor readings; tolerance 1e-9). The RMS over all points at
+    h = 0.5 ms also counts the error between samples: 3.3e-5 relative with PID over 2 s
+    (3.7e-5 on the full scan); tolerance 1e-3."""
+    s = settings(algorithm)
+    stop = 2.0
+    coarse = loop(controller=s["controller"], plant=s["plant"], stop=stop)
+    fine = loop(controller=s["controller"], plant=s["plant"], stop=stop, step=5e-4)
+    assert len(fine["time"]) == 2 * len(coarse["time"]) - 1
+    common = {k: v[::2] for k, v in fine.items()}
+    assert np.allclose(common["time"], coarse["time"], rtol=0, atol=1e-12)
+    r_coarse, r_common, r_fine = rms(coarse["error"]), rms(common["error"]), rms(fine["error"])
+    assert abs(r_common / r_coarse - 1) <= 1e-9, f"RMS at the common points: {r_common} vs {r_coarse}"
+    assert abs(r_fine / r_coarse - 1) <= 1e-3, f"RMS over all points: {r_fine} vs {r_coarse}"
+    scale = np.max(np.abs(coarse["current"]))
+    assert np.max(np.abs(common["current"] - coarse["current"])) <= 1e-9 * scale
+    # Between samples the controller output is held: at t = k T + T/2 it is the one of k T.
+    assert np.array_equal(fine["current"][1::2], fine["current"][0:-1:2])
+    # The native master with the same step gives the same trace.
+    native_fine = run_native(s, step=5e-4, stop=stop)
+    assert_same_trace(fine, native_fine)
