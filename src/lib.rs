@@ -8,10 +8,10 @@
 
 pub mod control;
 pub mod description;
+pub mod experiment;
 pub mod export;
 pub mod fmi2;
 pub mod master;
 pub mod models;
 pub mod plant;
 pub mod trajectory;
-pub mod experiment;

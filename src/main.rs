@@ -1,17 +1,24 @@
-//! `wafer-fmu`: exports the FMUs and runs the experiment through them.
+//! `wafer-fmu`: exports the FMUs and runs the paper's experiment through them.
 //!
-//! * no arguments: the main job: export to `dist/` and run the closed loop;
-//! * `export [--config FILE.toml] [--out DIR] [--library PATH]`: write the archives.
+//! * no arguments (or `run`): the main job: export to `dist/`, run Case 1 and Case 2 for
+//!   the four controllers over 10 noise seeds through the archives, with the paper's gains
+//!   and with the tuned presets of `presets/tuned/`, print Table 1 and write `results/`;
+//! * `export [--config FILE.toml] [--out DIR] [--library PATH]`: write the archives;
+//! * `simulate`: one closed loop, its trace as CSV;
+//! * `tune --controller NAME [--out preset.toml]`: optimise a controller's gains.
 
 use clap::{Parser, Subcommand};
-use std::path::PathBuf;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use wafer_fmu::description::Start;
-use wafer_fmu::export::{config::Config, export, find_library};
+use wafer_fmu::experiment::{self, plots, tune, ExperimentSpec, Row, CONTROLLERS, PAPER_TABLE1};
+use wafer_fmu::export::{config::Config, export, find_library, trajectory_of};
 use wafer_fmu::master::{simulate, LoopFmus, LoopSetup};
 
 #[derive(Parser)]
-#[command(name = "wafer-fmu", version, about = "FMI 2.0 wafer-stage FMUs: export and experiment")]
+#[command(name = "wafer-fmu", version, about = "FMI 2.0 wafer-stage FMUs: export, experiment, tuning")]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
@@ -30,6 +37,23 @@ enum Command {
         /// The crate's shared library (default: beside this executable).
         #[arg(long)]
         library: Option<PathBuf>,
+    },
+    /// The main job: export, run the experiment through the archives, write results/.
+    Run {
+        /// Start-value overrides for the exported archives.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long, default_value = "dist")]
+        out: PathBuf,
+        /// Folder for table1.csv, table1.md and the figures.
+        #[arg(long, default_value = "results")]
+        results: PathBuf,
+        /// Number of noise seeds (1, 2, ... n).
+        #[arg(long, default_value_t = 10)]
+        seeds: i32,
+        /// Folder of tuned presets (<controller>.toml); missing files are skipped.
+        #[arg(long, default_value = "presets/tuned")]
+        presets: PathBuf,
     },
     /// Run one closed loop through exported archives and write its trace as CSV.
     Simulate {
@@ -50,12 +74,23 @@ enum Command {
         #[arg(long)]
         csv: Option<PathBuf>,
     },
-    /// Export to dist/ and run the closed loop through the archives (the default).
-    Run {
+    /// Optimise a controller's gains against the plant FMU (Nelder-Mead) and write a preset.
+    Tune {
+        /// PID, SMC, FOSTA or ANN-FSA.
         #[arg(long)]
-        config: Option<PathBuf>,
+        controller: String,
+        /// Where to write the preset (a configuration file the exporter accepts).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Folder with the three archives (exported first when missing).
         #[arg(long, default_value = "dist")]
-        out: PathBuf,
+        fmus: PathBuf,
+        /// Nelder-Mead iterations.
+        #[arg(long, default_value_t = 60)]
+        iterations: u64,
+        /// Start gains NAME=VALUE (default: the paper's).
+        #[arg(long = "start", value_name = "NAME=VALUE")]
+        start: Vec<String>,
     },
 }
 
@@ -69,7 +104,12 @@ fn load_config(path: Option<&PathBuf>) -> Result<Config, String> {
     }
 }
 
-fn do_export(config: Option<&PathBuf>, out: &PathBuf, library: Option<&PathBuf>) -> Result<Config, String> {
+fn do_export(
+    config: Option<&PathBuf>,
+    out: &Path,
+    library: Option<&PathBuf>,
+    quiet: bool,
+) -> Result<Config, String> {
     let cfg = load_config(config)?;
     for w in &cfg.warnings {
         eprintln!("warning: {w}");
@@ -79,49 +119,192 @@ fn do_export(config: Option<&PathBuf>, out: &PathBuf, library: Option<&PathBuf>)
         None => find_library()?,
     };
     for p in export(&cfg, &lib, out)? {
-        println!("wrote {}", p.display());
+        if !quiet {
+            println!("wrote {}", p.display());
+        }
     }
     Ok(cfg)
 }
 
-fn run(config: Option<&PathBuf>, out: &PathBuf) -> Result<(), String> {
-    let cfg = do_export(config, out, None)?;
-    let fmus = LoopFmus::open(out)?;
-    println!();
-    println!("closed loop through the archives (native master, h = 1 ms):");
-    println!("{:<10} {:>12} {:>12} {:>12}", "algorithm", "RMS [um]", "peak [um]", "I_rms [A]");
-    for (name, value) in [("PID", 1), ("SMC", 2), ("FOSTA", 3), ("ANN_FSA", 4)] {
-        let mut setup = LoopSetup {
-            trajectory: cfg.of("ScanTrajectory"),
-            controller: cfg.of("WaferStageController"),
-            plant: cfg.of("WaferStagePlant"),
-            ..Default::default()
+fn bar(total: u64, what: &str) -> ProgressBar {
+    let pb = ProgressBar::new(total);
+    if let Ok(style) = ProgressStyle::with_template("{msg:<28} [{bar:40}] {pos}/{len} {elapsed}") {
+        pb.set_style(style.progress_chars("=> "));
+    }
+    pb.set_message(what.to_string());
+    pb
+}
+
+fn base_setup(cfg: &Config) -> LoopSetup {
+    LoopSetup {
+        trajectory: cfg.of("ScanTrajectory"),
+        controller: cfg.of("WaferStageController"),
+        plant: cfg.of("WaferStagePlant"),
+        ..Default::default()
+    }
+}
+
+/// Reads the [controller] section of each preset file present.
+fn load_presets(dir: &Path) -> Result<BTreeMap<String, BTreeMap<String, Start>>, String> {
+    let mut out = BTreeMap::new();
+    for (name, _) in CONTROLLERS {
+        let path = dir.join(format!("{name}.toml"));
+        if !path.is_file() {
+            continue;
+        }
+        let text =
+            std::fs::read_to_string(&path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        let cfg = Config::parse(&text, &path.display().to_string())?;
+        let mut gains = cfg.of("WaferStageController");
+        gains.remove("algorithm");
+        out.insert(name.to_string(), gains);
+    }
+    Ok(out)
+}
+
+fn um(x: f64) -> String {
+    format!("{:.3}", x * 1e6)
+}
+
+/// Table 1 beside the paper's numbers, plus the metrics beyond RMS.
+fn print_table(title: &str, rows: &[Row]) -> String {
+    let mut s = format!("\n{title}\n\n");
+    s.push_str("| controller | case | RMS mean [um] | RMS std [um] | paper RMS [um] | C2 - C1 [um] | paper C2 - C1 [um] | peak [um] | MA [um] | MSD [um] | peak in transition [%] | settling [ms] | I rms [A] | I peak [A] | chattering [A] | saturation [%] |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    for r in rows {
+        let paper = PAPER_TABLE1.iter().find(|p| p.0 == r.controller);
+        let paper_rms = paper.map(|p| if r.case == 1 { p.1 } else { p.2 });
+        let other = rows.iter().find(|o| o.controller == r.controller && o.case != r.case);
+        let (diff, paper_diff) = if r.case == 2 {
+            (
+                other.map(|o| format!("{:+.3}", (r.rms_mean - o.rms_mean) * 1e6)).unwrap_or_default(),
+                paper.map(|p| format!("{:+.2}", p.2 - p.1)).unwrap_or_default(),
+            )
+        } else {
+            (String::new(), String::new())
         };
-        setup.controller.insert("algorithm".into(), Start::Integer(value));
-        match simulate(&fmus, &setup) {
-            Ok(trace) => {
-                let s = trace.summary();
-                println!(
-                    "{:<10} {:>12.3} {:>12.3} {:>12.4}",
-                    name,
-                    s.rms_error * 1e6,
-                    s.peak_error * 1e6,
-                    s.rms_current
-                );
+        let m = &r.mean;
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.0} | {} | {:.4} | {:.3} | {:.1} | {:.2} |\n",
+            r.controller,
+            r.case,
+            um(r.rms_mean),
+            um(r.rms_std),
+            paper_rms.map(|x| format!("{x:.2}")).unwrap_or_default(),
+            diff,
+            paper_diff,
+            um(m.peak_error),
+            um(m.ma),
+            um(m.msd),
+            r.peak_in_transition * 100.0,
+            if m.settling_time.is_finite() { format!("{:.1}", m.settling_time * 1e3) } else { "never".into() },
+            m.rms_current,
+            m.peak_current,
+            m.chattering,
+            m.saturation_duty * 100.0
+        ));
+    }
+    s.push('\n');
+    for (claim, held, why) in experiment::claims(rows) {
+        s.push_str(&format!(
+            "- claim {claim}: **{}** ({why})\n",
+            if held { "holds" } else { "does not hold" }
+        ));
+    }
+    s
+}
+
+fn run(
+    config: Option<&PathBuf>,
+    out: &Path,
+    results: &Path,
+    seeds: i32,
+    presets: &Path,
+) -> Result<(), String> {
+    if seeds < 1 {
+        return Err(format!("--seeds {seeds}: expected at least 1"));
+    }
+    let cfg = do_export(config, out, None, false)?;
+    let traj = trajectory_of(&cfg)?;
+    let fmus = LoopFmus::open(out)?;
+    std::fs::create_dir_all(results).map_err(|e| format!("cannot create {}: {e}", results.display()))?;
+    let tuned = load_presets(presets)?;
+    let mut md = String::from("# Table 1, reproduced through the exported FMUs\n");
+    md.push_str(&format!(
+        "\nCase 1: no extra disturbance; Case 2: a_d = 0.03 m/s^2 at 1 Hz. {seeds} noise seeds per controller and case; \
+         RMS over the whole {:.3} s scan, sampled at 1 kHz; MA/MSD over the 250-sample exposure window during constant velocity; \
+         peak in transition: share of seeds whose peak error lies in an acceleration phase or <= 50 ms after one; \
+         settling to +-1 um after each acceleration phase (the largest; never: some phase does not settle into the band).\n",
+        traj.duration()
+    ));
+    let mut csv = String::new();
+    let sets: Vec<(&str, BTreeMap<String, BTreeMap<String, Start>>)> = if tuned.is_empty() {
+        vec![("paper", BTreeMap::new())]
+    } else {
+        vec![("paper", BTreeMap::new()), ("tuned", tuned)]
+    };
+    for (label, gains) in &sets {
+        let spec = ExperimentSpec {
+            seeds: (1..=seeds).collect(),
+            base: base_setup(&cfg),
+            gains: gains.clone(),
+            threads: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2).min(8),
+        };
+        let pb = bar(0, &format!("experiment, {label} gains"));
+        let pb2 = pb.clone();
+        let results_v = experiment::run(&fmus, &traj, &spec, &move |done, total| {
+            pb2.set_length(total as u64);
+            pb2.set_position(done as u64);
+        })?;
+        pb.finish_and_clear();
+        let rows = experiment::table(&results_v);
+        let title = format!(
+            "Table 1 with the {label} gains (simulation, mean over {seeds} seeds; paper: real testbed)"
+        );
+        let text = print_table(&title, &rows);
+        println!("{text}");
+        md.push_str(&format!("\n## {label} gains\n{text}"));
+        let table = experiment::table_csv(&rows);
+        if csv.is_empty() {
+            csv = table.clone();
+            // The figures show the paper's gains.
+            let traces: Vec<(&str, u8, &wafer_fmu::master::Trace)> = results_v
+                .iter()
+                .filter_map(|r| r.trace.as_ref().map(|t| (r.controller, r.case, t)))
+                .collect();
+            if let Some((_, _, t)) = traces.first() {
+                let acc: Vec<f64> = t.time.iter().map(|&x| traj.eval(x).acceleration).collect();
+                plots::reference(&results.join("reference.png"), t, &acc)?;
             }
-            Err(e) => println!("{name:<10} failed: {e}"),
+            for case in [1u8, 2] {
+                let of_case: Vec<(&str, &wafer_fmu::master::Trace)> =
+                    traces.iter().filter(|(_, c, _)| *c == case).map(|(n, _, t)| (*n, *t)).collect();
+                plots::errors(&results.join(format!("errors_case{case}.png")), case, &of_case)?;
+            }
+            plots::table_bars(&results.join("table1.png"), &rows)?;
+        } else {
+            std::fs::write(results.join(format!("table1_{label}.csv")), &table)
+                .map_err(|e| format!("cannot write results: {e}"))?;
         }
     }
+    std::fs::write(results.join("table1.csv"), csv).map_err(|e| format!("cannot write results: {e}"))?;
+    std::fs::write(results.join("table1.md"), md).map_err(|e| format!("cannot write results: {e}"))?;
+    println!(
+        "wrote {}/table1.csv, table1.md, reference.png, errors_case1.png, errors_case2.png, table1.png",
+        results.display()
+    );
     Ok(())
 }
 
 /// Parses MODEL.NAME=VALUE settings into a configuration-file text and checks it
 /// like one.
 fn settings(set: &[String]) -> Result<Config, String> {
-    let mut sections: std::collections::BTreeMap<&str, Vec<String>> = Default::default();
+    let mut sections: BTreeMap<&str, Vec<String>> = BTreeMap::new();
     for s in set {
-        let (key, value) = s.split_once('=').ok_or_else(|| format!("--set {s}: expected MODEL.NAME=VALUE"))?;
-        let (model, name) = key.split_once('.').ok_or_else(|| format!("--set {s}: expected MODEL.NAME=VALUE"))?;
+        let (key, value) =
+            s.split_once('=').ok_or_else(|| format!("--set {s}: expected MODEL.NAME=VALUE"))?;
+        let (model, name) =
+            key.split_once('.').ok_or_else(|| format!("--set {s}: expected MODEL.NAME=VALUE"))?;
         let value = value.trim();
         let is_literal = value.parse::<f64>().is_ok() || value == "true" || value == "false";
         let v = if is_literal { value.to_string() } else { format!("{value:?}") };
@@ -134,25 +317,33 @@ fn settings(set: &[String]) -> Result<Config, String> {
     Config::parse(&text, "--set")
 }
 
-fn simulate_cmd(fmus: &PathBuf, set: &[String], step: f64, stop: Option<f64>, csv: Option<&PathBuf>) -> Result<(), String> {
+fn simulate_cmd(
+    fmus: &Path,
+    set: &[String],
+    step: f64,
+    stop: Option<f64>,
+    csv: Option<&PathBuf>,
+) -> Result<(), String> {
     let cfg = settings(set)?;
     let loaded = LoopFmus::open(fmus)?;
-    let setup = LoopSetup {
-        trajectory: cfg.of("ScanTrajectory"),
-        controller: cfg.of("WaferStageController"),
-        plant: cfg.of("WaferStagePlant"),
-        step,
-        stop,
-    };
+    let setup = LoopSetup { step, stop, ..base_setup(&cfg) };
     let trace = simulate(&loaded, &setup).map_err(|e| e.to_string())?;
     let s = trace.summary();
-    println!("rms_error_m={:e} peak_error_m={:e} rms_current_a={:e}", s.rms_error, s.peak_error, s.rms_current);
+    println!(
+        "rms_error_m={:e} peak_error_m={:e} rms_current_a={:e}",
+        s.rms_error, s.peak_error, s.rms_current
+    );
     if let Some(path) = csv {
         let mut out = String::from("time,reference,measured,position,error,current\n");
         for i in 0..trace.time.len() {
             out.push_str(&format!(
                 "{:e},{:e},{:e},{:e},{:e},{:e}\n",
-                trace.time[i], trace.reference[i], trace.measured[i], trace.position[i], trace.error[i], trace.current[i]
+                trace.time[i],
+                trace.reference[i],
+                trace.measured[i],
+                trace.position[i],
+                trace.error[i],
+                trace.current[i]
             ));
         }
         std::fs::write(path, out).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
@@ -160,14 +351,73 @@ fn simulate_cmd(fmus: &PathBuf, set: &[String], step: f64, stop: Option<f64>, cs
     Ok(())
 }
 
+fn tune_cmd(
+    controller: &str,
+    out: Option<&PathBuf>,
+    fmus: &Path,
+    iterations: u64,
+    start: &[String],
+) -> Result<(), String> {
+    tune::tuned_gains(controller)?;
+    if !fmus.join("WaferStageController.fmu").is_file() {
+        do_export(None, fmus, None, true)?;
+    }
+    let mut start_gains = BTreeMap::new();
+    for s in start {
+        let (k, v) = s.split_once('=').ok_or_else(|| format!("--start {s}: expected NAME=VALUE"))?;
+        let v: f64 = v.parse().map_err(|_| format!("--start {s}: {v} is not a number"))?;
+        if !tune::tuned_gains(controller)?.iter().any(|(n, _, _)| *n == k) {
+            return Err(format!("--start {s}: {k} is not a tuned gain of {controller}"));
+        }
+        start_gains.insert(k.to_string(), v);
+    }
+    let loaded = LoopFmus::open(fmus)?;
+    let traj = trajectory_of(&Config::default())?;
+    let pb = ProgressBar::new_spinner();
+    pb.set_message(format!("tuning {controller}"));
+    let pb2 = pb.clone();
+    let progress = Box::new(move |n: usize, best: f64| {
+        pb2.set_message(format!("evaluation {n}: best worst-case RMS {:.4} um", best * 1e6));
+        pb2.tick();
+    });
+    let t = tune::tune(&loaded, &traj, controller, &start_gains, LoopSetup::default(), iterations, progress)?;
+    pb.finish_and_clear();
+    println!(
+        "{controller}: worst-case RMS over the robustness set {:.4} um -> {:.4} um ({} evaluations)",
+        t.start_cost * 1e6,
+        t.cost * 1e6,
+        t.evaluations
+    );
+    for (k, v) in &t.gains {
+        println!("  {k} = {v}");
+    }
+    let text = tune::preset_toml(&t);
+    Config::parse(&text, "tuned preset")?;
+    if let Some(path) = out {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        }
+        std::fs::write(path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
-        None => run(None, &PathBuf::from("dist")),
-        Some(Command::Run { config, out }) => run(config.as_ref(), out),
-        Some(Command::Simulate { fmus, set, step, stop, csv }) => simulate_cmd(fmus, set, *step, *stop, csv.as_ref()),
+        None => run(None, Path::new("dist"), Path::new("results"), 10, Path::new("presets/tuned")),
+        Some(Command::Run { config, out, results, seeds, presets }) => {
+            run(config.as_ref(), out, results, *seeds, presets)
+        }
+        Some(Command::Simulate { fmus, set, step, stop, csv }) => {
+            simulate_cmd(fmus, set, *step, *stop, csv.as_ref())
+        }
         Some(Command::Export { config, out, library }) => {
-            do_export(config.as_ref(), out, library.as_ref()).map(|_| ())
+            do_export(config.as_ref(), out, library.as_ref(), false).map(|_| ())
+        }
+        Some(Command::Tune { controller, out, fmus, iterations, start }) => {
+            tune_cmd(controller, out.as_ref(), fmus, *iterations, start)
         }
     };
     match result {

@@ -47,7 +47,8 @@ fn default_experiment_stop_time_is_the_scan_duration() {
 fn controller_outputs_have_no_direct_feedthrough() {
     let m = ModelMeta::by_identifier("WaferStageController").unwrap();
     let xml = render(m, &BTreeMap::new(), None);
-    let outputs = m.variables.iter().filter(|v| v.causality == wafer_fmu::description::Causality::Output).count();
+    let outputs =
+        m.variables.iter().filter(|v| v.causality == wafer_fmu::description::Causality::Output).count();
     assert_eq!(outputs, 7);
     assert_eq!(xml.matches("dependencies=\"\"").count(), outputs);
     assert!(xml.contains("guid=\"{") && xml.contains(m.guid));
@@ -69,7 +70,8 @@ fn archives_are_deterministic_and_carry_the_overrides() {
     let b = build(&spec).unwrap();
     assert_eq!(a, b, "two builds of the same archive differ");
     let mut zip = zip::ZipArchive::new(std::io::Cursor::new(a)).unwrap();
-    let names: Vec<String> = (0..zip.len()).map(|i| zip.by_index(i).unwrap().name().unwrap().to_string()).collect();
+    let names: Vec<String> =
+        (0..zip.len()).map(|i| zip.by_index(i).unwrap().name().unwrap().to_string()).collect();
     assert_eq!(
         names,
         ["modelDescription.xml", "binaries/linux64/WaferStagePlant.so", "resources/start_values.toml"]
@@ -79,7 +81,8 @@ fn archives_are_deterministic_and_carry_the_overrides() {
     assert!(xml.contains("name=\"mass\""));
     assert!(xml.contains("start=\"12.5\""), "override missing from the XML");
     let mut res = String::new();
-    std::io::Read::read_to_string(&mut zip.by_name("resources/start_values.toml").unwrap(), &mut res).unwrap();
+    std::io::Read::read_to_string(&mut zip.by_name("resources/start_values.toml").unwrap(), &mut res)
+        .unwrap();
     let parsed = wafer_fmu::fmi2::resources::StartValues::parse(model, &res).unwrap();
     assert_eq!(parsed.values["mass"], Start::Real(12.5));
     assert_eq!(parsed.values["noise_seed"], Start::Integer(7));
@@ -109,7 +112,13 @@ fn bad_configurations_write_nothing() {
         let cfg = tmp.path().join("bad.toml");
         std::fs::write(&cfg, text).unwrap();
         let out = tmp.path().join("out");
-        let r = Command::new(exporter()).args(["export", "--config"]).arg(&cfg).arg("--out").arg(&out).output().unwrap();
+        let r = Command::new(exporter())
+            .args(["export", "--config"])
+            .arg(&cfg)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
         assert!(!r.status.success(), "{text:?} was accepted");
         let err = String::from_utf8_lossy(&r.stderr);
         assert!(err.contains(needle), "{text:?}: message {err:?} does not mention {needle:?}");

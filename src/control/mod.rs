@@ -10,7 +10,13 @@
 //!
 //! Controllers allocate in `new` only; `step` never allocates.
 
+pub mod ann_fsa;
+pub mod fosta;
+pub mod fractional;
 pub mod pid;
+pub mod smc;
+#[cfg(test)]
+mod test_support;
 
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -131,6 +137,31 @@ pub fn require_open(name: &'static str, value: f64, lo: f64, hi: f64) -> Result<
     } else {
         Err(ParamError { name, value, expected: format!("in ({lo}, {hi})") })
     }
+}
+
+/// Checks `lo < value <= hi`.
+pub fn require_half_open(name: &'static str, value: f64, lo: f64, hi: f64) -> Result<(), ParamError> {
+    if value.is_finite() && value > lo && value <= hi {
+        Ok(())
+    } else {
+        Err(ParamError { name, value, expected: format!("in ({lo}, {hi}]") })
+    }
+}
+
+/// The sign function with `sgn(0) = 0` (unlike `f64::signum`, which gives 1 at +0).
+pub fn sgn(x: f64) -> f64 {
+    if x > 0.0 {
+        1.0
+    } else if x < 0.0 {
+        -1.0
+    } else {
+        0.0
+    }
+}
+
+/// `sig^a(x) = sgn(x) |x|^a`.
+pub fn sig_pow(x: f64, a: f64) -> f64 {
+    sgn(x) * x.abs().powf(a)
 }
 
 /// Parameters every controller shares (SPEC section 4).

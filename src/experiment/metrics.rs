@@ -9,7 +9,7 @@
 //!   phase (population standard deviation);
 //! * settling time after each acceleration phase: the time from the end of the phase until
 //!   |e| stays within the band (default 1 um) for the rest of the following phase; the
-//!   largest over all phases (a phase that never settles counts with its full length);
+//!   largest over all phases (infinite when some phase never settles);
 //! * RMS and peak current; chattering index `sum |u_n - u_{n-1}|` [A]; saturation duty,
 //!   the fraction of samples with |u_n| at the current limit.
 
@@ -138,7 +138,7 @@ pub fn compute(trace: &Trace, traj: &Trajectory, s: &MetricSettings) -> Metrics 
         let settle = match last_out {
             None => 0.0,
             Some(i) if i + 1 < seg.len() => trace.time[r.start + i + 1] - p0,
-            Some(_) => p1 - p0,
+            Some(_) => f64::INFINITY,
         };
         m.settling_time = m.settling_time.max(settle);
     }
@@ -177,8 +177,8 @@ mod tests {
         assert_eq!(m.peak_current, 1.0);
         assert!((m.chattering - 2.0 * (tr.time.len() - 1) as f64).abs() < 1e-9);
         assert_eq!(m.saturation_duty, 0.0);
-        // 2 um never settles into the 1 um band: every phase counts fully; the longest is the cruise.
-        assert!((m.settling_time - traj.cruise_time()).abs() < 2e-3, "{}", m.settling_time);
+        // 2 um never settles into the 1 um band.
+        assert_eq!(m.settling_time, f64::INFINITY);
     }
 
     #[test]

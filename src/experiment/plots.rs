@@ -167,8 +167,8 @@ pub fn table_bars(path: &Path, rows: &[Row]) -> Result<(), String> {
         .map_err(err)?;
     let labels = ["simulation, Case 1", "simulation, Case 2", "paper, Case 1", "paper, Case 2"];
     for bar in 0..4 {
-        let color = COLORS[bar];
-        let style = if bar < 2 { color.filled() } else { color.mix(0.45).filled() };
+        let color = COLORS[bar % 2];
+        let style = if bar < 2 { color.filled() } else { color.mix(0.35).filled() };
         chart
             .draw_series(values.iter().filter(|v| v.1 == bar).map(|&(g, b, v)| {
                 let x0 = g as f64 + 0.1 + 0.2 * b as f64;

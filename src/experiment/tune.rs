@@ -111,13 +111,15 @@ impl CostFunction for Problem<'_> {
 
     fn cost(&self, x: &Vec<f64>) -> Result<f64, Error> {
         let inside = self.gains.iter().zip(x).all(|((_, lo, hi), v)| v.exp() >= *lo && v.exp() <= *hi);
-        let c = if inside { self.evaluate(&self.gains_of(x)) } else { 1.0 };
+        // In micrometres: Nelder-Mead's stopping test (standard deviation of the simplex's
+        // costs below 1e-4) is absolute.
+        let c = 1e6 * if inside { self.evaluate(&self.gains_of(x)) } else { 1.0 };
         let n = self.evaluations.fetch_add(1, Ordering::Relaxed) + 1;
         if let Ok(mut b) = self.best.lock() {
             if c < b.0 {
                 *b = (c, x.clone());
             }
-            (self.progress)(n, b.0);
+            (self.progress)(n, b.0 * 1e-6);
         }
         Ok(c)
     }
@@ -185,7 +187,7 @@ pub fn tune(
         .map_err(|e| format!("the optimiser failed: {e}"))?;
     let best_x = res.state().get_best_param().cloned().unwrap_or(x0);
     let problem = res.problem.problem.as_ref().ok_or("the optimiser lost its problem")?;
-    let cost = res.state().get_best_cost();
+    let cost = res.state().get_best_cost() * 1e-6;
     Ok(Tuned {
         controller: name,
         gains: problem.gains_of(&best_x),

@@ -116,12 +116,13 @@ unsafe fn slice_mut<'a, T>(p: *mut T, n: usize, function: &str, what: &str) -> R
     }
 }
 
-unsafe fn c_str<'a>(p: fmi2String) -> Option<&'a str> {
+/// A C string argument: `Ok(None)` for NULL, `Err` when it is not UTF-8.
+unsafe fn c_str<'a>(p: fmi2String, what: &str) -> Result<Option<&'a str>, String> {
     if p.is_null() {
-        None
+        Ok(None)
     } else {
         // SAFETY: non-NULL, and the host promises a NUL-terminated string.
-        unsafe { CStr::from_ptr(p) }.to_str().ok()
+        unsafe { CStr::from_ptr(p) }.to_str().map(Some).map_err(|_| format!("{what} is not valid UTF-8"))
     }
 }
 
@@ -153,7 +154,9 @@ pub unsafe extern "C" fn fmi2SetDebugLogging(
         let cats = unsafe { slice(categories, nCategories, f, "categories[]")? };
         let mut names = Vec::with_capacity(cats.len());
         for (i, &p) in cats.iter().enumerate() {
-            names.push(unsafe { c_str(p) }.ok_or_else(|| null(f, &format!("categories[{i}]")))?);
+            let what = format!("categories[{i}]");
+            let name = unsafe { c_str(p, &what) }.map_err(|e| Refusal::error(format!("{f}: {e}")))?;
+            names.push(name.ok_or_else(|| null(f, &what))?);
         }
         inst.logger_mut()
             .set_debug_logging(loggingOn != FMI2_FALSE, &names)
@@ -180,7 +183,8 @@ fn instantiate(
     functions: &fmi2CallbackFunctions,
     logging_on: bool,
 ) -> Option<Box<dyn Component>> {
-    let name = unsafe { c_str(instance_name) }.unwrap_or("");
+    let name_arg = unsafe { c_str(instance_name, "instanceName") };
+    let name = name_arg.clone().ok().flatten().unwrap_or("");
     let logger = Logger::new(
         functions.logger,
         functions.componentEnvironment,
@@ -191,7 +195,10 @@ fn instantiate(
         logger.log(Category::Error, &format!("fmi2Instantiate: {msg}"));
         None
     };
-    if instance_name.is_null() || name.is_empty() {
+    if let Err(e) = name_arg {
+        return fail(e);
+    }
+    if name.is_empty() {
         return fail("instanceName is NULL or empty; expected a non-empty name".into());
     }
     if fmu_type != FMI2_CO_SIMULATION {
@@ -199,13 +206,21 @@ fn instantiate(
             "fmuType = {fmu_type}; this FMU supports only Co-Simulation (fmi2CoSimulation = {FMI2_CO_SIMULATION})"
         ));
     }
-    let Some(guid) = (unsafe { c_str(guid) }) else { return fail("fmuGUID is NULL".into()) };
+    let guid = match unsafe { c_str(guid, "fmuGUID") } {
+        Ok(Some(g)) => g,
+        Ok(None) => return fail("fmuGUID is NULL".into()),
+        Err(e) => return fail(e),
+    };
     let Some(meta) = ModelMeta::by_guid(guid) else {
         let known: Vec<String> =
             ModelMeta::all().iter().map(|m| format!("{} {}", m.model_identifier, m.guid)).collect();
         return fail(format!("fmuGUID {guid} is not one of this binary's models ({})", known.join("; ")));
     };
-    let start = match unsafe { c_str(resources) } {
+    let location = match unsafe { c_str(resources, "fmuResourceLocation") } {
+        Ok(l) => l,
+        Err(e) => return fail(e),
+    };
+    let start = match location {
         None | Some("") => {
             logger.log(Category::Events, "no resource location: using the compiled start values");
             StartValues::default()
@@ -665,7 +680,7 @@ pub unsafe extern "C" fn fmi2GetStatus(c: fmi2Component, s: c_int, value: *mut f
         if value.is_null() {
             return Err(null("fmi2GetStatus", "value"));
         }
-        Err(Refusal::error(format!(
+        Err(Refusal::discard(format!(
             "fmi2GetStatus: status kind {s} is not available; fmi2DoStepStatus and fmi2PendingStatus only exist while an asynchronous doStep is pending, and this FMU's doStep is synchronous"
         )))
     })
@@ -678,7 +693,7 @@ pub unsafe extern "C" fn fmi2GetRealStatus(c: fmi2Component, s: c_int, value: *m
             return Err(null("fmi2GetRealStatus", "value"));
         }
         if s != FMI2_LAST_SUCCESSFUL_TIME {
-            return Err(Refusal::error(format!(
+            return Err(Refusal::discard(format!(
                 "fmi2GetRealStatus: status kind {s} has no Real value; expected fmi2LastSuccessfulTime ({FMI2_LAST_SUCCESSFUL_TIME})"
             )));
         }
@@ -697,7 +712,9 @@ pub unsafe extern "C" fn fmi2GetIntegerStatus(
         if value.is_null() {
             return Err(null("fmi2GetIntegerStatus", "value"));
         }
-        Err(Refusal::error(format!("fmi2GetIntegerStatus: status kind {s} has no Integer value in FMI 2.0")))
+        Err(Refusal::discard(format!(
+            "fmi2GetIntegerStatus: status kind {s} has no Integer value in FMI 2.0"
+        )))
     })
 }
 
@@ -712,7 +729,7 @@ pub unsafe extern "C" fn fmi2GetBooleanStatus(
             return Err(null("fmi2GetBooleanStatus", "value"));
         }
         if s != FMI2_TERMINATED {
-            return Err(Refusal::error(format!(
+            return Err(Refusal::discard(format!(
                 "fmi2GetBooleanStatus: status kind {s} has no Boolean value; expected fmi2Terminated ({FMI2_TERMINATED})"
             )));
         }
@@ -732,7 +749,7 @@ pub unsafe extern "C" fn fmi2GetStringStatus(
         if value.is_null() {
             return Err(null("fmi2GetStringStatus", "value"));
         }
-        Err(Refusal::error(format!(
+        Err(Refusal::discard(format!(
             "fmi2GetStringStatus: status kind {s} is not available; fmi2PendingStatus only exists while an asynchronous doStep is pending"
         )))
     })

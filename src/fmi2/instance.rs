@@ -73,6 +73,12 @@ impl Refusal {
     pub fn error(message: impl Into<String>) -> Self {
         Refusal { status: super::types::fmi2Status::fmi2Error, message: message.into() }
     }
+
+    /// fmi2Discard: "returned also if the slave is not able to return the required status
+    /// information" (FMI 2.0, section 2.1.3).
+    pub fn discard(message: impl Into<String>) -> Self {
+        Refusal { status: super::types::fmi2Status::fmi2Discard, message: message.into() }
+    }
 }
 
 /// Result of a call: Ok(true) means "OK with a warning already logged".
@@ -156,13 +162,16 @@ impl<M: Model> Instance<M> {
                 Kind::Integer => Self::meta_of().integers.len(),
                 Kind::Boolean => Self::meta_of().booleans.len(),
             };
-            Refusal::error(format!(
-                "{function}: unknown value reference {vr}; {} has {} {} variables, value references 0 to {}",
-                Self::meta_of().model_identifier,
-                n,
-                kind.name(),
-                n.saturating_sub(1)
-            ))
+            let id = Self::meta_of().model_identifier;
+            Refusal::error(if n == 0 {
+                format!("{function}: unknown value reference {vr}; {id} has no {} variables", kind.name())
+            } else {
+                format!(
+                    "{function}: unknown value reference {vr}; {id} has {n} {} variables, value references 0 to {}",
+                    kind.name(),
+                    n - 1
+                )
+            })
         })
     }
 
@@ -473,6 +482,12 @@ impl<M: Model> Component for Instance<M> {
         let Some(model) = self.s.model.as_mut() else {
             return Err(Refusal::error("fmi2DoStep: the model is not initialized"));
         };
+        if h > model.max_step() {
+            return Err(Refusal::error(format!(
+                "fmi2DoStep: communicationStepSize = {h} is longer than this model takes in one step ({} s); split it into shorter steps",
+                model.max_step()
+            )));
+        }
         match model.do_step(&mut self.s.vars, t, h) {
             Ok(()) => {
                 self.s.time = end;

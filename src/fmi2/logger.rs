@@ -84,6 +84,11 @@ impl Logger {
 
     /// Passes `message` to the host if it wants this category.
     pub fn log(&self, category: Category, message: &str) {
+        self.log_status(category, category.status(), message)
+    }
+
+    /// As [`Logger::log`], with the status passed to the host given explicitly.
+    pub fn log_status(&self, category: Category, status: fmi2Status, message: &str) {
         if !self.wants(category) {
             return;
         }
@@ -97,7 +102,7 @@ impl Logger {
             cb(
                 self.environment,
                 self.instance_name.as_ptr(),
-                category.status() as std::os::raw::c_int,
+                status as std::os::raw::c_int,
                 cat.as_ptr(),
                 c"%s".as_ptr(),
                 text.as_ptr(),

@@ -16,6 +16,12 @@ pub trait Model: Sized + Clone + Debug + PartialEq + Send + Serialize + Deserial
     fn initialize(vars: &mut Self::Vars, start_time: f64, warnings: &mut Vec<String>)
         -> Result<Self, String>;
 
+    /// The longest communication step the model accepts [s]; longer steps are refused
+    /// before any work, so a host cannot make one call run for hours.
+    fn max_step(&self) -> f64 {
+        f64::INFINITY
+    }
+
     /// Advances from `t` to `t + h` with the inputs and tunable parameters in `vars`, and
     /// writes the outputs at `t + h`. The framework has checked `t` and `h`. Must not
     /// allocate on success.

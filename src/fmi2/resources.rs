@@ -19,7 +19,7 @@ pub fn resource_dir(uri: &str) -> Result<PathBuf, String> {
         // file:///abs or file://localhost/abs; any other host is not a local file.
         if r.starts_with('/') {
             r.to_string()
-        } else if let Some(r) = r.strip_prefix("localhost") {
+        } else if let Some(r) = r.strip_prefix("localhost").filter(|r| r.starts_with('/')) {
             r.to_string()
         } else {
             return Err(format!(
@@ -36,7 +36,13 @@ pub fn resource_dir(uri: &str) -> Result<PathBuf, String> {
     let decoded = percent_decode_str(&rest)
         .decode_utf8()
         .map_err(|_| format!("resource location {uri:?} is not valid UTF-8 after percent-decoding"))?;
-    Ok(PathBuf::from(decoded.into_owned()))
+    let path = PathBuf::from(decoded.into_owned());
+    if !path.is_absolute() {
+        return Err(format!(
+            "resource location {uri:?} is not an absolute path; expected file:///absolute/path (a relative path would depend on the working directory)"
+        ));
+    }
+    Ok(path)
 }
 
 /// Start values of one model as the exporter writes them: `model = "<id>"` and a
@@ -165,6 +171,9 @@ mod tests {
         assert_eq!(resource_dir("file://localhost/tmp/x").unwrap(), PathBuf::from("/tmp/x"));
         assert_eq!(resource_dir("/tmp/x").unwrap(), PathBuf::from("/tmp/x"));
         assert!(resource_dir("file://server/share").is_err());
+        assert!(resource_dir("file://localhostevil/tmp").is_err());
+        assert!(resource_dir("file:relative/dir").is_err());
+        assert!(resource_dir("file:").is_err());
         assert!(resource_dir("http://x/y").is_err());
     }
 }

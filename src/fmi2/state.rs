@@ -58,20 +58,24 @@ pub fn deserialize<T: DeserializeOwned>(guid: &str, bytes: &[u8]) -> Result<T, S
     if version != FORMAT_VERSION {
         return Err(format!("serialized FMU state has format version {version}; expected {FORMAT_VERSION}"));
     }
-    let n = u16::from_le_bytes(take(bytes, &mut at, 2, "GUID length")?.try_into().unwrap_or_default());
-    let g = take(bytes, &mut at, n as usize, "GUID")?;
-    let m = u32::from_le_bytes(take(bytes, &mut at, 4, "payload length")?.try_into().unwrap_or_default());
-    let payload = take(bytes, &mut at, m as usize, "payload")?;
-    let body_end = at;
-    let crc = u32::from_le_bytes(take(bytes, &mut at, 4, "checksum")?.try_into().unwrap_or_default());
-    if at != bytes.len() {
+    // The checksum first: a corrupted byte anywhere is reported as such.
+    if bytes.len() < 4 + at {
+        return Err(format!("serialized FMU state is truncated: {} bytes", bytes.len()));
+    }
+    let (body, tail) = bytes.split_at(bytes.len() - 4);
+    let crc = u32::from_le_bytes(tail.try_into().unwrap_or_default());
+    if crc32fast::hash(body) != crc {
         return Err(format!(
-            "serialized FMU state has {} trailing bytes after its checksum",
-            bytes.len() - at
+            "serialized FMU state is corrupted or truncated (checksum mismatch over {} bytes)",
+            bytes.len()
         ));
     }
-    if crc32fast::hash(&bytes[..body_end]) != crc {
-        return Err("serialized FMU state is corrupted (checksum mismatch)".into());
+    let n = u16::from_le_bytes(take(body, &mut at, 2, "GUID length")?.try_into().unwrap_or_default());
+    let g = take(body, &mut at, n as usize, "GUID")?;
+    let m = u32::from_le_bytes(take(body, &mut at, 4, "payload length")?.try_into().unwrap_or_default());
+    let payload = take(body, &mut at, m as usize, "payload")?;
+    if at != body.len() {
+        return Err(format!("serialized FMU state has {} bytes after its payload", body.len() - at));
     }
     if g != guid.as_bytes() {
         return Err(format!(

@@ -10,8 +10,11 @@
 //! h = 10 T ten samples, and h < T some steps with none.
 
 use super::INSTANT_TOLERANCE;
+use crate::control::ann_fsa::{AnnFsa, AnnFsaParams};
+use crate::control::fosta::{Fosta, FostaParams};
 use crate::control::pid::{Pid, PidParams};
-use crate::control::{Command, CommonParams, Controller, Sample, StepError};
+use crate::control::smc::{Smc, SmcParams};
+use crate::control::{Command, CommonParams, Controller, ParamError, Sample, StepError};
 use crate::description::wafer_stage_controller::Vars;
 use crate::fmi2::model::Model;
 use serde::{Deserialize, Serialize};
@@ -54,22 +57,37 @@ impl Algorithm {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum AnyController {
     Pid(Pid),
+    Smc(Smc),
+    Fosta(Fosta),
+    AnnFsa(Box<AnnFsa>),
 }
 
 impl AnyController {
     /// Builds the controller selected in `vars`, validating its parameters (SPEC 4.7).
+    /// Gains of ANN-FSA outside Theorem 1 (the paper's h2 = 30) give a warning.
     pub fn from_vars(vars: &Vars, warnings: &mut Vec<String>) -> Result<Self, String> {
-        let _ = warnings;
-        let e = |e: crate::control::ParamError| e.to_string();
-        match Algorithm::from_value(vars.algorithm)? {
-            Algorithm::Pid => Ok(AnyController::Pid(Pid::new(pid_params(vars)).map_err(e)?)),
-            other => Err(format!("algorithm {} is not available", other.name())),
-        }
+        let e = |e: ParamError| e.to_string();
+        Ok(match Algorithm::from_value(vars.algorithm)? {
+            Algorithm::Pid => AnyController::Pid(Pid::new(pid_params(vars)).map_err(e)?),
+            Algorithm::Smc => AnyController::Smc(Smc::new(smc_params(vars)).map_err(e)?),
+            Algorithm::Fosta => AnyController::Fosta(Fosta::new(fosta_params(vars)).map_err(e)?),
+            Algorithm::AnnFsa => {
+                let p = ann_fsa_params(vars);
+                let c = AnnFsa::new(p).map_err(e)?;
+                if let Some(w) = p.theorem_warning() {
+                    warnings.push(format!("ANN_FSA: {w} (the paper's experiment uses h2 = 30)"));
+                }
+                AnyController::AnnFsa(Box::new(c))
+            }
+        })
     }
 
     fn step(&mut self, s: &Sample) -> Result<Command, StepError> {
         match self {
             AnyController::Pid(c) => c.step(s),
+            AnyController::Smc(c) => c.step(s),
+            AnyController::Fosta(c) => c.step(s),
+            AnyController::AnnFsa(c) => c.step(s),
         }
     }
 }
@@ -92,16 +110,63 @@ pub fn pid_params(vars: &Vars) -> PidParams {
     }
 }
 
+/// SMC parameters from the variable store.
+pub fn smc_params(vars: &Vars) -> SmcParams {
+    SmcParams {
+        common: common(vars),
+        lambda: vars.smc_lambda,
+        gain: vars.smc_gain,
+        boundary_layer: vars.smc_boundary_layer,
+    }
+}
+
+/// FOSTA parameters from the variable store.
+pub fn fosta_params(vars: &Vars) -> FostaParams {
+    FostaParams {
+        common: common(vars),
+        length_unit: vars.length_unit,
+        eta: vars.eta,
+        sig_exponent: vars.sig_exponent,
+        alpha1: vars.alpha1,
+        alpha2: vars.alpha2,
+        h1: vars.h1,
+        h2: vars.h2,
+        ..FostaParams::default()
+    }
+}
+
+/// ANN-FSA parameters from the variable store.
+pub fn ann_fsa_params(vars: &Vars) -> AnnFsaParams {
+    AnnFsaParams {
+        rho: vars.rho,
+        gamma: vars.gamma,
+        nn_width: vars.nn_width,
+        kappa: vars.kappa,
+        nn_input_scale_z: vars.nn_input_scale_z,
+        nn_input_scale_dz: vars.nn_input_scale_dz,
+        dz_filter_cutoff: vars.dz_filter_cutoff,
+        w_max: vars.w_max,
+        leakage: vars.leakage,
+        ..AnnFsaParams::with_fosta(fosta_params(vars))
+    }
+}
+
 /// The FMU model of the controller.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ControllerModel {
     controller: AnyController,
     start_time: f64,
     period: f64,
-    /// Index of the next sample to execute.
+    /// Index of the next sample to execute (fixed-width in the FMU state, so that its
+    /// serialized size does not change over time).
+    #[serde(with = "postcard::fixint::le")]
     next_sample: u64,
-    /// Output of the last executed sample, due at `t_{k+1}`, not yet published.
-    pending: Option<(u64, Command)>,
+    /// Output of the last executed sample, due at `t_{k+1}` (`pending_due`), while
+    /// `has_pending`.
+    pending: Command,
+    #[serde(with = "postcard::fixint::le")]
+    pending_due: u64,
+    has_pending: bool,
 }
 
 impl ControllerModel {
@@ -127,15 +192,23 @@ impl Model for ControllerModel {
         common(vars).validate().map_err(|e| e.to_string())?;
         let controller = AnyController::from_vars(vars, warnings)?;
         vars.pid_kp = pid_params(vars).kp();
-        vars.theorem_h2 = vars.rho * vars.rho + vars.rho * (1.0 + vars.h1);
-        Self::publish(vars, &Command::default());
+        vars.theorem_h2 = crate::control::ann_fsa::theorem_h2(vars.rho, vars.h1);
+        // The outputs keep their start values (initial="exact", 0 unless the host set them)
+        // until the first sample's output instant.
         Ok(ControllerModel {
             controller,
             start_time,
             period: vars.sample_period,
             next_sample: 0,
-            pending: None,
+            pending: Command::default(),
+            pending_due: 0,
+            has_pending: false,
         })
+    }
+
+    /// At most 10^7 samples per communication step.
+    fn max_step(&self) -> f64 {
+        1e7 * self.period
     }
 
     fn do_step(&mut self, vars: &mut Vars, t: f64, h: f64) -> Result<(), String> {
@@ -149,15 +222,14 @@ impl Model for ControllerModel {
         };
         while self.instant(self.next_sample) < end - tol {
             let k = self.next_sample;
-            let command = self.controller.step(&sample).map_err(|e| format!("sample {k}: {e}"))?;
-            self.pending = Some((k + 1, command));
+            self.pending = self.controller.step(&sample).map_err(|e| format!("sample {k}: {e}"))?;
+            self.pending_due = k + 1;
+            self.has_pending = true;
             self.next_sample = k + 1;
         }
-        if let Some((due, command)) = self.pending {
-            if self.instant(due) <= end + tol {
-                Self::publish(vars, &command);
-                self.pending = None;
-            }
+        if self.has_pending && self.instant(self.pending_due) <= end + tol {
+            Self::publish(vars, &self.pending);
+            self.has_pending = false;
         }
         Ok(())
     }

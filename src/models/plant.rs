@@ -61,6 +61,11 @@ impl Model for PlantModel {
         Ok(m)
     }
 
+    /// At most 10^7 RK4 substeps per communication step.
+    fn max_step(&self) -> f64 {
+        1e7 * self.plant.params().integrator_step
+    }
+
     fn do_step(&mut self, vars: &mut Vars, t: f64, h: f64) -> Result<(), String> {
         self.plant.set_inputs(vars.current, vars.external_force);
         self.plant.set_disturbance(vars.disturbance_amplitude, vars.disturbance_frequency);
