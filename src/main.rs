@@ -91,6 +91,10 @@ enum Command {
         /// Start gains NAME=VALUE (default: the paper's).
         #[arg(long = "start", value_name = "NAME=VALUE")]
         start: Vec<String>,
+        /// Start from the gains of a preset file (its [controller] entries that this
+        /// controller tunes); --start entries override them.
+        #[arg(long)]
+        start_from: Option<PathBuf>,
     },
 }
 
@@ -357,12 +361,20 @@ fn tune_cmd(
     fmus: &Path,
     iterations: u64,
     start: &[String],
+    start_from: Option<&PathBuf>,
 ) -> Result<(), String> {
-    tune::tuned_gains(controller)?;
+    let tuned = tune::tuned_gains(controller)?;
     if !fmus.join("WaferStageController.fmu").is_file() {
         do_export(None, fmus, None, true)?;
     }
     let mut start_gains = BTreeMap::new();
+    if let Some(file) = start_from {
+        for (k, v) in load_config(Some(file))?.of("WaferStageController") {
+            if let (Some(_), Start::Real(x)) = (tuned.iter().find(|(n, _, _)| *n == k), v) {
+                start_gains.insert(k, x);
+            }
+        }
+    }
     for s in start {
         let (k, v) = s.split_once('=').ok_or_else(|| format!("--start {s}: expected NAME=VALUE"))?;
         let v: f64 = v.parse().map_err(|_| format!("--start {s}: {v} is not a number"))?;
@@ -416,8 +428,8 @@ fn main() -> ExitCode {
         Some(Command::Export { config, out, library }) => {
             do_export(config.as_ref(), out, library.as_ref(), false).map(|_| ())
         }
-        Some(Command::Tune { controller, out, fmus, iterations, start }) => {
-            tune_cmd(controller, out.as_ref(), fmus, *iterations, start)
+        Some(Command::Tune { controller, out, fmus, iterations, start, start_from }) => {
+            tune_cmd(controller, out.as_ref(), fmus, *iterations, start, start_from.as_ref())
         }
     };
     match result {

@@ -21,6 +21,7 @@ use super::{
     check_command, check_sample, require_positive, Command, CommonParams, Controller, ParamError, Sample,
     StepError,
 };
+use nalgebra::Complex;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -81,6 +82,51 @@ impl PidParams {
     pub fn kp(&self) -> f64 {
         let (wc, ..) = self.corners();
         1.0 / (self.shape_magnitude(wc) * self.plant_magnitude(wc))
+    }
+
+    /// Loop transfer L(j w) = C(e^{j w T}) P(j w) e^{-j w delay T} of the design: the
+    /// Tustin-discretised controller, the nominal plant, and `delay` sample periods of
+    /// dead time (1.5 for the computational delay plus the zero-order hold).
+    pub fn loop_response(&self, w: f64, delay: f64) -> Complex<f64> {
+        let t = self.common.sample_period;
+        let (_, wi, wd, wt) = self.corners();
+        let z = Complex::from_polar(1.0, w * t);
+        let s = (z - 1.0) / (z + 1.0) * (2.0 / t);
+        let c = (Complex::new(1.0, 0.0) + wi / s) * (s / wd + 1.0) / (s / wt + 1.0) * self.kp();
+        let jw = Complex::new(0.0, w);
+        let p = self.common.b_nominal / (jw * (jw - self.common.a_nominal));
+        c * p * Complex::from_polar(1.0, -w * delay * t)
+    }
+
+    /// Phase margin [deg] of [`PidParams::loop_response`] at its first crossover of
+    /// |L| = 1 below the Nyquist frequency, `None` when |L| does not cross 1 there.
+    pub fn phase_margin(&self, delay: f64) -> Option<f64> {
+        let nyquist = std::f64::consts::PI / self.common.sample_period;
+        let mag = |w: f64| self.loop_response(w, delay).norm();
+        // |L| falls from the integrator's +inf; scan on a log grid, then bisect.
+        let (mut lo, mut hi) = (None, None);
+        let n = 4000;
+        let mut prev = 1e-2 * nyquist / 1e3;
+        for k in 1..=n {
+            let w = prev * (nyquist / prev).powf(1.0 / f64::from(n - k + 1));
+            if mag(prev) >= 1.0 && mag(w) < 1.0 {
+                lo = Some(prev);
+                hi = Some(w);
+                break;
+            }
+            prev = w;
+        }
+        let (mut a, mut b) = (lo?, hi?);
+        for _ in 0..100 {
+            let m = 0.5 * (a + b);
+            if mag(m) >= 1.0 {
+                a = m;
+            } else {
+                b = m;
+            }
+        }
+        let phase = self.loop_response(0.5 * (a + b), delay).arg().to_degrees();
+        Some(180.0 + phase)
     }
 }
 
@@ -176,6 +222,21 @@ mod tests {
         // Below the crossover the loop gain is larger, above it smaller.
         assert!(p.kp() * p.shape_magnitude(wc / 2.0) * p.plant_magnitude(wc / 2.0) > 1.0);
         assert!(p.kp() * p.shape_magnitude(wc * 2.0) * p.plant_magnitude(wc * 2.0) < 1.0);
+    }
+
+    #[test]
+    fn phase_margin_of_the_design() {
+        // Independent evaluation (numpy, same formula on a 2e6-point grid): 40.34 deg at
+        // f_c = 30 Hz, 29.32 deg at 50 Hz, 23.79 deg at 60 Hz with 1.5 samples of delay.
+        for (fc, pm) in [(30.0, 40.34), (50.0, 29.32), (60.0, 23.79)] {
+            let p = PidParams { crossover_frequency: fc, ..Default::default() };
+            let got = p.phase_margin(1.5).unwrap();
+            assert!((got - pm).abs() < 0.02, "f_c = {fc}: {got} deg, expected {pm}");
+        }
+        // Dead time leaves |L| unchanged and lags by w_c delay T: PM(0) = PM(1.5) + 1.5 w_c T.
+        let p = PidParams::default();
+        let lag = 1.5 * 1e-3 * 2.0 * PI * 30.069_286 * 180.0 / PI;
+        assert!((p.phase_margin(0.0).unwrap() - p.phase_margin(1.5).unwrap() - lag).abs() < 0.01);
     }
 
     #[test]

@@ -8,7 +8,10 @@
 //! plant, delta_A = 0.3, delta_B = -0.15), Case 1, one noise seed. Subject to the current
 //! limit: a run whose output sits at the limit for more than 0.5 % of the samples is
 //! penalised in proportion to the excess, a diverging run costs 1 m. Gains leaving their
-//! search box cost 1 m too.
+//! search box cost 1 m too. PID, a linear design, must also keep a phase margin of at least
+//! 30 degrees on its design model (nominal plant, 1.5 samples of dead time): without it the
+//! optimiser drives the crossover to about 100 Hz, where the margin is 6 degrees and the
+//! sensitivity peak 22 dB, a loop no one would run on a machine.
 
 use super::metrics::{compute, MetricSettings};
 use super::CONTROLLERS;
@@ -28,6 +31,9 @@ const MASS: f64 = 10.0;
 
 /// The (delta_A, delta_B) plants of the robustness set.
 pub const ROBUST_SET: [(f64, f64); 5] = [(0.3, -0.15), (0.1, -0.3), (0.1, 0.0), (0.5, -0.3), (0.5, 0.0)];
+
+/// Smallest phase margin [deg] a tuned PID must keep on its design model.
+pub const PID_MIN_PHASE_MARGIN: f64 = 30.0;
 
 /// Largest allowed saturation duty before the penalty starts.
 pub const SATURATION_ALLOWANCE: f64 = 0.005;
@@ -81,6 +87,16 @@ impl Problem<'_> {
 
     /// Worst RMS error over the robustness set, with the penalties, for gains `g`.
     pub fn evaluate(&self, g: &BTreeMap<String, Start>) -> f64 {
+        if self.controller == "PID" {
+            let fc = match g.get("pid_crossover_frequency") {
+                Some(Start::Real(x)) => *x,
+                _ => 30.0,
+            };
+            let p = crate::control::pid::PidParams { crossover_frequency: fc, ..Default::default() };
+            if p.phase_margin(1.5).is_none_or(|pm| pm < PID_MIN_PHASE_MARGIN) {
+                return 1.0;
+            }
+        }
         let mut worst: f64 = 0.0;
         for (da, db) in ROBUST_SET {
             let mut s = self.base.clone();
@@ -205,7 +221,7 @@ pub fn preset_toml(t: &Tuned) -> String {
         "# Tuned gains of {} (wafer-fmu tune --controller {}).\n\
          # Worst RMS error over the robustness set delta_A in [0.1, 0.5], delta_B in [-0.3, 0]\n\
          # (corners and default plant, Case 1, seed 1): {:.4} um; with the paper's gains {:.4} um.\n\
-         # {} cost evaluations.\n[controller]\nalgorithm = \"{item}\"\n",
+         # {} cost evaluations. Regenerate with presets/regenerate.sh.\n[controller]\nalgorithm = \"{item}\"\n",
         t.controller,
         t.controller,
         t.cost * 1e6,

@@ -1,0 +1,108 @@
+//! The experiment through the exported FMUs: the paper's ranking (claim 1 of SPEC 8) on a
+//! shortened run, the files of the main job, and the tuner.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::process::Command;
+use wafer_fmu::description::Start;
+use wafer_fmu::experiment::{self, tune, ExperimentSpec};
+use wafer_fmu::export::config::Config;
+use wafer_fmu::master::{LoopFmus, LoopSetup};
+use wafer_fmu::trajectory::{Trajectory, TrajectoryParams};
+
+fn exported() -> (tempfile::TempDir, LoopFmus) {
+    let dir = tempfile::tempdir().unwrap();
+    let lib = PathBuf::from(env!("CARGO_BIN_EXE_wafer-fmu"))
+        .parent()
+        .unwrap()
+        .join(wafer_fmu::export::LIBRARY_FILE);
+    wafer_fmu::export::export(&Config::default(), &lib, dir.path()).unwrap();
+    let fmus = LoopFmus::open(dir.path()).unwrap();
+    (dir, fmus)
+}
+
+/// One seed, one back-and-forth scan, the default (uncertain) plant, the paper's gains:
+/// ANN-FSA below FOSTA below PID and SMC in both cases.
+#[test]
+fn paper_ranking_on_a_short_run() {
+    let (_dir, fmus) = exported();
+    let traj = Trajectory::new(TrajectoryParams { cycles: 1, ..Default::default() }).unwrap();
+    let base = LoopSetup {
+        trajectory: BTreeMap::from([("cycles".to_string(), Start::Integer(1))]),
+        ..Default::default()
+    };
+    let spec = ExperimentSpec { seeds: vec![1], base, gains: BTreeMap::new(), threads: 2 };
+    let results = experiment::run(&fmus, &traj, &spec, &|_, _| {}).unwrap();
+    assert_eq!(results.len(), 8);
+    let rows = experiment::table(&results);
+    let rms = |c: &str, case: u8| rows.iter().find(|r| r.controller == c && r.case == case).unwrap().rms_mean;
+    for case in [1, 2] {
+        let (pid, smc, fosta, ann) =
+            (rms("PID", case), rms("SMC", case), rms("FOSTA", case), rms("ANN-FSA", case));
+        assert!(ann < fosta && fosta < smc && fosta < pid, "case {case}: {pid} {smc} {fosta} {ann}");
+        // The figures of SPEC 8's prototype, within 10 %: PID 11.8, SMC 4.7, FOSTA 1.9, ANN-FSA 1.8 um.
+        for (got, want) in [(pid, 11.82e-6), (smc, 4.70e-6), (fosta, 1.89e-6), (ann, 1.82e-6)] {
+            assert!((got / want - 1.0).abs() < 0.1, "case {case}: {got} vs {want}");
+        }
+    }
+    assert!(experiment::claims(&rows)[0].1, "claim 1 should hold with the paper's gains");
+}
+
+/// The main job writes table1.csv with 8 rows and the columns the issue names, and the figures.
+#[test]
+fn main_job_writes_table_and_figures() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_wafer-fmu"))
+        .args(["run", "--seeds", "1", "--presets", "no-such-folder", "--out"])
+        .arg(tmp.path().join("dist"))
+        .arg("--results")
+        .arg(tmp.path().join("results"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("| ANN-FSA | 2 |") && stdout.contains("claim 1"), "{stdout}");
+    let csv = std::fs::read_to_string(tmp.path().join("results/table1.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(
+        &header[..8],
+        ["controller", "case", "rms_mean_um", "rms_std_um", "peak_um", "ma_um", "msd_um", "current_rms_a"]
+    );
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 8);
+    for r in &rows {
+        assert_eq!(r.len(), header.len());
+        let rms: f64 = r[2].parse().unwrap();
+        assert!(rms > 0.1 && rms < 100.0, "{r:?}");
+    }
+    for f in ["table1.md", "reference.png", "errors_case1.png", "errors_case2.png", "table1.png"] {
+        let p = tmp.path().join("results").join(f);
+        let bytes = std::fs::read(&p).unwrap();
+        assert!(bytes.len() > 1000, "{f} is nearly empty");
+        if f.ends_with(".png") {
+            assert_eq!(&bytes[1..4], b"PNG", "{f} is not a PNG");
+        }
+    }
+}
+
+/// From a deliberately bad PID (f_c = 5 Hz), a few Nelder-Mead iterations improve the
+/// worst-case RMS error by more than a factor 20, and the preset they write is accepted by
+/// the exporter.
+#[test]
+fn tuner_improves_a_bad_pid() {
+    let (_dir, fmus) = exported();
+    let traj = Trajectory::new(TrajectoryParams::default()).unwrap();
+    let start = BTreeMap::from([("pid_crossover_frequency".to_string(), 5.0)]);
+    let t = tune::tune(&fmus, &traj, "PID", &start, LoopSetup::default(), 15, Box::new(|_, _| {})).unwrap();
+    assert!(t.start_cost > 20.0 * t.cost, "{} -> {}", t.start_cost, t.cost);
+    let fc = match t.gains["pid_crossover_frequency"] {
+        Start::Real(x) => x,
+        ref other => panic!("{other:?}"),
+    };
+    let pm = wafer_fmu::control::pid::PidParams { crossover_frequency: fc, ..Default::default() }
+        .phase_margin(1.5)
+        .unwrap();
+    assert!(pm >= tune::PID_MIN_PHASE_MARGIN, "tuned PID keeps {pm} deg");
+    Config::parse(&tune::preset_toml(&t), "preset").unwrap();
+}
