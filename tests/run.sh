@@ -7,6 +7,10 @@ cd "$(dirname "$0")/.."
 echo "== Rust tests"
 cargo test --release --all-targets
 
+echo "== Examples"
+cargo build --release --examples
+./target/release/examples/closed_loop
+
 echo "== Export the FMUs for the Python tests"
 cargo build --release
 dist=target/test-fmus

@@ -1,0 +1,30 @@
+"""Every Python block of README.md runs as written (against the archives under test)."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+
+from conftest import REPO, dist_dir
+
+
+def python_blocks() -> list[str]:
+    text = (REPO / "README.md").read_text()
+    return re.findall(r"```python\n(.*?)```", text, flags=re.S)
+
+
+def test_readme_has_python_examples():
+    assert python_blocks(), "README.md lost its fmpy example"
+
+
+def test_readme_python_examples_run(tmp_path):
+    for i, block in enumerate(python_blocks()):
+        code = block.replace('"dist/', f'"{dist_dir()}/')
+        script = tmp_path / f"readme_{i}.py"
+        script.write_text(code)
+        p = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+        assert p.returncode == 0, f"README block {i} failed:\n{p.stdout}\n{p.stderr}"
+        # The controller example prints the first currents: 0 at t = 0 (one-sample delay), then non-zero.
+        numbers = [float(x) for x in re.findall(r"[-+]?\d+\.\d*(?:e[-+]?\d+)?", p.stdout)]
+        assert numbers and numbers[0] == 0.0 and any(abs(x) > 0 for x in numbers[1:]), p.stdout
