@@ -6,13 +6,11 @@
 
 use std::collections::BTreeMap;
 use wafer_fmu::description::Start;
-use wafer_fmu::export::{config::Config, export, LIBRARY_FILE};
+use wafer_fmu::export::{config::Config, export, find_library};
 use wafer_fmu::master::{simulate, LoopFmus, LoopSetup};
 
 fn main() -> Result<(), String> {
-    let exe = std::env::current_exe().map_err(|e| e.to_string())?;
-    // target/release/examples/closed_loop -> target/release/libwafer_fmu.so
-    let lib = exe.parent().and_then(|d| d.parent()).ok_or("no target folder")?.join(LIBRARY_FILE);
+    let lib = find_library()?;
     let dir = tempfile::tempdir().map_err(|e| e.to_string())?;
     export(&Config::default(), &lib, dir.path())?;
     let fmus = LoopFmus::open(dir.path())?;

@@ -85,9 +85,11 @@ fn unzip(archive: &Path, dir: &Path) {
 fn export_and_unpack(cfg: &Config, tmp: &Path) -> Vec<Unpacked> {
     let out = tmp.join("out");
     let archives = wafer_fmu::export::export(cfg, &lib_path(), &out).expect("export");
-    assert_eq!(archives.len(), 3);
+    assert_eq!(archives.len(), 4);
+    // The three loop components; the testbed has its own tests (tests/testbed.rs).
     archives
         .iter()
+        .filter(|a| !a.ends_with("WaferStageTestbed.fmu"))
         .map(|a| {
             let id = a.file_stem().unwrap().to_string_lossy().into_owned();
             let dir = tmp.join(&id);

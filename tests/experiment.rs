@@ -2,7 +2,6 @@
 //! shortened run, the files of the main job, and the tuner.
 
 use std::collections::BTreeMap;
-use std::path::PathBuf;
 use std::process::Command;
 use wafer_fmu::description::Start;
 use wafer_fmu::experiment::{self, tune, ExperimentSpec};
@@ -12,10 +11,7 @@ use wafer_fmu::trajectory::{Trajectory, TrajectoryParams};
 
 fn exported() -> (tempfile::TempDir, LoopFmus) {
     let dir = tempfile::tempdir().unwrap();
-    let lib = PathBuf::from(env!("CARGO_BIN_EXE_wafer-fmu"))
-        .parent()
-        .unwrap()
-        .join(wafer_fmu::export::LIBRARY_FILE);
+    let lib = wafer_fmu::export::find_library().unwrap();
     wafer_fmu::export::export(&Config::default(), &lib, dir.path()).unwrap();
     let fmus = LoopFmus::open(dir.path()).unwrap();
     (dir, fmus)

@@ -137,13 +137,16 @@ fn unwritable_output_folder_is_reported() {
 }
 
 #[test]
-fn export_writes_three_loadable_archives() {
+fn export_writes_four_loadable_archives() {
     let tmp = tempfile::tempdir().unwrap();
     let r = Command::new(exporter()).args(["export", "--out"]).arg(tmp.path()).output().unwrap();
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let mut names = files_in(tmp.path());
     names.sort();
-    assert_eq!(names, ["ScanTrajectory.fmu", "WaferStageController.fmu", "WaferStagePlant.fmu"]);
+    assert_eq!(
+        names,
+        ["ScanTrajectory.fmu", "WaferStageController.fmu", "WaferStagePlant.fmu", "WaferStageTestbed.fmu"]
+    );
     let first = std::fs::read(tmp.path().join("WaferStagePlant.fmu")).unwrap();
     let r = Command::new(exporter()).args(["export", "--out"]).arg(tmp.path()).output().unwrap();
     assert!(r.status.success());

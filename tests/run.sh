@@ -7,12 +7,11 @@ cd "$(dirname "$0")/.."
 echo "== Rust tests"
 cargo test --release --all-targets
 
-echo "== Examples"
-cargo build --release --examples
+echo "== Build, and the examples"
+cargo build --release --bins --lib --examples
 ./target/release/examples/closed_loop
 
 echo "== Export the FMUs for the Python tests"
-cargo build --release
 dist=target/test-fmus
 ./target/release/wafer-fmu export --out "$dist"
 

@@ -5,6 +5,7 @@
 //! start values and get/set dispatch, the range checks of the FMI boundary, the
 //! exporter's configuration keys and the XML in each archive all come from it.
 
+pub mod html;
 pub mod xml;
 
 use std::fmt;
@@ -239,9 +240,15 @@ impl ModelMeta {
         self.variables.iter().find(|v| v.name == name)
     }
 
-    /// The three models of this crate, in a fixed order.
-    pub fn all() -> [&'static ModelMeta; 3] {
-        [&scan_trajectory::MODEL, &wafer_stage_plant::MODEL, &wafer_stage_controller::MODEL]
+    /// The models of this crate, in a fixed order: the three loop components, then the
+    /// testbed that composes them.
+    pub fn all() -> [&'static ModelMeta; 4] {
+        [
+            &scan_trajectory::MODEL,
+            &wafer_stage_plant::MODEL,
+            &wafer_stage_controller::MODEL,
+            &wafer_stage_testbed::MODEL,
+        ]
     }
 
     /// The model with this GUID.

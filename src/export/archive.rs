@@ -1,5 +1,5 @@
-//! Writes `.fmu` archives: `modelDescription.xml`, `binaries/<platform>/<id>.<ext>` and
-//! `resources/start_values.toml`.
+//! Writes `.fmu` archives: `modelDescription.xml`, `binaries/<platform>/<id>.<ext>`,
+//! `resources/start_values.toml` and the extra files (`documentation/index.html`).
 //!
 //! Archives are deterministic: entries in a fixed order, forward slashes and no `./`
 //! prefix, a fixed timestamp (1980-01-01) and fixed permissions, so the same inputs give
@@ -36,39 +36,68 @@ pub struct ArchiveSpec<'a> {
     pub extra: Vec<(String, Vec<u8>)>,
 }
 
-/// The archive's bytes.
-pub fn build(spec: &ArchiveSpec) -> Result<Vec<u8>, String> {
-    let mut entries: Vec<(String, Vec<u8>, u32)> = vec![(
-        "modelDescription.xml".into(),
-        render(spec.model, &spec.overrides, spec.experiment).into_bytes(),
-        0o644,
-    )];
-    for b in spec.binaries {
-        entries.push((
-            format!("binaries/{}/{}.{}", b.platform, spec.model.model_identifier, b.extension),
-            b.bytes.clone(),
-            0o755,
-        ));
+/// One entry of a deterministic zip archive.
+#[derive(Debug, Clone)]
+pub struct ZipEntry {
+    /// Path inside the archive (forward slashes, no `./`).
+    pub path: String,
+    pub bytes: Vec<u8>,
+    /// Unix permissions.
+    pub mode: u32,
+    pub method: CompressionMethod,
+}
+
+impl ZipEntry {
+    /// A deflated file with mode 0644.
+    pub fn deflated(path: &str, bytes: Vec<u8>) -> Self {
+        ZipEntry { path: path.into(), bytes, mode: 0o644, method: CompressionMethod::Deflated }
     }
-    entries.push((
-        format!("resources/{START_VALUES_FILE}"),
-        StartValues::render(spec.model, &spec.overrides).into_bytes(),
-        0o644,
-    ));
-    for (path, bytes) in &spec.extra {
-        entries.push((path.clone(), bytes.clone(), 0o644));
+
+    /// A file stored uncompressed (an archive inside an archive) with mode 0644.
+    pub fn stored(path: &str, bytes: Vec<u8>) -> Self {
+        ZipEntry { path: path.into(), bytes, mode: 0o644, method: CompressionMethod::Stored }
     }
+}
+
+/// A zip archive of `entries` in their order, with a fixed timestamp (1980-01-01), so the
+/// same entries always give the same bytes.
+pub fn zip_entries(entries: Vec<ZipEntry>) -> Result<Vec<u8>, String> {
     let mut zip = ZipWriter::new(std::io::Cursor::new(Vec::new()));
-    for (path, bytes, mode) in entries {
+    for e in entries {
         let options = SimpleFileOptions::default()
-            .compression_method(CompressionMethod::Deflated)
+            .compression_method(e.method)
             .last_modified_time(DateTime::default())
-            .unix_permissions(mode);
-        zip.start_file(path.as_str(), options).map_err(|e| format!("zip entry {path}: {e}"))?;
-        zip.write_all(&bytes).map_err(|e| format!("zip entry {path}: {e}"))?;
+            .unix_permissions(e.mode);
+        zip.start_file(e.path.as_str(), options).map_err(|err| format!("zip entry {}: {err}", e.path))?;
+        zip.write_all(&e.bytes).map_err(|err| format!("zip entry {}: {err}", e.path))?;
     }
     let cursor = zip.finish().map_err(|e| format!("finishing the archive: {e}"))?;
     Ok(cursor.into_inner())
+}
+
+/// The archive's bytes.
+pub fn build(spec: &ArchiveSpec) -> Result<Vec<u8>, String> {
+    let mut entries = vec![ZipEntry::deflated(
+        "modelDescription.xml",
+        render(spec.model, &spec.overrides, spec.experiment).into_bytes(),
+    )];
+    for b in spec.binaries {
+        entries.push(ZipEntry {
+            mode: 0o755,
+            ..ZipEntry::deflated(
+                &format!("binaries/{}/{}.{}", b.platform, spec.model.model_identifier, b.extension),
+                b.bytes.clone(),
+            )
+        });
+    }
+    entries.push(ZipEntry::deflated(
+        &format!("resources/{START_VALUES_FILE}"),
+        StartValues::render(spec.model, &spec.overrides).into_bytes(),
+    ));
+    for (path, bytes) in &spec.extra {
+        entries.push(ZipEntry::deflated(path, bytes.clone()));
+    }
+    zip_entries(entries)
 }
 
 /// Writes `bytes` to `path` through a temporary file in the same folder and a rename.

@@ -19,12 +19,18 @@
 use crate::description::{ModelMeta, Start, VarStore};
 use crate::fmi2::model::Model;
 use crate::fmi2::resources::check_value;
-use crate::models::{ControllerModel, PlantModel, TrajectoryModel};
+use crate::models::{ControllerModel, PlantModel, TestbedModel, TrajectoryModel};
 use std::collections::BTreeMap;
 
-/// The sections of a configuration file and the model each configures.
-pub const SECTIONS: [(&str, &str); 3] =
-    [("trajectory", "ScanTrajectory"), ("plant", "WaferStagePlant"), ("controller", "WaferStageController")];
+/// The sections of a configuration file and the model each configures. The testbed's
+/// `trajectory.*`, `plant.*` and `controller.*` parameters take the values of the
+/// component sections; `[testbed]` sets its own (`step`, `divergence_limit`).
+pub const SECTIONS: [(&str, &str); 4] = [
+    ("trajectory", "ScanTrajectory"),
+    ("plant", "WaferStagePlant"),
+    ("controller", "WaferStageController"),
+    ("testbed", "WaferStageTestbed"),
+];
 
 /// Gain presets of the controller (SPEC 4.6, item 4).
 pub const PRESETS: [&str; 2] = ["paper", "theorem"];
@@ -38,9 +44,18 @@ pub struct Config {
 }
 
 impl Config {
-    /// The overrides of one model (empty when the file did not mention it).
+    /// The overrides of one model (empty when the file did not mention it). For the
+    /// testbed: its own section plus the component sections under their prefixes.
     pub fn of(&self, model_identifier: &str) -> BTreeMap<String, Start> {
-        self.overrides.get(model_identifier).cloned().unwrap_or_default()
+        let mut out = self.overrides.get(model_identifier).cloned().unwrap_or_default();
+        if model_identifier == "WaferStageTestbed" {
+            for (section, id) in &SECTIONS[..3] {
+                for (k, v) in self.overrides.get(id).into_iter().flatten() {
+                    out.insert(format!("{section}.{k}"), *v);
+                }
+            }
+        }
+        out
     }
 
     /// Parses and checks a configuration file's text; `source` names it in messages.
@@ -114,7 +129,12 @@ impl Config {
         }
         check::<TrajectoryModel>(self, "trajectory", source)?;
         check::<PlantModel>(self, "plant", source)?;
-        check::<ControllerModel>(self, "controller", source)
+        check::<ControllerModel>(self, "controller", source)?;
+        let warnings = self.warnings.len();
+        check::<TestbedModel>(self, "testbed", source)?;
+        // The testbed repeats its components' warnings.
+        self.warnings.truncate(warnings);
+        Ok(())
     }
 }
 

@@ -1,8 +1,13 @@
-//! The exporter: a checked configuration in, three `.fmu` archives out.
+//! The exporter: a checked configuration in, one `.fmu` archive per model out, each with
+//! its `documentation/index.html`, the binaries of the requested platforms (linux64, and
+//! win64 when the cross-compiled DLL is there) and, on request, the SSP package of the
+//! closed loop (`WaferStageLoop.ssp`).
 
 pub mod archive;
 pub mod config;
+pub mod ssp;
 
+use crate::description::html;
 use crate::description::xml::DefaultExperiment;
 use crate::description::{ModelMeta, Start};
 use crate::trajectory::{Trajectory, TrajectoryParams};
@@ -13,26 +18,28 @@ use std::path::{Path, PathBuf};
 /// File name of the shared library cargo builds for this crate on this platform.
 pub const LIBRARY_FILE: &str = if cfg!(windows) { "wafer_fmu.dll" } else { "libwafer_fmu.so" };
 
-/// Finds the crate's shared library: beside the running executable (`target/<profile>/`).
+/// Finds the crate's shared library near the running executable: cargo puts it in
+/// `target/<profile>/` (beside the `wafer-fmu` binary) and, for test builds, only in
+/// `target/<profile>/deps/`; examples run from `target/<profile>/examples/`.
 pub fn find_library() -> Result<PathBuf, String> {
     let exe = std::env::current_exe().map_err(|e| format!("cannot locate the running executable: {e}"))?;
-    let mut dirs = vec![];
-    if let Some(d) = exe.parent() {
-        dirs.push(d.to_path_buf());
-        if let Some(p) = d.parent() {
-            dirs.push(p.to_path_buf()); // target/<profile>/ when run from deps/ or examples/
-        }
+    let dir = exe.parent().ok_or("the running executable has no folder")?;
+    find_library_near(dir)
+}
+
+/// Finds the crate's shared library in `dir`, `dir/deps`, `dir/..` or `dir/../deps`.
+pub fn find_library_near(dir: &Path) -> Result<PathBuf, String> {
+    let mut dirs = vec![dir.to_path_buf(), dir.join("deps")];
+    if let Some(p) = dir.parent() {
+        dirs.push(p.to_path_buf());
+        dirs.push(p.join("deps"));
     }
-    for d in &dirs {
-        let p = d.join(LIBRARY_FILE);
-        if p.is_file() {
-            return Ok(p);
-        }
-    }
-    Err(format!(
-        "cannot find {LIBRARY_FILE} beside {} (build it with `cargo build --release`, or pass --library)",
-        exe.display()
-    ))
+    dirs.iter().map(|d| d.join(LIBRARY_FILE)).find(|p| p.is_file()).ok_or_else(|| {
+        format!(
+            "cannot find {LIBRARY_FILE} in {} or beside it (build it with `cargo build --release`, or pass --library)",
+            dir.display()
+        )
+    })
 }
 
 /// The trajectory described by the configuration (for the default experiment's stop time).
@@ -52,24 +59,187 @@ pub fn trajectory_of(cfg: &Config) -> Result<Trajectory, String> {
     Trajectory::new(p).map_err(|e| e.to_string())
 }
 
-/// Writes the three archives into `out` and returns their paths.
-pub fn export(cfg: &Config, library: &Path, out: &Path) -> Result<Vec<PathBuf>, String> {
-    let bytes =
-        std::fs::read(library).map_err(|e| format!("cannot read the library {}: {e}", library.display()))?;
-    let binaries = [Binary { platform: "linux64", extension: "so", bytes }];
+/// An FMI 2.0 platform the exporter packages a binary for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Platform {
+    Linux64,
+    Win64,
+}
+
+/// The Rust target whose `cdylib` becomes `binaries/win64/<id>.dll`.
+pub const WINDOWS_TARGET: &str = "x86_64-pc-windows-gnu";
+
+/// File name of the crate's library as cargo builds it for [`WINDOWS_TARGET`].
+pub const WINDOWS_LIBRARY_FILE: &str = "wafer_fmu.dll";
+
+/// How to build the Windows library on a Debian machine.
+pub const WINDOWS_BUILD: &str =
+    "rustup target add x86_64-pc-windows-gnu && apt-get install gcc-mingw-w64-x86-64 \
+     && cargo build --release --lib --target x86_64-pc-windows-gnu (the linker is set in .cargo/config.toml)";
+
+impl Platform {
+    /// Every platform, in archive order.
+    pub const ALL: [Platform; 2] = [Platform::Linux64, Platform::Win64];
+
+    /// The folder under `binaries/`.
+    pub fn folder(self) -> &'static str {
+        match self {
+            Platform::Linux64 => "linux64",
+            Platform::Win64 => "win64",
+        }
+    }
+
+    /// The shared library's extension on that platform.
+    pub fn extension(self) -> &'static str {
+        match self {
+            Platform::Linux64 => "so",
+            Platform::Win64 => "dll",
+        }
+    }
+
+    /// Parses a comma-separated list such as `linux64,win64` (sorted, without duplicates).
+    pub fn parse_list(text: &str) -> Result<Vec<Platform>, String> {
+        let mut out = Vec::new();
+        for item in text.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+            let p = Platform::ALL.into_iter().find(|p| p.folder() == item).ok_or_else(|| {
+                format!("unknown platform {item:?}; expected a comma-separated list of linux64, win64")
+            })?;
+            if !out.contains(&p) {
+                out.push(p);
+            }
+        }
+        if out.is_empty() {
+            return Err("no platform given; expected a comma-separated list of linux64, win64".into());
+        }
+        out.sort();
+        Ok(out)
+    }
+
+    /// Checks that `bytes` look like a 64-bit x86 shared library of this platform (ELF
+    /// or PE DLL) built from this crate's model descriptions (every model's GUID is in it),
+    /// so an unrelated or stale file is refused by name.
+    pub fn check_library(self, bytes: &[u8], path: &Path) -> Result<(), String> {
+        let u16_at = |i: usize| bytes.get(i..i + 2).map(|b| u16::from_le_bytes([b[0], b[1]]));
+        let u32_at = |i: usize| bytes.get(i..i + 4).map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+        let ok = match self {
+            // ELF, 64-bit, little-endian, shared object, x86-64.
+            Platform::Linux64 => {
+                bytes.starts_with(b"\x7fELF\x02\x01") && u16_at(16) == Some(3) && u16_at(18) == Some(62)
+            }
+            // MZ header, PE signature, machine AMD64, characteristics IMAGE_FILE_DLL.
+            Platform::Win64 => {
+                let pe = u32_at(0x3c).map(|o| o as usize);
+                bytes.starts_with(b"MZ")
+                    && pe.is_some_and(|o| bytes.get(o..o + 4) == Some(b"PE\0\0".as_slice()))
+                    && pe.and_then(|o| u16_at(o + 4)) == Some(0x8664)
+                    && pe.and_then(|o| u16_at(o + 22)).is_some_and(|c| c & 0x2000 != 0)
+            }
+        };
+        if !ok {
+            return Err(format!(
+                "{} is not a {} shared library (expected {})",
+                path.display(),
+                self.folder(),
+                match self {
+                    Platform::Linux64 => "an x86-64 ELF shared object",
+                    Platform::Win64 => "an x86-64 PE DLL",
+                }
+            ));
+        }
+        for model in ModelMeta::all() {
+            if !bytes.windows(model.guid.len()).any(|w| w == model.guid.as_bytes()) {
+                return Err(format!(
+                    "{} was built from other model descriptions (it lacks the GUID {} of {}); rebuild it{}",
+                    path.display(),
+                    model.guid,
+                    model.model_identifier,
+                    match self {
+                        Platform::Linux64 => " with `cargo build --release`".to_string(),
+                        Platform::Win64 => format!(": {WINDOWS_BUILD}"),
+                    }
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Finds the Windows library cargo cross-compiled for [`WINDOWS_TARGET`]:
+/// `target/x86_64-pc-windows-gnu/release/wafer_fmu.dll` in the target folder of the
+/// running executable (`target/release/wafer-fmu`, or a test or example under it).
+pub fn find_windows_library() -> Result<PathBuf, String> {
+    let exe = std::env::current_exe().map_err(|e| format!("cannot locate the running executable: {e}"))?;
+    let mut tried = Vec::new();
+    for dir in exe.ancestors().skip(1).take(4) {
+        let p = dir.join(WINDOWS_TARGET).join("release").join(WINDOWS_LIBRARY_FILE);
+        if p.is_file() {
+            return Ok(p);
+        }
+        tried.push(p);
+    }
+    let expected = tried.get(1).or(tried.first()).map(|p| p.display().to_string()).unwrap_or_default();
+    Err(format!(
+        "binaries/win64 needs the Windows library {expected}, which does not exist; build it with: \
+         {WINDOWS_BUILD}; or pass --win64-library PATH"
+    ))
+}
+
+/// What to export besides the per-model archives.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExportOptions {
+    /// The shared library of each platform to package, in archive order.
+    pub libraries: Vec<(Platform, PathBuf)>,
+    /// Also write [`ssp::SSP_FILE`] with the three loop FMUs.
+    pub ssp: bool,
+}
+
+/// The default experiment of the exported descriptions: the scan's duration, 1 ms steps.
+pub fn default_experiment(cfg: &Config) -> Result<DefaultExperiment, String> {
     // Rounded to 1 ns so that the XML shows 6.796, not 6.795999999999999.
     let duration = (trajectory_of(cfg)?.duration() * 1e9).round() / 1e9;
-    let experiment = DefaultExperiment { start_time: 0.0, stop_time: duration, step_size: 1e-3 };
+    Ok(DefaultExperiment { start_time: 0.0, stop_time: duration, step_size: 1e-3 })
+}
+
+/// Writes one archive per model into `out`, with the linux64 `library`, and returns
+/// their paths.
+pub fn export(cfg: &Config, library: &Path, out: &Path) -> Result<Vec<PathBuf>, String> {
+    let opts = ExportOptions { libraries: vec![(Platform::Linux64, library.to_path_buf())], ssp: false };
+    export_with(cfg, &opts, out)
+}
+
+/// Writes one archive per model into `out` (and the SSP package when asked for) and
+/// returns their paths. Everything is built in memory and checked first, so a failure
+/// writes no file; each file is then written atomically.
+pub fn export_with(cfg: &Config, opts: &ExportOptions, out: &Path) -> Result<Vec<PathBuf>, String> {
+    if opts.libraries.is_empty() {
+        return Err("no platform to export a binary for".into());
+    }
+    let mut binaries = Vec::new();
+    for (platform, path) in &opts.libraries {
+        let bytes = std::fs::read(path)
+            .map_err(|e| format!("cannot read the {} library {}: {e}", platform.folder(), path.display()))?;
+        platform.check_library(&bytes, path)?;
+        binaries.push(Binary { platform: platform.folder(), extension: platform.extension(), bytes });
+    }
+    let experiment = default_experiment(cfg)?;
     let mut archives = Vec::new();
+    let mut built: Vec<(&str, Vec<u8>)> = Vec::new();
     for model in ModelMeta::all() {
+        let overrides = cfg.of(model.model_identifier);
+        let doc = html::render(model, &overrides, Some(experiment));
         let spec = ArchiveSpec {
             model,
-            overrides: cfg.of(model.model_identifier),
+            overrides,
             experiment: Some(experiment),
             binaries: &binaries,
-            extra: vec![],
+            extra: vec![(html::DOCUMENTATION_FILE.to_string(), doc.into_bytes())],
         };
-        archives.push((archive_path(out, model), build(&spec)?));
+        let bytes = build(&spec)?;
+        built.push((model.model_identifier, bytes.clone()));
+        archives.push((archive_path(out, model), bytes));
+    }
+    if opts.ssp {
+        archives.push((out.join(ssp::SSP_FILE), ssp::build(&built, experiment)?));
     }
     std::fs::create_dir_all(out)
         .map_err(|e| format!("cannot create the output folder {}: {e}", out.display()))?;

@@ -15,12 +15,14 @@ use super::model::Model;
 use super::resources::{resource_dir, StartValues, START_VALUES_FILE};
 use super::types::*;
 use crate::description::{ModelMeta, VarStore};
-use crate::models::{ControllerModel, PlantModel, TrajectoryModel};
+use crate::models::{ControllerModel, PlantModel, TestbedModel, TrajectoryModel};
 use std::any::Any;
+use std::collections::BTreeSet;
 use std::ffi::{CStr, CString};
 use std::os::raw::{c_char, c_int};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::ptr;
+use std::sync::{Mutex, MutexGuard};
 
 const LIVE: u64 = 0x5746_4d55_4c49_5645; // "WFMULIVE"
 const DEAD: u64 = 0x5746_4d55_4445_4144; // "WFMUDEAD"
@@ -35,6 +37,21 @@ struct StateHandle {
     magic: u64,
     guid: &'static str,
     snapshot: Box<dyn Any + Send>,
+}
+
+/// Addresses of the live instances. `fmi2FreeInstance` looks a pointer up here before it
+/// touches it, so a second `fmi2FreeInstance` of the same pointer is a no-op that reads no
+/// freed memory. (The other functions only check the magic word: a set lookup on every
+/// call would cost more than the call itself.)
+static INSTANCES: Mutex<BTreeSet<usize>> = Mutex::new(BTreeSet::new());
+/// Addresses of the live FMU states: every FMU-state function looks a state up here before
+/// it touches it, so a state freed before (through another copy of the pointer) is refused
+/// with a message instead of being read or freed twice.
+static STATES: Mutex<BTreeSet<usize>> = Mutex::new(BTreeSet::new());
+
+fn registry(set: &'static Mutex<BTreeSet<usize>>) -> MutexGuard<'static, BTreeSet<usize>> {
+    // Nothing panics while the lock is held; a poisoned set is still consistent.
+    set.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 /// The instance behind `c`, if `c` is one of ours and alive (best effort: a pointer that
@@ -252,6 +269,8 @@ fn instantiate(
         create::<ControllerModel>(logger, &start)
     } else if id == <PlantModel as Model>::Vars::meta().model_identifier {
         create::<PlantModel>(logger, &start)
+    } else if id == <TestbedModel as Model>::Vars::meta().model_identifier {
+        create::<TestbedModel>(logger, &start)
     } else {
         create::<TrajectoryModel>(logger, &start)
     };
@@ -293,13 +312,21 @@ pub unsafe extern "C" fn fmi2Instantiate(
         instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &functions, loggingOn != FMI2_FALSE)
     }));
     match r {
-        Ok(Some(component)) => Box::into_raw(Box::new(Handle { magic: LIVE, component })) as fmi2Component,
+        Ok(Some(component)) => {
+            let c = Box::into_raw(Box::new(Handle { magic: LIVE, component }));
+            registry(&INSTANCES).insert(c as usize);
+            c as fmi2Component
+        }
         _ => ptr::null_mut(),
     }
 }
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi2FreeInstance(c: fmi2Component) {
+    // Freed before (or never ours): do not touch it.
+    if !registry(&INSTANCES).remove(&(c as usize)) {
+        return;
+    }
     // SAFETY: see `handle`.
     if unsafe { handle(c) }.is_none() {
         return;
@@ -439,11 +466,12 @@ unsafe fn state_handle<'a>(
     if p.is_null() {
         return Err(null(function, "FMUstate"));
     }
-    if (p as usize) % std::mem::align_of::<StateHandle>() != 0 {
-        return Err(Refusal::error(format!("{function}: FMUstate is not a state of this FMU")));
+    if !registry(&STATES).contains(&(p as usize)) {
+        return Err(Refusal::error(format!(
+            "{function}: FMUstate is not a live state of this FMU (freed already, or never returned by fmi2GetFMUstate or fmi2DeSerializeFMUstate)"
+        )));
     }
-    // SAFETY: non-NULL, aligned; the host promises it came from fmi2GetFMUstate or
-    // fmi2DeSerializeFMUstate of this FMU.
+    // SAFETY: a live state created by `put_state` (registered there, unregistered when freed).
     let h = unsafe { &mut *p };
     if h.magic != STATE_LIVE {
         return Err(Refusal::error(format!("{function}: FMUstate is not a live state of this FMU (freed?)")));
@@ -467,8 +495,9 @@ unsafe fn put_state(
     // SAFETY: `out` was checked to be non-NULL by the caller.
     let current = unsafe { *out };
     if current.is_null() {
-        let h = Box::new(StateHandle { magic: STATE_LIVE, guid, snapshot });
-        unsafe { *out = Box::into_raw(h) as fmi2FMUstate };
+        let h = Box::into_raw(Box::new(StateHandle { magic: STATE_LIVE, guid, snapshot }));
+        registry(&STATES).insert(h as usize);
+        unsafe { *out = h as fmi2FMUstate };
     } else {
         let h = unsafe { state_handle(current, function, guid)? };
         h.snapshot = snapshot;
@@ -506,6 +535,9 @@ pub unsafe extern "C" fn fmi2FreeFMUstate(c: fmi2Component, FMUstate: *mut fmi2F
             return Ok(false);
         }
         let h = unsafe { state_handle(s, "fmi2FreeFMUstate", i.meta().guid)? };
+        if !registry(&STATES).remove(&(s as usize)) {
+            return Err(Refusal::error("fmi2FreeFMUstate: FMUstate was freed already"));
+        }
         h.magic = DEAD;
         // SAFETY: a live state created by Box::into_raw in put_state.
         drop(unsafe { Box::from_raw(h as *mut StateHandle) });

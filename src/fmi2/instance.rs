@@ -482,16 +482,18 @@ impl<M: Model> Component for Instance<M> {
         let Some(model) = self.s.model.as_mut() else {
             return Err(Refusal::error("fmi2DoStep: the model is not initialized"));
         };
-        if h > model.max_step() {
-            return Err(Refusal::error(format!(
-                "fmi2DoStep: communicationStepSize = {h} is longer than this model takes in one step ({} s); split it into shorter steps",
-                model.max_step()
-            )));
-        }
+        model
+            .check_step(h)
+            .map_err(|e| Refusal::error(format!("fmi2DoStep: communicationStepSize = {h}: {e}")))?;
         match model.do_step(&mut self.s.vars, t, h) {
-            Ok(()) => {
+            Ok(None) => {
                 self.s.time = end;
                 Ok(false)
+            }
+            Ok(Some(warning)) => {
+                self.s.time = end;
+                self.logger.log(Category::Warning, &format!("fmi2DoStep from t = {t}: {warning}"));
+                Ok(true)
             }
             Err(e) => {
                 self.s.fsm = FsmState::Error;

@@ -16,14 +16,17 @@ pub trait Model: Sized + Clone + Debug + PartialEq + Send + Serialize + Deserial
     fn initialize(vars: &mut Self::Vars, start_time: f64, warnings: &mut Vec<String>)
         -> Result<Self, String>;
 
-    /// The longest communication step the model accepts [s]; longer steps are refused
-    /// before any work, so a host cannot make one call run for hours.
-    fn max_step(&self) -> f64 {
-        f64::INFINITY
+    /// Checks a communication step size before any work (the framework has checked that
+    /// it is finite and positive). A refused step leaves the instance usable; models use it
+    /// to bound the work of one call, so a host cannot make one call run for hours.
+    fn check_step(&self, h: f64) -> Result<(), String> {
+        let _ = h;
+        Ok(())
     }
 
     /// Advances from `t` to `t + h` with the inputs and tunable parameters in `vars`, and
     /// writes the outputs at `t + h`. The framework has checked `t` and `h`. Must not
-    /// allocate on success.
-    fn do_step(&mut self, vars: &mut Self::Vars, t: f64, h: f64) -> Result<(), String>;
+    /// allocate on success. `Ok(Some(text))` completes the step with a warning (logged,
+    /// status fmi2Warning); `Err` puts the instance in the Error state.
+    fn do_step(&mut self, vars: &mut Self::Vars, t: f64, h: f64) -> Result<Option<String>, String>;
 }

@@ -60,7 +60,8 @@ impl StartValues {
             model.model_identifier, model.model_identifier
         );
         for (k, v) in values {
-            s.push_str(&format!("{k} = {v}\n"));
+            // Quoted: names like `plant.mass` are one key, not a dotted path.
+            s.push_str(&format!("{k:?} = {v}\n"));
         }
         s
     }

@@ -207,11 +207,15 @@ impl Model for ControllerModel {
     }
 
     /// At most 10^7 samples per communication step.
-    fn max_step(&self) -> f64 {
-        1e7 * self.period
+    fn check_step(&self, h: f64) -> Result<(), String> {
+        let max = 1e7 * self.period;
+        if h > max {
+            return Err(format!("longer than {max} s (10^7 samples); split it into shorter steps"));
+        }
+        Ok(())
     }
 
-    fn do_step(&mut self, vars: &mut Vars, t: f64, h: f64) -> Result<(), String> {
+    fn do_step(&mut self, vars: &mut Vars, t: f64, h: f64) -> Result<Option<String>, String> {
         let end = t + h;
         let tol = INSTANT_TOLERANCE * self.period;
         let sample = Sample {
@@ -231,6 +235,6 @@ impl Model for ControllerModel {
             Self::publish(vars, &self.pending);
             self.has_pending = false;
         }
-        Ok(())
+        Ok(None)
     }
 }

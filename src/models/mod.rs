@@ -4,10 +4,12 @@
 
 mod controller;
 mod plant;
+mod testbed;
 mod trajectory;
 
 pub use controller::{Algorithm, ControllerModel};
 pub use plant::PlantModel;
+pub use testbed::TestbedModel;
 pub use trajectory::TrajectoryModel;
 
 /// Sample instants and communication points closer than this fraction of a period are

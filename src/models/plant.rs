@@ -62,11 +62,15 @@ impl Model for PlantModel {
     }
 
     /// At most 10^7 RK4 substeps per communication step.
-    fn max_step(&self) -> f64 {
-        1e7 * self.plant.params().integrator_step
+    fn check_step(&self, h: f64) -> Result<(), String> {
+        let max = 1e7 * self.plant.params().integrator_step;
+        if h > max {
+            return Err(format!("longer than {max} s (10^7 RK4 substeps); split it into shorter steps"));
+        }
+        Ok(())
     }
 
-    fn do_step(&mut self, vars: &mut Vars, t: f64, h: f64) -> Result<(), String> {
+    fn do_step(&mut self, vars: &mut Vars, t: f64, h: f64) -> Result<Option<String>, String> {
         self.plant.set_inputs(vars.current, vars.external_force);
         self.plant.set_disturbance(vars.disturbance_amplitude, vars.disturbance_frequency);
         let before = self.plant.clone();
@@ -76,6 +80,6 @@ impl Model for PlantModel {
             return Err(format!("the plant state became non-finite between t = {t} and {}", t + h));
         }
         self.write(vars);
-        Ok(())
+        Ok(None)
     }
 }

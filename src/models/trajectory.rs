@@ -50,8 +50,8 @@ impl Model for TrajectoryModel {
         Ok(m)
     }
 
-    fn do_step(&mut self, vars: &mut Vars, t: f64, h: f64) -> Result<(), String> {
+    fn do_step(&mut self, vars: &mut Vars, t: f64, h: f64) -> Result<Option<String>, String> {
         self.write(vars, t + h);
-        Ok(())
+        Ok(None)
     }
 }

@@ -1,0 +1,403 @@
+//! Per-sample cost of the controllers, in pure Rust and through the FMI 2.0 C API; plant
+//! and trajectory doStep; the native closed loop of the full scan.
+//!
+//! * `controller_rust/<ALG>`: `Controller::step` on the sample stream below.
+//! * `controller_capi/<ALG>`: the controller FMU (the exported archive, dlopened by
+//!   [`wafer_fmu::fmi2::host::Fmu`]): one fmi2SetReal of the 4 inputs, one fmi2DoStep of one
+//!   sample period (1 ms), one fmi2GetReal of `current`. `algorithm` is set with
+//!   fmi2SetInteger before initialization (PID = 1, SMC = 2, FOSTA = 3, ANN_FSA = 4).
+//! * `model_capi/plant_doStep`: WaferStagePlant fmi2DoStep of 1 ms (10 RK4 substeps of
+//!   1e-4 s), the current changed (fmi2SetReal) every 16th step.
+//! * `model_capi/trajectory_doStep`: ScanTrajectory fmi2DoStep of 1 ms.
+//! * `closed_loop/native_scan`: `wafer_fmu::master::simulate` of the full scan (6.796 s at
+//!   1 kHz, three FMUs, Jacobi), instantiation and termination included.
+//!
+//! The sample stream is the scan reference (position, velocity, acceleration of the default
+//! trajectory) with a measured position off by a few micrometres (two sinusoids): the
+//! tracking error a controller sees in the loop. Every instance (Rust or FMU) runs one
+//! scan (6796 samples) and is then reset and re-initialized outside the timed region, so
+//! that the simulated time stays within the scan.
+//!
+//! Before timing, the pure-Rust controllers are checked to produce, bit for bit, the
+//! currents of the FMU (same parameters: the FMU's start values).
+//!
+//! Archives: `$WAFER_FMU_DIST` when it holds the three `.fmu` (benches/run.sh exports
+//! them there, for the Python loop too), otherwise exported to a temporary folder with
+//! `wafer_fmu::export::export`.
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use std::hint::black_box;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+use wafer_fmu::control::ann_fsa::{AnnFsa, AnnFsaParams};
+use wafer_fmu::control::fosta::{Fosta, FostaParams};
+use wafer_fmu::control::pid::{Pid, PidParams};
+use wafer_fmu::control::smc::{Smc, SmcParams};
+use wafer_fmu::control::{CommonParams, Controller, Sample};
+use wafer_fmu::description::wafer_stage_controller::Vars;
+use wafer_fmu::export::config::Config;
+use wafer_fmu::fmi2::host::{Fmu, Slave};
+use wafer_fmu::master::{simulate, LoopFmus, LoopSetup};
+use wafer_fmu::trajectory::{Trajectory, TrajectoryParams};
+
+const T: f64 = 1e-3;
+const ALGORITHMS: [(&str, i32); 4] = [("PID", 1), ("SMC", 2), ("FOSTA", 3), ("ANN_FSA", 4)];
+
+// ------------------------------------------------------------------ archives
+
+/// The folder with the three archives (and the temporary folder to keep alive).
+fn archives() -> (PathBuf, Option<tempfile::TempDir>) {
+    let names = ["ScanTrajectory.fmu", "WaferStageController.fmu", "WaferStagePlant.fmu"];
+    if let Some(d) = std::env::var_os("WAFER_FMU_DIST").map(PathBuf::from) {
+        if names.iter().all(|n| d.join(n).is_file()) {
+            return (d, None);
+        }
+        eprintln!("WAFER_FMU_DIST={} lacks the archives: exporting to a temporary folder", d.display());
+    }
+    let tmp = tempfile::Builder::new().prefix("wafer-fmu-bench-").tempdir().unwrap();
+    let lib = wafer_fmu::export::find_library().unwrap();
+    wafer_fmu::export::export(&Config::default(), &lib, tmp.path()).unwrap();
+    (tmp.path().to_path_buf(), Some(tmp))
+}
+
+// ------------------------------------------------------------------ the sample stream
+
+/// One scan of samples: the reference and a measured position a few um off.
+fn stream() -> Vec<Sample> {
+    let traj = Trajectory::new(TrajectoryParams::default()).unwrap();
+    let n = (traj.duration() / T).round() as usize;
+    (0..n)
+        .map(|k| {
+            let t = k as f64 * T;
+            let r = traj.eval(t);
+            let e = 3e-6 * (2.0 * std::f64::consts::PI * 5.0 * t).sin()
+                + 1e-6 * (2.0 * std::f64::consts::PI * 37.0 * t + 0.3).sin();
+            Sample {
+                position_measured: r.position + e,
+                reference_position: r.position,
+                reference_velocity: r.velocity,
+                reference_acceleration: r.acceleration,
+            }
+        })
+        .collect()
+}
+
+fn inputs(s: &Sample) -> [f64; 4] {
+    [s.position_measured, s.reference_position, s.reference_velocity, s.reference_acceleration]
+}
+
+// ------------------------------------------------------------------ pure-Rust controllers
+
+/// The four controllers, built with the FMU's start values (the mapping of
+/// src/models/controller.rs), called through an enum as the FMU does.
+enum AnyRust {
+    Pid(Pid),
+    Smc(Smc),
+    Fosta(Fosta),
+    AnnFsa(Box<AnnFsa>),
+}
+
+impl AnyRust {
+    fn new(algorithm: i32) -> AnyRust {
+        let v = Vars::default();
+        let common = CommonParams {
+            sample_period: v.sample_period,
+            a_nominal: v.A_nominal,
+            b_nominal: v.B_nominal,
+            current_limit: v.current_limit,
+        };
+        let fosta = FostaParams {
+            common,
+            length_unit: v.length_unit,
+            eta: v.eta,
+            sig_exponent: v.sig_exponent,
+            alpha1: v.alpha1,
+            alpha2: v.alpha2,
+            h1: v.h1,
+            h2: v.h2,
+            ..FostaParams::default()
+        };
+        match algorithm {
+            1 => AnyRust::Pid(
+                Pid::new(PidParams {
+                    common,
+                    crossover_frequency: v.pid_crossover_frequency,
+                    feedforward: v.pid_feedforward,
+                })
+                .unwrap(),
+            ),
+            2 => AnyRust::Smc(
+                Smc::new(SmcParams {
+                    common,
+                    lambda: v.smc_lambda,
+                    gain: v.smc_gain,
+                    boundary_layer: v.smc_boundary_layer,
+                })
+                .unwrap(),
+            ),
+            3 => AnyRust::Fosta(Fosta::new(fosta).unwrap()),
+            _ => AnyRust::AnnFsa(Box::new(
+                AnnFsa::new(AnnFsaParams {
+                    rho: v.rho,
+                    gamma: v.gamma,
+                    nn_width: v.nn_width,
+                    kappa: v.kappa,
+                    nn_input_scale_z: v.nn_input_scale_z,
+                    nn_input_scale_dz: v.nn_input_scale_dz,
+                    dz_filter_cutoff: v.dz_filter_cutoff,
+                    w_max: v.w_max,
+                    leakage: v.leakage,
+                    ..AnnFsaParams::with_fosta(fosta)
+                })
+                .unwrap(),
+            )),
+        }
+    }
+
+    #[inline]
+    fn step(&mut self, s: &Sample) -> f64 {
+        let c = match self {
+            AnyRust::Pid(c) => c.step(s),
+            AnyRust::Smc(c) => c.step(s),
+            AnyRust::Fosta(c) => c.step(s),
+            AnyRust::AnnFsa(c) => c.step(s),
+        };
+        c.expect("controller step").current
+    }
+
+    fn reset(&mut self) {
+        match self {
+            AnyRust::Pid(c) => c.reset(),
+            AnyRust::Smc(c) => c.reset(),
+            AnyRust::Fosta(c) => c.reset(),
+            AnyRust::AnnFsa(c) => c.reset(),
+        }
+    }
+}
+
+// ------------------------------------------------------------------ FMU instances
+
+/// A controller instance with `algorithm`, initialized at t = 0 without stop time.
+fn controller_slave(fmu: &Fmu, algorithm: i32) -> Slave<'_> {
+    let mut s = fmu.instantiate("controller", false).unwrap();
+    init_controller(&mut s, fmu, algorithm);
+    s
+}
+
+fn init_controller(s: &mut Slave<'_>, fmu: &Fmu, algorithm: i32) {
+    let (_, vr) = fmu.variable("algorithm").unwrap();
+    s.set_integer(&[vr], &[algorithm]).unwrap();
+    s.setup_experiment(0.0, None).unwrap();
+    s.enter_initialization_mode().unwrap();
+    s.exit_initialization_mode().unwrap();
+}
+
+fn init(s: &mut Slave<'_>) {
+    s.setup_experiment(0.0, None).unwrap();
+    s.enter_initialization_mode().unwrap();
+    s.exit_initialization_mode().unwrap();
+}
+
+/// Runs `iters` calls of `step(state, k)`, k the sample index within the scan, and
+/// `reset(state)` (untimed) whenever a scan of `len` samples is complete. Returns the time of
+/// the steps only.
+fn timed_scans<S>(
+    iters: u64,
+    k: &mut usize,
+    len: usize,
+    state: &mut S,
+    mut step: impl FnMut(&mut S, usize),
+    mut reset: impl FnMut(&mut S),
+) -> Duration {
+    let mut total = Duration::ZERO;
+    let mut left = iters;
+    while left > 0 {
+        if *k == len {
+            reset(state);
+            *k = 0;
+        }
+        let batch = left.min((len - *k) as u64) as usize;
+        let start = Instant::now();
+        for i in *k..*k + batch {
+            step(state, i);
+        }
+        total += start.elapsed();
+        *k += batch;
+        left -= batch as u64;
+    }
+    total
+}
+
+/// The FMU's currents against the pure-Rust controller's for the first `n` samples.
+fn check_same_currents(fmu: &Fmu, algorithm: i32, name: &str, samples: &[Sample], n: usize) {
+    let ins = [
+        fmu.real("position_measured").unwrap(),
+        fmu.real("reference_position").unwrap(),
+        fmu.real("reference_velocity").unwrap(),
+        fmu.real("reference_acceleration").unwrap(),
+    ];
+    let out = [fmu.real("current").unwrap()];
+    let mut slave = controller_slave(fmu, algorithm);
+    let mut rust = AnyRust::new(algorithm);
+    let mut u = [0.0];
+    for (k, s) in samples.iter().take(n).enumerate() {
+        slave.set_real(&ins, &inputs(s)).unwrap();
+        slave.do_step(k as f64 * T, T).unwrap();
+        slave.get_real(&out, &mut u).unwrap();
+        let r = rust.step(s);
+        if u[0].to_bits() != r.to_bits() {
+            eprintln!(
+                "WARNING {name}: the FMU and the pure-Rust controller differ at sample {k} ({} vs {r}): \
+                 benches/fmi.rs no longer builds the controller with the FMU's parameters",
+                u[0]
+            );
+            return;
+        }
+    }
+}
+
+// ------------------------------------------------------------------ benchmarks
+
+fn controllers(c: &mut Criterion, dir: &Path, samples: &[Sample]) {
+    let fmu = Fmu::open(&dir.join("WaferStageController.fmu")).unwrap();
+    let ins = [
+        fmu.real("position_measured").unwrap(),
+        fmu.real("reference_position").unwrap(),
+        fmu.real("reference_velocity").unwrap(),
+        fmu.real("reference_acceleration").unwrap(),
+    ];
+    let out = [fmu.real("current").unwrap()];
+    let values: Vec<[f64; 4]> = samples.iter().map(inputs).collect();
+    let len = samples.len();
+    for (name, alg) in ALGORITHMS {
+        check_same_currents(&fmu, alg, name, samples, 2000);
+    }
+
+    let mut group = c.benchmark_group("controller_rust");
+    group.warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
+    for (name, alg) in ALGORITHMS {
+        let mut ctrl = AnyRust::new(alg);
+        let mut k = 0;
+        group.bench_function(BenchmarkId::from_parameter(name), |b| {
+            b.iter_custom(|iters| {
+                timed_scans(
+                    iters,
+                    &mut k,
+                    len,
+                    &mut ctrl,
+                    |c, i| {
+                        black_box(c.step(black_box(&samples[i])));
+                    },
+                    |c| c.reset(),
+                )
+            })
+        });
+    }
+    group.finish();
+
+    let mut group = c.benchmark_group("controller_capi");
+    group.warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
+    for (name, alg) in ALGORITHMS {
+        let mut slave = controller_slave(&fmu, alg);
+        let mut k = 0;
+        group.bench_function(BenchmarkId::from_parameter(name), |b| {
+            b.iter_custom(|iters| {
+                timed_scans(
+                    iters,
+                    &mut k,
+                    len,
+                    &mut slave,
+                    |s, i| {
+                        let mut u = [0.0];
+                        s.set_real(&ins, black_box(&values[i])).unwrap();
+                        s.do_step(i as f64 * T, T).unwrap();
+                        s.get_real(&out, &mut u).unwrap();
+                        black_box(u[0]);
+                    },
+                    |s| {
+                        s.reset().unwrap();
+                        init_controller(s, &fmu, alg);
+                    },
+                )
+            })
+        });
+    }
+    group.finish();
+}
+
+fn models(c: &mut Criterion, dir: &Path, scan_len: usize) {
+    let mut group = c.benchmark_group("model_capi");
+    group.warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
+
+    let plant = Fmu::open(&dir.join("WaferStagePlant.fmu")).unwrap();
+    let current = [plant.real("current").unwrap()];
+    let mut slave = plant.instantiate("plant", false).unwrap();
+    init(&mut slave);
+    let mut k = 0;
+    group.bench_function("plant_doStep", |b| {
+        b.iter_custom(|iters| {
+            timed_scans(
+                iters,
+                &mut k,
+                scan_len,
+                &mut slave,
+                |s, i| {
+                    if i % 16 == 0 {
+                        let u = 0.5 * (2.0 * std::f64::consts::PI * 2.0 * i as f64 * T).sin();
+                        s.set_real(&current, &[u]).unwrap();
+                    }
+                    s.do_step(i as f64 * T, T).unwrap();
+                },
+                |s| {
+                    s.reset().unwrap();
+                    init(s);
+                },
+            )
+        })
+    });
+    drop(slave);
+
+    let traj = Fmu::open(&dir.join("ScanTrajectory.fmu")).unwrap();
+    let mut slave = traj.instantiate("trajectory", false).unwrap();
+    init(&mut slave);
+    let mut k = 0;
+    group.bench_function("trajectory_doStep", |b| {
+        b.iter_custom(|iters| {
+            timed_scans(
+                iters,
+                &mut k,
+                scan_len,
+                &mut slave,
+                |s, i| s.do_step(i as f64 * T, T).unwrap(),
+                |s| {
+                    s.reset().unwrap();
+                    init(s);
+                },
+            )
+        })
+    });
+    drop(slave);
+    group.finish();
+}
+
+fn closed_loop(c: &mut Criterion, dir: &Path, scan_len: usize) {
+    let fmus = LoopFmus::open(dir).unwrap();
+    let setup = LoopSetup::default();
+    let trace = simulate(&fmus, &setup).unwrap();
+    assert_eq!(trace.time.len(), scan_len + 1, "the scan has {scan_len} steps");
+    let mut group = c.benchmark_group("closed_loop");
+    group.sample_size(20).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(4));
+    group.bench_function("native_scan", |b| b.iter(|| black_box(simulate(&fmus, &setup).unwrap())));
+    group.finish();
+}
+
+fn bench(c: &mut Criterion) {
+    let (dir, _tmp) = archives();
+    let samples = stream();
+    controllers(c, &dir, &samples);
+    models(c, &dir, samples.len());
+    closed_loop(c, &dir, samples.len());
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

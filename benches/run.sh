@@ -1,0 +1,134 @@
+#!/usr/bin/env bash
+# Every benchmark in one run, and the table of the ratios measured in that run:
+#
+#   bash benches/run.sh
+#
+# 1. builds the release cdylib and `wafer-fmu`, exports the three archives to
+#    target/bench-fmus (the native benches and the fmpy loop use the same archives);
+# 2. cargo bench: benches/fractional.rs (compressed vs full GL after n samples),
+#    benches/fmi.rs (controllers in pure Rust and through the C API, plant and trajectory
+#    doStep, the native closed loop of the full scan) and benches/footprint.rs (serialized
+#    FMU state sizes, resident memory over 1e7 ANN-FSA samples);
+# 3. benches/fmpy_loop.py with the project's virtualenv (.venv, created from
+#    tests/python/requirements.txt when missing): the fmpy FMU2Slave Jacobi loop, and the
+#    same loop with a pythonfmu plant;
+# 4. prints the table (and writes it to target/bench-results/table.md).
+#
+# Criterion's figures are the point estimates of target/bench-results/criterion/*/new/
+# estimates.json (the slope of the linear fit when there is one, else the mean). Takes a
+# few minutes on 2 cores. Other load on the machine (a build) shows up in the figures.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+out=target/bench-results
+dist=target/bench-fmus
+rm -rf "$out"
+mkdir -p "$out"
+export CRITERION_HOME="$PWD/$out/criterion"
+
+echo "== Build and export the archives to $dist"
+cargo build --release
+./target/release/wafer-fmu export --out "$dist"
+export WAFER_FMU_DIST="$PWD/$dist"
+
+echo "== cargo bench"
+cargo bench --bench fractional --bench fmi
+WAFER_BENCH_JSON="$PWD/$out/footprint.json" cargo bench --bench footprint
+
+echo "== fmpy loops"
+venv=.venv
+req=tests/python/requirements.txt
+stamp="$venv/.requirements.sha256"
+want=$(sha256sum "$req" | cut -d' ' -f1)
+if [ ! -x "$venv/bin/python" ] || [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
+  python3 -m venv "$venv"
+  "$venv/bin/pip" install --quiet --disable-pip-version-check -r "$req"
+  echo "$want" > "$stamp"
+fi
+"$venv/bin/python" benches/fmpy_loop.py --fmus "$dist" --json "$out/fmpy.json"
+
+echo
+"$venv/bin/python" - "$out" <<'EOF'
+import json, subprocess, sys
+from pathlib import Path
+
+out = Path(sys.argv[1])
+crit = out / "criterion"
+
+
+def ns(bench: str) -> float:
+    """Criterion's point estimate [ns] of `group/function[/value]`."""
+    est = json.loads((crit / bench / "new" / "estimates.json").read_text())
+    e = est.get("slope") or est["mean"]
+    return e["point_estimate"]
+
+
+def cpu() -> str:
+    for line in subprocess.run(["lscpu"], capture_output=True, text=True).stdout.splitlines():
+        if line.startswith("Model name:"):
+            return line.split(":", 1)[1].strip()
+    return "unknown"
+
+
+def t(v: float) -> str:
+    for unit, f in (("s", 1e9), ("ms", 1e6), ("us", 1e3)):
+        if v >= f:
+            return f"{v / f:.3g} {unit}"
+    return f"{v:.3g} ns"
+
+
+fmpy = json.loads((out / "fmpy.json").read_text())
+foot = json.loads((out / "footprint.json").read_text())
+rows = []  # (what, figure, target, met)
+
+
+def row(what, figure, target="", met=None):
+    rows.append((what, figure, target, "" if met is None else ("yes" if met else "**no**")))
+
+
+sizes = [1000, 10000, 100000, 1000000]
+comp = {n: ns(f"fractional/compressed/{n}") for n in sizes}
+full = {n: ns(f"fractional/full_gl/{n}") for n in sizes}
+for n in sizes:
+    row(f"fractional push after n = {n:.0e}: compressed / full GL", f"{t(comp[n])} / {t(full[n])}")
+flat = comp[1000000] / comp[1000]
+row("fractional: compressed at 1e6 / at 1e3", f"{flat:.3f}x", "<= 1.1x", flat <= 1.1)
+gap = full[100000] / comp[100000]
+row("fractional: full GL / compressed at 1e5", f"{gap:.0f}x", "> 1000x", gap > 1000)
+gap6 = full[1000000] / comp[1000000]
+row("fractional: full GL / compressed at 1e6", f"{gap6:.0f}x")
+
+for alg in ("PID", "SMC", "FOSTA", "ANN_FSA"):
+    r, c = ns(f"controller_rust/{alg}"), ns(f"controller_capi/{alg}")
+    target, met = ("<= 1.5x", c / r <= 1.5) if alg == "ANN_FSA" else ("", None)
+    row(f"controller {alg}: C API (SetReal 4 + DoStep + GetReal 1) / pure Rust step",
+        f"{t(c)} / {t(r)} = {c / r:.2f}x (overhead {c - r:.0f} ns)", target, met)
+row("plant fmi2DoStep (1 ms, 10 RK4 substeps)", t(ns("model_capi/plant_doStep")))
+row("trajectory fmi2DoStep (1 ms)", t(ns("model_capi/trajectory_doStep")))
+
+scan = ns("closed_loop/native_scan")
+steps = fmpy["fmpy"]["steps"]
+sim_time = steps * 1e-3
+row("native closed loop, full scan (3 FMUs, master::simulate)",
+    f"{t(scan)} per scan, {scan / steps:.0f} ns per step, real-time factor {sim_time / (scan * 1e-9):.0f}")
+for key, label in (("fmpy", "fmpy FMU2Slave loop"), ("fmpy_pythonfmu_plant", "fmpy loop with pythonfmu plant")):
+    f = fmpy[key]["median_s"] * 1e9
+    target, met = (">= 100x", f / scan >= 100) if key == "fmpy" else ("", None)
+    row(f"{label}, full scan: time / native closed loop",
+        f"{t(f)} / {t(scan)} = {f / scan:.1f}x (real-time factor {sim_time / (f * 1e-9):.1f})", target, met)
+
+s = foot["state_size"]
+for m in s["models"]:
+    row(f"serialized FMU state, {m['model']}: after {s['small_samples']:.0e} / {s['large_samples']:.0e} samples",
+        f"{m['small']} B / {m['large']} B", "constant", m["small"] == m["large"])
+r = foot["rss"]
+row(f"VmRSS, ANN_FSA via C API: after {r['small_samples']:.0e} / {r['large_samples']:.0e} samples",
+    f"{r['small_kb']} kB / {r['large_kb']} kB ({r['large_kb'] / r['small_kb']:.3f}x)")
+
+lines = [f"CPU: {cpu()} ({subprocess.run(['nproc'], capture_output=True, text=True).stdout.strip()} cores)", "",
+         "| measurement | figure | target | met |", "| --- | --- | --- | --- |"]
+lines += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows]
+text = "\n".join(lines)
+print(text)
+(out / "table.md").write_text(text + "\n")
+EOF
