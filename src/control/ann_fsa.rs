@@ -67,10 +67,9 @@
 //! the projection `||W|| <= w_max` (`w_max = 0`: off) and sigma-leakage (`leakage = 0`: off).
 
 use super::fosta::{phi2, Fosta, FostaParams};
-use super::fractional::GlDesign;
 use super::{
-    check_command, require_half_open, require_non_negative, require_positive, Command, CommonParams,
-    Controller, ErrorHistory, ParamError, Sample, StepError,
+    check_command, require_half_open, require_non_negative, require_positive, Command, Controller,
+    ErrorHistory, ParamError, Sample, StepError,
 };
 use nalgebra::SVector;
 use serde::{Deserialize, Serialize};
@@ -105,27 +104,14 @@ pub fn theorem_h1_min(rho: f64) -> f64 {
     (rho * rho + rho + 0.5).max((rho * rho + 3.0 * rho + 1.0) / 2.0)
 }
 
-/// ANN-FSA parameters: FOSTA's (same names, same meaning) and the network's.
+/// ANN-FSA parameters: FOSTA's (the super-twisting part, same names and meaning) and the
+/// network's.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct AnnFsaParams {
-    /// Shared sample period, nominal model and current limit (SI).
-    pub common: CommonParams,
-    /// Length unit L \[m\] (default 0.001), > 0. See [`FostaParams::length_unit`].
-    pub length_unit: f64,
-    /// Fractional order `eta` in (0, 1) (default 0.5).
-    pub eta: f64,
-    /// Exponent `a` in (0, 1] of `sig^a(e)` (default 0.5).
-    pub sig_exponent: f64,
-    /// `alpha1 >= 0` (default 0.001).
-    pub alpha1: f64,
-    /// `alpha2 > 0` \[1/s\] (default 175).
-    pub alpha2: f64,
-    /// `h1 > 0` (default 500).
-    pub h1: f64,
-    /// `h2 > 0` (default 30, the paper's experiment; Theorem 1 wants [`theorem_h2`]).
-    pub h2: f64,
-    /// Design of the compressed fractional operator.
-    pub fractional: GlDesign,
+    /// The FOSTA core: sample period, nominal model, current limit, length unit, eta, a,
+    /// alpha1, alpha2, h1, h2 (default 30, the paper's experiment; Theorem 1 wants
+    /// [`theorem_h2`]) and the fractional operator's design.
+    pub fosta: FostaParams,
     /// `rho > 0` of the adaptive law and Theorem 1 (default 0.2).
     pub rho: f64,
     /// Adaptation gain `gamma >= 0` (default 1; 0 freezes W = 0 and gives FOSTA).
@@ -161,21 +147,13 @@ impl AnnFsaParams {
     /// The paper's values with `h2 = rho^2 + rho (1 + h1)` (100.24) as Theorem 1 requires.
     pub fn theorem() -> Self {
         let p = Self::default();
-        AnnFsaParams { h2: theorem_h2(p.rho, p.h1), ..p }
+        AnnFsaParams { fosta: FostaParams { h2: theorem_h2(p.rho, p.fosta.h1), ..p.fosta }, ..p }
     }
 
     /// FOSTA's parameters `f` with the paper's network.
     pub fn with_fosta(f: FostaParams) -> Self {
         AnnFsaParams {
-            common: f.common,
-            length_unit: f.length_unit,
-            eta: f.eta,
-            sig_exponent: f.sig_exponent,
-            alpha1: f.alpha1,
-            alpha2: f.alpha2,
-            h1: f.h1,
-            h2: f.h2,
-            fractional: f.fractional,
+            fosta: f,
             rho: 0.2,
             gamma: 1.0,
             nn_width: 50.0,
@@ -190,40 +168,30 @@ impl AnnFsaParams {
 
     /// The FOSTA part of these parameters.
     pub fn fosta(&self) -> FostaParams {
-        FostaParams {
-            common: self.common,
-            length_unit: self.length_unit,
-            eta: self.eta,
-            sig_exponent: self.sig_exponent,
-            alpha1: self.alpha1,
-            alpha2: self.alpha2,
-            h1: self.h1,
-            h2: self.h2,
-            fractional: self.fractional,
-        }
+        self.fosta
     }
 
     /// Theorem 1's `h2 = rho^2 + rho (1 + h1)` for these `rho`, `h1`.
     pub fn theorem_h2(&self) -> f64 {
-        theorem_h2(self.rho, self.h1)
+        theorem_h2(self.rho, self.fosta.h1)
     }
 
     /// Whether `h2` equals Theorem 1's value (to 1e-9 relative).
     pub fn h2_satisfies_theorem(&self) -> bool {
         let want = self.theorem_h2();
-        (self.h2 - want).abs() <= 1e-9 * want.abs().max(1.0)
+        (self.fosta.h2 - want).abs() <= 1e-9 * want.abs().max(1.0)
     }
 
     /// Whether `h1` satisfies Theorem 1's lower bound [`theorem_h1_min`].
     pub fn h1_satisfies_theorem(&self) -> bool {
-        self.h1 >= theorem_h1_min(self.rho)
+        self.fosta.h1 >= theorem_h1_min(self.rho)
     }
 
     /// Theorem 1's region `|Phi1(z)| <= |eps| / G` with
     /// `G = min(sqrt(2 h1 - rho) - 1 - rho, -rho + (2 h1 - 1)/(2 (rho + 1)))` (SPEC 4.6 #5,
     /// #6); `None` when `G <= 0` (no certified region). 30.42 with the paper's values.
     pub fn theorem_region_gain(&self) -> Option<f64> {
-        let (h1, rho) = (self.h1, self.rho);
+        let (h1, rho) = (self.fosta.h1, self.rho);
         let g = ((2.0 * h1 - rho).sqrt() - 1.0 - rho).min(-rho + (2.0 * h1 - 1.0) / (2.0 * (rho + 1.0)));
         (g > 0.0).then_some(g)
     }
@@ -234,12 +202,16 @@ impl AnnFsaParams {
         if !self.h2_satisfies_theorem() {
             parts.push(format!(
                 "h2 = {} differs from Theorem 1's h2 = rho^2 + rho (1 + h1) = {}",
-                self.h2,
+                self.fosta.h2,
                 self.theorem_h2()
             ));
         }
         if !self.h1_satisfies_theorem() {
-            parts.push(format!("h1 = {} is below Theorem 1's bound {}", self.h1, theorem_h1_min(self.rho)));
+            parts.push(format!(
+                "h1 = {} is below Theorem 1's bound {}",
+                self.fosta.h1,
+                theorem_h1_min(self.rho)
+            ));
         }
         (!parts.is_empty())
             .then(|| format!("{}: the stability proof does not cover these gains", parts.join("; ")))
@@ -258,7 +230,7 @@ impl AnnFsaParams {
         require_non_negative("dz_filter_cutoff", self.dz_filter_cutoff)?;
         require_non_negative("w_max", self.w_max)?;
         require_non_negative("leakage", self.leakage)?;
-        let limit = 1.0 / self.common.sample_period;
+        let limit = 1.0 / self.fosta.common.sample_period;
         if self.leakage >= limit {
             return Err(ParamError {
                 name: "leakage",
@@ -288,7 +260,7 @@ impl AnnFsa {
     pub fn new(params: AnnFsaParams) -> Result<Self, ParamError> {
         params.validate()?;
         let fosta = Fosta::new(params.fosta())?;
-        let filter_gain = -(-2.0 * PI * params.dz_filter_cutoff * params.common.sample_period).exp_m1();
+        let filter_gain = -(-2.0 * PI * params.dz_filter_cutoff * params.fosta.common.sample_period).exp_m1();
         Ok(AnnFsa {
             params,
             fosta,
@@ -318,7 +290,7 @@ impl AnnFsa {
     fn phi1_slope(&self, z: f64, hh: f64) -> f64 {
         let p = &self.params;
         if p.gamma > 0.0 && hh > 0.0 {
-            (0.5 / z.abs().sqrt()).min(p.kappa / (p.common.sample_period * p.gamma * hh))
+            (0.5 / z.abs().sqrt()).min(p.kappa / (p.fosta.common.sample_period * p.gamma * hh))
         } else {
             0.0
         }
@@ -329,7 +301,7 @@ impl AnnFsa {
         let p = &self.params;
         let drive = (1.0 + p.rho) * phi2(z) - self.phi1_slope(z, h.norm_squared()) * omega;
         let mut w =
-            self.weights + (h * (p.gamma * drive) - self.weights * p.leakage) * p.common.sample_period;
+            self.weights + (h * (p.gamma * drive) - self.weights * p.leakage) * p.fosta.common.sample_period;
         if p.w_max > 0.0 {
             let norm = w.norm();
             if norm > p.w_max {
@@ -345,7 +317,7 @@ impl Controller for AnnFsa {
         let terms = self.fosta.evaluate(s)?;
         let p = &self.params;
         let mut z_history = self.z_history;
-        let dz_raw = z_history.difference(terms.z, p.common.sample_period);
+        let dz_raw = z_history.difference(terms.z, p.fosta.common.sample_period);
         let dz =
             if p.dz_filter_cutoff > 0.0 { self.dz + self.filter_gain * (dz_raw - self.dz) } else { dz_raw };
         let h = gaussian_basis([terms.z * p.nn_input_scale_z, dz * p.nn_input_scale_dz], p.nn_width);
@@ -376,6 +348,7 @@ mod tests {
     use super::*;
     use crate::control::fosta::phi1;
     use crate::control::test_support::{run_loop, scan_sample, PlantCase};
+    use crate::control::CommonParams;
 
     #[test]
     fn gamma_zero_is_fosta_bit_for_bit() {
@@ -407,10 +380,10 @@ mod tests {
 
     /// Recomputes z, z' and the weights of two samples from the formulas of SPEC 4.4/4.5.
     fn hand_check(p: AnnFsaParams, e0: f64, e1: f64) -> (NnVector, NnVector, bool) {
-        let (t, l) = (p.common.sample_period, p.length_unit);
+        let (t, l) = (p.fosta.common.sample_period, p.fosta.length_unit);
         let mut ann = AnnFsa::new(p).unwrap();
-        let beta = 1.0 - p.eta;
-        let sig = |x: f64| x.signum() * x.abs().powf(p.sig_exponent);
+        let beta = 1.0 - p.fosta.eta;
+        let sig = |x: f64| x.signum() * x.abs().powf(p.fosta.sig_exponent);
         let sgn = |x: f64| {
             if x > 0.0 {
                 1.0
@@ -435,7 +408,7 @@ mod tests {
         let c0 = ann.step(&Sample { position_measured: e0, ..Default::default() }).unwrap();
         let (el0, el1) = (e0 / l, e1 / l);
         let i0 = t.powf(beta) * sig(el0);
-        let z0 = p.alpha1 * i0 + p.alpha2 * el0;
+        let z0 = p.fosta.alpha1 * i0 + p.fosta.alpha2 * el0;
         assert!((c0.sliding_variable - z0).abs() <= 1e-14 * z0.abs());
         let h0 = basis([z0 * p.nn_input_scale_z, 0.0]);
         let (s0, _) = slope(z0, &h0);
@@ -448,7 +421,7 @@ mod tests {
         let c1 = ann.step(&Sample { position_measured: e1, ..Default::default() }).unwrap();
         let de1 = (e1 - e0) / t / l;
         let i1 = t.powf(beta) * (sig(el1) + beta * sig(el0));
-        let z1 = de1 + p.alpha1 * i1 + p.alpha2 * el1;
+        let z1 = de1 + p.fosta.alpha1 * i1 + p.fosta.alpha2 * el1;
         assert!((c1.sliding_variable - z1).abs() <= 1e-12 * z1.abs());
         let dz_raw = (z1 - z0) / t;
         let dz = if p.dz_filter_cutoff > 0.0 {
@@ -463,8 +436,8 @@ mod tests {
             "u_1 uses W_1: {} vs {f_hat}",
             c1.nn_estimate
         );
-        assert!((c1.u_nn + f_hat * l / p.common.b_nominal).abs() <= 1e-12 * c1.u_nn.abs());
-        let omega1 = -t * p.h2 * 0.5 * sgn(z0);
+        assert!((c1.u_nn + f_hat * l / p.fosta.common.b_nominal).abs() <= 1e-12 * c1.u_nn.abs());
+        let omega1 = -t * p.fosta.h2 * 0.5 * sgn(z0);
         let (s1, capped) = slope(z1, &h1);
         let w2 = w1 + t * (p.gamma * ((1.0 + p.rho) * 0.5 * sgn(z1) - s1 * omega1) * h1 - p.leakage * w1);
         (project(w2), *ann.weights(), capped)
@@ -537,8 +510,13 @@ mod tests {
         assert!((theorem_h1_min(0.2) - 0.82).abs() < 1e-15);
         let g = p.theorem_region_gain().unwrap();
         assert!((g - ((999.8f64).sqrt() - 1.2)).abs() < 1e-12, "{g}");
-        assert!(AnnFsaParams { h1: 0.3, ..p }.theorem_region_gain().is_none());
-        assert!(AnnFsaParams { h1: 0.3, ..t }.theorem_warning().unwrap().contains("below"));
+        assert!(AnnFsaParams { fosta: FostaParams { h1: 0.3, ..p.fosta }, ..p }
+            .theorem_region_gain()
+            .is_none());
+        assert!(AnnFsaParams { fosta: FostaParams { h1: 0.3, ..t.fosta }, ..t }
+            .theorem_warning()
+            .unwrap()
+            .contains("below"));
         // phi1 of the core, for completeness of the law: Phi1(-4) = -2.
         assert_eq!(phi1(-4.0), -2.0);
     }
@@ -640,17 +618,17 @@ mod tests {
     #[test]
     fn rejects_every_invalid_parameter() {
         let d = AnnFsaParams::default();
-        let c = d.common;
+        let c = d.fosta.common;
         let cases = [
-            (AnnFsaParams { eta: 0.0, ..d }, "eta"),
-            (AnnFsaParams { eta: 1.5, ..d }, "eta"),
-            (AnnFsaParams { sig_exponent: 0.0, ..d }, "sig_exponent"),
-            (AnnFsaParams { sig_exponent: 2.0, ..d }, "sig_exponent"),
-            (AnnFsaParams { alpha1: -1.0, ..d }, "alpha1"),
-            (AnnFsaParams { alpha2: 0.0, ..d }, "alpha2"),
-            (AnnFsaParams { h1: 0.0, ..d }, "h1"),
-            (AnnFsaParams { h2: -1.0, ..d }, "h2"),
-            (AnnFsaParams { length_unit: 0.0, ..d }, "length_unit"),
+            (AnnFsaParams { fosta: FostaParams { eta: 0.0, ..d.fosta }, ..d }, "eta"),
+            (AnnFsaParams { fosta: FostaParams { eta: 1.5, ..d.fosta }, ..d }, "eta"),
+            (AnnFsaParams { fosta: FostaParams { sig_exponent: 0.0, ..d.fosta }, ..d }, "sig_exponent"),
+            (AnnFsaParams { fosta: FostaParams { sig_exponent: 2.0, ..d.fosta }, ..d }, "sig_exponent"),
+            (AnnFsaParams { fosta: FostaParams { alpha1: -1.0, ..d.fosta }, ..d }, "alpha1"),
+            (AnnFsaParams { fosta: FostaParams { alpha2: 0.0, ..d.fosta }, ..d }, "alpha2"),
+            (AnnFsaParams { fosta: FostaParams { h1: 0.0, ..d.fosta }, ..d }, "h1"),
+            (AnnFsaParams { fosta: FostaParams { h2: -1.0, ..d.fosta }, ..d }, "h2"),
+            (AnnFsaParams { fosta: FostaParams { length_unit: 0.0, ..d.fosta }, ..d }, "length_unit"),
             (AnnFsaParams { rho: 0.0, ..d }, "rho"),
             (AnnFsaParams { rho: -0.2, ..d }, "rho"),
             (AnnFsaParams { gamma: -1e-9, ..d }, "gamma"),
@@ -665,10 +643,34 @@ mod tests {
             (AnnFsaParams { w_max: -1.0, ..d }, "w_max"),
             (AnnFsaParams { leakage: -1.0, ..d }, "leakage"),
             (AnnFsaParams { leakage: 1000.0, ..d }, "leakage"),
-            (AnnFsaParams { common: CommonParams { sample_period: 0.0, ..c }, ..d }, "sample_period"),
-            (AnnFsaParams { common: CommonParams { b_nominal: f64::NAN, ..c }, ..d }, "B_nominal"),
-            (AnnFsaParams { common: CommonParams { a_nominal: f64::NAN, ..c }, ..d }, "A_nominal"),
-            (AnnFsaParams { common: CommonParams { current_limit: 0.0, ..c }, ..d }, "current_limit"),
+            (
+                AnnFsaParams {
+                    fosta: FostaParams { common: CommonParams { sample_period: 0.0, ..c }, ..d.fosta },
+                    ..d
+                },
+                "sample_period",
+            ),
+            (
+                AnnFsaParams {
+                    fosta: FostaParams { common: CommonParams { b_nominal: f64::NAN, ..c }, ..d.fosta },
+                    ..d
+                },
+                "B_nominal",
+            ),
+            (
+                AnnFsaParams {
+                    fosta: FostaParams { common: CommonParams { a_nominal: f64::NAN, ..c }, ..d.fosta },
+                    ..d
+                },
+                "A_nominal",
+            ),
+            (
+                AnnFsaParams {
+                    fosta: FostaParams { common: CommonParams { current_limit: 0.0, ..c }, ..d.fosta },
+                    ..d
+                },
+                "current_limit",
+            ),
         ];
         for (p, name) in cases {
             let err = AnnFsa::new(p).unwrap_err();
