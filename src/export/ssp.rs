@@ -252,7 +252,7 @@ mod tests {
         assert_eq!(a, build(&fmus, experiment()).unwrap());
         let mut zip = zip::ZipArchive::new(std::io::Cursor::new(a)).unwrap();
         let names: Vec<String> =
-            (0..zip.len()).map(|i| zip.by_index(i).unwrap().name().to_string()).collect();
+            (0..zip.len()).map(|i| zip.by_index(i).unwrap().name().unwrap().to_string()).collect();
         assert_eq!(
             names,
             [
