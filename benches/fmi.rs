@@ -11,6 +11,8 @@
 //! * `model_capi/trajectory_doStep`: ScanTrajectory fmi2DoStep of 1 ms.
 //! * `closed_loop/native_scan`: `wafer_fmu::master::simulate` of the full scan (6.796 s at
 //!   1 kHz, three FMUs, Jacobi), instantiation and termination included.
+//! * `closed_loop/testbed_scan`: the same loop inside WaferStageTestbed.fmu, one fmi2DoStep
+//!   over the whole scan (when that archive is there).
 //!
 //! The sample stream is the scan reference (position, velocity, acceleration of the default
 //! trajectory) with a measured position off by a few micrometres (two sinusoids): the
@@ -21,11 +23,20 @@
 //! Before timing, the pure-Rust controllers are checked to produce, bit for bit, the
 //! currents of the FMU (same parameters: the FMU's start values).
 //!
+//! After criterion, `interleaved:` lines: each controller in pure Rust and through the C
+//! API timed in alternating bursts of 1000 samples (2000 rounds, medians), the ratio that
+//! benches/run.sh checks: other load on the machine shifts both sides alike there, while
+//! criterion measures them seconds apart. Written to `$WAFER_BENCH_OUT/paired_fmi.json`.
+//!
 //! Archives: `$WAFER_FMU_DIST` when it holds the three `.fmu` (benches/run.sh exports
 //! them there, for the Python loop too), otherwise exported to a temporary folder with
 //! `wafer_fmu::export::export`.
+//!
+//! `cargo bench --bench fmi [-- FILTER]` (the filter `paired` runs only the interleaved
+//! part). Under `cargo test` (no `--bench`) criterion runs each benchmark once and the
+//! interleaved part makes 2 rounds of 10 samples.
 
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use criterion::{BenchmarkId, Criterion};
 use std::hint::black_box;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -89,7 +100,8 @@ fn inputs(s: &Sample) -> [f64; 4] {
 // ------------------------------------------------------------------ pure-Rust controllers
 
 /// The four controllers, built with the FMU's start values (the mapping of
-/// src/models/controller.rs), called through an enum as the FMU does.
+/// src/models/controller.rs), called through an enum as the FMU does (same boxing).
+#[allow(clippy::large_enum_variant)]
 enum AnyRust {
     Pid(Pid),
     Smc(Smc),
@@ -388,16 +400,164 @@ fn closed_loop(c: &mut Criterion, dir: &Path, scan_len: usize) {
     let mut group = c.benchmark_group("closed_loop");
     group.sample_size(20).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(4));
     group.bench_function("native_scan", |b| b.iter(|| black_box(simulate(&fmus, &setup).unwrap())));
+
+    // The same loop composed inside one FMU: one fmi2DoStep over the whole scan, so no
+    // C-API call per step (when the archive is there).
+    let path = dir.join("WaferStageTestbed.fmu");
+    if path.is_file() {
+        let testbed = Fmu::open(&path).unwrap();
+        let rms = testbed.real("rms_error").unwrap();
+        let stop = scan_len as f64 * T;
+        let run = || {
+            let mut s = testbed.instantiate("testbed", false).unwrap();
+            s.setup_experiment(0.0, Some(stop)).unwrap();
+            s.enter_initialization_mode().unwrap();
+            s.exit_initialization_mode().unwrap();
+            s.do_step(0.0, stop).unwrap();
+            let mut e = [0.0];
+            s.get_real(&[rms], &mut e).unwrap();
+            s.terminate().unwrap();
+            e[0]
+        };
+        let native = trace.summary().rms_error;
+        let e = run();
+        if (e - native).abs() > 1e-12 * native {
+            eprintln!("WARNING: WaferStageTestbed RMS error {e} differs from the native loop's {native}");
+        }
+        group.bench_function("testbed_scan", |b| b.iter(|| black_box(run())));
+    }
     group.finish();
 }
 
-fn bench(c: &mut Criterion) {
-    let (dir, _tmp) = archives();
-    let samples = stream();
-    controllers(c, &dir, &samples);
-    models(c, &dir, samples.len());
-    closed_loop(c, &dir, samples.len());
+// ------------------------------------------------------------------ interleaved pairs
+
+/// Interleaved timing of two routines, robust to other load on the machine (a build on
+/// the other core shifts both alike): each round times one burst of `a` and one of `b`
+/// (the order alternating); returns the medians of ns per operation and of the per-round
+/// ratio b / a.
+fn paired(
+    rounds: usize,
+    mut a: impl FnMut() -> (Duration, u64),
+    mut b: impl FnMut() -> (Duration, u64),
+) -> [f64; 3] {
+    let per_op = |(d, n): (Duration, u64)| d.as_nanos() as f64 / n as f64;
+    let (mut xa, mut xb, mut ratio) = (Vec::new(), Vec::new(), Vec::new());
+    for r in 0..rounds {
+        let (ta, tb) = if r % 2 == 0 {
+            let ta = per_op(a());
+            (ta, per_op(b()))
+        } else {
+            let tb = per_op(b());
+            (per_op(a()), tb)
+        };
+        xa.push(ta);
+        xb.push(tb);
+        ratio.push(tb / ta);
+    }
+    [median(xa), median(xb), median(ratio)]
 }
 
-criterion_group!(benches, bench);
-criterion_main!(benches);
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Each controller in pure Rust and through the C API, bursts of `burst` samples of the same
+/// stream, interleaved. Returns the JSON object {ALG: {rust_ns, capi_ns, ratio}}.
+fn paired_controllers(dir: &Path, samples: &[Sample], rounds: usize, burst: u64) -> String {
+    let fmu = Fmu::open(&dir.join("WaferStageController.fmu")).unwrap();
+    let ins = [
+        fmu.real("position_measured").unwrap(),
+        fmu.real("reference_position").unwrap(),
+        fmu.real("reference_velocity").unwrap(),
+        fmu.real("reference_acceleration").unwrap(),
+    ];
+    let out = [fmu.real("current").unwrap()];
+    let values: Vec<[f64; 4]> = samples.iter().map(inputs).collect();
+    let len = samples.len();
+    let mut rows = Vec::new();
+    for (name, alg) in ALGORITHMS {
+        let mut ctrl = AnyRust::new(alg);
+        let mut slave = controller_slave(&fmu, alg);
+        let (mut kr, mut kc) = (0, 0);
+        let r = paired(
+            rounds,
+            || {
+                let d = timed_scans(
+                    burst,
+                    &mut kr,
+                    len,
+                    &mut ctrl,
+                    |c, i| {
+                        black_box(c.step(black_box(&samples[i])));
+                    },
+                    |c| c.reset(),
+                );
+                (d, burst)
+            },
+            || {
+                let d = timed_scans(
+                    burst,
+                    &mut kc,
+                    len,
+                    &mut slave,
+                    |s, i| {
+                        let mut u = [0.0];
+                        s.set_real(&ins, black_box(&values[i])).unwrap();
+                        s.do_step(i as f64 * T, T).unwrap();
+                        s.get_real(&out, &mut u).unwrap();
+                        black_box(u[0]);
+                    },
+                    |s| {
+                        s.reset().unwrap();
+                        init_controller(s, &fmu, alg);
+                    },
+                );
+                (d, burst)
+            },
+        );
+        println!(
+            "interleaved: {name:<8} pure Rust {:6.1} ns, C API {:6.1} ns per sample: ratio {:.3} \
+             (median of {rounds} rounds of {burst})",
+            r[0], r[1], r[2]
+        );
+        rows.push(format!(
+            "\"{name}\": {{\"rust_ns\": {}, \"capi_ns\": {}, \"ratio\": {}}}",
+            r[0], r[1], r[2]
+        ));
+    }
+    format!("{{{}}}", rows.join(", "))
+}
+
+// ------------------------------------------------------------------ main
+
+fn bench(c: &mut Criterion, dir: &Path, samples: &[Sample]) {
+    controllers(c, dir, samples);
+    models(c, dir, samples.len());
+    closed_loop(c, dir, samples.len());
+}
+
+/// criterion's main, then the interleaved pairs (`--bench` without a filter, or the filter
+/// `paired`; a tiny run in test mode). With `WAFER_BENCH_OUT=DIR` they are also written to
+/// DIR/paired_fmi.json.
+fn main() {
+    let (dir, _tmp) = archives();
+    let samples = stream();
+    let mut c = Criterion::default().configure_from_args();
+    bench(&mut c, &dir, &samples);
+    c.final_summary();
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let bench_mode = args.iter().any(|a| a == "--bench");
+    let filters: Vec<&String> = args.iter().filter(|a| !a.starts_with('-')).collect();
+    if filters.iter().any(|f| !"paired".contains(f.as_str())) {
+        return;
+    }
+    let json = if bench_mode {
+        paired_controllers(&dir, &samples, 2000, 1000)
+    } else {
+        paired_controllers(&dir, &samples, 2, 10)
+    };
+    if let (true, Some(out)) = (bench_mode, std::env::var_os("WAFER_BENCH_OUT")) {
+        std::fs::write(Path::new(&out).join("paired_fmi.json"), json).unwrap();
+    }
+}

@@ -6,13 +6,15 @@
 //!   sample, 160 MB at 1e7);
 //! * the serialized FMU state size (fmi2SerializedFMUstateSize, through
 //!   `Slave::serialize_state`) of every model (the controller with each algorithm, the plant,
-//!   the trajectory) after 1e3 and after 1e6 samples.
+//!   the trajectory, and WaferStageTestbed, the loop in one FMU, when its archive is there)
+//!   after 1e3 and after 1e6 samples (1 ms steps).
 //!
 //! `cargo bench --bench footprint` runs the full sizes. Without `--bench` in the arguments
 //! (`cargo test --all-targets` runs bench targets as tests) it makes a tiny run (1e3/1e4
 //! samples) that only checks that everything works.
 //!
-//! With `WAFER_BENCH_JSON=FILE` the figures are also written to FILE as JSON (benches/run.sh).
+//! With `WAFER_BENCH_OUT=DIR` the figures are also written to DIR/footprint.json
+//! (benches/run.sh).
 //! Archives: `$WAFER_FMU_DIST` when it holds them, otherwise exported to a temporary folder.
 
 use std::fmt::Write as _;
@@ -75,6 +77,7 @@ struct Driven<'a> {
 enum Kind {
     Controller,
     Plant,
+    /// No inputs: the trajectory, and the testbed (the whole loop in one FMU).
     Trajectory,
 }
 
@@ -136,6 +139,8 @@ fn main() {
     let controller = Fmu::open(&dir.join("WaferStageController.fmu")).unwrap();
     let plant = Fmu::open(&dir.join("WaferStagePlant.fmu")).unwrap();
     let trajectory = Fmu::open(&dir.join("ScanTrajectory.fmu")).unwrap();
+    let testbed_path = dir.join("WaferStageTestbed.fmu");
+    let testbed = testbed_path.is_file().then(|| Fmu::open(&testbed_path).unwrap());
     let mut json = String::from("{\n");
 
     // Resident memory first, before anything else allocates in this process.
@@ -156,37 +161,44 @@ fn main() {
     );
     writeln!(
         json,
-        "  \"rss\": {{\"small_samples\": {rss_small}, \"small_kb\": {rss_a}, \"large_samples\": {rss_large}, \"large_kb\": {rss_b}}},"
+        "  \"rss\": {{\"small_samples\": {rss_small}, \"small_kb\": {rss_a}, \
+         \"large_samples\": {rss_large}, \"large_kb\": {rss_b}}},"
     )
     .unwrap();
 
     // Serialized state sizes.
     let mut rows = Vec::new();
-    for (name, fmu, kind, alg) in [
+    let mut models = vec![
         ("WaferStageController PID", &controller, Kind::Controller, Some(1)),
         ("WaferStageController SMC", &controller, Kind::Controller, Some(2)),
         ("WaferStageController FOSTA", &controller, Kind::Controller, Some(3)),
         ("WaferStageController ANN_FSA", &controller, Kind::Controller, Some(4)),
         ("WaferStagePlant", &plant, Kind::Plant, None),
         ("ScanTrajectory", &trajectory, Kind::Trajectory, None),
-    ] {
+    ];
+    if let Some(t) = &testbed {
+        models.push(("WaferStageTestbed", t, Kind::Trajectory, None));
+    }
+    for (name, fmu, kind, alg) in models {
         let mut d = Driven::new(fmu, kind, alg);
         d.run_to(state_small);
         let a = d.state_size();
         d.run_to(state_large);
         let b = d.state_size();
-        println!("{name}: serialized FMU state {a} bytes after {state_small} samples, {b} bytes after {state_large}");
+        println!(
+            "{name}: serialized FMU state {a} bytes after {state_small} samples, \
+             {b} bytes after {state_large}"
+        );
         rows.push(format!("    {{\"model\": \"{name}\", \"small\": {a}, \"large\": {b}}}"));
     }
     writeln!(
         json,
-        "  \"state_size\": {{\"small_samples\": {state_small}, \"large_samples\": {state_large}, \"models\": [\n{}\n  ]}}\n}}",
+        "  \"state_size\": {{\"small_samples\": {state_small}, \"large_samples\": {state_large}, \
+         \"models\": [\n{}\n  ]}}\n}}",
         rows.join(",\n")
     )
     .unwrap();
-    if let Some(path) = std::env::var_os("WAFER_BENCH_JSON") {
-        if full {
-            std::fs::write(&path, json).unwrap();
-        }
+    if let (true, Some(dir)) = (full, std::env::var_os("WAFER_BENCH_OUT")) {
+        std::fs::write(std::path::Path::new(&dir).join("footprint.json"), json).unwrap();
     }
 }

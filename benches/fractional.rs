@@ -11,10 +11,16 @@
 //! struct with the same fields, checked against a real `FullGl` first). The two operators
 //! are then checked to agree on the next sample before anything is timed.
 //!
-//! `cargo bench --bench fractional`; ids `fractional/compressed/<n>` and
-//! `fractional/full_gl/<n>` (ns per push).
+//! After criterion, `interleaved:` lines: compressed at 1e6 against at 1e3 (bursts of 100
+//! pushes, 20000 rounds) and full GL against compressed at 1e5, each pair timed in
+//! alternating bursts (medians): the ratios benches/run.sh checks, robust to other load on
+//! the machine. Written to `$WAFER_BENCH_OUT/paired_fractional.json`.
+//!
+//! `cargo bench --bench fractional [-- FILTER]`; ids `fractional/compressed/<n>` and
+//! `fractional/full_gl/<n>` (ns per push); the filter `paired` runs only the interleaved part.
+//! Under `cargo test` (no `--bench`) each benchmark runs once and the pairs 3 rounds.
 
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use criterion::{BenchmarkId, Criterion};
 use serde::{Deserialize, Serialize};
 use std::hint::black_box;
 use std::time::{Duration, Instant};
@@ -127,13 +133,12 @@ impl<P: Push> Runner<P> {
     }
 }
 
-fn bench(c: &mut Criterion) {
+type States = Vec<(usize, Runner<FractionalIntegral>, Runner<FullGl>)>;
+
+/// Prefills both operators once per n (checking that they agree on the next sample).
+fn prepare() -> States {
     let max = *SIZES.last().unwrap();
     let history: Vec<f64> = (0..max).map(signal).collect();
-    let mut group = c.benchmark_group("fractional");
-    group.warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
-    // Prefill once per n; all compressed sizes are timed back to back (then full GL), so
-    // that the flatness ratio compares figures taken within seconds of each other.
     let mut compressed = FractionalIntegral::new(BETA, T).unwrap();
     let mut pushed = 0;
     let mut states = Vec::new();
@@ -150,11 +155,19 @@ fn bench(c: &mut Criterion) {
         assert!((a - b).abs() <= 1e-7 * b.abs().max(1e-3), "n {n}: compressed {a} vs full GL {b}");
         states.push((n, Runner::new(compressed.clone(), n, chunk), Runner::new(full, n, chunk)));
     }
-    for (n, runner, _) in &mut states {
+    states
+}
+
+fn bench(c: &mut Criterion, states: &mut States) {
+    let mut group = c.benchmark_group("fractional");
+    group.warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
+    // All compressed sizes back to back (then full GL), so that the flatness ratio compares
+    // figures taken within seconds of each other.
+    for (n, runner, _) in states.iter_mut() {
         assert_eq!(runner.n, *n);
         group.bench_function(BenchmarkId::new("compressed", *n), |bch| bch.iter_custom(|it| runner.time(it)));
     }
-    for (n, _, runner) in &mut states {
+    for (n, _, runner) in states.iter_mut() {
         // Full GL: ~n ns per push; fewer samples at the largest n.
         group.sample_size(if *n >= 100_000 { 10 } else { 20 });
         group.bench_function(BenchmarkId::new("full_gl", *n), |bch| bch.iter_custom(|it| runner.time(it)));
@@ -162,5 +175,81 @@ fn bench(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, bench);
-criterion_main!(benches);
+// ------------------------------------------------------------------ interleaved pairs
+
+/// Interleaved timing of two routines, robust to other load on the machine (a build on
+/// the other core shifts both alike): each round times one burst of `a` and one of `b`
+/// (the order alternating); returns the medians of ns per operation and of the per-round
+/// ratio b / a.
+fn paired(
+    rounds: usize,
+    mut a: impl FnMut() -> (Duration, u64),
+    mut b: impl FnMut() -> (Duration, u64),
+) -> [f64; 3] {
+    let per_op = |(d, n): (Duration, u64)| d.as_nanos() as f64 / n as f64;
+    let (mut xa, mut xb, mut ratio) = (Vec::new(), Vec::new(), Vec::new());
+    for r in 0..rounds {
+        let (ta, tb) = if r % 2 == 0 {
+            let ta = per_op(a());
+            (ta, per_op(b()))
+        } else {
+            let tb = per_op(b());
+            (per_op(a()), tb)
+        };
+        xa.push(ta);
+        xb.push(tb);
+        ratio.push(tb / ta);
+    }
+    [median(xa), median(xb), median(ratio)]
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// The two ratios of the table, interleaved: compressed at 1e6 vs at 1e3 (bursts of 100
+/// pushes), full GL vs compressed at 1e5 (2 pushes vs 100).
+fn paired_measurements(states: &mut States, rounds: usize) -> String {
+    let idx = |n: usize| SIZES.iter().position(|&m| m == n).unwrap();
+    let (i3, i5, i6) = (idx(1_000), idx(100_000), idx(1_000_000));
+    let (lo, hi) = states.split_at_mut(i6);
+    let (c3, c6) = (&mut lo[i3].1, &mut hi[0].1);
+    let flat = paired(rounds, || (c3.time(100), 100), || (c6.time(100), 100));
+    let (_, c5, f5) = &mut states[i5];
+    let gap = paired(rounds / 10 + 1, || (c5.time(100), 100), || (f5.time(2), 2));
+    println!(
+        "interleaved: compressed push {:.1} ns at 1e3, {:.1} ns at 1e6: ratio 1e6/1e3 {:.3} \
+         (median of {rounds} rounds)",
+        flat[0], flat[1], flat[2]
+    );
+    println!(
+        "interleaved: at 1e5, compressed {:.1} ns, full GL {:.0} ns: ratio full/compressed {:.0}",
+        gap[0], gap[1], gap[2]
+    );
+    format!(
+        "{{\"compressed_1e3_ns\": {}, \"compressed_1e6_ns\": {}, \"flatness\": {}, \
+         \"compressed_1e5_ns\": {}, \"full_gl_1e5_ns\": {}, \"full_over_compressed_1e5\": {}}}",
+        flat[0], flat[1], flat[2], gap[0], gap[1], gap[2]
+    )
+}
+
+/// criterion's main, then the interleaved pairs (`--bench` without a filter, or the filter
+/// `paired`; a tiny run in test mode). With `WAFER_BENCH_OUT=DIR` they are also written to
+/// DIR/paired_fractional.json.
+fn main() {
+    let mut states = prepare();
+    let mut c = Criterion::default().configure_from_args();
+    bench(&mut c, &mut states);
+    c.final_summary();
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    let bench_mode = args.iter().any(|a| a == "--bench");
+    let filters: Vec<&String> = args.iter().filter(|a| !a.starts_with('-')).collect();
+    if filters.iter().any(|f| !"paired".contains(f.as_str())) {
+        return;
+    }
+    let json = paired_measurements(&mut states, if bench_mode { 20_000 } else { 3 });
+    if let (true, Some(dir)) = (bench_mode, std::env::var_os("WAFER_BENCH_OUT")) {
+        std::fs::write(std::path::Path::new(&dir).join("paired_fractional.json"), json).unwrap();
+    }
+}

@@ -5,18 +5,23 @@
 #
 # 1. builds the release cdylib and `wafer-fmu`, exports the three archives to
 #    target/bench-fmus (the native benches and the fmpy loop use the same archives);
+#    figures go to target/bench-results (criterion's, and JSON from the other parts);
 # 2. cargo bench: benches/fractional.rs (compressed vs full GL after n samples),
 #    benches/fmi.rs (controllers in pure Rust and through the C API, plant and trajectory
-#    doStep, the native closed loop of the full scan) and benches/footprint.rs (serialized
-#    FMU state sizes, resident memory over 1e7 ANN-FSA samples);
+#    doStep, the native closed loop of the full scan, and the same loop inside
+#    WaferStageTestbed.fmu) and benches/footprint.rs (serialized FMU state sizes, resident
+#    memory over 1e7 ANN-FSA samples);
 # 3. benches/fmpy_loop.py with the project's virtualenv (.venv, created from
 #    tests/python/requirements.txt when missing): the fmpy FMU2Slave Jacobi loop, and the
 #    same loop with a pythonfmu plant;
 # 4. prints the table (and writes it to target/bench-results/table.md).
 #
-# Criterion's figures are the point estimates of target/bench-results/criterion/*/new/
-# estimates.json (the slope of the linear fit when there is one, else the mean). Takes a
-# few minutes on 2 cores. Other load on the machine (a build) shows up in the figures.
+# Criterion's figures are the medians of target/bench-results/criterion/*/new/estimates.json.
+# The ratios with a target for two sides of one process (fractional flatness, full GL vs
+# compressed, C API vs pure Rust) are decided on interleaved measurements that alternate
+# the two sides in short bursts (printed at the end of the fractional and fmi benches):
+# other load on this 2-core machine (a build) then shifts both sides alike. Takes about
+# 3 minutes.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -25,6 +30,7 @@ dist=target/bench-fmus
 rm -rf "$out"
 mkdir -p "$out"
 export CRITERION_HOME="$PWD/$out/criterion"
+export WAFER_BENCH_OUT="$PWD/$out"     # the benches write their JSON figures here
 
 echo "== Build and export the archives to $dist"
 cargo build --release
@@ -32,8 +38,7 @@ cargo build --release
 export WAFER_FMU_DIST="$PWD/$dist"
 
 echo "== cargo bench"
-cargo bench --bench fractional --bench fmi
-WAFER_BENCH_JSON="$PWD/$out/footprint.json" cargo bench --bench footprint
+cargo bench --bench fractional --bench fmi --bench footprint
 
 echo "== fmpy loops"
 venv=.venv
@@ -48,7 +53,7 @@ fi
 "$venv/bin/python" benches/fmpy_loop.py --fmus "$dist" --json "$out/fmpy.json"
 
 echo
-"$venv/bin/python" - "$out" <<'EOF'
+"$venv/bin/python" - "$out" <<'PY'
 import json, subprocess, sys
 from pathlib import Path
 
@@ -57,10 +62,13 @@ crit = out / "criterion"
 
 
 def ns(bench: str) -> float:
-    """Criterion's point estimate [ns] of `group/function[/value]`."""
+    """Criterion's median [ns per iteration] of `group/function[/value]`."""
     est = json.loads((crit / bench / "new" / "estimates.json").read_text())
-    e = est.get("slope") or est["mean"]
-    return e["point_estimate"]
+    return est["median"]["point_estimate"]
+
+
+def load(name: str) -> dict:
+    return json.loads((out / name).read_text())
 
 
 def cpu() -> str:
@@ -77,8 +85,8 @@ def t(v: float) -> str:
     return f"{v:.3g} ns"
 
 
-fmpy = json.loads((out / "fmpy.json").read_text())
-foot = json.loads((out / "footprint.json").read_text())
+fmpy, foot = load("fmpy.json"), load("footprint.json")
+pf, pc = load("paired_fractional.json"), load("paired_fmi.json")
 rows = []  # (what, figure, target, met)
 
 
@@ -90,19 +98,22 @@ sizes = [1000, 10000, 100000, 1000000]
 comp = {n: ns(f"fractional/compressed/{n}") for n in sizes}
 full = {n: ns(f"fractional/full_gl/{n}") for n in sizes}
 for n in sizes:
-    row(f"fractional push after n = {n:.0e}: compressed / full GL", f"{t(comp[n])} / {t(full[n])}")
-flat = comp[1000000] / comp[1000]
-row("fractional: compressed at 1e6 / at 1e3", f"{flat:.3f}x", "<= 1.1x", flat <= 1.1)
-gap = full[100000] / comp[100000]
-row("fractional: full GL / compressed at 1e5", f"{gap:.0f}x", "> 1000x", gap > 1000)
-gap6 = full[1000000] / comp[1000000]
-row("fractional: full GL / compressed at 1e6", f"{gap6:.0f}x")
+    row(f"fractional push after n = {n:.0e} samples: compressed / full GL", f"{t(comp[n])} / {t(full[n])}")
+row("fractional: compressed at 1e6 / at 1e3",
+    f"{comp[1000000] / comp[1000]:.3f}x (interleaved: {pf['compressed_1e6_ns']:.1f} / "
+    f"{pf['compressed_1e3_ns']:.1f} ns = {pf['flatness']:.3f}x)",
+    "<= 1.1x", pf["flatness"] <= 1.1)
+row("fractional: full GL / compressed at 1e5",
+    f"{full[100000] / comp[100000]:.0f}x (interleaved: {pf['full_over_compressed_1e5']:.0f}x)",
+    "> 1000x", pf["full_over_compressed_1e5"] > 1000)
+row("fractional: full GL / compressed at 1e6", f"{full[1000000] / comp[1000000]:.0f}x")
 
 for alg in ("PID", "SMC", "FOSTA", "ANN_FSA"):
-    r, c = ns(f"controller_rust/{alg}"), ns(f"controller_capi/{alg}")
-    target, met = ("<= 1.5x", c / r <= 1.5) if alg == "ANN_FSA" else ("", None)
-    row(f"controller {alg}: C API (SetReal 4 + DoStep + GetReal 1) / pure Rust step",
-        f"{t(c)} / {t(r)} = {c / r:.2f}x (overhead {c - r:.0f} ns)", target, met)
+    r, c, p = ns(f"controller_rust/{alg}"), ns(f"controller_capi/{alg}"), pc[alg]
+    target, met = ("<= 1.5x", p["ratio"] <= 1.5) if alg == "ANN_FSA" else ("", None)
+    row(f"controller {alg}: C API (SetReal x4 + DoStep + GetReal x1) / pure Rust step",
+        f"{t(c)} / {t(r)} = {c / r:.2f}x (interleaved: {p['capi_ns']:.0f} / {p['rust_ns']:.0f} ns = "
+        f"{p['ratio']:.2f}x, overhead {p['capi_ns'] - p['rust_ns']:.0f} ns)", target, met)
 row("plant fmi2DoStep (1 ms, 10 RK4 substeps)", t(ns("model_capi/plant_doStep")))
 row("trajectory fmi2DoStep (1 ms)", t(ns("model_capi/trajectory_doStep")))
 
@@ -111,6 +122,12 @@ steps = fmpy["fmpy"]["steps"]
 sim_time = steps * 1e-3
 row("native closed loop, full scan (3 FMUs, master::simulate)",
     f"{t(scan)} per scan, {scan / steps:.0f} ns per step, real-time factor {sim_time / (scan * 1e-9):.0f}")
+testbed = crit / "closed_loop" / "testbed_scan"
+if testbed.is_dir():
+    tb = ns("closed_loop/testbed_scan")
+    row("the same loop inside WaferStageTestbed.fmu, one fmi2DoStep per scan",
+        f"{t(tb)} per scan, {tb / steps:.0f} ns per step, real-time factor {sim_time / (tb * 1e-9):.0f}; "
+        f"fmpy loop / this = {fmpy['fmpy']['median_s'] * 1e9 / tb:.1f}x")
 for key, label in (("fmpy", "fmpy FMU2Slave loop"), ("fmpy_pythonfmu_plant", "fmpy loop with pythonfmu plant")):
     f = fmpy[key]["median_s"] * 1e9
     target, met = (">= 100x", f / scan >= 100) if key == "fmpy" else ("", None)
@@ -123,12 +140,16 @@ for m in s["models"]:
         f"{m['small']} B / {m['large']} B", "constant", m["small"] == m["large"])
 r = foot["rss"]
 row(f"VmRSS, ANN_FSA via C API: after {r['small_samples']:.0e} / {r['large_samples']:.0e} samples",
-    f"{r['small_kb']} kB / {r['large_kb']} kB ({r['large_kb'] / r['small_kb']:.3f}x)")
+    f"{r['small_kb']} kB / {r['large_kb']} kB ({r['large_kb'] / r['small_kb']:.3f}x)", "flat",
+    r["large_kb"] <= 1.05 * r["small_kb"])
 
-lines = [f"CPU: {cpu()} ({subprocess.run(['nproc'], capture_output=True, text=True).stdout.strip()} cores)", "",
+nproc = subprocess.run(["nproc"], capture_output=True, text=True).stdout.strip()
+lines = [f"CPU: {cpu()} ({nproc} cores)", "",
+         "Criterion figures are medians; 'interleaved' figures alternate the two sides in short bursts",
+         "(robust to other load on the machine) and decide the targets they are given for.", "",
          "| measurement | figure | target | met |", "| --- | --- | --- | --- |"]
 lines += [f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows]
 text = "\n".join(lines)
 print(text)
 (out / "table.md").write_text(text + "\n")
-EOF
+PY

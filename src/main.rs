@@ -3,7 +3,8 @@
 //! * no arguments (or `run`): the main job: export to `dist/`, run Case 1 and Case 2 for
 //!   the four controllers over 10 noise seeds through the archives, with the paper's gains
 //!   and with the tuned presets of `presets/tuned/`, print Table 1 and write `results/`;
-//! * `export [--config FILE.toml] [--out DIR] [--library PATH]`: write the archives;
+//! * `export [--config FILE.toml] [--out DIR] [--library PATH] [--platforms linux64,win64]
+//!   [--win64-library PATH] [--ssp]`: write the archives (and the SSP package);
 //! * `simulate`: one closed loop, its trace as CSV;
 //! * `tune --controller NAME [--out preset.toml]`: optimise a controller's gains.
 
@@ -14,7 +15,10 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use wafer_fmu::description::Start;
 use wafer_fmu::experiment::{self, plots, tune, ExperimentSpec, Row, CONTROLLERS, PAPER_TABLE1};
-use wafer_fmu::export::{config::Config, export, find_library, trajectory_of};
+use wafer_fmu::export::{
+    config::Config, export, export_with, find_library, find_windows_library, trajectory_of, ExportOptions,
+    Platform,
+};
 use wafer_fmu::master::{simulate, LoopFmus, LoopSetup};
 
 #[derive(Parser)]
@@ -26,7 +30,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Write ScanTrajectory.fmu, WaferStagePlant.fmu and WaferStageController.fmu.
+    /// Write one archive per model (ScanTrajectory.fmu, WaferStagePlant.fmu,
+    /// WaferStageController.fmu, ...), each with documentation/index.html.
     Export {
         /// Start-value overrides per model ([trajectory], [plant], [controller]).
         #[arg(long)]
@@ -34,9 +39,19 @@ enum Command {
         /// Output folder.
         #[arg(long, default_value = "dist")]
         out: PathBuf,
-        /// The crate's shared library (default: beside this executable).
+        /// The crate's linux64 shared library (default: beside this executable).
         #[arg(long)]
         library: Option<PathBuf>,
+        /// Platforms to put binaries for, comma-separated: linux64, win64. win64 needs the
+        /// library cross-compiled with `cargo build --release --lib --target x86_64-pc-windows-gnu`.
+        #[arg(long, default_value = "linux64")]
+        platforms: String,
+        /// The win64 DLL (default: target/x86_64-pc-windows-gnu/release/wafer_fmu.dll).
+        #[arg(long)]
+        win64_library: Option<PathBuf>,
+        /// Also write WaferStageLoop.ssp: the closed loop of the three FMUs as an SSP 1.0 package.
+        #[arg(long)]
+        ssp: bool,
     },
     /// The main job: export, run the experiment through the archives, write results/.
     Run {
@@ -128,6 +143,40 @@ fn do_export(
         }
     }
     Ok(cfg)
+}
+
+/// The `export` subcommand.
+fn export_cmd(
+    config: Option<&PathBuf>,
+    out: &Path,
+    library: Option<&PathBuf>,
+    platforms: &str,
+    win64_library: Option<&PathBuf>,
+    ssp: bool,
+) -> Result<(), String> {
+    let platforms = Platform::parse_list(platforms)?;
+    let cfg = load_config(config)?;
+    let mut libraries = Vec::new();
+    for p in platforms {
+        let path = match p {
+            Platform::Linux64 => match library {
+                Some(l) => l.clone(),
+                None => find_library()?,
+            },
+            Platform::Win64 => match win64_library {
+                Some(l) => l.clone(),
+                None => find_windows_library()?,
+            },
+        };
+        libraries.push((p, path));
+    }
+    for w in &cfg.warnings {
+        eprintln!("warning: {w}");
+    }
+    for p in export_with(&cfg, &ExportOptions { libraries, ssp }, out)? {
+        println!("wrote {}", p.display());
+    }
+    Ok(())
 }
 
 fn bar(total: u64, what: &str) -> ProgressBar {
@@ -425,8 +474,8 @@ fn main() -> ExitCode {
         Some(Command::Simulate { fmus, set, step, stop, csv }) => {
             simulate_cmd(fmus, set, *step, *stop, csv.as_ref())
         }
-        Some(Command::Export { config, out, library }) => {
-            do_export(config.as_ref(), out, library.as_ref(), false).map(|_| ())
+        Some(Command::Export { config, out, library, platforms, win64_library, ssp }) => {
+            export_cmd(config.as_ref(), out, library.as_ref(), platforms, win64_library.as_ref(), *ssp)
         }
         Some(Command::Tune { controller, out, fmus, iterations, start, start_from }) => {
             tune_cmd(controller, out.as_ref(), fmus, *iterations, start, start_from.as_ref())

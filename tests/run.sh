@@ -11,6 +11,11 @@ echo "== Build, and the examples"
 cargo build --release --bins --lib --examples
 ./target/release/examples/closed_loop
 
+if rustup target list --installed 2>/dev/null | grep -q x86_64-pc-windows-gnu && command -v x86_64-w64-mingw32-gcc >/dev/null; then
+  echo "== The win64 library and host (cross-compiled)"
+  cargo build --release --lib --example loop_trace --target x86_64-pc-windows-gnu
+fi
+
 echo "== Export the FMUs for the Python tests"
 dist=target/test-fmus
 ./target/release/wafer-fmu export --out "$dist"
@@ -29,4 +34,4 @@ fi
 echo "== Python tests"
 export WAFER_FMU_DIST="$PWD/$dist"
 export WAFER_FMU_BIN="$PWD/target/release/wafer-fmu"
-"$venv/bin/python" -m pytest -q tests/python
+"$venv/bin/python" -m pytest -q -rsx tests/python

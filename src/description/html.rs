@@ -39,7 +39,7 @@ pub fn prose(model_identifier: &str) -> Option<&'static str> {
 
 const STYLE: &str = "\
 body { font-family: system-ui, -apple-system, 'Segoe UI', Roboto, Helvetica, Arial, sans-serif; \
-margin: 2em auto; max-width: 76em; padding: 0 1em; color: #1b1b1b; line-height: 1.45; }
+margin: 2em auto; max-width: 92em; padding: 0 1em; color: #1b1b1b; line-height: 1.45; }
 h1 { font-size: 1.7em; margin-bottom: 0.2em; }
 h2 { font-size: 1.3em; margin-top: 1.8em; border-bottom: 1px solid #ccc; padding-bottom: 0.2em; }
 h3 { font-size: 1.1em; margin-top: 1.4em; }
@@ -47,6 +47,9 @@ table { border-collapse: collapse; margin: 0.8em 0; font-size: 0.9em; }
 th, td { border: 1px solid #ccc; padding: 0.25em 0.5em; text-align: left; vertical-align: top; }
 th { background: #f0f0f0; }
 td.num { font-family: ui-monospace, Consolas, monospace; white-space: nowrap; }
+td.desc { min-width: 24em; }
+div.wide { overflow-x: auto; }
+#variable-table { font-size: 0.82em; }
 tr.override td.start { background: #fff4d6; }
 code, pre { font-family: ui-monospace, Consolas, 'DejaVu Sans Mono', monospace; font-size: 0.92em; }
 pre { background: #f6f6f6; border: 1px solid #ddd; padding: 0.7em; overflow-x: auto; }
@@ -222,7 +225,7 @@ fn interface(s: &mut String, model: &ModelMeta) {
 fn variables(s: &mut String, model: &ModelMeta, overrides: &BTreeMap<String, Start>) {
     s.push_str("<h2 id=\"variables\">Variables</h2>\n");
     s.push_str("<p>In the order of modelDescription.xml (index = row number). Start values are those of this archive; a highlighted one was set by the exporter's configuration (the compiled default follows it).</p>\n");
-    s.push_str("<table id=\"variable-table\">\n<tr><th>#</th><th>name</th><th>value reference</th><th>causality</th><th>variability</th><th>initial</th><th>type</th><th>unit</th><th>min</th><th>max</th><th>start</th><th>description</th></tr>\n");
+    s.push_str("<div class=\"wide\">\n<table id=\"variable-table\">\n<tr><th>#</th><th>name</th><th>value reference</th><th>causality</th><th>variability</th><th>initial</th><th>type</th><th>unit</th><th>min</th><th>max</th><th>start</th><th>description</th></tr>\n");
     for (i, v) in model.variables.iter().enumerate() {
         let start = start_text(v, overrides);
         let overridden = overrides.contains_key(v.name);
@@ -253,7 +256,7 @@ fn variables(s: &mut String, model: &ModelMeta, overrides: &BTreeMap<String, Sta
             s,
             "<tr id=\"v-{name}\"{class} data-start=\"{data}\"><td class=\"num\">{index}</td><td><code>{name}</code></td>\
              <td class=\"num\">{vr}</td><td>{causality}</td><td>{variability}</td><td>{initial}</td><td>{ty}</td>\
-             <td>{unit}</td><td class=\"num\">{min}</td><td class=\"num\">{max}</td><td class=\"num start\">{start_cell}</td><td>{desc}</td></tr>",
+             <td>{unit}</td><td class=\"num\">{min}</td><td class=\"num\">{max}</td><td class=\"num start\">{start_cell}</td><td class=\"desc\">{desc}</td></tr>",
             name = esc(v.name),
             class = if overridden { " class=\"override\"" } else { "" },
             data = start.map(|t| esc(&t)).unwrap_or_default(),
@@ -266,7 +269,7 @@ fn variables(s: &mut String, model: &ModelMeta, overrides: &BTreeMap<String, Sta
             desc = esc(v.description),
         );
     }
-    s.push_str("</table>\n");
+    s.push_str("</table>\n</div>\n");
 }
 
 fn units(s: &mut String, model: &ModelMeta) {
@@ -275,7 +278,8 @@ fn units(s: &mut String, model: &ModelMeta) {
     used.dedup();
     s.push_str("<h2 id=\"units\">Units</h2>\n<p>SI at every port.</p>\n<table>\n<tr><th>unit</th><th>in SI base units</th></tr>\n");
     for unit in UNITS.iter().filter(|u| used.contains(&u.name)) {
-        let base: Vec<String> = unit.base.iter().map(|(b, x)| format!("{b}^{x}")).collect();
+        let base: Vec<String> =
+            unit.base.iter().map(|(b, x)| if *x == 1 { b.to_string() } else { format!("{b}^{x}") }).collect();
         let _ =
             writeln!(s, "<tr><td><code>{}</code></td><td>{}</td></tr>", esc(unit.name), esc(&base.join(" ")));
     }
@@ -321,7 +325,7 @@ fn usage(
         .unwrap_or_else(|| "{}".into());
     let _ = writeln!(
         py,
-        "result = simulate_fmu(fmu, start_values={start_values},{} output={:?},\n                      output_interval=step, stop_time=stop)",
+        "result = simulate_fmu(fmu, start_values={start_values},{}\n                      output={:?},\n                      output_interval=step, stop_time=stop)",
         if inputs.is_empty() { "" } else { " input=signals," },
         outputs
     );
@@ -331,7 +335,7 @@ fn usage(
     s.push_str("<h2 id=\"usage\">Usage with fmpy</h2>\n");
     s.push_str("<p>Any FMI 2.0 Co-Simulation importer loads this archive. With fmpy (a Python package), one run with a start value changed:</p>\n");
     let _ = writeln!(s, "<pre><code>{}</code></pre>", esc(&py));
-    let _ = write!(s, "<p>The closed loop of the three FMUs (trajectory, controller, plant) comes as the SSP package <code>WaferStageLoop.ssp</code> (<code>wafer-fmu export --ssp</code>): <code>from fmpy.ssp.simulation import simulate_ssp; simulate_ssp(\"WaferStageLoop.ssp\", stop_time={stop:?}, step_size={step:?})</code>; the Open Simulation Platform (libcosim) loads it too. Tools that import single FMUs connect trajectory <code>position</code>, <code>velocity</code>, <code>acceleration</code> to the controller's <code>reference_*</code> inputs, the plant's <code>position_measured</code> to the controller's, and the controller's <code>current</code> to the plant's.</p>\n");
+    let _ = writeln!(s, "<p>The closed loop of the three FMUs (trajectory, controller, plant) comes as the SSP package <code>WaferStageLoop.ssp</code> (<code>wafer-fmu export --ssp</code>): <code>from fmpy.ssp.simulation import simulate_ssp; simulate_ssp(\"WaferStageLoop.ssp\", stop_time={stop:?}, step_size={step:?})</code>; the Open Simulation Platform (libcosim) loads it too. Tools that import single FMUs connect trajectory <code>position</code>, <code>velocity</code>, <code>acceleration</code> to the controller's <code>reference_*</code> inputs, the plant's <code>position_measured</code> to the controller's, and the controller's <code>current</code> to the plant's.</p>");
 }
 
 /// A heading of the prose: level (2 or 3), anchor (`s-<slug>`) and title.

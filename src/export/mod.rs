@@ -177,7 +177,14 @@ pub fn find_windows_library() -> Result<PathBuf, String> {
         }
         tried.push(p);
     }
-    let expected = tried.get(1).or(tried.first()).map(|p| p.display().to_string()).unwrap_or_default();
+    // Name the one under a folder called `target` (cargo's), else the one beside `release/`.
+    let expected = exe
+        .ancestors()
+        .find(|d| d.file_name().is_some_and(|n| n == "target"))
+        .map(|t| t.join(WINDOWS_TARGET).join("release").join(WINDOWS_LIBRARY_FILE))
+        .or_else(|| tried.get(1).cloned())
+        .map(|p| p.display().to_string())
+        .unwrap_or_default();
     Err(format!(
         "binaries/win64 needs the Windows library {expected}, which does not exist; build it with: \
          {WINDOWS_BUILD}; or pass --win64-library PATH"

@@ -77,7 +77,6 @@ impl std::error::Error for HostError {}
 
 /// An unpacked FMU with its binary loaded.
 pub struct Fmu {
-    _dir: tempfile::TempDir,
     resources: CString,
     guid: CString,
     model_identifier: String,
@@ -85,6 +84,9 @@ pub struct Fmu {
     // Declared after everything that may hold its function pointers' results.
     functions: Functions,
     _library: libloading::Library,
+    // Last: the folder is removed after the library is unloaded (Windows cannot delete a
+    // loaded DLL).
+    _dir: tempfile::TempDir,
 }
 
 fn parse_description(xml: &str) -> Result<(String, String, HashMap<String, (Kind, u32)>), String> {
@@ -148,7 +150,7 @@ unsafe fn sym<T: Copy>(lib: &libloading::Library, name: &str) -> Result<T, Strin
 }
 
 impl Fmu {
-    /// Unpacks `archive` and loads `binaries/linux64/<modelIdentifier>.so`.
+    /// Unpacks `archive` and loads `binaries/<platform_folder()>/<modelIdentifier>.<so|dll>`.
     pub fn open(archive: &Path) -> Result<Self, String> {
         let dir = tempfile::Builder::new().prefix("wafer-fmu-").tempdir().map_err(|e| e.to_string())?;
         unzip(archive, dir.path())?;
@@ -185,10 +187,7 @@ impl Fmu {
                 deserialize: sym(&library, "fmi2DeSerializeFMUstate")?,
             }
         };
-        let uri = format!(
-            "file://{}",
-            percent_encoding::utf8_percent_encode(&dir.path().join("resources").to_string_lossy(), PATH_SET)
-        );
+        let uri = resource_uri(&dir.path().join("resources"));
         Ok(Fmu {
             resources: CString::new(uri).map_err(|e| e.to_string())?,
             guid: CString::new(guid).map_err(|e| e.to_string())?,
@@ -299,6 +298,18 @@ const PATH_SET: &percent_encoding::AsciiSet = &percent_encoding::CONTROLS
     .add(b'`')
     .add(b'{')
     .add(b'}');
+
+/// The `fmuResourceLocation` of a folder: `file:///abs/path` with percent-escapes; on
+/// Windows `file:///C:/abs/path` (forward slashes), the form Windows importers pass.
+fn resource_uri(dir: &Path) -> String {
+    let path = dir.to_string_lossy();
+    if cfg!(windows) {
+        let path = path.replace('\\', "/");
+        format!("file:///{}", percent_encoding::utf8_percent_encode(path.trim_start_matches('/'), PATH_SET))
+    } else {
+        format!("file://{}", percent_encoding::utf8_percent_encode(&path, PATH_SET))
+    }
+}
 
 /// The FMI platform folder of this build.
 pub fn platform_folder() -> &'static str {

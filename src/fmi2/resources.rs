@@ -36,13 +36,22 @@ pub fn resource_dir(uri: &str) -> Result<PathBuf, String> {
     let decoded = percent_decode_str(&rest)
         .decode_utf8()
         .map_err(|_| format!("resource location {uri:?} is not valid UTF-8 after percent-decoding"))?;
-    let path = PathBuf::from(decoded.into_owned());
+    let path = PathBuf::from(drive_path(&decoded, cfg!(windows)));
     if !path.is_absolute() {
         return Err(format!(
             "resource location {uri:?} is not an absolute path; expected file:///absolute/path (a relative path would depend on the working directory)"
         ));
     }
     Ok(path)
+}
+
+/// On Windows `file:///C:/dir` (and `file:/C:/dir`) names `C:/dir`: the '/' before the
+/// drive letter is dropped.
+fn drive_path(decoded: &str, windows: bool) -> String {
+    match decoded.as_bytes() {
+        [b'/', d, b':', ..] if windows && d.is_ascii_alphabetic() => decoded[1..].to_string(),
+        _ => decoded.to_string(),
+    }
 }
 
 /// Start values of one model as the exporter writes them: `model = "<id>"` and a
@@ -175,6 +184,9 @@ mod tests {
         assert!(resource_dir("file://localhostevil/tmp").is_err());
         assert!(resource_dir("file:relative/dir").is_err());
         assert!(resource_dir("file:").is_err());
+        assert_eq!(drive_path("/C:/Users/a b/resources", true), "C:/Users/a b/resources");
+        assert_eq!(drive_path("/C:/x", false), "/C:/x");
+        assert_eq!(drive_path("/tmp/x", true), "/tmp/x");
         assert!(resource_dir("http://x/y").is_err());
     }
 }
