@@ -1,0 +1,358 @@
+"""What a sweep writes: ``sweep.csv``, ``sweep_hist.png``, ``sweep_heatmap.png`` and
+``sweep_summary.md``.
+
+The CSV has one row per run, sorted by run index: ``run``, ``controller``, the varied
+parameters (spec names and order), the FMU values of varied ``delta_A``/``delta_B``
+(``plant.viscous_friction``, ``plant.force_constant``), ``seed`` (the plant's noise seed),
+``stop_time`` (only with ``stop_time = "duration"``), ``status`` (ok, diverged, failed),
+``rms_error`` [m], ``peak_error`` [m], ``current_rms`` [A] (for a diverged run: up to the
+point where it stopped; empty for a failed run), ``diverged_at`` [s] and ``message`` (the
+FMU's warnings and errors, or the exception). Floats are written with ``repr`` (shortest
+round trip), so the same spec and seed give the same bytes.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .spec import DERIVED
+
+UM = 1e6  # m -> um
+DEFAULT_PLANT = {"delta_A": 0.3, "delta_B": -0.15}
+
+
+def _fmt(x) -> str:
+    if x is None:
+        return ""
+    if isinstance(x, bool):
+        return "true" if x else "false"
+    if isinstance(x, float):
+        return repr(x) if math.isfinite(x) else str(x)
+    return str(x)
+
+
+def columns(study) -> list[str]:
+    cols = ["run", "controller", *study.varied, *study.derived_columns, "seed"]
+    if study.stop_time == "duration":
+        cols.append("stop_time")
+    return cols + ["status", "rms_error", "peak_error", "current_rms", "diverged_at", "message"]
+
+
+def rows(study, runs, results) -> list[dict]:
+    by_index = {r["index"]: r for r in results}
+    out = []
+    for run in sorted(runs, key=lambda r: r.index):
+        res = by_index.get(run.index)
+        if res is None:
+            raise ValueError(f"run {run.index} has no result")
+        row = {"run": run.index, "controller": run.controller, **run.params, **run.derived, "seed": run.seed}
+        row.update({k: res.get(k) for k in ("status", "rms_error", "peak_error", "current_rms", "diverged_at", "message", "stop_time")})
+        out.append(row)
+    return out
+
+
+def csv_text(study, runs, results) -> str:
+    cols = columns(study)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(cols)
+    for row in rows(study, runs, results):
+        w.writerow([_fmt(row.get(c)) for c in cols])
+    return buf.getvalue()
+
+
+def write_csv(path: str | Path, study, runs, results) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(csv_text(study, runs, results))
+    tmp.replace(path)
+    return path
+
+
+# --------------------------------------------------------------------------------------
+# Figures
+# --------------------------------------------------------------------------------------
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110, metadata={"Software": None})
+
+
+def plot_histograms(study, table: list[dict], path: Path) -> Path:
+    """RMS-error histograms, one panel per controller, on common bins."""
+    plt = _plt()
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    names = [c for c, _ in study.controllers]
+    ok = [r["rms_error"] * UM for r in table if r["status"] == "ok"]
+    fig, axes = plt.subplots(len(names), 1, sharex=True, figsize=(8.0, 1.9 * len(names) + 1.3), squeeze=False)
+    log = False
+    if ok:
+        lo, hi = min(ok), max(ok)
+        if lo > 0 and hi / lo > 3:
+            log = True
+            bins = np.geomspace(lo / 1.02, hi * 1.02, 41)
+        else:
+            pad = 0.02 * (hi - lo) or 0.01 * abs(hi) or 1e-3
+            bins = np.linspace(lo - pad, hi + pad, 41)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for i, (ax, name) in enumerate(zip(axes[:, 0], names)):
+        mine = [r for r in table if r["controller"] == name]
+        x = [r["rms_error"] * UM for r in mine if r["status"] == "ok"]
+        n_div = sum(r["status"] == "diverged" for r in mine)
+        n_fail = sum(r["status"] == "failed" for r in mine)
+        handles = []
+        if x:
+            ax.hist(x, bins=bins, color=colors[i % len(colors)], alpha=0.85)
+            med = float(np.median(x))
+            ax.axvline(med, color="k", ls="--", lw=1)
+            handles.append(Patch(color=colors[i % len(colors)], alpha=0.85, label=f"ok: {len(x)} runs"))
+            handles.append(Line2D([], [], color="k", ls="--", lw=1, label=f"median {med:.3g} um"))
+        else:
+            ax.text(0.5, 0.5, "no successful run", transform=ax.transAxes, ha="center", va="center")
+        handles.append(Patch(color="none", label=f"diverged: {n_div}, failed: {n_fail}"))
+        ax.legend(handles=handles, loc="best", fontsize=8, title=name, title_fontsize=9)
+        ax.set_ylabel("runs")
+        ax.grid(alpha=0.3)
+    if log:
+        from matplotlib.ticker import LogLocator, NullFormatter, ScalarFormatter
+
+        ax = axes[-1, 0]
+        ax.set_xscale("log")
+        ax.xaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 3.0, 5.0)))
+        ax.xaxis.set_minor_locator(LogLocator(subs=(4.0, 6.0, 7.0, 8.0, 9.0)))
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        fmt = ScalarFormatter()
+        fmt.set_scientific(False)
+        ax.xaxis.set_major_formatter(fmt)
+    axes[-1, 0].set_xlabel("RMS tracking error [um]" + ("  (log scale)" if log else ""))
+    fig.suptitle(f"{study.model_name}: RMS tracking error per controller ({study.n_runs} runs; diverged and failed runs are counted, not binned)", fontsize=9)
+    fig.tight_layout()
+    _save(fig, path)
+    plt.close(fig)
+    return path
+
+
+def _grid_values(study, name):
+    for d in study.grid:
+        if d.name == name:
+            return sorted(set(d.values))
+    return None
+
+
+def _norm(z):
+    """A logarithmic colour scale when the values span more than a factor 20."""
+    from matplotlib.colors import LogNorm, Normalize
+
+    v = np.asarray(z, float)
+    v = v[np.isfinite(v)]
+    if v.size and v.min() > 0 and v.max() / v.min() > 20:
+        return LogNorm(v.min(), v.max())
+    return Normalize(v.min(), v.max()) if v.size else None
+
+
+def _even(v) -> bool:
+    if len(v) < 3:
+        return True
+    d = np.diff(np.asarray(v, float))
+    return bool(np.all(np.abs(d - d[0]) <= 1e-9 * max(1.0, abs(d[0]))))
+
+
+def _edges(v):
+    v = np.asarray(v, float)
+    if len(v) == 1:
+        return np.array([v[0] - 0.5, v[0] + 0.5])
+    mid = (v[1:] + v[:-1]) / 2
+    return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
+
+
+def plot_heatmap(study, table: list[dict], path: Path) -> Path | None:
+    """RMS over the two heatmap parameters, one panel per controller: the mean over the
+    ok runs of each grid cell (the other dimensions, seeds and samples), with a cross on
+    cells where a run diverged and a plus where one failed; a scatter when a parameter is
+    random."""
+    if study.heatmap is None:
+        return None
+    plt = _plt()
+    from matplotlib.lines import Line2D
+
+    px, py = study.heatmap
+    names = [c for c, _ in study.controllers]
+    ncols = 2 if len(names) > 1 else 1
+    nrows = math.ceil(len(names) / ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(6.4 * ncols, 5.0 * nrows), squeeze=False)
+    xs, ys = _grid_values(study, px), _grid_values(study, py)
+    gridded = xs is not None and ys is not None
+    cmap = plt.get_cmap("viridis").copy()
+    cmap.set_bad("0.85")
+    show_default = (px, py) == ("delta_A", "delta_B") and not any(n in study.fixed for n in DEFAULT_PLANT)
+    legend = []
+    shown_default = False
+    for k, name in enumerate(names):
+        ax = axes[k // ncols, k % ncols]
+        mine = [r for r in table if r["controller"] == name]
+        if gridded:
+            z = np.full((len(ys), len(xs)), np.nan)
+            acc: dict[tuple[int, int], list[float]] = {}
+            div, fail = set(), set()
+            for r in mine:
+                cell = (ys.index(r[py]), xs.index(r[px]))
+                if r["status"] == "ok":
+                    acc.setdefault(cell, []).append(r["rms_error"] * UM)
+                elif r["status"] == "diverged":
+                    div.add(cell)
+                else:
+                    fail.add(cell)
+            for cell, v in acc.items():
+                z[cell] = float(np.mean(v))
+            # Evenly spaced values on their own axis; otherwise one cell per value.
+            cx = xs if _even(xs) else list(range(len(xs)))
+            cy = ys if _even(ys) else list(range(len(ys)))
+            m = ax.pcolormesh(_edges(cx), _edges(cy), np.ma.masked_invalid(z), cmap=cmap, shading="flat", norm=_norm(z))
+            if cx is not xs:
+                ax.set_xticks(cx, [f"{v:g}" for v in xs], rotation=90 if len(xs) > 8 else 0)
+            if cy is not ys:
+                ax.set_yticks(cy, [f"{v:g}" for v in ys])
+            if len(xs) * len(ys) <= 15 * 15:
+                finite = z[np.isfinite(z)]
+                mid = (finite.min() + finite.max()) / 2 if finite.size else 0
+                for (i, j), v in np.ndenumerate(z):
+                    if np.isfinite(v):
+                        ax.text(cx[j], cy[i], f"{v:.3g}", ha="center", va="center", fontsize=6,
+                                color="w" if v < mid else "k")
+            for cells, marker, color in ((div, "x", "r"), (fail, "+", "m")):
+                if cells:
+                    ax.plot([cx[j] for _, j in cells], [cy[i] for i, _ in cells], marker, color=color, ms=9, mew=2, ls="none")
+            if show_default and (cx is not xs or cy is not ys):
+                show_here = False
+            else:
+                show_here = show_default
+        else:
+            okr = [r for r in mine if r["status"] == "ok"]
+            c = np.array([r["rms_error"] * UM for r in okr])
+            m = ax.scatter([r[px] for r in okr], [r[py] for r in okr], c=c, cmap=cmap, s=14, norm=_norm(c))
+            for status, marker, color in (("diverged", "x", "r"), ("failed", "+", "m")):
+                pts = [r for r in mine if r["status"] == status]
+                if pts:
+                    ax.plot([r[px] for r in pts], [r[py] for r in pts], marker, color=color, ms=7, mew=1.5, ls="none")
+            show_here = show_default
+        n_div = sum(r["status"] == "diverged" for r in mine)
+        n_fail = sum(r["status"] == "failed" for r in mine)
+        shown_default = shown_default or show_here
+        if show_here:
+            ax.plot([DEFAULT_PLANT[px]], [DEFAULT_PLANT[py]], "*", color="orange", mec="k", ms=13)
+        cb = fig.colorbar(m, ax=ax)
+        cb.set_label("RMS tracking error [um]" + (" (cell mean)" if gridded else ""))
+        ok_v = [r["rms_error"] * UM for r in mine if r["status"] == "ok"]
+        rng = f"RMS {min(ok_v):.3g} to {max(ok_v):.3g} um" if ok_v else "no successful run"
+        ax.set_title(f"{name}: {rng}; diverged {n_div}, failed {n_fail}", fontsize=10)
+        ax.set_xlabel(study.label(px))
+        ax.set_ylabel(study.label(py))
+    for k in range(len(names), nrows * ncols):
+        axes[k // ncols, k % ncols].set_visible(False)
+    legend.append(Line2D([], [], marker="x", color="r", mew=2, ls="none", label="a run diverged"))
+    legend.append(Line2D([], [], marker="+", color="m", mew=2, ls="none", label="a run failed"))
+    if shown_default:
+        legend.append(Line2D([], [], marker="*", color="orange", mec="k", ms=12, ls="none",
+                             label="default plant (delta_A = +0.3, delta_B = -0.15)"))
+    if gridded:
+        legend.append(Line2D([], [], marker="s", color="0.85", ms=10, ls="none", label="no successful run"))
+    fig.legend(handles=legend, loc="lower center", ncol=len(legend), fontsize=9, frameon=False)
+    fig.suptitle(f"{study.model_name}: RMS tracking error over {px} x {py}", fontsize=11)
+    fig.tight_layout(rect=(0, 0.04, 1, 0.97))
+    _save(fig, path)
+    plt.close(fig)
+    return path
+
+
+# --------------------------------------------------------------------------------------
+# Summary
+# --------------------------------------------------------------------------------------
+
+
+def _where(study, r) -> str:
+    return ", ".join(f"{n} = {r[n]:.4g}" if isinstance(r[n], float) else f"{n} = {r[n]}" for n in study.varied) or "-"
+
+
+def summary(study, table: list[dict]) -> str:
+    """A Markdown table per controller: counts, RMS range, best and worst case, where runs
+    diverged."""
+    lines = [
+        (f"{study.description}\n\n" if study.description else "")
+        + f"Sweep of {study.model_name}: {study.n_runs} runs"
+        + (f", grid {' x '.join(f'{d.name} ({len(d.values)})' for d in study.grid)}" if study.grid else "")
+        + (f", {study.samples} samples of {', '.join(d.name for d in study.random) or 'the noise seed'} (seed {study.seed})" if study.random or study.noise_seeds == "random" else "")
+        + (f", noise seeds {study.noise_seeds}" if isinstance(study.noise_seeds, list) else ""),
+        "",
+        "| controller | runs | ok | diverged | failed | RMS min [um] | RMS median [um] | RMS max [um] | peak max [um] | worst case (largest RMS) | best case |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    notes = []
+    for name, _ in study.controllers:
+        mine = [r for r in table if r["controller"] == name]
+        ok = [r for r in mine if r["status"] == "ok"]
+        div = [r for r in mine if r["status"] == "diverged"]
+        fail = [r for r in mine if r["status"] == "failed"]
+        if ok:
+            v = np.array([r["rms_error"] for r in ok]) * UM
+            worst = max(ok, key=lambda r: r["rms_error"])
+            best = min(ok, key=lambda r: r["rms_error"])
+            peak = max(r["peak_error"] for r in ok) * UM
+            lines.append(f"| {name} | {len(mine)} | {len(ok)} | {len(div)} | {len(fail)} | {v.min():.3f} | {np.median(v):.3f} | "
+                         f"{v.max():.3f} | {peak:.3f} | {_where(study, worst)} | {_where(study, best)} |")
+        else:
+            lines.append(f"| {name} | {len(mine)} | 0 | {len(div)} | {len(fail)} | | | | | | |")
+        for label, group in (("diverged", div), ("failed", fail)):
+            if not group:
+                continue
+            ranges = []
+            for n in study.varied:
+                vals = [r[n] for r in group]
+                if all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in vals):
+                    lo, hi = min(vals), max(vals)
+                    ranges.append(f"{n} = {lo:.4g}" if lo == hi else f"{n} in [{lo:.4g}, {hi:.4g}]")
+            extra = ""
+            if label == "diverged":
+                at = [r["diverged_at"] for r in group if r["diverged_at"] is not None]
+                if at:
+                    extra = f"; stopped between t = {min(at):.4g} s and {max(at):.4g} s"
+            else:
+                extra = f"; first message: {group[0]['message'][:160]}"
+            notes.append(f"- {name}: {len(group)} run{'s' if len(group) > 1 else ''} {label} ({', '.join(ranges) or 'no varied parameter'}){extra}")
+    if notes:
+        lines += [""] + notes
+    else:
+        lines += ["", "- no run diverged or failed"]
+    return "\n".join(lines) + "\n"
+
+
+def write_all(out: str | Path, study, runs, results) -> dict[str, Path]:
+    """sweep.csv, sweep_hist.png, sweep_heatmap.png (when two parameters vary), sweep_summary.md."""
+    out = Path(out)
+    table = rows(study, runs, results)
+    paths = {"csv": write_csv(out / "sweep.csv", study, runs, results)}
+    paths["hist"] = plot_histograms(study, table, out / "sweep_hist.png")
+    hm = plot_heatmap(study, table, out / "sweep_heatmap.png")
+    if hm is not None:
+        paths["heatmap"] = hm
+    text = summary(study, table)
+    (out / "sweep_summary.md").write_text(text)
+    paths["summary"] = out / "sweep_summary.md"
+    return paths
