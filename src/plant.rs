@@ -229,7 +229,9 @@ impl Plant {
         while t < t_end {
             let remaining = t_end - t;
             // A remainder within rounding of a full substep is taken as one.
-            let h = if remaining <= hs * (1.0 + 1e-9) { remaining } else { hs };
+            // A substep below the resolution of t (t + hs == t at a large time) would never
+            // advance: take the rest of the step as one substep.
+            let h = if remaining <= hs * (1.0 + 1e-9) || t + hs <= t { remaining } else { hs };
             let x = self.x;
             let k1 = self.derivative(t, &x);
             let k2 = self.derivative(t + h / 2.0, &(x + k1 * (h / 2.0)));

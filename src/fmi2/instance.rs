@@ -175,12 +175,46 @@ impl<M: Model> Instance<M> {
         })
     }
 
+    /// The first computed Real variable (output, calculated parameter or local) of `vars`
+    /// that is not finite. Inputs and parameters are checked when they are set.
+    fn non_finite(vars: &M::Vars) -> Option<(&'static str, f64)> {
+        let meta = Self::meta_of();
+        meta.reals.iter().enumerate().find_map(|(vr, &i)| {
+            let v = &meta.variables[i];
+            if !matches!(v.causality, Causality::Output | Causality::CalculatedParameter | Causality::Local) {
+                return None;
+            }
+            let x = vars.get_real(vr as u32)?;
+            (!x.is_finite()).then_some((v.name, x))
+        })
+    }
+
+    /// The first Real output or local of `vars` that is not finite (what a step computes;
+    /// a precomputed list of value references, so the per-step check stays cheap).
+    fn non_finite_output(vars: &M::Vars) -> Option<(&'static str, f64)> {
+        let meta = Self::meta_of();
+        meta.output_reals.iter().find_map(|&vr| {
+            let x = vars.get_real(vr)?;
+            (!x.is_finite()).then(|| (meta.variables[meta.reals[vr as usize]].name, x))
+        })
+    }
+
+    /// `M::initialize` on a copy of the variables, refusing non-finite initial values.
+    fn initialized(&self, warnings: &mut Vec<String>) -> Result<(M::Vars, M), String> {
+        let mut vars = self.s.vars.clone();
+        let model = M::initialize(&mut vars, self.s.start_time, warnings)?;
+        match Self::non_finite(&vars) {
+            Some((name, x)) => Err(format!("the initial value {name} = {x} is not finite")),
+            None => Ok((vars, model)),
+        }
+    }
+
     /// In initialization mode, outputs and calculated parameters are computed on demand.
     fn refresh(&mut self, function: &str) -> CallResult {
         if self.s.fsm == FsmState::InitializationMode && self.s.dirty {
             let mut warnings = Vec::new();
-            let mut vars = self.s.vars.clone();
-            let model = M::initialize(&mut vars, self.s.start_time, &mut warnings)
+            let (vars, model) = self
+                .initialized(&mut warnings)
                 .map_err(|e| Refusal::error(format!("{function}: cannot compute the initial values: {e}")))?;
             self.s.vars = vars;
             self.s.model = Some(model);
@@ -357,8 +391,8 @@ impl<M: Model> Component for Instance<M> {
 
     fn exit_initialization_mode(&mut self) -> CallResult {
         let mut warnings = Vec::new();
-        let mut vars = self.s.vars.clone();
-        let model = M::initialize(&mut vars, self.s.start_time, &mut warnings)
+        let (vars, model) = self
+            .initialized(&mut warnings)
             .map_err(|e| Refusal::error(format!("fmi2ExitInitializationMode: {e}")))?;
         self.s.vars = vars;
         self.s.model = Some(model);
@@ -482,10 +516,26 @@ impl<M: Model> Component for Instance<M> {
         let Some(model) = self.s.model.as_mut() else {
             return Err(Refusal::error("fmi2DoStep: the model is not initialized"));
         };
-        model
-            .check_step(h)
-            .map_err(|e| Refusal::error(format!("fmi2DoStep: communicationStepSize = {h}: {e}")))?;
-        match model.do_step(&mut self.s.vars, t, h) {
+        // The model advances from its own time to t + h: bound that span, not only h (at a
+        // large time a communication point within the tolerance can be far from it).
+        let span = (end - now).max(h);
+        model.check_step(span).map_err(|e| {
+            Refusal::error(if span > h {
+                format!("fmi2DoStep: the step from the FMU's time {now} to t + h = {end} spans {span} s: {e}")
+            } else {
+                format!("fmi2DoStep: communicationStepSize = {h}: {e}")
+            })
+        })?;
+        let result =
+            model.do_step(&mut self.s.vars, t, h).and_then(|warning| {
+                match Self::non_finite_output(&self.s.vars) {
+                    // A finite state can still overflow an output (a quantized reading of a huge
+                    // position): never hand a host a NaN or an infinity with fmi2OK.
+                    Some((name, x)) => Err(format!("{name} = {x} is not finite")),
+                    None => Ok(warning),
+                }
+            });
+        match result {
             Ok(None) => {
                 self.s.time = end;
                 Ok(false)
