@@ -526,15 +526,14 @@ impl<M: Model> Component for Instance<M> {
                 format!("fmi2DoStep: communicationStepSize = {h}: {e}")
             })
         })?;
-        let result =
-            model.do_step(&mut self.s.vars, t, h).and_then(|warning| {
-                match Self::non_finite_output(&self.s.vars) {
-                    // A finite state can still overflow an output (a quantized reading of a huge
-                    // position): never hand a host a NaN or an infinity with fmi2OK.
-                    Some((name, x)) => Err(format!("{name} = {x} is not finite")),
-                    None => Ok(warning),
-                }
-            });
+        let result = model.do_step(&mut self.s.vars, t, h).and_then(|warning| {
+            match Self::non_finite_output(&self.s.vars) {
+                // A finite state can still overflow an output (a quantized reading of a huge
+                // position): never hand a host a NaN or an infinity with fmi2OK.
+                Some((name, x)) => Err(format!("{name} = {x} is not finite")),
+                None => Ok(warning),
+            }
+        });
         match result {
             Ok(None) => {
                 self.s.time = end;
