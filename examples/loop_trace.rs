@@ -53,19 +53,7 @@ fn main() -> Result<(), String> {
     }
     let fmus = LoopFmus::open(&dir)?;
     let trace = simulate(&fmus, &setup).map_err(|e| e.to_string())?;
-    let mut csv = String::from("time,reference,measured,position,error,current\n");
-    for i in 0..trace.time.len() {
-        csv.push_str(&format!(
-            "{:e},{:e},{:e},{:e},{:e},{:e}\n",
-            trace.time[i],
-            trace.reference[i],
-            trace.measured[i],
-            trace.position[i],
-            trace.error[i],
-            trace.current[i]
-        ));
-    }
-    std::fs::write(&out, csv).map_err(|e| format!("cannot write {}: {e}", out.display()))?;
+    std::fs::write(&out, trace.to_csv()).map_err(|e| format!("cannot write {}: {e}", out.display()))?;
     let s = trace.summary();
     let settings: BTreeMap<&str, String> = [
         ("platform", platform_folder().to_string()),

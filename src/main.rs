@@ -387,19 +387,7 @@ fn simulate_cmd(
         s.rms_error, s.peak_error, s.rms_current
     );
     if let Some(path) = csv {
-        let mut out = String::from("time,reference,measured,position,error,current\n");
-        for i in 0..trace.time.len() {
-            out.push_str(&format!(
-                "{:e},{:e},{:e},{:e},{:e},{:e}\n",
-                trace.time[i],
-                trace.reference[i],
-                trace.measured[i],
-                trace.position[i],
-                trace.error[i],
-                trace.current[i]
-            ));
-        }
-        std::fs::write(path, out).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        std::fs::write(path, trace.to_csv()).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     }
     Ok(())
 }

@@ -81,6 +81,24 @@ pub struct Summary {
 }
 
 impl Trace {
+    /// The trace as CSV (`time,reference,measured,position,error,current`), every value
+    /// in full precision.
+    pub fn to_csv(&self) -> String {
+        let mut out = String::from("time,reference,measured,position,error,current\n");
+        for i in 0..self.time.len() {
+            out.push_str(&format!(
+                "{:e},{:e},{:e},{:e},{:e},{:e}\n",
+                self.time[i],
+                self.reference[i],
+                self.measured[i],
+                self.position[i],
+                self.error[i],
+                self.current[i]
+            ));
+        }
+        out
+    }
+
     /// RMS and peak error, RMS current over the whole trace.
     pub fn summary(&self) -> Summary {
         let n = self.error.len().max(1) as f64;
