@@ -218,6 +218,16 @@ impl Model for ControllerModel {
     fn do_step(&mut self, vars: &mut Vars, t: f64, h: f64) -> Result<Option<String>, String> {
         let end = t + h;
         let tol = INSTANT_TOLERANCE * self.period;
+        // The work is bounded from the controller's own sample clock (a restored state
+        // carries it), not only by h.
+        let behind = (end - self.instant(self.next_sample)) / self.period;
+        if !(behind <= 1e7 + 1.0) {
+            return Err(format!(
+                "the controller's next sample {} is at {} s, {behind} sample periods before t + h = {end}",
+                self.next_sample,
+                self.instant(self.next_sample)
+            ));
+        }
         let sample = Sample {
             position_measured: vars.position_measured,
             reference_position: vars.reference_position,

@@ -73,6 +73,15 @@ impl Model for PlantModel {
     fn do_step(&mut self, vars: &mut Vars, t: f64, h: f64) -> Result<Option<String>, String> {
         self.plant.set_inputs(vars.current, vars.external_force);
         self.plant.set_disturbance(vars.disturbance_amplitude, vars.disturbance_frequency);
+        // The work is bounded from the plant's own clock (a restored state carries it).
+        let span = t + h - self.plant.time();
+        if !(span <= 1e7 * self.plant.params().integrator_step) {
+            return Err(format!(
+                "the plant's clock is at {} s, {span} s before t + h = {}: more than 10^7 RK4 substeps",
+                self.plant.time(),
+                t + h
+            ));
+        }
         let before = self.plant.clone();
         self.plant.advance_to(t + h);
         if !(self.plant.position().is_finite() && self.plant.velocity().is_finite()) {
