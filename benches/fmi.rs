@@ -36,6 +36,9 @@
 //! part). Under `cargo test` (no `--bench`) criterion runs each benchmark once and the
 //! interleaved part makes 2 rounds of 10 samples.
 
+mod common;
+
+use common::paired;
 use criterion::{BenchmarkId, Criterion};
 use std::hint::black_box;
 use std::path::{Path, PathBuf};
@@ -430,37 +433,6 @@ fn closed_loop(c: &mut Criterion, dir: &Path, scan_len: usize) {
 }
 
 // ------------------------------------------------------------------ interleaved pairs
-
-/// Interleaved timing of two routines, robust to other load on the machine (a build on
-/// the other core shifts both alike): each round times one burst of `a` and one of `b`
-/// (the order alternating); returns the medians of ns per operation and of the per-round
-/// ratio b / a.
-fn paired(
-    rounds: usize,
-    mut a: impl FnMut() -> (Duration, u64),
-    mut b: impl FnMut() -> (Duration, u64),
-) -> [f64; 3] {
-    let per_op = |(d, n): (Duration, u64)| d.as_nanos() as f64 / n as f64;
-    let (mut xa, mut xb, mut ratio) = (Vec::new(), Vec::new(), Vec::new());
-    for r in 0..rounds {
-        let (ta, tb) = if r % 2 == 0 {
-            let ta = per_op(a());
-            (ta, per_op(b()))
-        } else {
-            let tb = per_op(b());
-            (per_op(a()), tb)
-        };
-        xa.push(ta);
-        xb.push(tb);
-        ratio.push(tb / ta);
-    }
-    [median(xa), median(xb), median(ratio)]
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
 
 /// Each controller in pure Rust and through the C API, bursts of `burst` samples of the same
 /// stream, interleaved. Returns the JSON object {ALG: {rust_ns, capi_ns, ratio}}.

@@ -20,6 +20,9 @@
 //! `fractional/full_gl/<n>` (ns per push); the filter `paired` runs only the interleaved part.
 //! Under `cargo test` (no `--bench`) each benchmark runs once and the pairs 3 rounds.
 
+mod common;
+
+use common::paired;
 use criterion::{BenchmarkId, Criterion};
 use serde::{Deserialize, Serialize};
 use std::hint::black_box;
@@ -176,37 +179,6 @@ fn bench(c: &mut Criterion, states: &mut States) {
 }
 
 // ------------------------------------------------------------------ interleaved pairs
-
-/// Interleaved timing of two routines, robust to other load on the machine (a build on
-/// the other core shifts both alike): each round times one burst of `a` and one of `b`
-/// (the order alternating); returns the medians of ns per operation and of the per-round
-/// ratio b / a.
-fn paired(
-    rounds: usize,
-    mut a: impl FnMut() -> (Duration, u64),
-    mut b: impl FnMut() -> (Duration, u64),
-) -> [f64; 3] {
-    let per_op = |(d, n): (Duration, u64)| d.as_nanos() as f64 / n as f64;
-    let (mut xa, mut xb, mut ratio) = (Vec::new(), Vec::new(), Vec::new());
-    for r in 0..rounds {
-        let (ta, tb) = if r % 2 == 0 {
-            let ta = per_op(a());
-            (ta, per_op(b()))
-        } else {
-            let tb = per_op(b());
-            (per_op(a()), tb)
-        };
-        xa.push(ta);
-        xb.push(tb);
-        ratio.push(tb / ta);
-    }
-    [median(xa), median(xb), median(ratio)]
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
-}
 
 /// The two ratios of the table, interleaved: compressed at 1e6 vs at 1e3 (bursts of 100
 /// pushes), full GL vs compressed at 1e5 (2 pushes vs 100).
