@@ -304,13 +304,14 @@ fn generate_model(
         enums.push_str("] },\n");
     }
     let table = |kind: &str| format!("&{:?}", index.get(kind).cloned().unwrap_or_default());
-    // Value references of the Real outputs and locals: what a step computes.
+    // Value references of the Real outputs, locals and calculated parameters: what the
+    // model computes.
     let computed: Vec<u32> = {
         let mut vr = 0u32;
         let mut out = vec![];
         for v in &file.variable {
             if v.ty == "Real" {
-                if v.causality == "output" || v.causality == "local" {
+                if matches!(v.causality.as_str(), "output" | "local" | "calculatedParameter") {
                     out.push(vr);
                 }
                 vr += 1;
@@ -318,7 +319,7 @@ fn generate_model(
         }
         out
     };
-    let output_reals = format!("&{computed:?}");
+    let computed_reals = format!("&{computed:?}");
     let (reals, integers, booleans) = (table("real"), table("integer"), table("boolean"));
     let mut accessors = String::new();
     for (kind, ty) in [("real", "f64"), ("integer", "i32"), ("boolean", "bool")] {
@@ -385,7 +386,7 @@ pub mod {module} {{
         reals: {reals},
         integers: {integers},
         booleans: {booleans},
-        output_reals: {output_reals},
+        computed_reals: {computed_reals},
     }};
 
     /// Values of every variable, initialised with the start values of the description.

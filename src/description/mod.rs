@@ -203,8 +203,9 @@ pub struct ModelMeta {
     pub integers: &'static [usize],
     /// Declaration index of the Boolean with value reference `vr`.
     pub booleans: &'static [usize],
-    /// Value references of the Real outputs and locals (what a step computes).
-    pub output_reals: &'static [u32],
+    /// Value references of the Real outputs, locals and calculated parameters (what the
+    /// model computes; inputs and parameters are checked when they are set).
+    pub computed_reals: &'static [u32],
 }
 
 /// The table a base type's value references index.

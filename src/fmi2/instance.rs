@@ -175,25 +175,12 @@ impl<M: Model> Instance<M> {
         })
     }
 
-    /// The first computed Real variable (output, calculated parameter or local) of `vars`
-    /// that is not finite. Inputs and parameters are checked when they are set.
+    /// The first computed Real variable (output, local or calculated parameter) of `vars`
+    /// that is not finite, from a precomputed list of value references, so the per-step
+    /// check stays cheap. Inputs and parameters are checked when they are set.
     fn non_finite(vars: &M::Vars) -> Option<(&'static str, f64)> {
         let meta = Self::meta_of();
-        meta.reals.iter().enumerate().find_map(|(vr, &i)| {
-            let v = &meta.variables[i];
-            if !matches!(v.causality, Causality::Output | Causality::CalculatedParameter | Causality::Local) {
-                return None;
-            }
-            let x = vars.get_real(vr as u32)?;
-            (!x.is_finite()).then_some((v.name, x))
-        })
-    }
-
-    /// The first Real output or local of `vars` that is not finite (what a step computes;
-    /// a precomputed list of value references, so the per-step check stays cheap).
-    fn non_finite_output(vars: &M::Vars) -> Option<(&'static str, f64)> {
-        let meta = Self::meta_of();
-        meta.output_reals.iter().find_map(|&vr| {
+        meta.computed_reals.iter().find_map(|&vr| {
             let x = vars.get_real(vr)?;
             (!x.is_finite()).then(|| (meta.variables[meta.reals[vr as usize]].name, x))
         })
@@ -527,7 +514,7 @@ impl<M: Model> Component for Instance<M> {
             })
         })?;
         let result = model.do_step(&mut self.s.vars, t, h).and_then(|warning| {
-            match Self::non_finite_output(&self.s.vars) {
+            match Self::non_finite(&self.s.vars) {
                 // A finite state can still overflow an output (a quantized reading of a huge
                 // position): never hand a host a NaN or an infinity with fmi2OK.
                 Some((name, x)) => Err(format!("{name} = {x} is not finite")),
