@@ -15,6 +15,7 @@
 //! stream per sample), so readings do not depend on the communication step.
 
 use crate::control::{require_non_negative, require_positive, ParamError};
+use crate::models::INSTANT_TOLERANCE;
 use nalgebra::Vector2;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -149,6 +150,8 @@ pub struct Plant {
     /// [p, p'].
     x: Vector2<f64>,
     time: f64,
+    /// t_0: the substep grid is `t_0 + j h_s`.
+    start_time: f64,
     current: f64,
     external_force: f64,
 }
@@ -161,6 +164,7 @@ impl Plant {
             params,
             x: Vector2::new(params.initial_position, params.initial_velocity),
             time: start_time,
+            start_time,
             current: 0.0,
             external_force: 0.0,
         })
@@ -221,31 +225,59 @@ impl Plant {
         Vector2::new(x[1], self.acceleration(t, x))
     }
 
-    /// Integrates from the current time to `t_end` with RK4 substeps, the last one
-    /// shortened to land exactly on `t_end`. Allocates nothing.
+    /// Grid point `j` of the substep grid, `t_0 + j h_s`.
+    fn grid_point(&self, j: f64) -> f64 {
+        self.start_time + j * self.params.integrator_step
+    }
+
+    /// `t` on the substep grid: the grid point within [`INSTANT_TOLERANCE`] substeps of it,
+    /// or `t` itself; with the index of the last grid point at or before it.
+    fn on_grid(&self, t: f64) -> (f64, f64) {
+        let u = (t - self.start_time) / self.params.integrator_step;
+        let j = u.round();
+        if (u - j).abs() <= INSTANT_TOLERANCE {
+            (self.grid_point(j), j)
+        } else {
+            (t, u.floor())
+        }
+    }
+
+    /// Integrates from the current time to `t_end` with RK4 substeps on the grid
+    /// `t_0 + j h_s` (j counted as an integer): full substeps between grid points, a
+    /// shortened one from or to a point off the grid. A `t_end` within
+    /// [`INSTANT_TOLERANCE`] substeps of a grid point is that grid point, so the state at a
+    /// grid point depends only on the grid points covered, not on how a master rounds or
+    /// cuts time. Allocates nothing.
     pub fn advance_to(&mut self, t_end: f64) {
         let hs = self.params.integrator_step;
-        let mut t = self.time;
+        let (t_end, _) = self.on_grid(t_end);
+        let (mut t, mut j) = self.on_grid(self.time);
         while t < t_end {
-            let remaining = t_end - t;
-            // A remainder within rounding of a full substep is taken as one.
-            // A substep below the resolution of t (t + hs == t at a large time) would never
+            let next = self.grid_point(j + 1.0);
+            // A substep below the resolution of t (next == t at a large time) would never
             // advance: take the rest of the step as one substep.
-            let h = if remaining <= hs * (1.0 + 1e-9) || t + hs <= t { remaining } else { hs };
+            let (h, to) = if next >= t_end || next <= t {
+                (t_end - t, t_end)
+            } else if t == self.grid_point(j) {
+                (hs, next)
+            } else {
+                (next - t, next)
+            };
             let x = self.x;
             let k1 = self.derivative(t, &x);
             let k2 = self.derivative(t + h / 2.0, &(x + k1 * (h / 2.0)));
             let k3 = self.derivative(t + h / 2.0, &(x + k2 * (h / 2.0)));
             let k4 = self.derivative(t + h, &(x + k3 * h));
             self.x = x + (k1 + k2 * 2.0 + k3 * 2.0 + k4) * (h / 6.0);
-            t = if h == remaining { t_end } else { t + h };
+            t = to;
+            j += 1.0;
         }
-        self.time = t_end;
+        self.time = t_end.max(self.time);
     }
 
     /// Index of the sensor sample that a reading at time `t` belongs to.
     pub fn sensor_index(&self, t: f64) -> u64 {
-        let k = (t / self.params.sensor_period + 1e-9).floor();
+        let k = (t / self.params.sensor_period + INSTANT_TOLERANCE).floor();
         if k <= 0.0 {
             0
         } else {

@@ -5,9 +5,16 @@
 //! floating-point time). A doStep from t to t + h executes every sample with
 //! `t_k in [t, t + h)`, with the inputs held at their values at t. The command computed at
 //! `t_k` becomes the output at `t_{k+1}` (a one-sample computational delay, as on the
-//! real-time target): after a step ending at `t + h` the outputs are those of the last
-//! sample whose output instant `t_{k+1} <= t + h`. So h = T gives one sample per step,
-//! h = 10 T ten samples, and h < T some steps with none.
+//! real-time target). The rule, for every step pattern (shorter or longer than T, not a
+//! multiple of T, variable, starting or ending between sample instants, after a rollback
+//! with fmi2SetFMUstate): at every communication point t the outputs are those of the
+//! latest sample k whose command is due, `t_{k+1} <= t`. So h = T gives one sample per step,
+//! h = 10 T ten samples, h < T some steps with none, and a step of 1.5 T from 0 ends with
+//! sample 0's command visible (sample 1's is due at 2 T).
+//!
+//! A communication point within [`INSTANT_TOLERANCE`] periods of a sample instant is that
+//! instant, so a master's rounding of time (t = n h, t accumulated by adding h, a nanosecond
+//! grid) changes no computed value.
 
 use super::INSTANT_TOLERANCE;
 use crate::control::ann_fsa::{AnnFsa, AnnFsaParams};
@@ -236,6 +243,12 @@ impl Model for ControllerModel {
         };
         while self.instant(self.next_sample) < end - tol {
             let k = self.next_sample;
+            // The previous sample's command is due at t_k, inside this step: it is the
+            // output from t_k on, unless a later command replaces it before t + h.
+            if self.has_pending {
+                Self::publish(vars, &self.pending);
+                self.has_pending = false;
+            }
             self.pending = self.controller.step(&sample).map_err(|e| format!("sample {k}: {e}"))?;
             self.pending_due = k + 1;
             self.has_pending = true;

@@ -12,6 +12,12 @@ pub use plant::PlantModel;
 pub use testbed::TestbedModel;
 pub use trajectory::TrajectoryModel;
 
-/// Sample instants and communication points closer than this fraction of a period are
-/// the same instant.
-pub(crate) const INSTANT_TOLERANCE: f64 = 1e-9;
+/// Sample instants (of the controller, the plant's substeps and its sensor) and
+/// communication points closer than this fraction of a period are the same instant.
+///
+/// One period in 10^6 (1 ns at the 1 ms sample period, 0.1 ns at the plant's 0.1 ms
+/// substep) is far above the rounding of any master's clock (t = n h; t accumulated by
+/// adding h, off by about 6e-13 s after 6796 steps of 1 ms; libcosim's nanosecond grid) and
+/// far below any step a master means to take. A master that keeps its time within this
+/// tolerance of the FMUs' grid gets bit-identical results, however it computes t.
+pub const INSTANT_TOLERANCE: f64 = 1e-6;
