@@ -1,4 +1,4 @@
-//! The PMLSM wafer stage (SPEC section 2, paper eqs. 1-4 with the unmodelled effects).
+//! The PMLSM wafer stage (`docs/model.md` §2, paper eqs. 1-4 with the unmodelled effects).
 //!
 //! ```text
 //! M p'' = Ke i_sat - Kv p' - Fc tanh(p'/v_c) - F_ripple(p, i_sat) - F_cable(p) + M d_ext(t) + F_ext
@@ -22,8 +22,8 @@ use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
-/// Plant parameters (SPEC 2 defaults: the nominal model is wrong by delta_A = +0.3,
-/// delta_B = -0.15).
+/// Plant parameters (`docs/model.md` §2.2 defaults: the nominal model is wrong by
+/// delta_A = +0.3, delta_B = -0.15).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PlantParams {
     /// Moving mass M [kg].

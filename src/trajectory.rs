@@ -1,4 +1,4 @@
-//! Scan reference (SPEC section 3): a back-and-forth scan 0 -> L -> 0, repeated, with a
+//! Scan reference (`docs/model.md` §3): a back-and-forth scan 0 -> L -> 0, repeated, with a
 //! third-order (jerk-limited) profile, evaluated in closed form at any time.
 //!
 //! One move of stroke L at scan velocity V with limits A (acceleration) and J (jerk):
@@ -20,7 +20,7 @@
 use crate::control::{require_positive, ParamError};
 use serde::{Deserialize, Serialize};
 
-/// Trajectory parameters (SPEC 3 defaults).
+/// Trajectory parameters (`docs/model.md` §3.2 defaults).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TrajectoryParams {
     /// Stroke L [m].

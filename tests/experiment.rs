@@ -1,5 +1,5 @@
-//! The experiment through the exported FMUs: the paper's ranking (claim 1 of SPEC 8) on a
-//! shortened run, the files of the main job, and the tuner.
+//! The experiment through the exported FMUs: the paper's ranking (claim 1 of
+//! `docs/model.md` §6.3) on a shortened run, the files of the main job, and the tuner.
 
 use std::collections::BTreeMap;
 use std::process::Command;
@@ -36,7 +36,8 @@ fn paper_ranking_on_a_short_run() {
         let (pid, smc, fosta, ann) =
             (rms("PID", case), rms("SMC", case), rms("FOSTA", case), rms("ANN-FSA", case));
         assert!(ann < fosta && fosta < smc && fosta < pid, "case {case}: {pid} {smc} {fosta} {ann}");
-        // The figures of SPEC 8's prototype, within 10 %: PID 11.8, SMC 4.7, FOSTA 1.9, ANN-FSA 1.8 um.
+        // The one-seed figures of `docs/model.md` §6.3, within 10 %: PID 11.8, SMC 4.7,
+        // FOSTA 1.9, ANN-FSA 1.8 um.
         for (got, want) in [(pid, 11.82e-6), (smc, 4.70e-6), (fosta, 1.89e-6), (ann, 1.82e-6)] {
             assert!((got / want - 1.0).abs() < 0.1, "case {case}: {got} vs {want}");
         }

@@ -1,5 +1,5 @@
-//! ANN-FSA: adaptive RBF neural network plus fractional-order super-twisting (SPEC 4.5),
-//! the paper's controller.
+//! ANN-FSA: adaptive RBF neural network plus fractional-order super-twisting (`docs/model.md`
+//! §4.7), the paper's controller.
 //!
 //! # Control law
 //!
@@ -16,7 +16,8 @@
 //!          c_1 = [-3 -1 0 1 3],  c_2 = [-7 -3 0 3 7],  b = nn_width = 50
 //! ```
 //!
-//! Adaptive law (corrected, SPEC 4.5) and its discretisation, explicit Euler:
+//! Adaptive law (corrected, `docs/model.md` §4.8 item 1) and its discretisation, explicit
+//! Euler:
 //!
 //! ```text
 //! W'        = gamma h(x) [ (1 + rho) Phi2(z) - Phi1'(z) omega ] - sigma W
@@ -37,7 +38,7 @@
 //! more than `kappa` times the super-twisting integrator per sample, and `Phi1'` stays
 //! finite at `z = 0` (`kappa` in (0, 1], default 0.5).
 //!
-//! # Deviations from the paper (SPEC 4.6) and choices
+//! # Deviations from the paper (`docs/model.md` §4.8) and choices
 //!
 //! 1. Eq. 21 adds the scalar `Phi1'(z) omega` to the vector `(1 + rho) Phi2 h`; the Lyapunov
 //!    proof's cross term `2 rho W~^T h [(1 + rho) Phi2 - Phi1' omega]` is cancelled only when
@@ -51,7 +52,7 @@
 //!    `sqrt(2 h1 - rho)`; [`AnnFsaParams::theorem_region_gain`] uses the paper's form, which
 //!    is the stricter (safe) one for `rho < 1`.
 //! 6. The region bound has `+rho` in the statement and `-rho` in the proof: `-rho` is used.
-//! 7. Gains are meaningful only in millimetres: `length_unit` (SPEC 4.1).
+//! 7. Gains are meaningful only in millimetres: `length_unit` (`docs/model.md` §4.3).
 //! 8. With `b = 50` every basis value is within [0.988, 1] wherever `|z|`, `|z'|` are a few
 //!    units, so the five weights act together as **one adaptive bias** (extra integral
 //!    action on `z`), not as a function approximator. The paper's values are kept as the
@@ -188,15 +189,17 @@ impl AnnFsaParams {
     }
 
     /// Theorem 1's region `|Phi1(z)| <= |eps| / G` with
-    /// `G = min(sqrt(2 h1 - rho) - 1 - rho, -rho + (2 h1 - 1)/(2 (rho + 1)))` (SPEC 4.6 #5,
-    /// #6); `None` when `G <= 0` (no certified region). 30.42 with the paper's values.
+    /// `G = min(sqrt(2 h1 - rho) - 1 - rho, -rho + (2 h1 - 1)/(2 (rho + 1)))`
+    /// (`docs/model.md` §4.8 items 5, 6); `None` when `G <= 0` (no certified region). 30.42
+    /// with the paper's values.
     pub fn theorem_region_gain(&self) -> Option<f64> {
         let (h1, rho) = (self.fosta.h1, self.rho);
         let g = ((2.0 * h1 - rho).sqrt() - 1.0 - rho).min(-rho + (2.0 * h1 - 1.0) / (2.0 * (rho + 1.0)));
         (g > 0.0).then_some(g)
     }
 
-    /// The warning to log when the gains are outside Theorem 1 (SPEC 4.6 #4), else `None`.
+    /// The warning to log when the gains are outside Theorem 1 (`docs/model.md` §4.8 item 4),
+    /// else `None`.
     pub fn theorem_warning(&self) -> Option<String> {
         let mut parts = Vec::new();
         if !self.h2_satisfies_theorem() {
@@ -217,8 +220,8 @@ impl AnnFsaParams {
             .then(|| format!("{}: the stability proof does not cover these gains", parts.join("; ")))
     }
 
-    /// SPEC 4.7: FOSTA's checks; `rho > 0`, `gamma >= 0`, `nn_width > 0`, `kappa` in (0, 1],
-    /// input scales > 0, `dz_filter_cutoff >= 0`, `w_max >= 0`, `0 <= leakage < 1/T`.
+    /// `docs/model.md` §4.9: FOSTA's checks; `rho > 0`, `gamma >= 0`, `nn_width > 0`, `kappa`
+    /// in (0, 1], input scales > 0, `dz_filter_cutoff >= 0`, `w_max >= 0`, `0 <= leakage < 1/T`.
     pub fn validate(&self) -> Result<(), ParamError> {
         self.fosta().validate()?;
         require_positive("rho", self.rho)?;
@@ -378,7 +381,8 @@ mod tests {
         }
     }
 
-    /// Recomputes z, z' and the weights of two samples from the formulas of SPEC 4.4/4.5.
+    /// Recomputes z, z' and the weights of two samples from the formulas of `docs/model.md`
+    /// §4.6 and §4.7.
     fn hand_check(p: AnnFsaParams, e0: f64, e1: f64) -> (NnVector, NnVector, bool) {
         let (t, l) = (p.fosta.common.sample_period, p.fosta.length_unit);
         let mut ann = AnnFsa::new(p).unwrap();

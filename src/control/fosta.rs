@@ -1,8 +1,9 @@
-//! Fractional-order super-twisting algorithm, FOSTA (SPEC 4.4), without the network.
+//! Fractional-order super-twisting algorithm, FOSTA (`docs/model.md` §4.6), without the
+//! network.
 //!
-//! Every length is expressed in `length_unit` L (SPEC 4.1; default 1 mm), because the
-//! paper's gains are only meaningful in millimetres: with `e_L = e / L`, `e'_L = e' / L`,
-//! `v_L = v / L`, `r''_L = r'' / L` and `B_L = B_bar / L`,
+//! Every length is expressed in `length_unit` L (`docs/model.md` §4.3; default 1 mm),
+//! because the paper's gains are only meaningful in millimetres: with `e_L = e / L`,
+//! `e'_L = e' / L`, `v_L = v / L`, `r''_L = r'' / L` and `B_L = B_bar / L`,
 //!
 //! ```text
 //! e = p_meas - r,   e' = (e_k - e_{k-1}) / T   (0 on the first sample),   v = r' + e'
@@ -32,7 +33,7 @@ use super::{
 };
 use serde::{Deserialize, Serialize};
 
-/// FOSTA parameters. Gains act on quantities in `length_unit` (SPEC 4.1).
+/// FOSTA parameters. Gains act on quantities in `length_unit` (`docs/model.md` §4.3).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct FostaParams {
     /// Shared sample period, nominal model and current limit (SI).
@@ -72,8 +73,9 @@ impl Default for FostaParams {
 }
 
 impl FostaParams {
-    /// SPEC 4.7: the common checks; `length_unit > 0`, `eta` in (0, 1), `a` in (0, 1],
-    /// `alpha1 >= 0`, `alpha2 > 0`, `h1 > 0`, `h2 > 0`, all finite; a valid fractional design.
+    /// `docs/model.md` §4.9: the common checks; `length_unit > 0`, `eta` in (0, 1), `a` in
+    /// (0, 1], `alpha1 >= 0`, `alpha2 > 0`, `h1 > 0`, `h2 > 0`, all finite; a valid fractional
+    /// design.
     pub fn validate(&self) -> Result<(), ParamError> {
         self.common.validate()?;
         require_positive("length_unit", self.length_unit)?;
@@ -311,7 +313,7 @@ mod tests {
         // Measured: nominal 1.121 um RMS / 1.79 um peak, perturbed 1.494 um / 2.68 um. With
         // h1 = 500 and the one-sample delay the super-twisting loop settles into a limit
         // cycle of about 9 samples (|z| ~ 1.2 mm/s, |e| ~ 1.8 um), even on the nominal plant:
-        // this is the "~1 um" of SPEC 4.1 (h1 = 50 gives 0.011 um).
+        // this is the "~1 um" of `docs/model.md` §4.3 (h1 = 50 gives 0.011 um).
         let mut c = Fosta::new(FostaParams::default()).unwrap();
         let nominal = run_loop(&mut c, PlantCase::Nominal);
         c.reset();

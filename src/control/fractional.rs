@@ -1,4 +1,4 @@
-//! Grunwald-Letnikov fractional integral with a compressed memory (SPEC section 5).
+//! Grunwald-Letnikov fractional integral with a compressed memory (`docs/model.md` §5).
 //!
 //! # What is computed
 //!
@@ -70,9 +70,9 @@
 //!   `L0 < j <= 1e7` is 8.8e-9 for `beta = 1/2` (3.6e-8 at `beta = 0.1`, 6.1e-9 at 0.9,
 //!   at most 5e-8 over `beta` in [0.01, 0.99]). The trapezoid error is about
 //!   `2 |Gamma(1 - beta + 2 pi i/h)| / Gamma(1 - beta) ~ exp(-pi^2/h)`, larger for small
-//!   `beta`; it is why the default step is 0.5 rather than the 0.7 of SPEC 5, which gives
-//!   2.1e-6 (with 34 modes). Past the horizon the merged mode slowly forgets the oldest
-//!   memory: 2.3e-8 at 2e7 samples, 9e-7 at 1e8.
+//!   `beta`; it is why the default step is 0.5 rather than 0.7, which gives 2.1e-6 (with
+//!   34 modes). Past the horizon the merged mode slowly forgets the oldest memory: 2.3e-8
+//!   at 2e7 samples, 9e-7 at 1e8.
 //! * Time domain, against [`FullGl`] over 1e6 samples (`beta = 1/2`, T = 1 ms), the
 //!   error relative to `T^beta sum_j w_j |g_{n-j}|` is at most 4.3e-10 for a constant,
 //!   1.2e-10 for a ramp and 8.6e-10 for `sig^(1/2)` of a sinusoidal error trace (2.0e-9
@@ -582,8 +582,8 @@ mod tests {
         last
     }
 
-    /// The four analytic cases of SPEC 5 at h = 1e-3, t = 1, with GL's first-order error
-    /// c h / t: the compressed operator reproduces the GL error constants.
+    /// The four analytic cases of `docs/model.md` §5.5 at h = 1e-3, t = 1, with GL's
+    /// first-order error c h / t: the compressed operator reproduces the GL error constants.
     #[test]
     fn analytic_cases_with_first_order_error() {
         let h = 1e-3;
@@ -757,7 +757,7 @@ mod tests {
 
     #[test]
     fn weights_with_the_spec_step() {
-        // SPEC's prototype step 0.7: ~2e-6, as the trapezoid estimate says.
+        // Step 0.7: ~2e-6, as the trapezoid estimate says.
         let design = GlDesign { step: 0.7, ..GlDesign::default() };
         let op = FractionalIntegral::with_design(0.5, 1e-3, design).unwrap();
         let err = max_weight_error(&op, 100_000);

@@ -1,7 +1,7 @@
 //! Sampled-data controllers of the wafer stage (safe Rust, no FMI types).
 //!
 //! Every controller implements [`Controller`]: one call of [`Controller::step`] is one
-//! sample at instant `k T`. The common conventions (SPEC section 4):
+//! sample at instant `k T`. The common conventions (`docs/model.md` §4.2):
 //!
 //! * tracking error `e = p_meas - r` (the sliding-mode family; PID works on `-e`),
 //! * velocity estimate `v = r' + (e_k - e_{k-1}) / T` (with `e_{-1} = e_0`),
@@ -164,7 +164,7 @@ pub fn sig_pow(x: f64, a: f64) -> f64 {
     sgn(x) * x.abs().powf(a)
 }
 
-/// Parameters every controller shares (SPEC section 4).
+/// Parameters every controller shares (`docs/model.md` §4.2).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct CommonParams {
     /// Sample period T [s] (default 1e-3).
@@ -184,7 +184,8 @@ impl Default for CommonParams {
 }
 
 impl CommonParams {
-    /// SPEC 4.7: T > 0 finite, B_bar non-zero finite, A_bar finite, current_limit > 0.
+    /// `docs/model.md` §4.9: T > 0 finite, B_bar non-zero finite, A_bar finite,
+    /// current_limit > 0.
     pub fn validate(&self) -> Result<(), ParamError> {
         require_positive("sample_period", self.sample_period)?;
         if !(self.b_nominal.is_finite() && self.b_nominal != 0.0) {
@@ -239,8 +240,8 @@ pub trait Controller {
     fn reset(&mut self);
 }
 
-/// Checks the inputs of a sample (SPEC 4.7: a NaN input is an error, never silently
-/// propagated).
+/// Checks the inputs of a sample (`docs/model.md` §4.9: a NaN input is an error, never
+/// silently propagated).
 pub fn check_sample(s: &Sample) -> Result<(), StepError> {
     match s.first_non_finite() {
         Some((name, value)) => Err(StepError::NonFiniteInput { name, value }),

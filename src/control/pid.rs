@@ -1,4 +1,4 @@
-//! PID baseline (SPEC 4.2), series form, Tustin-discretised.
+//! PID baseline (`docs/model.md` §4.4), series form, Tustin-discretised.
 //!
 //! ```text
 //! C(s) = Kp (1 + w_i/s) (1 + s/w_d) / (1 + s/w_t)
@@ -43,7 +43,7 @@ impl Default for PidParams {
 }
 
 impl PidParams {
-    /// SPEC 4.7: the common checks, and 0 < f_c < 1/(2T).
+    /// `docs/model.md` §4.9: the common checks, and 0 < f_c < 1/(2T).
     pub fn validate(&self) -> Result<(), ParamError> {
         self.common.validate()?;
         require_positive("pid_crossover_frequency", self.crossover_frequency)?;

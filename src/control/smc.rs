@@ -1,4 +1,4 @@
-//! Conventional sliding-mode control with a boundary layer (SPEC 4.3), SI gains.
+//! Conventional sliding-mode control with a boundary layer (`docs/model.md` §4.5), SI gains.
 //!
 //! ```text
 //! e = p_meas - r,   e' = (e_k - e_{k-1}) / T,   v = r' + e'
@@ -39,7 +39,8 @@ impl Default for SmcParams {
 }
 
 impl SmcParams {
-    /// SPEC 4.7: the common checks, `lambda > 0`, `phi >= 0`, and `K >= 0` (all finite).
+    /// `docs/model.md` §4.9: the common checks, `lambda > 0`, `phi >= 0`, and `K >= 0` (all
+    /// finite).
     pub fn validate(&self) -> Result<(), ParamError> {
         self.common.validate()?;
         require_positive("smc_lambda", self.lambda)?;

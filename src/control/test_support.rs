@@ -1,6 +1,6 @@
 //! Test fixtures shared by the controller tests: an exactly discretised double integrator
 //! with viscous damping, a smooth scan reference and the closed loop with the one-sample
-//! computational delay of SPEC 4.
+//! computational delay of `docs/model.md` §4.1.
 
 use super::{Command, Controller, Sample};
 use std::f64::consts::PI;
@@ -75,7 +75,7 @@ pub fn reference(t: f64) -> (f64, f64, f64) {
 pub enum PlantCase {
     /// Exactly the controller's nominal model, no disturbance.
     Nominal,
-    /// `A = A_bar (1 + 0.3)`, `B = B_bar (1 - 0.15)` (SPEC 2) and
+    /// `A = A_bar (1 + 0.3)`, `B = B_bar (1 - 0.15)` (`docs/model.md` §2.2) and
     /// `d = -0.1 + 0.03 sin(2 pi t)` m/s^2 (a 1 N cable force on 10 kg, and Case 2).
     Perturbed,
 }

@@ -1,4 +1,4 @@
-//! Tracking metrics of one scan (SPEC section 8), computed from a recorded trace.
+//! Tracking metrics of one scan (`docs/model.md` §7), computed from a recorded trace.
 //!
 //! With e_n the tracking error y_n - r_n at the communication points t_n = n h:
 //!

@@ -1,4 +1,4 @@
-//! The paper's experiment (SPEC section 8) run through the exported FMUs: four
+//! The paper's experiment (`docs/model.md` §6) run through the exported FMUs: four
 //! controllers, Case 1 (no extra disturbance) and Case 2 (a_d = 0.03 m/s^2 at 1 Hz), over
 //! several noise seeds, and Table 1 with the metrics beyond RMS.
 
@@ -19,7 +19,7 @@ pub const CONTROLLERS: [(&str, i32); 4] = [("PID", 1), ("SMC", 2), ("FOSTA", 3),
 pub const PAPER_TABLE1: [(&str, f64, f64); 4] =
     [("PID", 7.43, 7.51), ("SMC", 9.12, 9.15), ("FOSTA", 6.71, 6.76), ("ANN-FSA", 4.95, 4.94)];
 
-/// Case 2's disturbance amplitude [m/s^2] (SPEC 8: read as an acceleration).
+/// Case 2's disturbance amplitude [m/s^2] (`docs/model.md` §6.1: read as an acceleration).
 pub const CASE2_DISTURBANCE: f64 = 0.03;
 
 /// What to run.
@@ -243,7 +243,7 @@ pub fn table_csv(rows: &[Row]) -> String {
     s
 }
 
-/// The three claims of SPEC 8, evaluated on `rows`: (claim, held, explanation).
+/// The three claims of `docs/model.md` §6.3, evaluated on `rows`: (claim, held, explanation).
 pub fn claims(rows: &[Row]) -> Vec<(&'static str, bool, String)> {
     let get =
         |c: &str, case: u8| rows.iter().find(|r| r.controller == c && r.case == case).map(|r| r.rms_mean);

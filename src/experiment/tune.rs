@@ -24,7 +24,7 @@ use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
-/// Nominal model of the controller (SPEC 2): A_bar, B_bar, and the plant mass.
+/// Nominal model of the controller (`docs/model.md` §1.2): A_bar, B_bar, and the plant mass.
 const A_BAR: f64 = -1.092;
 const B_BAR: f64 = 3.9124;
 const MASS: f64 = 10.0;

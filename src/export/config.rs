@@ -32,7 +32,7 @@ pub const SECTIONS: [(&str, &str); 4] = [
     ("testbed", "WaferStageTestbed"),
 ];
 
-/// Gain presets of the controller (SPEC 4.6, item 4).
+/// Gain presets of the controller (`docs/model.md` §4.8, item 4).
 pub const PRESETS: [&str; 2] = ["paper", "theorem"];
 
 /// A checked configuration: start-value overrides per model identifier, and the

@@ -1,5 +1,5 @@
 //! `WaferStageController`: one of the four control laws of [`crate::control`], run as a
-//! sampled-data system inside co-simulation steps (SPEC section 4).
+//! sampled-data system inside co-simulation steps (`docs/model.md` §4.1).
 //!
 //! Sample k happens at `t_k = t_0 + k T` (k counted as an integer, never accumulated as
 //! floating-point time). A doStep from t to t + h executes every sample with
@@ -63,7 +63,8 @@ pub enum AnyController {
 }
 
 impl AnyController {
-    /// Builds the controller selected in `vars`, validating its parameters (SPEC 4.7).
+    /// Builds the controller selected in `vars`, validating its parameters
+    /// (`docs/model.md` §4.9).
     /// Gains of ANN-FSA outside Theorem 1 (the paper's h2 = 30) give a warning.
     pub fn from_vars(vars: &Vars, warnings: &mut Vec<String>) -> Result<Self, String> {
         let e = |e: ParamError| e.to_string();

@@ -57,13 +57,13 @@ def test_fmpy_master_equals_native_master_full_scan(loop, run_native):
     assert_same_trace(ours, native)
 
 
-# SPEC 8: a Python prototype of exactly this spec (defaults, one seed), full scan, um.
+# docs/model.md §6.3: RMS / peak error of the full scan with the defaults and one seed, um.
 PROTOTYPE = {"PID": (11.82, 47.4), "SMC": (4.70, 7.5), "FOSTA": (1.89, 3.7), "ANN_FSA": (1.82, 3.9)}
 
 
 @pytest.mark.parametrize("algorithm", ALGORITHMS)
 def test_full_scan_matches_the_spec_prototype(algorithm, run_native):
-    """RMS within 3 % and peak within 5 % of the SPEC's independent prototype (the 1 nm
+    """RMS within 3 % and peak within 5 % of the figures of docs/model.md §6.3 (the 1 nm
     noise moves these figures by far less from seed to seed)."""
     native = run_native(settings(algorithm))
     e = native["error"] * 1e6

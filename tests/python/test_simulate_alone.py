@@ -1,5 +1,5 @@
 """Each FMU alone through fmpy.simulate_fmu (Co-Simulation: output_interval is the
-communication step), against closed-form values from the SPEC."""
+communication step), against closed-form values from docs/model.md."""
 
 import math
 
@@ -9,7 +9,7 @@ from conftest import LINEAR_PLANT, Slave
 from fmpy import simulate_fmu
 
 # --------------------------------------------------------------------------------------
-# ScanTrajectory (SPEC 3): defaults L = 0.04, V = 0.032, A = 0.5, J = 50, dwell 0.3, 2 cycles
+# ScanTrajectory (docs/model.md §3): L = 0.04, V = 0.032, A = 0.5, J = 50, dwell 0.3, 2 cycles
 # --------------------------------------------------------------------------------------
 L, V, A, J, DWELL = 0.04, 0.032, 0.5, 50.0, 0.3
 TJ = A / J  # 10 ms
@@ -107,7 +107,7 @@ def test_trajectory_samples_are_exact_for_any_step(fmus, h):
 
 
 # --------------------------------------------------------------------------------------
-# WaferStagePlant (SPEC 2), linear configuration, constant current
+# WaferStagePlant (docs/model.md §2), linear configuration, constant current
 # --------------------------------------------------------------------------------------
 M, KE, KV = 10.0, 33.2554, 14.196
 
@@ -182,7 +182,7 @@ def test_sensor_noise_depends_on_seed_and_sample_only(fmus):
 
 
 # --------------------------------------------------------------------------------------
-# WaferStageController (SPEC 4.2), PID, constant inputs
+# WaferStageController (docs/model.md §4.4), PID, constant inputs
 # --------------------------------------------------------------------------------------
 T = 1e-3
 

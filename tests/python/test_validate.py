@@ -93,7 +93,7 @@ def test_guids_differ_between_models(fmus):
 
 
 def test_spec_port_names_are_present(fmus):
-    """SPEC section 6: the names users connect to."""
+    """docs/model.md §1.3: the names users connect to."""
     ports = {
         "ScanTrajectory": {"output": {"position", "velocity", "acceleration", "jerk"}, "input": set()},
         "WaferStagePlant": {
@@ -123,8 +123,8 @@ def test_algorithm_is_the_enumeration_the_spec_defines(fmus):
 
 
 def test_controller_outputs_have_no_dependencies(fmus):
-    """No direct feedthrough (SPEC 4): dependencies="" on every output, which fmpy reads as
-    [] (an absent attribute, meaning "depends on everything", reads as None)."""
+    """No direct feedthrough (docs/model.md §4.1): dependencies="" on every output, which
+    fmpy reads as [] (an absent attribute, meaning "depends on everything", reads as None)."""
     md = read_model_description(str(fmus["WaferStageController"]))
     assert md.outputs, "no outputs in ModelStructure"
     for u in md.outputs:
