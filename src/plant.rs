@@ -256,7 +256,7 @@ impl Plant {
             let next = self.grid_point(j + 1.0);
             // A substep below the resolution of t (next == t at a large time) would never
             // advance: take the rest of the step as one substep.
-            let (h, to) = if next >= t_end || next <= t {
+            let (h, to) = if next <= t || next > t_end {
                 (t_end - t, t_end)
             } else if t == self.grid_point(j) {
                 (hs, next)

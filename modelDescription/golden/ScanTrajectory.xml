@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="ScanTrajectory" guid="{3b9a464c-bbc2-5d59-b587-43282ea18c12}" description="Back-and-forth scan 0 -&gt; L -&gt; 0 with a jerk-limited (third-order) profile, evaluated in closed form at any time" generationTool="wafer-fmu 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="ScanTrajectory" guid="{f08c1228-625d-5c5a-968e-b28073cc0c35}" description="Back-and-forth scan 0 -&gt; L -&gt; 0 with a jerk-limited (third-order) profile, evaluated in closed form at any time" generationTool="wafer-fmu 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="ScanTrajectory" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="m"><BaseUnit m="1"/></Unit>
@@ -63,6 +63,10 @@
     <!-- index 12 -->
     <ScalarVariable name="move_time" valueReference="10" description="Duration of one move 0 -&gt; L (1.324 s with the defaults)" causality="calculatedParameter" variability="fixed" initial="calculated">
       <Real unit="s"/>
+    </ScalarVariable>
+    <!-- index 13 -->
+    <ScalarVariable name="sample_period" valueReference="11" description="Grid t_0 + k T of the reference&apos;s samples: a communication point within 1e-6 T of a grid instant is evaluated at exactly that instant, so a master&apos;s rounding of time changes no value; other points are evaluated where they are" causality="parameter" variability="fixed">
+      <Real unit="s" min="1e-9" max="1000.0" start="0.001"/>
     </ScalarVariable>
   </ModelVariables>
   <ModelStructure>

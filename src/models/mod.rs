@@ -21,3 +21,16 @@ pub use trajectory::TrajectoryModel;
 /// far below any step a master means to take. A master that keeps its time within this
 /// tolerance of the FMUs' grid gets bit-identical results, however it computes t.
 pub const INSTANT_TOLERANCE: f64 = 1e-6;
+
+/// `t` read on the grid `t_0 + k period`: the grid instant within [`INSTANT_TOLERANCE`]
+/// periods of it (computed from the integer k, so every master's rounding of the same
+/// instant gives the same value), or `t` itself when it lies off the grid.
+pub fn grid_instant(t: f64, t0: f64, period: f64) -> f64 {
+    let u = (t - t0) / period;
+    let k = u.round();
+    if (u - k).abs() <= INSTANT_TOLERANCE {
+        t0 + k * period
+    } else {
+        t
+    }
+}

@@ -1,6 +1,12 @@
 //! `ScanTrajectory`: the closed-form scan reference of [`crate::trajectory`]; every
 //! communication point gets the exact sample r(t), r'(t), r''(t), r'''(t).
+//!
+//! A communication point within [`INSTANT_TOLERANCE`](super::INSTANT_TOLERANCE) periods of
+//! the grid `t_0 + k T` (`sample_period`) is evaluated at that grid instant, computed from
+//! the integer k: masters that keep time as n h, as a running sum of h or on a nanosecond
+//! grid get the same samples, bit for bit. Points off the grid are evaluated where they are.
 
+use super::grid_instant;
 use crate::description::scan_trajectory::Vars;
 use crate::fmi2::model::Model;
 use crate::trajectory::{Trajectory, TrajectoryParams};
@@ -10,6 +16,8 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrajectoryModel {
     trajectory: Trajectory,
+    start_time: f64,
+    period: f64,
 }
 
 impl TrajectoryModel {
@@ -45,13 +53,19 @@ impl Model for TrajectoryModel {
         let trajectory = Trajectory::new(Self::params(vars)?).map_err(|e| e.to_string())?;
         vars.duration = trajectory.duration();
         vars.move_time = trajectory.move_time();
-        let m = TrajectoryModel { trajectory };
+        if !(vars.sample_period.is_finite() && vars.sample_period > 0.0) {
+            return Err(format!(
+                "parameter sample_period = {} is out of range; expected a finite number > 0",
+                vars.sample_period
+            ));
+        }
+        let m = TrajectoryModel { trajectory, start_time, period: vars.sample_period };
         m.write(vars, start_time);
         Ok(m)
     }
 
     fn do_step(&mut self, vars: &mut Vars, t: f64, h: f64) -> Result<Option<String>, String> {
-        self.write(vars, t + h);
+        self.write(vars, grid_instant(t + h, self.start_time, self.period));
         Ok(None)
     }
 }

@@ -102,24 +102,15 @@ def test_libcosim_equals_the_fmpy_jacobi_loop(algorithm, fmus, wafer_bin, librar
         assert np.array_equal(lc[lc_name], same_time[col]), f"{lc_name} differs from the fmpy loop on libcosim's time grid"
 
     # 2. Against t_n = n h. The grids differ in the last bit of some time points (9 * 0.001 !=
-    # 0.009), so the plant's last RK4 substep differs at the 1e-19 m level; a reading near a
-    # 1 nm quantisation boundary then rounds the other way. PID and SMC damp that out; the
-    # super-twisting limit cycle of FOSTA and ANN-FSA changes phase (sensitive dependence),
-    # so for them only the RMS error is compared.
+    # 0.009); every FMU reads a point within 1e-6 of a period of its grid as that grid instant
+    # (docs/model.md §1.4), so the two masters agree bit for bit, for every algorithm.
     e_lc = lc["plant.position_measured"] - lc["trajectory.position"]
-    if algorithm in ("FOSTA", "ANN_FSA"):
-        assert abs(rms(e_lc) / rms(ours["error"]) - 1) <= 0.02
-    else:
-        for lc_name, col in pairs:
-            scale = np.max(np.abs(ours[col]))
-            assert scale > 0
-            dev = np.max(np.abs(lc[lc_name] - ours[col]))
-            assert dev <= 1e-9 * scale, f"{lc_name}: max deviation {dev} (scale {scale})"
-        assert abs(rms(e_lc) / rms(ours["error"]) - 1) <= 1e-9
-        for lc_name, col in pairs:
-            final = lc[f"last.{lc_name}"][0]
-            assert final == lc[lc_name][-1]
-            assert abs(final - ours[col][-1]) <= 1e-9 * np.max(np.abs(ours[col])), f"final {lc_name}"
+    for lc_name, col in pairs:
+        assert np.array_equal(lc[lc_name], ours[col]), f"{lc_name} differs between libcosim and t_n = n h"
+    assert rms(e_lc) == rms(ours["error"])
+    for lc_name, col in pairs:
+        final = lc[f"last.{lc_name}"][0]
+        assert final == lc[lc_name][-1] == ours[col][-1], f"final {lc_name}"
 
     # 3. Jacobi: the inputs used during the step to t_{n+1} are the outputs at t_n.
     assert np.array_equal(lc["controller.position_measured"][1:], lc["plant.position_measured"][:-1])
