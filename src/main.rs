@@ -8,7 +8,7 @@
 //! * `simulate`: one closed loop, its trace as CSV;
 //! * `tune --controller NAME [--out preset.toml]`: optimise a controller's gains.
 
-use clap::{Parser, Subcommand};
+use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -19,13 +19,83 @@ use wafer_fmu::export::{
     config::Config, export, export_with, find_library, find_windows_library, trajectory_of, ExportOptions,
     Platform,
 };
-use wafer_fmu::master::{simulate, LoopFmus, LoopSetup};
+use wafer_fmu::master::{simulate, LoopFmus, LoopSetup, PlantMap};
 
 #[derive(Parser)]
 #[command(name = "wafer-fmu", version, about = "FMI 2.0 wafer-stage FMUs: export, experiment, tuning")]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
+}
+
+/// A plant of the user's in place of WaferStagePlant.
+#[derive(Args, Clone, Default)]
+struct PlantArgs {
+    /// Your own plant: an FMI 2.0 Co-Simulation FMU with a binary for this platform, used
+    /// in place of WaferStagePlant.
+    #[arg(long)]
+    plant: Option<PathBuf>,
+    /// Binds a role of the loop to a variable of --plant: current (the plant's input
+    /// receives current x FACTOR, e.g. current=F*33.2554 for a force input),
+    /// position_measured (the controller receives the output x FACTOR [m], e.g.
+    /// position_measured=x_mm*0.001), position (the true position x FACTOR [m] for the
+    /// metrics; default: the measured one). FACTOR defaults to 1.
+    #[arg(long = "map", value_name = "ROLE=NAME[*FACTOR]")]
+    map: Vec<String>,
+    /// A parameter or start value of --plant.
+    #[arg(long = "plant-set", value_name = "NAME=VALUE")]
+    plant_set: Vec<String>,
+}
+
+impl PlantArgs {
+    /// The loop's archives from `dir` with this plant (checked before anything runs), and
+    /// the plant's start values.
+    fn open(&self, dir: &Path) -> Result<(LoopFmus, BTreeMap<String, Start>), String> {
+        let Some(plant) = &self.plant else {
+            if let Some(first) = self.map.first().or(self.plant_set.first()) {
+                return Err(format!("{first}: --map and --plant-set need --plant FILE.fmu"));
+            }
+            return Ok((LoopFmus::open(dir)?, BTreeMap::new()));
+        };
+        let map = PlantMap::parse(&self.map)?;
+        let d = LoopFmus::check_plant(plant, &map)?;
+        let mut values = BTreeMap::new();
+        for entry in &self.plant_set {
+            let (name, value) =
+                entry.split_once('=').ok_or_else(|| format!("--plant-set {entry}: expected NAME=VALUE"))?;
+            let (name, value) = (name.trim(), value.trim());
+            let v = d.variable(name).ok_or_else(|| {
+                format!(
+                    "--plant-set {entry}: the plant {} has no variable {name:?}; its parameters: {}",
+                    d.model_name,
+                    d.list("parameter")
+                )
+            })?;
+            if !matches!(v.causality.as_str(), "parameter" | "input") {
+                return Err(format!(
+                    "--plant-set {entry}: {name} is a {} variable; expected a parameter or an input; its parameters: {}",
+                    v.causality,
+                    d.list("parameter")
+                ));
+            }
+            let start = match v.kind {
+                Some(wafer_fmu::description::Kind::Real) => {
+                    value.parse().ok().filter(|x: &f64| x.is_finite()).map(Start::Real)
+                }
+                Some(wafer_fmu::description::Kind::Integer) => value.parse().ok().map(Start::Integer),
+                Some(wafer_fmu::description::Kind::Boolean) => value.parse().ok().map(Start::Boolean),
+                None => None,
+            }
+            .ok_or_else(|| {
+                format!(
+                    "--plant-set {entry}: {value:?} is not a valid value for {name}, a {} variable",
+                    v.type_name
+                )
+            })?;
+            values.insert(name.to_string(), start);
+        }
+        Ok((LoopFmus::with_plant(dir, plant, map)?, values))
+    }
 }
 
 #[derive(Subcommand)]
@@ -49,9 +119,16 @@ enum Command {
         /// The win64 DLL (default: target/x86_64-pc-windows-gnu/release/wafer_fmu.dll).
         #[arg(long)]
         win64_library: Option<PathBuf>,
-        /// Also write WaferStageLoop.ssp: the closed loop of the three FMUs as an SSP 1.0 package.
+        /// Also write WaferStageLoop.ssp: the closed loop of the three FMUs as an SSP 1.0 package
+        /// (with --plant and --map: with your plant in place of WaferStagePlant).
         #[arg(long)]
         ssp: bool,
+        /// Folder of tuned presets: the SSP package gets variants with the tuned gains of
+        /// the exported algorithm when its preset is there.
+        #[arg(long, default_value = "presets/tuned")]
+        presets: PathBuf,
+        #[command(flatten)]
+        plant: PlantArgs,
     },
     /// The main job: export, run the experiment through the archives, write results/.
     Run {
@@ -85,9 +162,12 @@ enum Command {
         /// Stop time [s] (default: the trajectory's duration).
         #[arg(long)]
         stop: Option<f64>,
-        /// Output CSV (time, reference, measured, position, error, current), full precision.
+        /// Output CSV (time, reference, measured, position, error, current), full precision,
+        /// in SI units after the plant's mapping.
         #[arg(long)]
         csv: Option<PathBuf>,
+        #[command(flatten)]
+        plant: PlantArgs,
     },
     /// Optimise a controller's gains against the plant FMU (Nelder-Mead) and write a preset.
     Tune {
@@ -110,6 +190,9 @@ enum Command {
         /// controller tunes); --start entries override them.
         #[arg(long)]
         start_from: Option<PathBuf>,
+        /// With --plant, the cost is the RMS error with that plant (no robustness set).
+        #[command(flatten)]
+        plant: PlantArgs,
     },
 }
 
@@ -153,9 +236,25 @@ fn export_cmd(
     platforms: &str,
     win64_library: Option<&PathBuf>,
     ssp: bool,
+    presets: &Path,
+    plant: &PlantArgs,
 ) -> Result<(), String> {
     let platforms = Platform::parse_list(platforms)?;
     let cfg = load_config(config)?;
+    if let Some(first) = plant.plant_set.first() {
+        return Err(format!(
+            "--plant-set {first}: export does not set the plant's parameters; export your plant with them"
+        ));
+    }
+    let ssp_plant = match &plant.plant {
+        Some(p) => Some((p.clone(), PlantMap::parse(&plant.map)?)),
+        None => {
+            if let Some(first) = plant.map.first() {
+                return Err(format!("--map {first}: --map needs --plant FILE.fmu"));
+            }
+            None
+        }
+    };
     let mut libraries = Vec::new();
     for p in platforms {
         let path = match p {
@@ -173,7 +272,12 @@ fn export_cmd(
     for w in &cfg.warnings {
         eprintln!("warning: {w}");
     }
-    for p in export_with(&cfg, &ExportOptions { libraries, ssp }, out)? {
+    let opts = ExportOptions { libraries, ssp, ssp_plant, presets: Some(presets.to_path_buf()) };
+    let (paths, warnings) = export_with(&cfg, &opts, out)?;
+    for w in warnings {
+        eprintln!("warning: {w}");
+    }
+    for p in paths {
         println!("wrote {}", p.display());
     }
     Ok(())
@@ -376,10 +480,19 @@ fn simulate_cmd(
     step: f64,
     stop: Option<f64>,
     csv: Option<&PathBuf>,
+    plant: &PlantArgs,
 ) -> Result<(), String> {
     let cfg = settings(set)?;
-    let loaded = LoopFmus::open(fmus)?;
-    let setup = LoopSetup { step, stop, ..base_setup(&cfg) };
+    if plant.plant.is_some() {
+        if let Some(s) = set.iter().find(|s| s.starts_with("plant.")) {
+            return Err(format!(
+                "--set {s}: with --plant, set the plant's parameters with --plant-set NAME=VALUE"
+            ));
+        }
+    }
+    let (loaded, plant_values) = plant.open(fmus)?;
+    let mut setup = LoopSetup { step, stop, ..base_setup(&cfg) };
+    setup.plant.extend(plant_values);
     let trace = simulate(&loaded, &setup).map_err(|e| e.to_string())?;
     let s = trace.summary();
     println!(
@@ -399,6 +512,7 @@ fn tune_cmd(
     iterations: u64,
     start: &[String],
     start_from: Option<&PathBuf>,
+    plant: &PlantArgs,
 ) -> Result<(), String> {
     let tuned = tune::tuned_gains(controller)?;
     if !fmus.join("WaferStageController.fmu").is_file() {
@@ -420,7 +534,9 @@ fn tune_cmd(
         }
         start_gains.insert(k.to_string(), v);
     }
-    let loaded = LoopFmus::open(fmus)?;
+    let (loaded, plant_values) = plant.open(fmus)?;
+    let mut base = LoopSetup::default();
+    base.plant.extend(plant_values);
     let traj = trajectory_of(&Config::default())?;
     let pb = ProgressBar::new_spinner();
     pb.set_message(format!("tuning {controller}"));
@@ -429,10 +545,11 @@ fn tune_cmd(
         pb2.set_message(format!("evaluation {n}: best worst-case RMS {:.4} um", best * 1e6));
         pb2.tick();
     });
-    let t = tune::tune(&loaded, &traj, controller, &start_gains, LoopSetup::default(), iterations, progress)?;
+    let t = tune::tune(&loaded, &traj, controller, &start_gains, base, iterations, progress)?;
     pb.finish_and_clear();
     println!(
-        "{controller}: worst-case RMS over the robustness set {:.4} um -> {:.4} um ({} evaluations)",
+        "{controller}: worst-case RMS over {} {:.4} um -> {:.4} um ({} evaluations)",
+        t.plants.replace("\n# ", " "),
         t.start_cost * 1e6,
         t.cost * 1e6,
         t.evaluations
@@ -459,14 +576,23 @@ fn main() -> ExitCode {
         Some(Command::Run { config, out, results, seeds, presets }) => {
             run(config.as_ref(), out, results, *seeds, presets)
         }
-        Some(Command::Simulate { fmus, set, step, stop, csv }) => {
-            simulate_cmd(fmus, set, *step, *stop, csv.as_ref())
+        Some(Command::Simulate { fmus, set, step, stop, csv, plant }) => {
+            simulate_cmd(fmus, set, *step, *stop, csv.as_ref(), plant)
         }
-        Some(Command::Export { config, out, library, platforms, win64_library, ssp }) => {
-            export_cmd(config.as_ref(), out, library.as_ref(), platforms, win64_library.as_ref(), *ssp)
+        Some(Command::Export { config, out, library, platforms, win64_library, ssp, presets, plant }) => {
+            export_cmd(
+                config.as_ref(),
+                out,
+                library.as_ref(),
+                platforms,
+                win64_library.as_ref(),
+                *ssp,
+                presets,
+                plant,
+            )
         }
-        Some(Command::Tune { controller, out, fmus, iterations, start, start_from }) => {
-            tune_cmd(controller, out.as_ref(), fmus, *iterations, start, start_from.as_ref())
+        Some(Command::Tune { controller, out, fmus, iterations, start, start_from, plant }) => {
+            tune_cmd(controller, out.as_ref(), fmus, *iterations, start, start_from.as_ref(), plant)
         }
     };
     match result {

@@ -32,6 +32,11 @@ fn entry(archive: &Path, name: &str) -> Vec<u8> {
     out
 }
 
+fn files_in_zip(archive: &Path) -> Vec<String> {
+    let zip = zip::ZipArchive::new(std::fs::File::open(archive).unwrap()).unwrap();
+    zip.file_names().map(|n| n.unwrap().into_owned()).collect()
+}
+
 fn export(args: &[&str], out: &Path) -> std::process::Output {
     Command::new(exporter()).arg("export").args(args).arg("--out").arg(out).output().unwrap()
 }
@@ -80,10 +85,20 @@ fn ssp_package_is_written_on_request_and_rebuilt_byte_identical() {
     }
     assert!(files_in(&a).contains(&ssp::SSP_FILE.to_string()));
     let ssd = String::from_utf8(entry(&a.join(ssp::SSP_FILE), "SystemStructure.ssd")).unwrap();
-    assert_eq!(ssd, ssp::system_structure(default_experiment(&Config::default()).unwrap()).unwrap());
-    for (_, id) in ssp::COMPONENTS {
+    assert!(ssd.contains("<osp:FixedStepAlgorithm baseStepSize=\"0.001\"/>"), "{ssd}");
+    assert!(ssd.contains("<ssd:ParameterBinding source=\"parameters/plant_case1.ssv\"/>"), "{ssd}");
+    let names = files_in_zip(&a.join(ssp::SSP_FILE));
+    for variant in ["SystemStructure.ssd", "Case2_paper.ssd", "Case1_tuned.ssd", "Case2_tuned.ssd"] {
+        assert!(names.contains(&variant.to_string()), "{variant} missing from {names:?}");
+    }
+    let case2 = String::from_utf8(entry(&a.join(ssp::SSP_FILE), "parameters/plant_case2.ssv")).unwrap();
+    assert!(
+        case2.contains("<ssv:Parameter name=\"disturbance_amplitude\"><ssv:Real value=\"0.03\"/>"),
+        "{case2}"
+    );
+    for id in ["ScanTrajectory", "WaferStageController", "WaferStagePlant"] {
         assert_eq!(
-            entry(&a.join(ssp::SSP_FILE), &ssp::fmu_path(id)),
+            entry(&a.join(ssp::SSP_FILE), &format!("resources/{id}.fmu")),
             std::fs::read(a.join(format!("{id}.fmu"))).unwrap(),
             "{id} inside the SSP differs from the single archive"
         );

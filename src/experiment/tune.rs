@@ -74,6 +74,9 @@ pub struct Problem<'a> {
     pub algorithm: i32,
     pub base: LoopSetup,
     pub gains: &'static [(&'static str, f64, f64)],
+    /// The plant parameter sets whose worst RMS is the cost: the robustness set for this
+    /// project's plant; the user's plant as it is set up otherwise.
+    pub plants: Vec<BTreeMap<String, Start>>,
     pub evaluations: AtomicUsize,
     pub best: Mutex<(f64, Vec<f64>)>,
     pub progress: Box<dyn Fn(usize, f64) + Sync + 'a>,
@@ -98,11 +101,11 @@ impl Problem<'_> {
             }
         }
         let mut worst: f64 = 0.0;
-        for (da, db) in ROBUST_SET {
+        for plant in &self.plants {
             let mut s = self.base.clone();
             s.controller.insert("algorithm".into(), Start::Integer(self.algorithm));
             s.controller.extend(g.iter().map(|(k, v)| (k.clone(), *v)));
-            s.plant.extend(plant_of(da, db));
+            s.plant.extend(plant.iter().map(|(k, v)| (k.clone(), *v)));
             let cost = match simulate(self.fmus, &s) {
                 Ok(trace) => {
                     let m = compute(&trace, self.traj, &MetricSettings::default());
@@ -145,6 +148,8 @@ impl CostFunction for Problem<'_> {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Tuned {
     pub controller: &'static str,
+    /// What the cost is the worst case over.
+    pub plants: String,
     pub gains: BTreeMap<String, Start>,
     pub start_cost: f64,
     pub cost: f64,
@@ -177,6 +182,18 @@ pub fn tune(
             start.get(*n).copied().unwrap_or(paper).ln()
         })
         .collect();
+    let (plants, plants_label) = if fmus.plant_is_ours {
+        (
+            ROBUST_SET.iter().map(|&(da, db)| plant_of(da, db)).collect(),
+            "the robustness set delta_A in [0.1, 0.5], delta_B in [-0.3, 0]\n# (corners and default plant, Case 1, seed 1)"
+                .to_string(),
+        )
+    } else {
+        (
+            vec![BTreeMap::new()],
+            format!("the plant {} as set up (Case 1)", fmus.plant.description().model_name),
+        )
+    };
     let problem = Problem {
         fmus,
         traj,
@@ -184,6 +201,7 @@ pub fn tune(
         algorithm,
         base,
         gains,
+        plants,
         evaluations: AtomicUsize::new(0),
         best: Mutex::new((f64::INFINITY, x0.clone())),
         progress,
@@ -206,6 +224,7 @@ pub fn tune(
     let cost = res.state().get_best_cost() * 1e-6;
     Ok(Tuned {
         controller: name,
+        plants: plants_label,
         gains: problem.gains_of(&best_x),
         start_cost,
         cost,
@@ -219,11 +238,11 @@ pub fn preset_toml(t: &Tuned) -> String {
     let item = ["PID", "SMC", "FOSTA", "ANN_FSA"][(algorithm - 1) as usize];
     let mut s = format!(
         "# Tuned gains of {} (wafer-fmu tune --controller {}).\n\
-         # Worst RMS error over the robustness set delta_A in [0.1, 0.5], delta_B in [-0.3, 0]\n\
-         # (corners and default plant, Case 1, seed 1): {:.4} um; with the paper's gains {:.4} um.\n\
+         # Worst RMS error over {}: {:.4} um; with the start gains {:.4} um.\n\
          # {} cost evaluations. Regenerate with presets/regenerate.sh.\n[controller]\nalgorithm = \"{item}\"\n",
         t.controller,
         t.controller,
+        t.plants,
         t.cost * 1e6,
         t.start_cost * 1e6,
         t.evaluations

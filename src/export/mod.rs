@@ -10,6 +10,8 @@ pub mod ssp;
 use crate::description::html;
 use crate::description::xml::DefaultExperiment;
 use crate::description::{ModelMeta, Start};
+use crate::fmi2::import_description::Description;
+use crate::master::{LoopFmus, PlantMap};
 use crate::trajectory::{Trajectory, TrajectoryParams};
 use archive::{archive_path, build, write_atomically, ArchiveSpec, Binary};
 use config::Config;
@@ -192,12 +194,134 @@ pub fn find_windows_library() -> Result<PathBuf, String> {
 }
 
 /// What to export besides the per-model archives.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct ExportOptions {
     /// The shared library of each platform to package, in archive order.
     pub libraries: Vec<(Platform, PathBuf)>,
     /// Also write [`ssp::SSP_FILE`] with the three loop FMUs.
     pub ssp: bool,
+    /// The user's plant in the SSP package in place of WaferStagePlant, with its mapping.
+    pub ssp_plant: Option<(PathBuf, PlantMap)>,
+    /// Folder of tuned presets (`<controller>.toml`): when it holds the preset of the
+    /// exported controller's algorithm, the SSP package gets the tuned variants too.
+    pub presets: Option<PathBuf>,
+}
+
+/// The parameter sets and SSD variants of the package: the controller's gains (the
+/// paper's, the tuned preset's when given) x, with this project's plant, Case 1 and Case 2.
+fn ssp_parameters(
+    cfg: &Config,
+    tuned: Option<Vec<(String, Start)>>,
+    our_plant: bool,
+) -> Result<(Vec<ssp::ParameterSet>, Vec<ssp::Variant>), String> {
+    let controller = ModelMeta::by_identifier("WaferStageController").ok_or("no controller model")?;
+    let overrides = cfg.of("WaferStageController");
+    let algorithm = match overrides.get("algorithm") {
+        Some(Start::Integer(a)) => *a,
+        _ => match controller.by_name("algorithm").and_then(|v| v.start) {
+            Some(Start::Integer(a)) => a,
+            _ => 4,
+        },
+    };
+    let name = crate::experiment::CONTROLLERS
+        .iter()
+        .find(|(_, a)| *a == algorithm)
+        .map(|(n, _)| *n)
+        .ok_or_else(|| format!("algorithm {algorithm} is none of the four"))?;
+    let paper: Vec<(String, Start)> = crate::experiment::tune::tuned_gains(name)?
+        .iter()
+        .map(|(g, _, _)| {
+            let v = overrides.get(*g).copied().or_else(|| controller.by_name(g).and_then(|v| v.start));
+            v.map(|v| (g.to_string(), v)).ok_or_else(|| format!("the controller has no start value for {g}"))
+        })
+        .collect::<Result<_, String>>()?;
+    let mut sets = vec![ssp::ParameterSet {
+        element: "controller",
+        file: "parameters/controller_paper.ssv".into(),
+        name: format!("{name} gains as exported (the paper's unless configured)"),
+        values: paper,
+    }];
+    if let Some(values) = tuned {
+        sets.push(ssp::ParameterSet {
+            element: "controller",
+            file: "parameters/controller_tuned.ssv".into(),
+            name: format!("{name} tuned gains"),
+            values,
+        });
+    }
+    let has_tuned = sets.len() == 2;
+    let mut variants = Vec::new();
+    if our_plant {
+        for (case, a_d) in [(1, 0.0), (2, 0.03)] {
+            sets.push(ssp::ParameterSet {
+                element: "plant",
+                file: format!("parameters/plant_case{case}.ssv"),
+                name: format!("Case {case}: disturbance amplitude {a_d} m/s^2 at 1 Hz"),
+                values: vec![
+                    ("disturbance_amplitude".into(), Start::Real(a_d)),
+                    ("disturbance_frequency".into(), Start::Real(1.0)),
+                ],
+            });
+        }
+        let (case1, case2) = (sets.len() - 2, sets.len() - 1);
+        for (gains, label) in [(0, "paper"), (1, "tuned")] {
+            if gains == 1 && !has_tuned {
+                continue;
+            }
+            for (case, set) in [(1, case1), (2, case2)] {
+                let file = if gains == 0 && case == 1 {
+                    "SystemStructure.ssd".to_string()
+                } else {
+                    format!("Case{case}_{label}.ssd")
+                };
+                variants.push(ssp::Variant {
+                    file,
+                    description: format!("Case {case}, the {label} gains of {name}."),
+                    sets: vec![gains, set],
+                });
+            }
+        }
+    } else {
+        variants.push(ssp::Variant {
+            file: "SystemStructure.ssd".into(),
+            description: format!("The paper's gains of {name}."),
+            sets: vec![0],
+        });
+        if has_tuned {
+            variants.push(ssp::Variant {
+                file: "Tuned.ssd".into(),
+                description: format!("The tuned gains of {name}."),
+                sets: vec![1],
+            });
+        }
+    }
+    Ok((sets, variants))
+}
+
+/// The tuned gains of the exported controller's algorithm from `dir`, if its preset is there.
+fn tuned_preset(cfg: &Config, dir: &Path) -> Result<Option<Vec<(String, Start)>>, String> {
+    let overrides = cfg.of("WaferStageController");
+    let algorithm = match overrides.get("algorithm") {
+        Some(Start::Integer(a)) => *a,
+        _ => 4,
+    };
+    let Some((name, _)) = crate::experiment::CONTROLLERS.iter().find(|(_, a)| *a == algorithm) else {
+        return Ok(None);
+    };
+    let path = dir.join(format!("{name}.toml"));
+    if !path.is_file() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+    let preset = Config::parse(&text, &path.display().to_string())?;
+    let gains = crate::experiment::tune::tuned_gains(name)?;
+    Ok(Some(
+        preset
+            .of("WaferStageController")
+            .into_iter()
+            .filter(|(k, _)| gains.iter().any(|(g, _, _)| g == k))
+            .collect(),
+    ))
 }
 
 /// The default experiment of the exported descriptions: the scan's duration, 1 ms steps.
@@ -210,14 +334,23 @@ pub fn default_experiment(cfg: &Config) -> Result<DefaultExperiment, String> {
 /// Writes one archive per model into `out`, with the linux64 `library`, and returns
 /// their paths.
 pub fn export(cfg: &Config, library: &Path, out: &Path) -> Result<Vec<PathBuf>, String> {
-    let opts = ExportOptions { libraries: vec![(Platform::Linux64, library.to_path_buf())], ssp: false };
-    export_with(cfg, &opts, out)
+    let opts =
+        ExportOptions { libraries: vec![(Platform::Linux64, library.to_path_buf())], ..Default::default() };
+    export_with(cfg, &opts, out).map(|(paths, _)| paths)
 }
 
 /// Writes one archive per model into `out` (and the SSP package when asked for) and
-/// returns their paths. Everything is built in memory and checked first, so a failure
-/// writes no file; each file is then written atomically.
-pub fn export_with(cfg: &Config, opts: &ExportOptions, out: &Path) -> Result<Vec<PathBuf>, String> {
+/// returns their paths and the warnings. Everything is built in memory and checked first
+/// (the user's plant and its mapping included), so a failure writes no file; each file is
+/// then written atomically.
+pub fn export_with(
+    cfg: &Config,
+    opts: &ExportOptions,
+    out: &Path,
+) -> Result<(Vec<PathBuf>, Vec<String>), String> {
+    if opts.ssp_plant.is_some() && !opts.ssp {
+        return Err("--plant and --map on export apply to the SSP package: add --ssp".into());
+    }
     if opts.libraries.is_empty() {
         return Err("no platform to export a binary for".into());
     }
@@ -245,13 +378,62 @@ pub fn export_with(cfg: &Config, opts: &ExportOptions, out: &Path) -> Result<Vec
         built.push((model.model_identifier, bytes.clone()));
         archives.push((archive_path(out, model), bytes));
     }
+    let mut warnings = Vec::new();
     if opts.ssp {
-        archives.push((out.join(ssp::SSP_FILE), ssp::build(&built, experiment)?));
+        let component =
+            |element: &'static str, name: &str, bytes: Vec<u8>| -> Result<ssp::Component, String> {
+                let (description, _) = Description::read_archive_bytes(&bytes, Path::new(name))?;
+                Ok(ssp::Component { element, archive_name: name.to_string(), description, bytes })
+            };
+        let ours = |id: &str| -> Result<Vec<u8>, String> {
+            built.iter().find(|(m, _)| *m == id).map(|(_, b)| b.clone()).ok_or(format!("{id} was not built"))
+        };
+        let mut components = vec![
+            component("trajectory", "ScanTrajectory.fmu", ours("ScanTrajectory")?)?,
+            component("controller", "WaferStageController.fmu", ours("WaferStageController")?)?,
+        ];
+        let map = match &opts.ssp_plant {
+            None => {
+                components.push(component("plant", "WaferStagePlant.fmu", ours("WaferStagePlant")?)?);
+                PlantMap::ours()
+            }
+            Some((path, map)) => {
+                let d = LoopFmus::check_plant(path, map)?;
+                let bytes =
+                    std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+                let file = path
+                    .file_name()
+                    .map(|f| f.to_string_lossy().into_owned())
+                    .ok_or_else(|| format!("--plant {}: not a file name", path.display()))?;
+                if ["ScanTrajectory.fmu", "WaferStageController.fmu"].contains(&file.as_str()) {
+                    return Err(format!(
+                        "--plant {}: the file name {file} is taken by the loop's own FMUs",
+                        path.display()
+                    ));
+                }
+                components.push(ssp::Component {
+                    element: "plant",
+                    archive_name: file,
+                    description: d,
+                    bytes,
+                });
+                map.clone()
+            }
+        };
+        let tuned = match &opts.presets {
+            Some(dir) => tuned_preset(cfg, dir)?,
+            None => None,
+        };
+        let (sets, variants) = ssp_parameters(cfg, tuned, opts.ssp_plant.is_none())?;
+        let package = ssp::Package { components, map, experiment, sets, variants };
+        let (bytes, w) = package.build()?;
+        warnings.extend(w);
+        archives.push((out.join(ssp::SSP_FILE), bytes));
     }
     std::fs::create_dir_all(out)
         .map_err(|e| format!("cannot create the output folder {}: {e}", out.display()))?;
     for (path, bytes) in &archives {
         write_atomically(path, bytes)?;
     }
-    Ok(archives.into_iter().map(|(p, _)| p).collect())
+    Ok((archives.into_iter().map(|(p, _)| p).collect(), warnings))
 }

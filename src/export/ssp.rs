@@ -1,21 +1,37 @@
 //! The closed loop as an SSP 1.0 package (System Structure and Parameterization):
-//! `WaferStageLoop.ssp`, a zip with `SystemStructure.ssd` and the three FMUs under
-//! `resources/`.
+//! `WaferStageLoop.ssp`, a zip with `SystemStructure.ssd`, its variants, the parameter
+//! sets under `parameters/` and the FMUs under `resources/`.
 //!
-//! The system has no connectors of its own: every connection joins two FMU connectors and
-//! names both elements (`startElement`, `endElement`), which the Open Simulation
-//! Platform's loader (libcosim) requires. Connectors are declared only for the variables
-//! the loop uses (every declared input is connected, as fmpy's `simulate_ssp` needs), plus
-//! a few outputs worth recording. Each connector carries its type and unit; the SSD's
-//! `Units` define those units from the same table as the FMUs' `UnitDefinitions`.
+//! * **Components and connectors** come from each FMU's own `modelDescription.xml` (this
+//!   project's archives, or the user's plant): a connector's kind, type (`ssc:Real`,
+//!   `ssc:Integer`, `ssc:Boolean`, `ssc:String`) and unit are the variable's; every unit
+//!   is defined in `ssd:Units` from the FMU's `UnitDefinitions` (a unit the FMU does not
+//!   define is a warning and gets an empty base unit).
+//! * **Connections** join two FMU connectors and name both elements (libcosim requires
+//!   it); there are no system connectors. A role mapped with a factor (the user's plant
+//!   takes a force in N, gives millimetres) becomes the connection's
+//!   `ssc:LinearTransformation factor=...` (end = factor x start). Connectors are declared
+//!   only for the variables the loop uses, and every declared input is connected (fmpy's
+//!   `simulate_ssp` needs that), plus a few outputs worth recording.
+//! * **The communication step**: SSP 1.0 has no element for it. The `DefaultExperiment`
+//!   carries the annotation OSP tools read (`com.opensimulationplatform`,
+//!   `osp:FixedStepAlgorithm baseStepSize`); libcosim uses it. fmpy's `simulate_ssp` reads
+//!   no step and must be given `step_size` (its default is stop_time / 100).
+//! * **Parameter sets**: `.ssv` files bound with `ssd:ParameterBindings` on the component
+//!   they set: the controller's gains (the paper's, and the tuned preset when there is
+//!   one) and, with this project's plant, the paper's Case 1 and Case 2 disturbance. One
+//!   SSD per combination: `SystemStructure.ssd` (the default: Case 1, the paper's gains),
+//!   `Case2_paper.ssd`, `Case1_tuned.ssd`, `Case2_tuned.ssd` (with a foreign plant:
+//!   `SystemStructure.ssd` and `Tuned.ssd`). libcosim applies the bindings; fmpy 0.3.32
+//!   neither applies bindings nor linear transformations.
 //!
-//! No start values are bound in the SSD: the FMUs inside carry them (export with
-//! `--config` to change them), so the package runs the same loop as the single archives.
-//! The SSD is deterministic (no generation date), and so is the zip.
+//! The SSDs are deterministic (no generation date), and so is the zip.
 
 use super::archive::{zip_entries, ZipEntry};
 use crate::description::xml::DefaultExperiment;
-use crate::description::{Causality, ModelMeta, VarType, UNITS};
+use crate::description::Start;
+use crate::fmi2::import_description::Description;
+use crate::master::PlantMap;
 use quick_xml::escape::escape;
 use std::fmt::Write as _;
 
@@ -25,198 +41,409 @@ pub const SSP_FILE: &str = "WaferStageLoop.ssp";
 /// Name of the system.
 pub const SYSTEM_NAME: &str = "WaferStageLoop";
 
-/// The components: (element name, model identifier).
-pub const COMPONENTS: [(&str, &str); 3] =
-    [("trajectory", "ScanTrajectory"), ("controller", "WaferStageController"), ("plant", "WaferStagePlant")];
+/// Namespace of the OSP annotations.
+pub const OSP_NAMESPACE: &str = "http://opensimulationplatform.com/SSP/OSPAnnotations";
 
-/// The connections: (start element, start connector, end element, end connector).
-pub const CONNECTIONS: [(&str, &str, &str, &str); 5] = [
-    ("trajectory", "position", "controller", "reference_position"),
-    ("trajectory", "velocity", "controller", "reference_velocity"),
-    ("trajectory", "acceleration", "controller", "reference_acceleration"),
-    ("plant", "position_measured", "controller", "position_measured"),
-    ("controller", "current", "plant", "current"),
-];
-
-/// Outputs declared as connectors although nothing is connected to them, so that
-/// masters record them: (element, connector).
-pub const RECORDED: [(&str, &str); 3] =
-    [("plant", "position"), ("controller", "tracking_error"), ("plant", "applied_current")];
-
-fn connections() -> impl Iterator<Item = (&'static str, &'static str, &'static str, &'static str)> {
-    CONNECTIONS.into_iter()
+/// One component: its element name, its archive inside the package and its description.
+#[derive(Debug, Clone)]
+pub struct Component {
+    pub element: &'static str,
+    pub archive_name: String,
+    pub description: Description,
+    pub bytes: Vec<u8>,
 }
 
-fn model_of(element: &str) -> Result<&'static ModelMeta, String> {
-    let id = COMPONENTS
-        .iter()
-        .find(|(e, _)| *e == element)
-        .map(|(_, id)| *id)
-        .ok_or_else(|| format!("SSP: no component {element}"))?;
-    ModelMeta::by_identifier(id).ok_or_else(|| format!("SSP: no model {id}"))
+/// A parameter set: an `.ssv` file of values for one component.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ParameterSet {
+    pub element: &'static str,
+    /// Path inside the package, e.g. `parameters/controller_paper.ssv`.
+    pub file: String,
+    pub name: String,
+    pub values: Vec<(String, Start)>,
 }
 
-/// A connector: its element, variable and kind.
-struct Connector {
-    name: &'static str,
-    kind: &'static str,
-    unit: Option<&'static str>,
+/// One SSD of the package and the parameter sets (indices) it binds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Variant {
+    pub file: String,
+    pub description: String,
+    pub sets: Vec<usize>,
 }
 
-/// The connectors of one element, in the model's declaration order, checked against the
-/// model: every connection joins an output to an input of type Real with the same unit.
-fn connectors(element: &str) -> Result<Vec<Connector>, String> {
-    let model = model_of(element)?;
-    let mut names: Vec<&str> = Vec::new();
-    for (a, out, b, inp) in connections() {
-        let (m_out, m_in) = (model_of(a)?, model_of(b)?);
-        let vo = m_out
-            .by_name(out)
-            .ok_or_else(|| format!("SSP: {} has no variable {out}", m_out.model_identifier))?;
-        let vi = m_in
-            .by_name(inp)
-            .ok_or_else(|| format!("SSP: {} has no variable {inp}", m_in.model_identifier))?;
-        if vo.causality != Causality::Output || vi.causality != Causality::Input {
-            return Err(format!("SSP: {a}.{out} -> {b}.{inp} must join an output to an input"));
-        }
-        if vo.ty != VarType::Real || vi.ty != VarType::Real || vo.unit != vi.unit {
-            return Err(format!("SSP: {a}.{out} -> {b}.{inp}: types or units differ"));
-        }
-        if a == element {
-            names.push(out);
-        }
-        if b == element {
-            names.push(inp);
-        }
+/// Everything the package holds.
+#[derive(Debug, Clone)]
+pub struct Package {
+    /// trajectory, controller, plant.
+    pub components: Vec<Component>,
+    pub map: PlantMap,
+    pub experiment: DefaultExperiment,
+    pub sets: Vec<ParameterSet>,
+    pub variants: Vec<Variant>,
+}
+
+/// A connection: (start element, start connector, end element, end connector, factor).
+type Connection = (&'static str, String, &'static str, String, Option<f64>);
+
+impl Package {
+    fn component(&self, element: &str) -> Result<&Component, String> {
+        self.components
+            .iter()
+            .find(|c| c.element == element)
+            .ok_or_else(|| format!("SSP: no component {element}"))
     }
-    for (e, name) in RECORDED {
-        if e == element {
-            names.push(name);
-        }
-    }
-    let mut out = Vec::new();
-    for v in model.variables {
-        if names.contains(&v.name) {
-            let kind = match v.causality {
-                Causality::Input => "input",
-                Causality::Output => "output",
-                other => return Err(format!("SSP: {element}.{} is a {} variable", v.name, other.name())),
-            };
-            out.push(Connector { name: v.name, kind, unit: v.unit });
-        }
-    }
-    Ok(out)
-}
 
-/// Path of a component's FMU inside the package.
-pub fn fmu_path(model_identifier: &str) -> String {
-    format!("resources/{model_identifier}.fmu")
-}
+    /// The loop's connections, with the plant's mapping.
+    pub fn connections(&self) -> Vec<Connection> {
+        let factor = |f: f64| (f != 1.0).then_some(f);
+        let m = &self.map;
+        vec![
+            ("trajectory", "position".into(), "controller", "reference_position".into(), None),
+            ("trajectory", "velocity".into(), "controller", "reference_velocity".into(), None),
+            ("trajectory", "acceleration".into(), "controller", "reference_acceleration".into(), None),
+            (
+                "plant",
+                m.position_measured.name.clone(),
+                "controller",
+                "position_measured".into(),
+                factor(m.position_measured.factor),
+            ),
+            ("controller", "current".into(), "plant", m.current.name.clone(), factor(m.current.factor)),
+        ]
+    }
 
-/// `SystemStructure.ssd`.
-pub fn system_structure(experiment: DefaultExperiment) -> Result<String, String> {
-    let e = |t: &str| escape(t).into_owned();
-    let mut s = String::with_capacity(8 * 1024);
-    s.push_str("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
-    let _ = writeln!(
-        s,
-        "<ssd:SystemStructureDescription xmlns:ssc=\"http://ssp-standard.org/SSP1/SystemStructureCommon\" \
-         xmlns:ssd=\"http://ssp-standard.org/SSP1/SystemStructureDescription\" version=\"1.0\" \
-         name=\"{SYSTEM_NAME}\" generationTool=\"wafer-fmu {}\">",
-        env!("CARGO_PKG_VERSION")
-    );
-    let _ = writeln!(
-        s,
-        "  <ssd:System name=\"{SYSTEM_NAME}\" description=\"{}\">",
-        e("Wafer-stage scan: ScanTrajectory -> WaferStageController <-> WaferStagePlant (closed loop, \
-           the controller has a one-sample delay and no direct feedthrough)")
-    );
-    s.push_str("    <ssd:Elements>\n");
-    let mut units: Vec<&str> = Vec::new();
-    for (element, id) in COMPONENTS {
-        let model = model_of(element)?;
+    /// Outputs declared as connectors although nothing is connected to them, so that
+    /// masters record them.
+    fn recorded(&self) -> Vec<(&'static str, String)> {
+        let mut v = vec![("controller", "tracking_error".to_string())];
+        if let Some(p) = &self.map.position {
+            if p.name != self.map.position_measured.name {
+                v.push(("plant", p.name.clone()));
+            }
+        }
+        if let Ok(plant) = self.component("plant") {
+            if plant.description.variable("applied_current").is_some_and(|v| v.causality == "output") {
+                v.push(("plant", "applied_current".into()));
+            }
+        }
+        v
+    }
+
+    /// Checks every connection against the FMUs: an output to an input, both Real, the
+    /// same unit unless a factor converts between them.
+    pub fn check(&self) -> Result<(), String> {
+        for (a, out, b, inp, factor) in self.connections() {
+            let (ca, cb) = (self.component(a)?, self.component(b)?);
+            let vo = ca
+                .description
+                .variable(&out)
+                .ok_or_else(|| format!("SSP: {} has no variable {out}", ca.description.model_name))?;
+            let vi = cb
+                .description
+                .variable(&inp)
+                .ok_or_else(|| format!("SSP: {} has no variable {inp}", cb.description.model_name))?;
+            if vo.causality != "output" || vi.causality != "input" {
+                return Err(format!(
+                    "SSP: {a}.{out} ({}) -> {b}.{inp} ({}) must join an output to an input",
+                    vo.causality, vi.causality
+                ));
+            }
+            if vo.type_name != "Real" || vi.type_name != "Real" {
+                return Err(format!(
+                    "SSP: {a}.{out} ({}) -> {b}.{inp} ({}): expected Real on both ends",
+                    vo.type_name, vi.type_name
+                ));
+            }
+            if factor.is_none() && vo.unit.is_some() && vi.unit.is_some() && vo.unit != vi.unit {
+                return Err(format!(
+                    "SSP: {a}.{out} [{}] -> {b}.{inp} [{}]: the units differ; map the role with a factor",
+                    vo.unit.as_deref().unwrap_or(""),
+                    vi.unit.as_deref().unwrap_or("")
+                ));
+            }
+        }
+        for set in &self.sets {
+            let c = self.component(set.element)?;
+            for (name, value) in &set.values {
+                let v = c.description.variable(name).ok_or_else(|| {
+                    format!(
+                        "SSP: parameter set {}: {} has no variable {name}",
+                        set.name, c.description.model_name
+                    )
+                })?;
+                let fits = matches!(
+                    (v.type_name.as_str(), value),
+                    ("Real", Start::Real(_))
+                        | ("Integer", Start::Integer(_))
+                        | ("Boolean", Start::Boolean(_))
+                );
+                if !fits || !matches!(v.causality.as_str(), "parameter" | "input") {
+                    return Err(format!(
+                        "SSP: parameter set {}: {name} is a {} {} of {}; {value:?} does not fit",
+                        set.name, v.type_name, v.causality, c.description.model_name
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The connector names of one element, in the FMU's declaration order.
+    fn connector_names(&self, element: &str) -> Vec<String> {
+        let mut names: Vec<String> = Vec::new();
+        for (a, out, b, inp, _) in self.connections() {
+            if a == element {
+                names.push(out);
+            }
+            if b == element {
+                names.push(inp);
+            }
+        }
+        for (e, n) in self.recorded() {
+            if e == element {
+                names.push(n);
+            }
+        }
+        names
+    }
+
+    /// One SSD, and the warnings about units the FMUs do not define.
+    pub fn system_structure(&self, variant: &Variant) -> Result<(String, Vec<String>), String> {
+        self.check()?;
+        let e = |t: &str| escape(t).into_owned();
+        let mut warnings = Vec::new();
+        let mut s = String::with_capacity(8 * 1024);
+        s.push_str("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
         let _ = writeln!(
             s,
-            "      <ssd:Component name=\"{element}\" type=\"application/x-fmu-sharedlibrary\" source=\"{}\" \
-             implementation=\"CoSimulation\" description=\"{}\">",
-            e(&fmu_path(id)),
-            e(model.description)
+            "<ssd:SystemStructureDescription xmlns:ssc=\"http://ssp-standard.org/SSP1/SystemStructureCommon\" \
+             xmlns:ssd=\"http://ssp-standard.org/SSP1/SystemStructureDescription\" xmlns:osp=\"{OSP_NAMESPACE}\" \
+             version=\"1.0\" name=\"{SYSTEM_NAME}\" generationTool=\"wafer-fmu {}\">",
+            env!("CARGO_PKG_VERSION")
         );
-        s.push_str("        <ssd:Connectors>\n");
-        for c in connectors(element)? {
-            let _ = write!(s, "          <ssd:Connector name=\"{}\" kind=\"{}\">", e(c.name), c.kind);
-            match c.unit {
-                Some(u) => {
-                    let _ = write!(s, "<ssc:Real unit=\"{}\"/>", e(u));
-                    if !units.contains(&u) {
-                        units.push(u);
+        let plant = self.component("plant")?;
+        let _ = writeln!(
+            s,
+            "  <ssd:System name=\"{SYSTEM_NAME}\" description=\"{}\">",
+            e(&format!(
+                "Wafer-stage scan: ScanTrajectory -> WaferStageController <-> {} (closed loop, the controller \
+                 has a one-sample delay and no direct feedthrough). {}",
+                plant.description.model_name, variant.description
+            ))
+        );
+        s.push_str("    <ssd:Elements>\n");
+        // (unit, base attributes) in first-use order.
+        let mut units: Vec<(String, Vec<(String, String)>)> = Vec::new();
+        for c in &self.components {
+            let d = &c.description;
+            let _ = writeln!(
+                s,
+                "      <ssd:Component name=\"{}\" type=\"application/x-fmu-sharedlibrary\" source=\"resources/{}\" \
+                 implementation=\"CoSimulation\" description=\"{}\">",
+                c.element,
+                e(&c.archive_name),
+                e(d.description.as_deref().unwrap_or(&d.model_name))
+            );
+            s.push_str("        <ssd:Connectors>\n");
+            let names = self.connector_names(c.element);
+            for v in d.variables.iter().filter(|v| names.contains(&v.name)) {
+                let ty = match v.type_name.as_str() {
+                    "Real" => "Real",
+                    "Integer" | "Enumeration" => "Integer",
+                    "Boolean" => "Boolean",
+                    _ => "String",
+                };
+                let _ = write!(
+                    s,
+                    "          <ssd:Connector name=\"{}\" kind=\"{}\">",
+                    e(&v.name),
+                    e(&v.causality)
+                );
+                match (&v.unit, ty) {
+                    (Some(u), "Real") => {
+                        let _ = write!(s, "<ssc:Real unit=\"{}\"/>", e(u));
+                        if !units.iter().any(|(n, _)| n == u) {
+                            let base = match d.unit(u) {
+                                Some(b) => b.to_vec(),
+                                None => {
+                                    warnings.push(format!(
+                                        "{}.{}: the unit {u:?} has no definition in {}'s UnitDefinitions; \
+                                         the SSD defines it without a base unit",
+                                        c.element, v.name, d.model_name
+                                    ));
+                                    Vec::new()
+                                }
+                            };
+                            units.push((u.clone(), base));
+                        }
+                    }
+                    _ => {
+                        let _ = write!(s, "<ssc:{ty}/>");
                     }
                 }
-                None => s.push_str("<ssc:Real/>"),
+                s.push_str("</ssd:Connector>\n");
             }
-            s.push_str("</ssd:Connector>\n");
+            s.push_str("        </ssd:Connectors>\n");
+            let bound: Vec<&ParameterSet> = variant
+                .sets
+                .iter()
+                .filter_map(|&i| self.sets.get(i))
+                .filter(|p| p.element == c.element)
+                .collect();
+            if !bound.is_empty() {
+                s.push_str("        <ssd:ParameterBindings>\n");
+                for p in bound {
+                    let _ = writeln!(s, "          <ssd:ParameterBinding source=\"{}\"/>", e(&p.file));
+                }
+                s.push_str("        </ssd:ParameterBindings>\n");
+            }
+            s.push_str("      </ssd:Component>\n");
         }
-        s.push_str("        </ssd:Connectors>\n      </ssd:Component>\n");
-    }
-    s.push_str("    </ssd:Elements>\n    <ssd:Connections>\n");
-    for (a, out, b, inp) in connections() {
+        s.push_str("    </ssd:Elements>\n    <ssd:Connections>\n");
+        for (a, out, b, inp, factor) in self.connections() {
+            let head = format!(
+                "      <ssd:Connection startElement=\"{a}\" startConnector=\"{}\" endElement=\"{b}\" endConnector=\"{}\"",
+                e(&out),
+                e(&inp)
+            );
+            match factor {
+                Some(f) => {
+                    let _ = writeln!(s, "{head}>\n        <ssc:LinearTransformation factor=\"{f:?}\" offset=\"0.0\"/>\n      </ssd:Connection>");
+                }
+                None => {
+                    let _ = writeln!(s, "{head}/>");
+                }
+            }
+        }
+        s.push_str("    </ssd:Connections>\n  </ssd:System>\n");
+        if !units.is_empty() {
+            units.sort();
+            s.push_str("  <ssd:Units>\n");
+            for (name, base) in &units {
+                let _ = write!(s, "    <ssc:Unit name=\"{}\"><ssc:BaseUnit", e(name));
+                for (k, v) in base {
+                    let _ = write!(s, " {}=\"{}\"", e(k), e(v));
+                }
+                s.push_str("/></ssc:Unit>\n");
+            }
+            s.push_str("  </ssd:Units>\n");
+        }
+        let x = self.experiment;
         let _ = writeln!(
             s,
-            "      <ssd:Connection startElement=\"{a}\" startConnector=\"{out}\" endElement=\"{b}\" endConnector=\"{inp}\"/>"
+            "  <ssd:DefaultExperiment startTime=\"{:?}\" stopTime=\"{:?}\">\n    <ssd:Annotations>\n      \
+             <ssc:Annotation type=\"com.opensimulationplatform\">\n        <osp:Algorithm><osp:FixedStepAlgorithm \
+             baseStepSize=\"{:?}\"/></osp:Algorithm>\n      </ssc:Annotation>\n    </ssd:Annotations>\n  \
+             </ssd:DefaultExperiment>",
+            x.start_time, x.stop_time, x.step_size
         );
+        s.push_str("</ssd:SystemStructureDescription>\n");
+        Ok((s, warnings))
     }
-    s.push_str("    </ssd:Connections>\n  </ssd:System>\n");
-    units.sort_unstable();
-    s.push_str("  <ssd:Units>\n");
-    for unit in UNITS.iter().filter(|u| units.contains(&u.name)) {
-        let _ = write!(s, "    <ssc:Unit name=\"{}\"><ssc:BaseUnit", e(unit.name));
-        for (b, x) in unit.base {
-            let _ = write!(s, " {b}=\"{x}\"");
+
+    /// The package's bytes: the SSDs, the parameter sets, then each component's archive
+    /// (stored: an .fmu is compressed already); and the warnings.
+    pub fn build(&self) -> Result<(Vec<u8>, Vec<String>), String> {
+        let mut entries = Vec::new();
+        let mut warnings = Vec::new();
+        for v in &self.variants {
+            let (ssd, w) = self.system_structure(v)?;
+            for x in w {
+                if !warnings.contains(&x) {
+                    warnings.push(x);
+                }
+            }
+            entries.push(ZipEntry::deflated(&v.file, ssd.into_bytes()));
         }
-        s.push_str("/></ssc:Unit>\n");
+        for p in &self.sets {
+            entries.push(ZipEntry::deflated(&p.file, parameter_values(p).into_bytes()));
+        }
+        for c in &self.components {
+            entries.push(ZipEntry::stored(&format!("resources/{}", c.archive_name), c.bytes.clone()));
+        }
+        Ok((zip_entries(entries)?, warnings))
     }
-    s.push_str("  </ssd:Units>\n");
-    let _ = writeln!(
-        s,
-        "  <ssd:DefaultExperiment startTime=\"{:?}\" stopTime=\"{:?}\"/>",
-        experiment.start_time, experiment.stop_time
-    );
-    s.push_str("</ssd:SystemStructureDescription>\n");
-    Ok(s)
 }
 
-/// The package's bytes: `SystemStructure.ssd`, then each component's archive (given as
-/// (model identifier, bytes)) under `resources/`.
-pub fn build(fmus: &[(&str, Vec<u8>)], experiment: DefaultExperiment) -> Result<Vec<u8>, String> {
-    let mut entries =
-        vec![ZipEntry::deflated("SystemStructure.ssd", system_structure(experiment)?.into_bytes())];
-    for (_, id) in COMPONENTS {
-        let (_, bytes) = fmus
-            .iter()
-            .find(|(m, _)| *m == id)
-            .ok_or_else(|| format!("SSP: the archive of {id} was not built"))?;
-        // An .fmu is compressed already: stored as it is.
-        entries.push(ZipEntry::stored(&fmu_path(id), bytes.clone()));
+/// An `.ssv` file.
+pub fn parameter_values(p: &ParameterSet) -> String {
+    let e = |t: &str| escape(t).into_owned();
+    let mut s = String::from("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
+    let _ = writeln!(
+        s,
+        "<ssv:ParameterSet xmlns:ssv=\"http://ssp-standard.org/SSP1/SystemStructureParameterValues\" version=\"1.0\" name=\"{}\">\n  <ssv:Parameters>",
+        e(&p.name)
+    );
+    for (name, value) in &p.values {
+        let v = match value {
+            Start::Real(x) => format!("<ssv:Real value=\"{x:?}\"/>"),
+            Start::Integer(i) => format!("<ssv:Integer value=\"{i}\"/>"),
+            Start::Boolean(b) => format!("<ssv:Boolean value=\"{b}\"/>"),
+        };
+        let _ = writeln!(s, "    <ssv:Parameter name=\"{}\">{v}</ssv:Parameter>", e(name));
     }
-    zip_entries(entries)
+    s.push_str("  </ssv:Parameters>\n</ssv:ParameterSet>\n");
+    s
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::master::Port;
 
-    fn experiment() -> DefaultExperiment {
-        DefaultExperiment { start_time: 0.0, stop_time: 6.796, step_size: 1e-3 }
+    const PLANT: &str = r#"<fmiModelDescription fmiVersion="2.0" modelName="Stage" guid="g">
+  <CoSimulation modelIdentifier="Stage"/>
+  <UnitDefinitions><Unit name="N"><BaseUnit kg="1" m="1" s="-2"/></Unit></UnitDefinitions>
+  <ModelVariables>
+    <ScalarVariable name="F" valueReference="0" causality="input"><Real unit="N"/></ScalarVariable>
+    <ScalarVariable name="x_mm" valueReference="1" causality="output"><Real unit="mm"/></ScalarVariable>
+    <ScalarVariable name="m_kg" valueReference="2" causality="parameter" variability="fixed"><Real start="10"/></ScalarVariable>
+  </ModelVariables>
+</fmiModelDescription>"#;
+
+    fn ours(id: &str) -> Description {
+        let meta = crate::description::ModelMeta::by_identifier(id).unwrap();
+        let xml = crate::description::xml::render(meta, &Default::default(), None);
+        Description::parse(&xml).unwrap()
+    }
+
+    fn package(map: PlantMap, plant: Description) -> Package {
+        let c = |element, d: Description| Component {
+            element,
+            archive_name: format!("{}.fmu", d.model_name),
+            description: d,
+            bytes: element.as_bytes().to_vec(),
+        };
+        Package {
+            components: vec![
+                c("trajectory", ours("ScanTrajectory")),
+                c("controller", ours("WaferStageController")),
+                c("plant", plant),
+            ],
+            map,
+            experiment: DefaultExperiment { start_time: 0.0, stop_time: 6.796, step_size: 1e-3 },
+            sets: vec![ParameterSet {
+                element: "controller",
+                file: "parameters/controller_paper.ssv".into(),
+                name: "paper".into(),
+                values: vec![("h2".into(), Start::Real(30.0))],
+            }],
+            variants: vec![Variant {
+                file: "SystemStructure.ssd".into(),
+                description: "Case 1".into(),
+                sets: vec![0],
+            }],
+        }
     }
 
     #[test]
-    fn every_connection_joins_two_fmu_connectors() {
-        let ssd = system_structure(experiment()).unwrap();
+    fn our_loop_joins_fmu_connectors_with_their_types_units_and_the_step() {
+        let p = package(PlantMap::ours(), ours("WaferStagePlant"));
+        let (ssd, warnings) = p.system_structure(&p.variants[0]).unwrap();
+        assert!(warnings.is_empty(), "{warnings:?}");
         assert_eq!(ssd.matches("<ssd:Connection ").count(), 5);
-        assert_eq!(ssd.matches("startElement=\"").count(), 5);
-        assert_eq!(ssd.matches("endElement=\"").count(), 5);
-        // No connectors at system level: every Connectors block belongs to a Component.
         assert_eq!(ssd.matches("<ssd:Connectors>").count(), 3);
+        assert!(!ssd.contains("LinearTransformation"));
         assert!(ssd.contains(
             "<ssd:Connection startElement=\"controller\" startConnector=\"current\" endElement=\"plant\" endConnector=\"current\"/>"
         ));
@@ -225,31 +452,47 @@ mod tests {
             "<ssd:Connector name=\"reference_acceleration\" kind=\"input\"><ssc:Real unit=\"m/s2\"/>"
         ));
         assert!(ssd.contains("<ssc:Unit name=\"m/s2\"><ssc:BaseUnit m=\"1\" s=\"-2\"/></ssc:Unit>"));
+        assert!(ssd.contains("<osp:FixedStepAlgorithm baseStepSize=\"0.001\"/>"));
         assert!(ssd.contains("stopTime=\"6.796\""));
-        assert_eq!(ssd, system_structure(experiment()).unwrap());
+        assert!(ssd.contains("<ssd:ParameterBinding source=\"parameters/controller_paper.ssv\"/>"));
+        assert_eq!(ssd, p.system_structure(&p.variants[0]).unwrap().0);
     }
 
     #[test]
-    fn every_declared_input_is_connected() {
-        for (element, _) in COMPONENTS {
-            for c in connectors(element).unwrap() {
-                if c.kind == "input" {
-                    assert!(
-                        connections().any(|(_, _, b, i)| b == element && i == c.name),
-                        "{element}.{} is declared but not connected",
-                        c.name
-                    );
-                }
-            }
-        }
+    fn a_foreign_plant_gets_linear_transformations_and_its_own_units() {
+        let map =
+            PlantMap::parse(&["current=F*33.2554".into(), "position_measured=x_mm*0.001".into()]).unwrap();
+        let p = package(map, Description::parse(PLANT).unwrap());
+        let (ssd, warnings) = p.system_structure(&p.variants[0]).unwrap();
+        assert!(ssd.contains(
+            "endElement=\"plant\" endConnector=\"F\">\n        <ssc:LinearTransformation factor=\"33.2554\" offset=\"0.0\"/>"
+        ));
+        assert!(ssd.contains("startConnector=\"x_mm\" endElement=\"controller\" endConnector=\"position_measured\">\n        <ssc:LinearTransformation factor=\"0.001\""));
+        assert!(ssd.contains("<ssc:Unit name=\"N\"><ssc:BaseUnit kg=\"1\" m=\"1\" s=\"-2\"/></ssc:Unit>"));
+        assert!(ssd.contains("<ssc:Unit name=\"mm\"><ssc:BaseUnit/></ssc:Unit>"));
+        assert_eq!(warnings.len(), 1);
+        assert!(warnings[0].contains("\"mm\" has no definition"), "{warnings:?}");
+
+        // Without factors the units differ: refused.
+        let bad = PlantMap::parse(&["current=F".into(), "position_measured=x_mm".into()]).unwrap();
+        let e = package(bad, Description::parse(PLANT).unwrap()).check().unwrap_err();
+        assert!(e.contains("units differ"), "{e}");
+    }
+
+    #[test]
+    fn parameter_sets_are_typed_and_checked() {
+        let mut p = package(PlantMap::ours(), ours("WaferStagePlant"));
+        let ssv = parameter_values(&p.sets[0]);
+        assert!(ssv.contains("<ssv:Parameter name=\"h2\"><ssv:Real value=\"30.0\"/></ssv:Parameter>"));
+        p.sets[0].values.push(("algorithm".into(), Start::Real(1.0)));
+        assert!(p.check().unwrap_err().contains("algorithm"));
     }
 
     #[test]
     fn package_layout_is_deterministic() {
-        let fmus: Vec<(&str, Vec<u8>)> =
-            COMPONENTS.iter().map(|(_, id)| (*id, id.as_bytes().to_vec())).collect();
-        let a = build(&fmus, experiment()).unwrap();
-        assert_eq!(a, build(&fmus, experiment()).unwrap());
+        let p = package(PlantMap::ours(), ours("WaferStagePlant"));
+        let (a, _) = p.build().unwrap();
+        assert_eq!(a, p.build().unwrap().0);
         let mut zip = zip::ZipArchive::new(std::io::Cursor::new(a)).unwrap();
         let names: Vec<String> =
             (0..zip.len()).map(|i| zip.by_index(i).unwrap().name().unwrap().to_string()).collect();
@@ -257,12 +500,11 @@ mod tests {
             names,
             [
                 "SystemStructure.ssd",
+                "parameters/controller_paper.ssv",
                 "resources/ScanTrajectory.fmu",
                 "resources/WaferStageController.fmu",
                 "resources/WaferStagePlant.fmu"
             ]
         );
-        let e = build(&fmus[..2], experiment()).unwrap_err();
-        assert!(e.contains("WaferStagePlant"), "{e}");
     }
 }

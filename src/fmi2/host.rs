@@ -3,13 +3,15 @@
 //! Used by the native master, the exporter's checks and the tests.
 //!
 //! The logger handed to the FMU is declared with a fixed argument list
-//! `(env, instance, status, category, format, text)`: this project's FMUs always call the
-//! logger with the format "%s" and one string, which the C calling convention passes
-//! exactly as a non-variadic call. The host is meant for these FMUs only.
+//! `(env, instance, status, category, format, text)`: Rust cannot define a C variadic
+//! function. The FMUs of this project call it with the format "%s" and one string, which
+//! the C calling convention passes exactly as this call; for any other format (an FMU
+//! made by another tool), the logger records the format text itself and never reads an
+//! argument the FMU may not have passed.
 
+use super::import_description::Description;
 use super::types::*;
 use crate::description::Kind;
-use quick_xml::events::Event;
 use std::cell::RefCell;
 use std::collections::HashMap;
 use std::ffi::{CStr, CString};
@@ -81,57 +83,13 @@ pub struct Fmu {
     guid: CString,
     model_identifier: String,
     variables: HashMap<String, (Kind, u32)>,
+    description: Description,
     // Declared after everything that may hold its function pointers' results.
     functions: Functions,
     _library: libloading::Library,
     // Last: the folder is removed after the library is unloaded (Windows cannot delete a
     // loaded DLL).
     _dir: tempfile::TempDir,
-}
-
-fn parse_description(xml: &str) -> Result<(String, String, HashMap<String, (Kind, u32)>), String> {
-    let mut reader = quick_xml::Reader::from_str(xml);
-    let mut guid = None;
-    let mut id = None;
-    let mut vars = HashMap::new();
-    let mut current: Option<(String, u32)> = None;
-    loop {
-        match reader.read_event().map_err(|e| format!("modelDescription.xml: {e}"))? {
-            Event::Start(e) | Event::Empty(e) => {
-                let attr = |name: &[u8]| -> Option<String> {
-                    e.attributes()
-                        .flatten()
-                        .find(|a| a.key.as_ref() == name)
-                        .and_then(|a| a.unescape_value().ok().map(|v| v.into_owned()))
-                };
-                match e.name().as_ref() {
-                    b"fmiModelDescription" => guid = attr(b"guid"),
-                    b"CoSimulation" => id = attr(b"modelIdentifier"),
-                    b"ScalarVariable" => {
-                        let name = attr(b"name").ok_or("ScalarVariable without name")?;
-                        let vr = attr(b"valueReference")
-                            .and_then(|v| v.parse().ok())
-                            .ok_or_else(|| format!("{name}: bad valueReference"))?;
-                        current = Some((name, vr));
-                    }
-                    t @ (b"Real" | b"Integer" | b"Enumeration" | b"Boolean") => {
-                        if let Some((name, vr)) = current.take() {
-                            let kind = match t {
-                                b"Real" => Kind::Real,
-                                b"Boolean" => Kind::Boolean,
-                                _ => Kind::Integer,
-                            };
-                            vars.insert(name, (kind, vr));
-                        }
-                    }
-                    _ => {}
-                }
-            }
-            Event::Eof => break,
-            _ => {}
-        }
-    }
-    Ok((guid.ok_or("no guid")?, id.ok_or("no CoSimulation modelIdentifier")?, vars))
 }
 
 fn unzip(archive: &Path, dir: &Path) -> Result<(), String> {
@@ -150,18 +108,34 @@ unsafe fn sym<T: Copy>(lib: &libloading::Library, name: &str) -> Result<T, Strin
 }
 
 impl Fmu {
-    /// Unpacks `archive` and loads `binaries/<platform_folder()>/<modelIdentifier>.<so|dll>`.
+    /// Checks that `archive` is an FMI 2.0 Co-Simulation FMU with a binary for this
+    /// platform, unpacks it and loads `binaries/<platform_folder()>/<modelIdentifier>.<so|dll>`.
     pub fn open(archive: &Path) -> Result<Self, String> {
+        let (description, entries) = Description::read_archive(archive)?;
+        let id = description
+            .check_co_simulation(&entries, platform_folder(), library_extension())
+            .map_err(|e| format!("{}: {e}", archive.display()))?;
         let dir = tempfile::Builder::new().prefix("wafer-fmu-").tempdir().map_err(|e| e.to_string())?;
         unzip(archive, dir.path())?;
-        let xml = std::fs::read_to_string(dir.path().join("modelDescription.xml"))
-            .map_err(|e| format!("{}: no modelDescription.xml: {e}", archive.display()))?;
-        let (guid, id, variables) = parse_description(&xml)?;
+        let variables = description
+            .variables
+            .iter()
+            .filter_map(|v| v.kind.map(|k| (v.name.clone(), (k, v.value_reference))))
+            .collect();
+        let guid = description.guid.clone();
         let lib_path: PathBuf =
             dir.path().join("binaries").join(platform_folder()).join(format!("{id}.{}", library_extension()));
-        // SAFETY: loading the FMU's binary runs no initialisers of ours beyond Rust's.
-        let library = unsafe { libloading::Library::new(&lib_path) }
-            .map_err(|e| format!("cannot load {}: {e}", lib_path.display()))?;
+        // SAFETY: loading the FMU's binary runs its initialisers, as in any FMI host.
+        let library = unsafe { libloading::Library::new(&lib_path) }.map_err(|e| {
+            let text = e.to_string();
+            let hint = if text.contains("undefined symbol: Py") || text.contains("undefined symbol: _Py") {
+                " (the FMU calls into the Python interpreter, as pythonfmu's FMUs do: run the host with \
+                 LD_PRELOAD=<path of libpython3.x.so> and PYTHONPATH=<the site-packages that hold pythonfmu>)"
+            } else {
+                ""
+            };
+            format!("cannot load {}: {text}{hint}", lib_path.display())
+        })?;
         // SAFETY: each symbol is looked up with the signature of fmi2Functions.h.
         let functions = unsafe {
             Functions {
@@ -193,10 +167,16 @@ impl Fmu {
             guid: CString::new(guid).map_err(|e| e.to_string())?,
             model_identifier: id,
             variables,
+            description,
             functions,
             _library: library,
             _dir: dir,
         })
+    }
+
+    /// What the archive's modelDescription.xml declares.
+    pub fn description(&self) -> &Description {
+        &self.description
     }
 
     /// The model identifier.
@@ -280,10 +260,13 @@ unsafe extern "C" fn collect_log(
     if env.is_null() {
         return;
     }
+    let format = read(_format);
+    // Only "%s" says that a sixth argument, a string, was passed.
+    let text = if format == "%s" { read(text) } else { format };
     // SAFETY: env is the RefCell we passed as componentEnvironment.
     let sink = unsafe { &*(env as *const RefCell<Vec<String>>) };
     if let Ok(mut v) = sink.try_borrow_mut() {
-        v.push(format!("[{}:{}] {}", status, read(category), read(text)));
+        v.push(format!("[{}:{}] {}", status, read(category), text));
     }
 }
 
@@ -320,7 +303,8 @@ pub fn platform_folder() -> &'static str {
     }
 }
 
-fn library_extension() -> &'static str {
+/// The file extension of FMU binaries on this platform.
+pub fn library_extension() -> &'static str {
     if cfg!(windows) {
         "dll"
     } else {

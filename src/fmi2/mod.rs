@@ -5,6 +5,7 @@
 
 pub mod api;
 pub mod host;
+pub mod import_description;
 pub mod instance;
 pub mod logger;
 pub mod model;

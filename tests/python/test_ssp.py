@@ -42,10 +42,12 @@ from lxml import etree
 import fmpy
 
 HERE = Path(__file__).resolve().parent
+PRESETS = HERE.parents[1] / "presets" / "tuned"
 SSP = "WaferStageLoop.ssp"
 LOOP = ("ScanTrajectory", "WaferStageController", "WaferStagePlant")
 ELEMENTS = {"trajectory": "ScanTrajectory", "controller": "WaferStageController", "plant": "WaferStagePlant"}
 SCHEMA = Path(fmpy.__file__).parent / "ssp" / "schema" / "SystemStructureDescription.xsd"
+OSP = "http://opensimulationplatform.com/SSP/OSPAnnotations"
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -79,7 +81,8 @@ def export(wafer_bin, library, tmp_path_factory):
     def run(config=""):
         if config not in cache:
             out = tmp_path_factory.mktemp("ssp_export")
-            cmd = [str(wafer_bin), "export", "--ssp", "--out", str(out), "--library", str(library)]
+            cmd = [str(wafer_bin), "export", "--ssp", "--out", str(out), "--library", str(library),
+                   "--presets", str(PRESETS)]
             if config:
                 (out / "config.toml").write_text(config)
                 cmd += ["--config", str(out / "config.toml")]
@@ -102,7 +105,15 @@ def archives(folder):
 def test_ssd_validates_against_the_ssp_1_0_schema(export):
     assert SCHEMA.is_file(), f"fmpy no longer ships {SCHEMA}"
     schema = etree.XMLSchema(file=str(SCHEMA))
+    ssv_schema = etree.XMLSchema(file=str(SCHEMA.with_name("SystemStructureParameterValues.xsd")))
     with zipfile.ZipFile(export() / SSP) as z:
+        for name in z.namelist():
+            if name.endswith(".ssd"):
+                doc = etree.fromstring(z.read(name))
+                assert schema.validate(doc), name + ": " + "\n".join(f"line {e.line}: {e.message}" for e in schema.error_log)
+            elif name.endswith(".ssv"):
+                doc = etree.fromstring(z.read(name))
+                assert ssv_schema.validate(doc), name + ": " + "\n".join(str(e) for e in ssv_schema.error_log)
         root = etree.fromstring(z.read("SystemStructure.ssd"))
     ok = schema.validate(root)
     assert ok, "\n".join(f"line {e.line}: {e.message}" for e in schema.error_log)
@@ -120,7 +131,9 @@ def test_ssd_structure_matches_the_fmus(export):
         names = z.namelist()
         root = etree.fromstring(z.read("SystemStructure.ssd"))
         inner = {m: z.read(f"resources/{m}.fmu") for m in LOOP}
-    assert names == ["SystemStructure.ssd"] + [f"resources/{m}.fmu" for m in LOOP]
+    ssds = ["SystemStructure.ssd", "Case2_paper.ssd", "Case1_tuned.ssd", "Case2_tuned.ssd"]
+    sets = [f"parameters/{n}.ssv" for n in ("controller_paper", "controller_tuned", "plant_case1", "plant_case2")]
+    assert names == ssds + sets + [f"resources/{m}.fmu" for m in LOOP]
     for m in LOOP:
         assert inner[m] == (folder / f"{m}.fmu").read_bytes(), f"{m}.fmu in the SSP differs from the single archive"
 
@@ -137,13 +150,31 @@ def test_ssd_structure_matches_the_fmus(export):
             v = variables.get(conn.get("name"))
             assert v is not None, f"{name}.{conn.get('name')} is not a variable of {ELEMENTS[name]}"
             assert conn.get("kind") == v.causality, f"{name}.{v.name}: kind {conn.get('kind')} != {v.causality}"
-            real = conn.find("ssc:Real", NS)
-            assert v.type == "Real" and real is not None and real.get("unit") == v.unit, f"{name}.{v.name}"
+            typed = conn.find(f"ssc:{v.type}", NS)
+            assert typed is not None and len(conn) == 1, f"{name}.{v.name}: connector type is not {v.type}"
+            assert typed.get("unit") == v.unit, f"{name}.{v.name}: unit {typed.get('unit')} != {v.unit}"
             declared[(name, v.name)] = v.causality
-    units = {u.get("name") for u in root.iterfind("ssd:Units/ssc:Unit", NS)}
-    assert units == {
-        c.find("ssc:Real", NS).get("unit") for comp in components.values() for c in comp.iterfind(".//ssd:Connector", NS)
-    }
+    units = {u.get("name"): u for u in root.iterfind("ssd:Units/ssc:Unit", NS)}
+    assert set(units) == {
+        c[0].get("unit") for comp in components.values() for c in comp.iterfind(".//ssd:Connector", NS)
+    } - {None}
+    # Each unit as the FMU defines it.
+    md = read_model_description(str(folder / "WaferStagePlant.fmu"))
+    for u in md.unitDefinitions:
+        if u.name in units:
+            base = units[u.name].find("ssc:BaseUnit", NS)
+            assert {k: float(v) for k, v in base.attrib.items()} == {
+                k: float(getattr(u.baseUnit, k)) for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+                if getattr(u.baseUnit, k, 0)
+            }, u.name
+    # The communication step for OSP tools, and the parameter sets bound per component.
+    algo = root.find("ssd:DefaultExperiment/ssd:Annotations/ssc:Annotation/osp:Algorithm/osp:FixedStepAlgorithm",
+                     {**NS, "osp": OSP})
+    assert algo is not None and float(algo.get("baseStepSize")) == 1e-3
+    bound = {name: [b.get("source") for b in c.iterfind("ssd:ParameterBindings/ssd:ParameterBinding", NS)]
+             for name, c in components.items()}
+    assert bound == {"trajectory": [], "controller": ["parameters/controller_paper.ssv"],
+                     "plant": ["parameters/plant_case1.ssv"]}
 
     connections = set()
     for c in system.iterfind("ssd:Connections/ssd:Connection", NS):
@@ -165,7 +196,8 @@ def test_ssd_structure_matches_the_fmus(export):
 def test_ssp_is_rebuilt_byte_identical(export, wafer_bin, library, tmp_path):
     first = (export() / SSP).read_bytes()
     p = subprocess.run(
-        [str(wafer_bin), "export", "--ssp", "--out", str(tmp_path), "--library", str(library)],
+        [str(wafer_bin), "export", "--ssp", "--out", str(tmp_path), "--library", str(library),
+         "--presets", str(PRESETS)],
         capture_output=True, text=True, timeout=60,
     )
     assert p.returncode == 0, p.stderr
@@ -282,3 +314,40 @@ def test_libcosim_from_ssp_file_equals_the_jacobi_loop(export, config, tmp_path)
         compare({col: lc[n] for n, col in PAIRS}, {col: ours[col] for _, col in PAIRS}, "libcosim SSP (PID)")
         e = lc["plant.position_measured"] - lc["trajectory.position"]
         assert abs(rms(e) / rms(ours["error"]) - 1) <= 1e-9
+
+
+def tuned_gains(controller="ANN-FSA"):
+    """The [controller] gains of a tuned preset (the numbers only)."""
+    import tomllib
+
+    with open(PRESETS / f"{controller}.toml", "rb") as f:
+        section = tomllib.load(f)["controller"]
+    return {k: v for k, v in section.items() if k != "algorithm"}
+
+
+@pytest.mark.parametrize(
+    "variant, plant, gains",
+    [("Case2_paper.ssd", {"disturbance_amplitude": 0.03}, False), ("Case1_tuned.ssd", {}, True),
+     ("Case2_tuned.ssd", {"disturbance_amplitude": 0.03}, True)],
+)
+def test_libcosim_applies_each_variants_parameter_sets(export, tmp_path, variant, plant, gains):
+    """Each SSD variant binds its .ssv files; libcosim applies them (fmpy 0.3.32 does not),
+    and its step comes from the SSD's OSP annotation (no step_size given)."""
+    folder = export()
+    unpacked = tmp_path / "unpacked"
+    with zipfile.ZipFile(folder / SSP) as z:
+        z.extractall(unpacked)
+    out = tmp_path / "variant.npz"
+    cfg = {"ssp": str(unpacked / variant), "step_ns": None, "expected_step_ns": STEP_NS,
+           "stop_ns": N_STEPS * STEP_NS, "out": str(out)}
+    p = subprocess.run([sys.executable, str(HERE / "libcosim_ssp.py"), json.dumps(cfg)],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, (p.stdout + p.stderr)[-3000:]
+    with np.load(out) as z:
+        lc = {k: z[k] for k in z.files}
+    assert np.array_equal(lc["time_ns"], np.arange(N_STEPS + 1) * STEP_NS), "the annotation's 1 ms step"
+    ours = jacobi_loop(archives(folder), plant=plant, controller=tuned_gains() if gains else {}, stop=STOP)
+    default = jacobi_loop(archives(folder), stop=STOP)
+    for lc_name, col in PAIRS:
+        assert np.array_equal(lc[lc_name], ours[col]), f"{variant}: {lc_name} differs from the Jacobi loop"
+    assert not np.array_equal(ours["current"], default["current"]), "the variant must change the loop"

@@ -1,0 +1,291 @@
+"""The closed loop trajectory -> controller <-> plant in fmpy, with any plant.
+
+:func:`closed_loop` runs exactly the scheme of the native master (``wafer-fmu simulate``,
+``src/master.rs``), so both give the same traces for the same archives and settings:
+
+* parameters are set after instantiation, before ``setupExperiment``;
+* the stop time is given or the trajectory's calculated parameter ``duration``;
+* N = round(stop / h) steps; at every t_n = n h (n an integer) all outputs are read, the
+  inputs are set from the outputs at t_n (Jacobi), and every FMU steps from t_n to t_n + h;
+* the plant's variables are bound to the loop's roles by a mapping, each with a factor to
+  SI units: the plant receives ``current x factor``; the controller receives
+  ``position_measured x factor`` [m]; the metrics use ``position x factor`` [m] (default:
+  the measured position).
+
+Every name and factor is checked before anything runs; a failure raises ``ValueError``
+naming the thing and what was expected.
+"""
+
+from __future__ import annotations
+
+import math
+import shutil
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+#: The loop's roles: (role, the causality it needs in the plant, meaning).
+ROLES = (
+    ("current", "input", "the controller's output [A]; the plant receives current x factor"),
+    ("position_measured", "output", "the controller receives this output x factor [m]"),
+    ("position", "output", "the true position x factor [m] for the metrics (optional)"),
+)
+
+#: The mapping of the project's own WaferStagePlant.
+OUR_MAP = {"current": "current", "position_measured": "position_measured", "position": "position"}
+
+#: The columns of the result, as in ``wafer-fmu simulate --csv``.
+COLUMNS = ("time", "reference", "measured", "position", "error", "current")
+
+
+@dataclass(frozen=True)
+class Port:
+    name: str
+    factor: float = 1.0
+
+
+def parse_map(mapping: dict | None) -> dict[str, Port]:
+    """``{"current": "F*33.2554", "position_measured": ("x_mm", 0.001)}`` -> ports.
+
+    A value is ``"NAME"``, ``"NAME*FACTOR"`` or ``(NAME, FACTOR)``. Roles left out keep the
+    names of WaferStagePlant, except ``position``, which falls back to the measured
+    position when a mapping is given without it.
+    """
+    roles = [r[0] for r in ROLES]
+    given: dict[str, Port] = {}
+    for role, target in (mapping or {}).items():
+        if role not in roles:
+            raise ValueError(f"map: unknown role {role!r}; expected one of {', '.join(roles)}")
+        if isinstance(target, (tuple, list)):
+            if len(target) != 2:
+                raise ValueError(f"map[{role!r}] = {target!r}: expected (NAME, FACTOR)")
+            name, factor = str(target[0]), target[1]
+        else:
+            text = str(target)
+            name, _, f = text.partition("*")
+            factor = f.strip() if f else 1.0
+        try:
+            factor = float(factor)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"map[{role!r}] = {target!r}: factor {factor!r} is not a number; "
+                "expected a finite number other than 0") from None
+        if not (math.isfinite(factor) and factor != 0.0):
+            raise ValueError(f"map[{role!r}] = {target!r}: factor {factor}; expected a finite number other than 0")
+        name = name.strip()
+        if not name:
+            raise ValueError(f"map[{role!r}] = {target!r}: no variable name")
+        given[role] = Port(name, factor)
+    out = {r: given.get(r, Port(OUR_MAP[r])) for r in ("current", "position_measured")}
+    if "position" in given:
+        out["position"] = given["position"]
+    elif not given:
+        out["position"] = Port(OUR_MAP["position"])
+    return out
+
+
+def _listing(md, causality: str) -> str:
+    names = [
+        f"{v.name} ({v.type}{f' [{v.unit}]' if getattr(v, 'unit', None) else ''})"
+        for v in md.modelVariables if v.causality == causality
+    ]
+    return ", ".join(names) or "none"
+
+
+def check_plant(md, ports: dict[str, Port]) -> None:
+    """Every mapped name present, a Real, with the causality its role needs."""
+    if md.fmiVersion != "2.0":
+        raise ValueError(f"plant {md.modelName}: FMI {md.fmiVersion}; expected FMI 2.0")
+    if md.coSimulation is None:
+        raise ValueError(f"plant {md.modelName}: no CoSimulation interface; expected FMI 2.0 Co-Simulation")
+    by_name = {v.name: v for v in md.modelVariables}
+    lists = f"the plant's inputs: {_listing(md, 'input')}; its outputs: {_listing(md, 'output')}"
+    for role, port in ports.items():
+        want = next(r[1] for r in ROLES if r[0] == role)
+        v = by_name.get(port.name)
+        if v is None:
+            raise ValueError(
+                f"map {role}={port.name}: the plant {md.modelName} has no variable {port.name!r}; "
+                f"role {role} needs a Real {want}; {lists}")
+        if v.causality != want:
+            raise ValueError(
+                f"map {role}={port.name}: {port.name} is a {v.causality} of the plant; "
+                f"role {role} needs a Real {want}; {lists}")
+        if v.type != "Real":
+            raise ValueError(
+                f"map {role}={port.name}: {port.name} is of type {v.type}; role {role} needs a Real {want}; {lists}")
+
+
+class _Slave:
+    def __init__(self, path: Path, name: str, root: Path):
+        self.md = read_model_description(str(path))
+        self.dir = extract(str(path), unzipdir=str(root / name))
+        self.vars = {v.name: v for v in self.md.modelVariables}
+        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
+                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        self.fmu.instantiate()
+        self.running = False
+
+    def vr(self, name: str) -> int:
+        if name not in self.vars:
+            raise ValueError(f"{self.md.modelName} has no variable {name!r}")
+        return self.vars[name].valueReference
+
+    def set(self, name: str, value) -> None:
+        v = self.vars.get(name)
+        if v is None:
+            params = ", ".join(n for n, x in self.vars.items() if x.causality in ("parameter", "input"))
+            raise ValueError(f"{self.md.modelName} has no variable {name!r}; its parameters and inputs: {params}")
+        if v.causality not in ("parameter", "input"):
+            raise ValueError(f"{self.md.modelName}.{name} is a {v.causality}; expected a parameter or an input")
+        if v.type == "Real":
+            self.fmu.setReal([v.valueReference], [float(value)])
+        elif v.type == "Enumeration":
+            if isinstance(value, str):
+                items = {i.name: int(i.value) for i in v.declaredType.items}
+                if value not in items:
+                    raise ValueError(f"{self.md.modelName}.{name}: {value!r} is none of {sorted(items)}")
+                value = items[value]
+            self.fmu.setInteger([v.valueReference], [int(value)])
+        elif v.type == "Integer":
+            self.fmu.setInteger([v.valueReference], [int(value)])
+        elif v.type == "Boolean":
+            self.fmu.setBoolean([v.valueReference], [value in (True, 1, "true")])
+        else:
+            raise ValueError(f"{self.md.modelName}.{name}: type {v.type} cannot be set here")
+
+    def close(self) -> None:
+        try:
+            if self.running:
+                self.fmu.terminate()
+        except Exception:
+            pass
+        self.fmu.freeInstance()
+
+
+def _split_start_values(start_values: dict | None) -> dict[str, dict]:
+    out: dict[str, dict] = {"trajectory": {}, "controller": {}, "plant": {}}
+    for key, value in (start_values or {}).items():
+        if isinstance(value, dict) and key in out:
+            out[key].update(value)
+            continue
+        model, _, name = key.partition(".")
+        if model not in out or not name:
+            raise ValueError(
+                f"start_values: {key!r}; expected 'trajectory.NAME', 'controller.NAME' or 'plant.NAME' "
+                "(or a dict per model)")
+        out[model][name] = value
+    return out
+
+
+def closed_loop(controller="dist/WaferStageController.fmu", plant="dist/WaferStagePlant.fmu",
+                trajectory=None, map: dict | None = None, start_values: dict | None = None,
+                step: float = 1e-3, stop: float | None = None) -> dict[str, np.ndarray]:
+    """Runs the closed loop and returns its traces as numpy arrays.
+
+    Parameters
+    ----------
+    controller, plant, trajectory : path of the archives (``trajectory`` defaults to
+        ``ScanTrajectory.fmu`` beside the controller). ``plant`` may be any FMI 2.0
+        Co-Simulation FMU.
+    map : the plant's variables for the roles ``current``, ``position_measured`` and
+        ``position``: ``{"current": "F*33.2554", "position_measured": "x_mm*0.001"}``.
+        Default: WaferStagePlant's names.
+    start_values : ``{"controller.algorithm": "PID", "plant.m_kg": 12.0}`` or
+        ``{"controller": {...}, "plant": {...}, "trajectory": {...}}``.
+    step : the communication step h [s].
+    stop : the stop time [s]; default: the trajectory's ``duration``.
+
+    Returns
+    -------
+    dict with the columns ``time``, ``reference``, ``measured``, ``position``, ``error``
+    (measured - reference) [m] and ``current`` [A], one row per communication point,
+    in SI units after the mapping: the same as ``wafer-fmu simulate --csv``.
+
+    Examples
+    --------
+    >>> from wafer_fmu import closed_loop                          # doctest: +SKIP
+    >>> r = closed_loop(plant="Stage.fmu", map={"current": "F*33.2554",
+    ...                 "position_measured": "x_mm*0.001"})
+    >>> float((r["error"] ** 2).mean() ** 0.5)                      # RMS error [m]
+    """
+    controller = Path(controller)
+    plant = Path(plant)
+    trajectory = Path(trajectory) if trajectory is not None else controller.with_name("ScanTrajectory.fmu")
+    if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
+        raise ValueError(f"step = {step!r}; expected a finite number > 0 [s]")
+    if stop is not None and not (math.isfinite(stop) and stop > 0):
+        raise ValueError(f"stop = {stop!r}; expected a finite number > 0 [s]")
+    for p in (controller, plant, trajectory):
+        if not p.is_file():
+            raise ValueError(f"no FMU at {p}")
+    ports = parse_map(map)
+    check_plant(read_model_description(str(plant)), ports)
+    values = _split_start_values(start_values)
+
+    root = Path(tempfile.mkdtemp(prefix="wafer-fmu-loop-"))
+    slaves = []
+    try:
+        traj = _Slave(trajectory, "trajectory", root)
+        slaves.append(traj)
+        ctrl = _Slave(controller, "controller", root)
+        slaves.append(ctrl)
+        plnt = _Slave(plant, "plant", root)
+        slaves.append(plnt)
+        for s, model in ((traj, "trajectory"), (ctrl, "controller"), (plnt, "plant")):
+            for k, v in values[model].items():
+                s.set(k, v)
+        if stop is None:
+            traj.fmu.setupExperiment(startTime=0.0)
+            traj.fmu.enterInitializationMode()
+            stop = traj.fmu.getReal([traj.vr("duration")])[0]
+            traj.fmu.reset()
+            for k, v in values["trajectory"].items():
+                traj.set(k, v)
+        n_steps = int(round(stop / step))
+        for s in slaves:
+            s.fmu.setupExperiment(startTime=0.0, stopTime=n_steps * step)
+            s.fmu.enterInitializationMode()
+            s.fmu.exitInitializationMode()
+            s.running = True
+
+        true_pos = ports.get("position", ports["position_measured"])
+        r_vr = [traj.vr(n) for n in ("position", "velocity", "acceleration")]
+        y_vr = [plnt.vr(ports["position_measured"].name), plnt.vr(true_pos.name)]
+        y_f = (ports["position_measured"].factor, true_pos.factor)
+        u_vr = [ctrl.vr("current")]
+        c_in = [ctrl.vr(n) for n in ("position_measured", "reference_position", "reference_velocity",
+                                     "reference_acceleration")]
+        p_in = [plnt.vr(ports["current"].name)]
+        f_u = ports["current"].factor
+
+        rows = np.empty((n_steps + 1, len(COLUMNS)))
+        for n in range(n_steps + 1):
+            t = n * step
+            r = traj.fmu.getReal(r_vr)
+            y_raw = plnt.fmu.getReal(y_vr)
+            for name, x in zip((ports["position_measured"].name, true_pos.name), y_raw):
+                if not math.isfinite(x):
+                    raise RuntimeError(f"at t = {t} s, the plant's output {name} = {x} is not finite")
+            y = (y_raw[0] * y_f[0], y_raw[1] * y_f[1])
+            u = ctrl.fmu.getReal(u_vr)
+            rows[n] = (t, r[0], y[0], y[1], y[0] - r[0], u[0])
+            if n == n_steps:
+                break
+            ctrl.fmu.setReal(c_in, [y[0], r[0], r[1], r[2]])
+            plnt.fmu.setReal(p_in, [u[0] * f_u])
+            traj.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=step)
+            ctrl.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=step)
+            try:
+                plnt.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=step)
+            except Exception as e:
+                raise RuntimeError(f"at t = {t} s, the plant's doStep failed: {e}") from e
+    finally:
+        for s in reversed(slaves):
+            s.close()
+        shutil.rmtree(root, ignore_errors=True)
+    return {name: rows[:, i] for i, name in enumerate(COLUMNS)}
