@@ -389,7 +389,6 @@ pub fn parameter_values(p: &ParameterSet) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::master::Port;
 
     const PLANT: &str = r#"<fmiModelDescription fmiVersion="2.0" modelName="Stage" guid="g">
   <CoSimulation modelIdentifier="Stage"/>
