@@ -279,8 +279,13 @@ impl Trace {
     }
 }
 
-fn start<'a>(fmu: &'a Fmu, name: &str, params: &BTreeMap<String, Start>) -> Result<Slave<'a>, HostError> {
-    let mut s = fmu.instantiate(name, false)?;
+fn start<'a>(
+    fmu: &'a Fmu,
+    name: &str,
+    params: &BTreeMap<String, Start>,
+    logging: bool,
+) -> Result<Slave<'a>, HostError> {
+    let mut s = fmu.instantiate(name, logging)?;
     for (k, v) in params {
         s.set_by_name(k, *v)?;
     }
@@ -296,9 +301,10 @@ pub fn simulate(fmus: &LoopFmus, setup: &LoopSetup) -> Result<Trace, HostError> 
     let tr = &fmus.trajectory;
     let ct = &fmus.controller;
     let pl = &fmus.plant;
-    let mut traj = start(tr, "trajectory", &setup.trajectory)?;
-    let mut ctrl = start(ct, "controller", &setup.controller)?;
-    let mut plant = start(pl, "plant", &setup.plant)?;
+    let mut traj = start(tr, "trajectory", &setup.trajectory, false)?;
+    let mut ctrl = start(ct, "controller", &setup.controller, false)?;
+    // A foreign plant logs its reasons only with logging on; ours logs refusals anyway.
+    let mut plant = start(pl, "plant", &setup.plant, !fmus.plant_is_ours)?;
 
     // Stop time: given, or the trajectory's duration (a calculated parameter).
     let stop = match setup.stop {

@@ -4,7 +4,9 @@ with its own names and units.
     m x'' = F - c x' - F_c tanh(x' / v_eps)
 
 Input ``F`` [N] (a force, not a current), outputs ``x_meas_mm`` and ``x_mm`` [mm] and
-``v_mm_s`` [mm/s], parameters ``m_kg``, ``c_visc``, ``F_coulomb``, ``v_eps``, ``h_int``.
+``v_mm_s`` [mm/s], parameters ``m_kg``, ``c_visc``, ``F_coulomb``, ``v_eps``, ``h_int``, and for the tests of
+failing plants ``fail_after`` (doStep fails from this time on, with a logged message) and
+``nan_after`` (the outputs become NaN from this time on); both default to never.
 Integrated with classical RK4 substeps of ``h_int`` from the instance's own time to the
 communication point (the last substep shortened), the force held over the step. The
 project's code has never seen this model: the tests connect it through a mapping
@@ -14,6 +16,7 @@ project's code has never seen this model: the tests connect it through a mapping
 import math
 
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Status
 
 
 class ForeignStage(Fmi2Slave):
@@ -29,6 +32,8 @@ class ForeignStage(Fmi2Slave):
         self.F_coulomb = 0.2
         self.v_eps = 1e-4
         self.h_int = 1e-4
+        self.fail_after = 1e9
+        self.nan_after = 1e9
         self.steps_taken = 0
         self.F = 0.0
         self.x_meas_mm = 0.0
@@ -40,7 +45,7 @@ class ForeignStage(Fmi2Slave):
         fixed = dict(causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed)
         out = dict(causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
                    initial=Fmi2Initial.exact)
-        for name in ("m_kg", "c_visc", "F_coulomb", "v_eps", "h_int"):
+        for name in ("m_kg", "c_visc", "F_coulomb", "v_eps", "h_int", "fail_after", "nan_after"):
             self.register_variable(Real(name, **fixed))
         self.register_variable(Real("F", causality=Fmi2Causality.input, variability=Fmi2Variability.continuous))
         for name in ("x_meas_mm", "x_mm", "v_mm_s"):
@@ -55,6 +60,9 @@ class ForeignStage(Fmi2Slave):
         return (self.F - self.c_visc * v - self.F_coulomb * math.tanh(v / self.v_eps)) / self.m_kg
 
     def do_step(self, current_time, step_size):
+        if current_time >= self.fail_after:
+            self.log(f"stage hit its end stop at t = {current_time}", Fmi2Status.error)
+            return False
         t, t_end = self._t, current_time + step_size
         x, v, hs = self._x, self._v, self.h_int
         while t < t_end:
@@ -69,7 +77,7 @@ class ForeignStage(Fmi2Slave):
             t = t_end if h == rem else t + h
         self._t, self._x, self._v = t_end, x, v
         self.x_mm = x * 1e3
-        self.x_meas_mm = self.x_mm
+        self.x_meas_mm = self.x_mm if t_end < self.nan_after else float("nan")
         self.v_mm_s = v * 1e3
         self.steps_taken += 1
         return True
