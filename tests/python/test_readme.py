@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -23,7 +24,9 @@ def test_readme_python_examples_run(tmp_path):
         code = block.replace('"dist/', f'"{dist_dir()}/')
         script = tmp_path / f"readme_{i}.py"
         script.write_text(code)
-        p = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+        env = {**os.environ, "PYTHONPATH": str(REPO / "python")}  # as the README says: PYTHONPATH=python
+        p = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120, cwd=tmp_path,
+                           env=env)
         assert p.returncode == 0, f"README block {i} failed:\n{p.stdout}\n{p.stderr}"
         # The controller example prints the first currents: 0 at t = 0 (one-sample delay), then non-zero.
         numbers = [float(x) for x in re.findall(r"[-+]?\d+\.\d*(?:e[-+]?\d+)?", p.stdout)]
