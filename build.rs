@@ -78,9 +78,30 @@ struct UnitsFile {
     units: BTreeMap<String, BTreeMap<String, i64>>,
 }
 
+/// The source revision (`git rev-parse --short=12 HEAD`), or "unknown" outside a git
+/// checkout; reruns when HEAD or the branch it names moves.
+fn revision() -> String {
+    let git = |args: &[&str]| -> Option<String> {
+        let out = std::process::Command::new("git").args(args).output().ok()?;
+        out.status.success().then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+    };
+    for path in ["HEAD", "packed-refs"] {
+        if let Some(p) = git(&["rev-parse", "--git-path", path]) {
+            println!("cargo:rerun-if-changed={p}");
+        }
+    }
+    if let Some(branch) = git(&["symbolic-ref", "-q", "HEAD"]) {
+        if let Some(p) = git(&["rev-parse", "--git-path", &branch]) {
+            println!("cargo:rerun-if-changed={p}");
+        }
+    }
+    git(&["rev-parse", "--short=12", "HEAD"]).unwrap_or_else(|| "unknown".into())
+}
+
 fn main() {
     let dir = Path::new("modelDescription");
     println!("cargo:rerun-if-changed=build.rs");
+    println!("cargo:rustc-env=WAFER_FMU_REVISION={}", revision());
     let units_path = dir.join("units.toml");
     println!("cargo:rerun-if-changed={}", units_path.display());
     let units_text = std::fs::read_to_string(&units_path).expect("read modelDescription/units.toml");

@@ -22,7 +22,9 @@ fn default_experiment() -> DefaultExperiment {
 #[test]
 fn golden_model_descriptions_are_current() {
     for model in ModelMeta::all() {
-        let xml = render(model, &BTreeMap::new(), Some(default_experiment()));
+        // The golden files do not pin the source revision (it changes with every commit).
+        let xml = render(model, &BTreeMap::new(), Some(default_experiment()))
+            .replace(wafer_fmu::description::REVISION, "REVISION");
         let path = repo().join("modelDescription/golden").join(format!("{}.xml", model.model_identifier));
         if std::env::var_os("UPDATE_GOLDEN").is_some() {
             std::fs::create_dir_all(path.parent().unwrap()).unwrap();

@@ -222,3 +222,34 @@ fn binaries_built_from_other_model_descriptions_are_refused() {
     );
     assert!(Platform::Win64.check_library(&bytes, &so).unwrap_err().contains("not a win64 shared library"));
 }
+
+#[test]
+fn archives_are_readable_by_everyone_and_name_the_source_revision() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("dist");
+    let r = export(&["--ssp"], &out);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    // The process umask, from /proc (reading it with umask(2) would race with other tests).
+    let status = std::fs::read_to_string("/proc/self/status").unwrap();
+    let umask = status
+        .lines()
+        .find_map(|l| l.strip_prefix("Umask:"))
+        .map(|m| u32::from_str_radix(m.trim(), 8).unwrap())
+        .unwrap();
+    use std::os::unix::fs::PermissionsExt;
+    for name in files_in(&out) {
+        let mode = std::fs::metadata(out.join(&name)).unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode, 0o644 & !umask, "{name}: mode {mode:o} under umask {umask:o}");
+    }
+    let xml = String::from_utf8(entry(&out.join("WaferStagePlant.fmu"), "modelDescription.xml")).unwrap();
+    let revision = wafer_fmu::description::REVISION;
+    assert!(revision.len() == 12 || revision == "unknown", "{revision}");
+    assert!(
+        xml.contains(&format!(
+            "generationTool=\"wafer-fmu {} (revision {revision})\"",
+            env!("CARGO_PKG_VERSION")
+        )),
+        "{}",
+        &xml[..400]
+    );
+}

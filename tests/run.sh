@@ -4,6 +4,10 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+echo "== Export before the tests (the archives must not depend on which cargo command ran last)"
+cargo build --release --bins --lib
+./target/release/wafer-fmu export --ssp --out target/export-before >/dev/null
+
 echo "== Rust tests"
 cargo test --release --all-targets
 
@@ -11,9 +15,21 @@ echo "== Build, and the examples"
 cargo build --release --bins --lib --examples
 ./target/release/examples/closed_loop
 
+echo "== Export after the tests: byte-identical archives"
+./target/release/wafer-fmu export --ssp --out target/export-after >/dev/null
+for f in target/export-before/*; do
+  cmp "$f" "target/export-after/$(basename "$f")" || { echo "$(basename "$f") differs after cargo test" >&2; exit 1; }
+done
+echo "identical: $(ls target/export-before | tr '\n' ' ')"
+
 if rustup target list --installed 2>/dev/null | grep -q x86_64-pc-windows-gnu && command -v x86_64-w64-mingw32-gcc >/dev/null; then
   echo "== The win64 library and host (cross-compiled)"
   cargo build --release --lib --example loop_trace --target x86_64-pc-windows-gnu
+elif [ "${CI:-}" = "true" ]; then
+  echo "error: CI installs the x86_64-pc-windows-gnu target and mingw-w64 (.ci/run), but they are missing" >&2
+  exit 1
+else
+  echo "== skipped: the win64 cross-build (no x86_64-pc-windows-gnu target or no x86_64-w64-mingw32-gcc; .ci/run installs both)"
 fi
 
 echo "== Export the FMUs for the Python tests"

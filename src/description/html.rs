@@ -174,7 +174,7 @@ fn facts(s: &mut String, model: &ModelMeta, experiment: Option<DefaultExperiment
     row("FMI", "2.0, Co-Simulation".into());
     row("modelIdentifier", format!("<code>{}</code>", esc(model.model_identifier)));
     row("GUID", format!("<code>{}</code>", esc(model.guid)));
-    row("generationTool", format!("wafer-fmu {}", env!("CARGO_PKG_VERSION")));
+    row("generationTool", super::GENERATION_TOOL.to_string());
     if let Some(x) = experiment {
         row(
             "DefaultExperiment",

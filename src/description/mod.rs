@@ -8,6 +8,15 @@
 pub mod html;
 pub mod xml;
 
+/// The source revision the crate was built from (`git rev-parse --short=12 HEAD` at build
+/// time; "unknown" outside a git checkout).
+pub const REVISION: &str = env!("WAFER_FMU_REVISION");
+
+/// `generationTool` of every description this crate writes: the tool's version and the
+/// source revision.
+pub const GENERATION_TOOL: &str =
+    concat!("wafer-fmu ", env!("CARGO_PKG_VERSION"), " (revision ", env!("WAFER_FMU_REVISION"), ")");
+
 use std::fmt;
 
 /// FMI 2.0 base type of a variable (Enumeration is read and written as Integer).

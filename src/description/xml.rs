@@ -42,11 +42,11 @@ pub fn render(
     let _ = writeln!(
         s,
         "<fmiModelDescription fmiVersion=\"2.0\" modelName=\"{id}\" guid=\"{guid}\" description=\"{desc}\" \
-         generationTool=\"wafer-fmu {ver}\" variableNamingConvention=\"flat\" numberOfEventIndicators=\"0\">",
+         generationTool=\"{tool}\" variableNamingConvention=\"flat\" numberOfEventIndicators=\"0\">",
         id = model.model_identifier,
         guid = model.guid,
         desc = e(model.description),
-        ver = env!("CARGO_PKG_VERSION"),
+        tool = super::GENERATION_TOOL,
     );
     let _ = writeln!(
         s,

@@ -100,13 +100,26 @@ pub fn build(spec: &ArchiveSpec) -> Result<Vec<u8>, String> {
     zip_entries(entries)
 }
 
-/// Writes `bytes` to `path` through a temporary file in the same folder and a rename.
+/// Mode of written files on Unix: readable by everyone, as a file written under umask 022
+/// (a temporary file starts as 0600).
+#[cfg(unix)]
+const FILE_MODE: u32 = 0o644;
+
+/// Writes `bytes` to `path` through a temporary file in the same folder and a rename; the
+/// file ends with mode 0644 on Unix.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> Result<(), String> {
     let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let mut tmp = tempfile::Builder::new()
-        .prefix(".partial-")
-        .tempfile_in(dir)
-        .map_err(|e| format!("cannot write to {}: {e}", dir.display()))?;
+    let builder = {
+        let mut b = tempfile::Builder::new();
+        b.prefix(".partial-");
+        #[cfg(unix)]
+        {
+            use std::os::unix::fs::PermissionsExt;
+            b.permissions(std::fs::Permissions::from_mode(FILE_MODE));
+        }
+        b
+    };
+    let mut tmp = builder.tempfile_in(dir).map_err(|e| format!("cannot write to {}: {e}", dir.display()))?;
     tmp.write_all(bytes).map_err(|e| format!("writing {}: {e}", path.display()))?;
     tmp.as_file().sync_all().map_err(|e| format!("writing {}: {e}", path.display()))?;
     tmp.persist(path).map_err(|e| format!("renaming into {}: {}", path.display(), e.error))?;

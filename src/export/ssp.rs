@@ -218,8 +218,8 @@ impl Package {
             s,
             "<ssd:SystemStructureDescription xmlns:ssc=\"http://ssp-standard.org/SSP1/SystemStructureCommon\" \
              xmlns:ssd=\"http://ssp-standard.org/SSP1/SystemStructureDescription\" xmlns:osp=\"{OSP_NAMESPACE}\" \
-             version=\"1.0\" name=\"{SYSTEM_NAME}\" generationTool=\"wafer-fmu {}\">",
-            env!("CARGO_PKG_VERSION")
+             version=\"1.0\" name=\"{SYSTEM_NAME}\" generationTool=\"{}\">",
+            crate::description::GENERATION_TOOL
         );
         let plant = self.component("plant")?;
         let _ = writeln!(

@@ -3,7 +3,8 @@ cross-compiled for x86_64-pc-windows-gnu into every archive as binaries/win64/<i
 and a Windows build of a native host (examples/loop_trace.rs) runs the closed loop from
 those archives under wine with the results of the linux64 build.
 
-What is needed, and what happens without it (each a skip that states the missing tool;
+What is needed, and what happens without it (each a skip that states the missing tool, and a
+failure under CI=true, where .ci/run installs them all;
 a build or run that fails is a failure):
 
 * the Rust target (``rustup target add x86_64-pc-windows-gnu``) and Debian's
@@ -71,14 +72,21 @@ def windows_target_installed() -> bool:
     return (Path(p.stdout.strip()) / "lib" / "rustlib" / TARGET / "lib").is_dir()
 
 
+def missing(reason: str):
+    """A tool that .ci/run installs is missing: a failure under CI, a skip with its reason elsewhere."""
+    if os.environ.get("CI") == "true":
+        pytest.fail(f"{reason}; .ci/run installs it, so under CI this is a failure")
+    pytest.skip(reason)
+
+
 @pytest.fixture(scope="module")
 def windows_build():
     """Builds the win64 DLL and the Windows host; skips when the cross toolchain is missing."""
     if not windows_target_installed():
-        pytest.skip(f"Rust target {TARGET} not installed (rustup target add {TARGET})")
+        missing(f"Rust target {TARGET} not installed (rustup target add {TARGET})")
     for tool in (MINGW_GCC, MINGW_OBJDUMP):
         if shutil.which(tool) is None:
-            pytest.skip(f"{tool} not found (apt-get install gcc-mingw-w64-x86-64)")
+            missing(f"{tool} not found (apt-get install gcc-mingw-w64-x86-64)")
     p = run(["cargo", "build", "--release", "--lib", "--example", "loop_trace", "--target", TARGET], cwd=REPO, timeout=3000)
     assert p.returncode == 0, f"cross build failed:\n{p.stderr[-4000:]}"
     assert DLL.is_file() and WIN_HOST.is_file()
@@ -151,7 +159,7 @@ def wine_host(windows_build, tmp_path_factory):
     """(wine command, env, folder with the host .exe and, when wine needs it, the shim)."""
     wine = find_wine()
     if wine is None:
-        pytest.skip("wine not found (apt-get install wine64)")
+        missing("wine not found (apt-get install wine64)")
     d = tmp_path_factory.mktemp("winhost")
     shutil.copy2(WIN_HOST, d / WIN_HOST.name)
     env = dict(os.environ, WINEPREFIX=str(d / "prefix"), WINEDEBUG="err+module", WINEDLLOVERRIDES="mscoree=;mshtml=")
