@@ -103,3 +103,59 @@ fn tuner_improves_a_bad_pid() {
     assert!(pm >= tune::PID_MIN_PHASE_MARGIN, "tuned PID keeps {pm} deg");
     Config::parse(&tune::preset_toml(&t), "preset").unwrap();
 }
+
+/// The main job as the README runs it (10 seeds, the paper's gains and the tuned presets):
+/// it writes exactly the committed `results/` (tables and figures, byte for byte), and it
+/// prints exactly the block the README shows, verdicts included. So a changed figure, a
+/// flipped claim or a stale README fails here.
+#[test]
+fn main_job_reproduces_the_committed_results_and_the_readme() {
+    let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let tmp = tempfile::tempdir().unwrap();
+    let (dist, results) = (tmp.path().join("dist"), tmp.path().join("results"));
+    let out = Command::new(env!("CARGO_BIN_EXE_wafer-fmu"))
+        .current_dir(repo)
+        .args(["run", "--out"])
+        .arg(&dist)
+        .arg("--results")
+        .arg(&results)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let mut written: Vec<String> = std::fs::read_dir(&results)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    written.sort();
+    assert_eq!(
+        written,
+        [
+            "errors_case1.png",
+            "errors_case2.png",
+            "reference.png",
+            "table1.csv",
+            "table1.md",
+            "table1.png",
+            "table1_tuned.csv"
+        ]
+    );
+    for name in &written {
+        assert!(
+            std::fs::read(results.join(name)).unwrap() == std::fs::read(repo.join("results").join(name)).unwrap(),
+            "results/{name} differs from what the main job writes: rerun `cargo run --release` and commit results/"
+        );
+    }
+    let printed = String::from_utf8_lossy(&out.stdout)
+        .replace(&format!("{}/", dist.display()), "dist/")
+        .replace(&format!("{}/", results.display()), "results/");
+    let readme = std::fs::read_to_string(repo.join("README.md")).unwrap();
+    let block = readme
+        .split("```text\n")
+        .nth(1)
+        .and_then(|b| b.split("```").next())
+        .expect("README.md shows the main job's output in its first text block");
+    assert!(
+        block.trim_end() == printed.trim_end(),
+        "README.md's main-job block differs from what `cargo run --release` prints:\n{printed}"
+    );
+}
