@@ -159,6 +159,11 @@ def test_the_ssp_with_the_foreign_plant_runs_in_libcosim(wafer_bin, fmus, stage,
         assert z.read("resources/ForeignStage.fmu") == stage.read_bytes()
         ssd = z.read("SystemStructure.ssd").decode()
     assert '<ssc:LinearTransformation factor="33.2554" offset="0.0"/>' in ssd
+    import fmpy
+    from lxml import etree
+
+    schema = etree.XMLSchema(file=str(Path(fmpy.__file__).parent / "ssp" / "schema" / "SystemStructureDescription.xsd"))
+    assert schema.validate(etree.fromstring(ssd.encode())), "\n".join(str(e) for e in schema.error_log)
     assert '<ssc:LinearTransformation factor="0.001" offset="0.0"/>' in ssd
     n = int(round(STOP / 1e-3))
     npz = tmp_path / "lc.npz"
