@@ -365,3 +365,81 @@ fn set_state_recovers_from_the_error_state() {
     assert_eq!(first_difference(&want[30..], &got), None, "the run after recovering equals the reference");
     i.ok(i.free_state(&mut s), "free");
 }
+
+/// `bytes` with every 8-byte little-endian occurrence of `from` replaced by `to`, and the
+/// checksum recomputed: a forged state that passes every format check.
+fn forged(bytes: &[u8], from: f64, to: f64) -> (Vec<u8>, usize) {
+    let (from, to) = (from.to_le_bytes(), to.to_le_bytes());
+    let mut b = bytes[..bytes.len() - 4].to_vec();
+    let mut hits = 0;
+    let mut at = 0;
+    while at + 8 <= b.len() {
+        if b[at..at + 8] == from {
+            b[at..at + 8].copy_from_slice(&to);
+            hits += 1;
+            at += 8;
+        } else {
+            at += 1;
+        }
+    }
+    let crc = crc32fast::hash(&b);
+    b.extend_from_slice(&crc.to_le_bytes());
+    (b, hits)
+}
+
+/// A state whose checksum is right but whose fields are not (a parameter out of its range,
+/// a NaN state, parameters that disagree with the restored variables) is refused at
+/// fmi2DeSerializeFMUstate with a message, for every model and algorithm; the instance goes on.
+#[test]
+fn forged_states_with_a_recomputed_checksum_are_refused_field_by_field() {
+    // (model, algorithm, the distinctive start value to forge, what it becomes, where it is).
+    let cases: Vec<(Model, i32, u32, f64, f64, &str)> = vec![
+        (Model::Plant, PID, plant::vr::MASS, 10.25, -10.25, "mass"),
+        (Model::Plant, PID, plant::vr::MASS, 10.25, f64::NAN, "mass"),
+        (Model::Trajectory, PID, traj::vr::SCAN_LENGTH, 0.0375, -0.0375, "scan_length"),
+        (Model::Controller, 1, ctrl::vr::CURRENT_LIMIT, 2.75, -2.75, "current_limit"),
+        (Model::Controller, 2, ctrl::vr::CURRENT_LIMIT, 2.75, -2.75, "current_limit"),
+        (Model::Controller, 3, ctrl::vr::CURRENT_LIMIT, 2.75, -2.75, "current_limit"),
+        (Model::Controller, 4, ctrl::vr::CURRENT_LIMIT, 2.75, -2.75, "current_limit"),
+        (Model::Controller, 4, ctrl::vr::CURRENT_LIMIT, 2.75, f64::INFINITY, "current_limit"),
+    ];
+    for (model, algorithm, vr, value, forged_value, needle) in cases {
+        let i = Inst::new(model);
+        if model == Model::Controller {
+            i.ok(i.set_integer(&[ctrl::vr::ALGORITHM], &[algorithm]), "algorithm");
+        }
+        i.ok(i.set_real(&[vr], &[value]), "the distinctive value");
+        i.ok(i.setup(0.0, None), "setup");
+        i.ok(i.enter(), "enter");
+        let s = i.exit();
+        assert!(s == fmi2OK || s == fmi2Warning, "{}: exit {s:?}", model.id());
+        run_steps(&i, 0, 20);
+        let mut st = ptr::null_mut();
+        i.ok(i.get_state(&mut st), "get");
+        let good = i.serialize(st);
+        i.ok(i.free_state(&mut st), "free");
+        let (bad, hits) = forged(&good, value, forged_value);
+        assert!(hits >= 1, "{}: {value} not found in the state", model.id());
+        let before = i.outputs_bits();
+        let mut s: fmi2FMUstate = ptr::null_mut();
+        i.log.clear();
+        let what = format!("{} (algorithm {algorithm}) with {needle} = {forged_value}", model.id());
+        // The message names the field (and says the state is not valid).
+        i.refused(i.deserialize(&bad, &mut s), fmi2Error, needle, &what);
+        assert!(s.is_null(), "{what}: a refused deserialization created a state");
+        // Only the variable store forged, not the model: the two disagree, also refused.
+        if hits >= 2 {
+            let mut only_first = good.clone();
+            let from = value.to_le_bytes();
+            let at = only_first.windows(8).position(|w| w == from).unwrap();
+            only_first[at..at + 8].copy_from_slice(&forged_value.to_le_bytes());
+            let n = only_first.len();
+            let crc = crc32fast::hash(&only_first[..n - 4]);
+            only_first[n - 4..].copy_from_slice(&crc.to_le_bytes());
+            i.log.clear();
+            i.refused(i.deserialize(&only_first, &mut s), fmi2Error, "the state is not valid", &what);
+        }
+        assert_eq!(i.outputs_bits(), before);
+        i.step(H);
+    }
+}

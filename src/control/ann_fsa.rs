@@ -344,6 +344,20 @@ impl Controller for AnnFsa {
         self.z_history = ErrorHistory::default();
         self.dz = 0.0;
     }
+
+    fn check_restored(&self) -> Result<(), String> {
+        let fresh = AnnFsa::new(self.params).map_err(|e| format!("ANN_FSA: {e}"))?;
+        if fresh.fosta.params() != self.fosta.params()
+            || fresh.filter_gain.to_bits() != self.filter_gain.to_bits()
+        {
+            return Err("ANN_FSA: its FOSTA core or z' filter is not the one its parameters give".into());
+        }
+        self.fosta.check_restored()?;
+        self.z_history.check("ANN_FSA")?;
+        let mut values = vec![("z'", self.dz)];
+        values.extend(self.weights.iter().map(|w| ("network weight", *w)));
+        super::require_finite_state("ANN_FSA", &values)
+    }
 }
 
 #[cfg(test)]

@@ -223,6 +223,18 @@ impl Controller for Fosta {
         self.history = ErrorHistory::default();
         self.omega = 0.0;
     }
+
+    fn check_restored(&self) -> Result<(), String> {
+        let fresh = Fosta::new(self.params).map_err(|e| format!("FOSTA: {e}"))?;
+        if !self.integral.same_design(&fresh.integral) {
+            return Err("FOSTA: its fractional operator is not the one its parameters give".into());
+        }
+        if !self.integral.state_is_finite() {
+            return Err("FOSTA: a state of its fractional operator is not finite".into());
+        }
+        self.history.check("FOSTA")?;
+        super::require_finite_state("FOSTA", &[("omega", self.omega)])
+    }
 }
 
 #[cfg(test)]

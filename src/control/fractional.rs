@@ -427,6 +427,25 @@ impl TryFrom<RawIntegral> for FractionalIntegral {
 }
 
 impl FractionalIntegral {
+    /// Whether `other` has the same order, period and compressed kernel, bit for bit (a
+    /// restored state's operator against the one its parameters give).
+    pub fn same_design(&self, other: &Self) -> bool {
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        self.beta.to_bits() == other.beta.to_bits()
+            && self.sample_period.to_bits() == other.sample_period.to_bits()
+            && self.design == other.design
+            && self.scale.to_bits() == other.scale.to_bits()
+            && bits(&self.head_weights) == bits(&other.head_weights)
+            && bits(&self.decay) == bits(&other.decay)
+            && bits(&self.inject) == bits(&other.inject)
+            && self.inject_sum.to_bits() == other.inject_sum.to_bits()
+    }
+
+    /// Whether every sample and mode state is finite.
+    pub fn state_is_finite(&self) -> bool {
+        self.ring.iter().chain(&self.tail).chain([&self.tail_next, &self.value]).all(|x| x.is_finite())
+    }
+
     /// The integral of order `beta` in (0, 1) with the default [`GlDesign`].
     pub fn new(beta: f64, sample_period: f64) -> Result<Self, ParamError> {
         Self::with_design(beta, sample_period, GlDesign::default())

@@ -229,6 +229,11 @@ impl ErrorHistory {
     pub fn previous(&self) -> Option<f64> {
         self.previous
     }
+
+    /// Checks a restored history: the previous error is finite.
+    pub fn check(&self, what: &str) -> Result<(), String> {
+        require_finite_state(what, &[("previous error", self.previous.unwrap_or(0.0))])
+    }
 }
 
 /// One sampled-data controller. `step` is one sample; it never allocates and, on an
@@ -238,6 +243,18 @@ pub trait Controller {
     fn step(&mut self, s: &Sample) -> Result<Command, StepError>;
     /// Returns to the state right after construction (same parameters).
     fn reset(&mut self);
+    /// Checks a restored state field by field: the parameters valid, every derived
+    /// coefficient the one they give, every state finite. A forged FMU state is refused
+    /// here instead of reaching a later failure.
+    fn check_restored(&self) -> Result<(), String>;
+}
+
+/// `Err` naming the first non-finite value of `values`.
+pub fn require_finite_state(what: &str, values: &[(&str, f64)]) -> Result<(), String> {
+    match values.iter().find(|(_, v)| !v.is_finite()) {
+        Some((name, v)) => Err(format!("{what}: {name} = {v}; expected a finite number")),
+        None => Ok(()),
+    }
 }
 
 /// Checks the inputs of a sample (`docs/model.md` §4.9: a NaN input is an error, never

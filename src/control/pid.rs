@@ -207,6 +207,19 @@ impl Controller for Pid {
     fn reset(&mut self) {
         self.state = PidState::default();
     }
+
+    fn check_restored(&self) -> Result<(), String> {
+        let fresh = Pid::new(self.params).map_err(|e| format!("PID: {e}"))?;
+        let design = |p: &Pid| [p.kp, p.lead_b0, p.lead_b1, p.lead_a1, p.int_gain].map(f64::to_bits);
+        if design(&fresh) != design(self) {
+            return Err("PID: its Tustin coefficients are not those its parameters give".into());
+        }
+        let s = &self.state;
+        super::require_finite_state(
+            "PID",
+            &[("previous error", s.e_prev), ("lead state", s.x_prev), ("integral", s.integral)],
+        )
+    }
 }
 
 #[cfg(test)]

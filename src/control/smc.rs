@@ -107,6 +107,11 @@ impl Controller for Smc {
     fn reset(&mut self) {
         self.history = ErrorHistory::default();
     }
+
+    fn check_restored(&self) -> Result<(), String> {
+        Smc::new(self.params).map_err(|e| format!("SMC: {e}"))?;
+        self.history.check("SMC")
+    }
 }
 
 #[cfg(test)]

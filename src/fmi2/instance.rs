@@ -572,6 +572,18 @@ impl<M: Model> Component for Instance<M> {
     fn deserialize(&self, bytes: &[u8]) -> Result<Box<dyn Any + Send>, Refusal> {
         let s: Snapshot<M> = state::deserialize(Self::meta_of().guid, bytes)
             .map_err(|e| Refusal::error(format!("fmi2DeSerializeFMUstate: {e}")))?;
+        let refuse =
+            |e: String| Refusal::error(format!("fmi2DeSerializeFMUstate: the state is not valid: {e}"));
+        for (name, t) in
+            [("time", s.time), ("start time", s.start_time), ("stop time", s.stop_time.unwrap_or(0.0))]
+        {
+            if !t.is_finite() {
+                return Err(refuse(format!("its {name} is {t}; expected a finite number")));
+            }
+        }
+        if let Some(model) = &s.model {
+            model.check_restored(&s.vars).map_err(refuse)?;
+        }
         Ok(Box::new(s))
     }
 }

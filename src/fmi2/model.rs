@@ -29,4 +29,11 @@ pub trait Model: Sized + Clone + Debug + PartialEq + Send + Serialize + Deserial
     /// allocate on success. `Ok(Some(text))` completes the step with a warning (logged,
     /// status fmi2Warning); `Err` puts the instance in the Error state.
     fn do_step(&mut self, vars: &mut Self::Vars, t: f64, h: f64) -> Result<Option<String>, String>;
+
+    /// Checks a model decoded from a serialized FMU state, field by field, against the
+    /// variables restored with it: valid parameters, derived values that follow from them,
+    /// finite states. The checksum only proves that the bytes are what was written, not
+    /// that a writer made them from a valid state; a forged state is refused here with a
+    /// message, before it can reach a later failure.
+    fn check_restored(&self, vars: &Self::Vars) -> Result<(), String>;
 }

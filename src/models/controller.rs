@@ -223,6 +223,48 @@ impl Model for ControllerModel {
         Ok(())
     }
 
+    fn check_restored(&self, vars: &Vars) -> Result<(), String> {
+        let c = &self.controller;
+        let (algorithm, params_match) = match c {
+            AnyController::Pid(x) => (Algorithm::Pid, *x.params() == pid_params(vars)),
+            AnyController::Smc(x) => (Algorithm::Smc, *x.params() == smc_params(vars)),
+            AnyController::Fosta(x) => (Algorithm::Fosta, *x.params() == fosta_params(vars)),
+            AnyController::AnnFsa(x) => (Algorithm::AnnFsa, *x.params() == ann_fsa_params(vars)),
+        };
+        if algorithm as i32 != vars.algorithm {
+            return Err(format!(
+                "controller: the law is {} but the restored algorithm = {}",
+                algorithm.name(),
+                vars.algorithm
+            ));
+        }
+        if !params_match {
+            return Err(format!(
+                "controller: the {} parameters differ from the restored variables",
+                algorithm.name()
+            ));
+        }
+        match c {
+            AnyController::Pid(x) => x.check_restored(),
+            AnyController::Smc(x) => x.check_restored(),
+            AnyController::Fosta(x) => x.check_restored(),
+            AnyController::AnnFsa(x) => x.check_restored(),
+        }?;
+        if self.period.to_bits() != vars.sample_period.to_bits() || !self.start_time.is_finite() {
+            return Err(format!(
+                "controller: period {} s and start time {}; expected sample_period = {} s and a finite start",
+                self.period, self.start_time, vars.sample_period
+            ));
+        }
+        if self.has_pending && self.pending_due != self.next_sample {
+            return Err(format!(
+                "controller: a pending command due at sample {} while the next sample is {}",
+                self.pending_due, self.next_sample
+            ));
+        }
+        crate::control::check_command(&self.pending).map_err(|e| format!("controller: pending command: {e}"))
+    }
+
     fn do_step(&mut self, vars: &mut Vars, t: f64, h: f64) -> Result<Option<String>, String> {
         let end = t + h;
         let tol = INSTANT_TOLERANCE * self.period;

@@ -70,6 +70,26 @@ impl Model for PlantModel {
         Ok(())
     }
 
+    fn check_restored(&self, vars: &Vars) -> Result<(), String> {
+        let p = self.plant.params();
+        p.validate().map_err(|e| format!("plant: {e}"))?;
+        // The disturbance is tunable: the store holds the value the next step will use.
+        let mut from_vars = Self::params(vars)?;
+        from_vars.disturbance_amplitude = p.disturbance_amplitude;
+        from_vars.disturbance_frequency = p.disturbance_frequency;
+        if from_vars != *p {
+            return Err("plant: its parameters differ from the restored variables".into());
+        }
+        crate::control::require_finite_state(
+            "plant",
+            &[
+                ("position", self.plant.position()),
+                ("velocity", self.plant.velocity()),
+                ("time", self.plant.time()),
+            ],
+        )
+    }
+
     fn do_step(&mut self, vars: &mut Vars, t: f64, h: f64) -> Result<Option<String>, String> {
         self.plant.set_inputs(vars.current, vars.external_force);
         self.plant.set_disturbance(vars.disturbance_amplitude, vars.disturbance_frequency);

@@ -130,6 +130,19 @@ impl Model for TestbedModel {
         Ok(())
     }
 
+    fn check_restored(&self, vars: &Vars) -> Result<(), String> {
+        self.trajectory.0.check_restored(&self.trajectory.1)?;
+        self.controller.0.check_restored(&self.controller.1)?;
+        self.plant.0.check_restored(&self.plant.1)?;
+        if self.step.to_bits() != vars.step.to_bits() || !self.start_time.is_finite() {
+            return Err(format!("testbed: internal step {} s; expected step = {} s", self.step, vars.step));
+        }
+        crate::control::require_finite_state(
+            "testbed",
+            &[("sum of e^2", self.sum_e2), ("sum of u^2", self.sum_u2)],
+        )
+    }
+
     fn do_step(&mut self, vars: &mut Vars, t: f64, h: f64) -> Result<Option<String>, String> {
         if vars.diverged {
             return Ok(Some("the loop diverged earlier; the outputs hold their last values".into()));

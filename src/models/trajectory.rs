@@ -64,6 +64,23 @@ impl Model for TrajectoryModel {
         Ok(m)
     }
 
+    fn check_restored(&self, vars: &Vars) -> Result<(), String> {
+        let fresh = Trajectory::new(*self.trajectory.params()).map_err(|e| format!("trajectory: {e}"))?;
+        if fresh != self.trajectory {
+            return Err("trajectory: its profile is not the one its parameters give".into());
+        }
+        if Self::params(vars)? != *self.trajectory.params() {
+            return Err("trajectory: its parameters differ from the restored variables".into());
+        }
+        if !(self.period.is_finite() && self.period > 0.0 && self.start_time.is_finite()) {
+            return Err(format!(
+                "trajectory: sample_period = {}, start time = {}; expected a finite period > 0 and a finite start",
+                self.period, self.start_time
+            ));
+        }
+        Ok(())
+    }
+
     fn do_step(&mut self, vars: &mut Vars, t: f64, h: f64) -> Result<Option<String>, String> {
         self.write(vars, grid_instant(t + h, self.start_time, self.period));
         Ok(None)
