@@ -1,10 +1,17 @@
 """Execution of a study's runs: in-process (serial) or on a Dask cluster.
 
 Both return one result per run, sorted by run index, whatever the order of completion, so
-the CSV does not depend on the scheduling. On Dask, the runs go in chunks (a few runs per
-task, keeping the scheduler overhead small against ~20 ms per run); a chunk whose task was
-lost (a worker crashed, e.g. in the FMU) is resubmitted one run per task, and a run whose
-task fails again is recorded as failed with the error, never dropped.
+the CSV does not depend on the scheduling; both pass every result to `sink` as soon as it
+arrives (the progressive ``sweep.csv``). Either way the scans run in FMU child processes
+(:mod:`wafer_sweep.runner`), one per worker thread, each with one FMU instance reset
+between runs, and a per-run time limit.
+
+On Dask the runs go in batches sized from the measured cost of a run (about
+``TASK_SECONDS`` of work per task, smaller towards the end so that every worker finishes at
+about the same time), two batches in flight per worker thread so that none waits for the
+next. A batch whose task was lost (e.g. every worker that ran it died) is resubmitted one
+run per task, and a run whose task fails again is recorded as failed with the error, never
+dropped. (A worker that dies has its tasks rescheduled by the scheduler in the first place.)
 """
 
 from __future__ import annotations
@@ -16,9 +23,44 @@ import sys
 import tempfile
 import time
 import zipfile
+from collections import deque
 from pathlib import Path
 
 from . import worker
+
+TASK_SECONDS = 1.0  # target work per Dask task
+PROBE_BATCH = 2  # runs per task before the cost of a run is known
+MAX_BATCH = 2000
+IN_FLIGHT = 2  # tasks per worker thread
+
+
+class Stats:
+    """What a sweep spent its time on (filled by run_serial / run_dask)."""
+
+    def __init__(self):
+        self.runs = 0
+        self.workers = 0  # worker threads (1 for serial)
+        self.tasks = 0
+        self.batch_sizes: list[int] = []
+        self.fmu_s = 0.0  # in the FMU's doStep, summed over the workers
+        self.task_s = 0.0  # inside the tasks, summed
+        self.start_s = 0.0  # starting FMU children, summed
+        self.wall_s = 0.0  # of the whole execution
+
+    @property
+    def overhead(self) -> float:
+        """The fraction of the workers' time not spent in the FMU: 1 - fmu / (workers x wall)."""
+        if self.wall_s <= 0 or self.workers <= 0:
+            return math.nan
+        return 1.0 - self.fmu_s / (self.workers * self.wall_s)
+
+    def as_dict(self) -> dict:
+        d = dict(vars(self))
+        d["overhead"] = self.overhead
+        d.pop("batch_sizes")
+        d["batch_min"] = min(self.batch_sizes, default=0)
+        d["batch_max"] = max(self.batch_sizes, default=0)
+        return d
 
 
 class Progress:
@@ -73,18 +115,41 @@ def digest_of(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def run_serial(study, runs=None, progress: bool = True) -> list[dict]:
-    """Every run in this process, one after the other (the same task code as on Dask)."""
+def _limit(study, run_timeout):
+    limit = getattr(study, "run_timeout", None) if run_timeout is None else run_timeout
+    return None if not limit else float(limit)
+
+
+def run_serial(study, runs=None, progress: bool = True, run_timeout: float | None = None, sink=None,
+               stats: Stats | None = None) -> list[dict]:
+    """Every run in this process's FMU child, one after the other (the same code as on
+    Dask). `run_timeout` (s) overrides the study's time limit per run; `sink(results)` gets
+    the results as they come; `stats` (a Stats) is filled."""
+    from .runner import Runner
+
     runs = study.runs() if runs is None else runs
+    t0 = time.perf_counter()
     data = Path(study.fmu).read_bytes()
-    unzipdir, md, step = worker.prepare(str(study.fmu), digest_of(data))
+    digest = digest_of(data)
+    unzipdir, _, _ = worker.prepare(str(study.fmu), digest)
+    runner = Runner(unzipdir, digest, _limit(study, run_timeout))
     bar = Progress(len(runs), progress)
-    out = []
-    for r in runs:
-        res = worker.run_one(r, unzipdir, md, step)
-        out.append(res)
-        bar.update([res])
+    out, fmu_s = [], 0.0
+    try:
+        for r in runs:
+            res, dt = runner.run(r)
+            fmu_s += dt
+            out.append(res)
+            if sink is not None:
+                sink([res])
+            bar.update([res])
+    finally:
+        runner.close()
     bar.finish()
+    if stats is not None:
+        wall = time.perf_counter() - t0
+        stats.runs, stats.workers, stats.tasks, stats.batch_sizes = len(runs), 1, 1, [len(runs)]
+        stats.fmu_s, stats.task_s, stats.start_s, stats.wall_s = fmu_s, wall, runner.start_s, wall
     return sorted(out, key=lambda r: r["index"])
 
 
@@ -112,16 +177,25 @@ def local_cluster(workers: int | None = None):
     )
 
 
+def _threads(client) -> int:
+    info = client.scheduler_info().get("workers", {})
+    return max(1, sum(int(w.get("nthreads", 1) or 1) for w in info.values()))
+
+
 def run_dask(study, client=None, scheduler: str | None = None, workers: int | None = None,
-             runs=None, chunk: int | None = None, progress: bool = True, upload: bool | None = None) -> list[dict]:
+             runs=None, chunk: int | None = None, progress: bool = True, upload: bool | None = None,
+             run_timeout: float | None = None, sink=None, stats: Stats | None = None) -> list[dict]:
     """Every run on Dask: on `client` if given, else on the cluster at `scheduler`, else on
     a new LocalCluster with `workers` processes (default: one per core), closed afterwards.
 
     `upload` sends this package to the workers (default: when connecting to `scheduler`).
+    `chunk` fixes the runs per task (default: sized from the measured cost of a run);
+    `run_timeout`, `sink` and `stats` as for run_serial.
     """
     from dask.distributed import Client, as_completed
 
     runs = study.runs() if runs is None else runs
+    limit = _limit(study, run_timeout)
     own_cluster = own_client = plugin = None
     if client is None:
         if scheduler:
@@ -131,50 +205,91 @@ def run_dask(study, client=None, scheduler: str | None = None, workers: int | No
             own_cluster = local_cluster(workers)
             client = own_client = Client(own_cluster)
             client.wait_for_workers(len(own_cluster.workers))
+    pending = {}  # future -> its runs
+    t_start = time.perf_counter()
     try:
         if upload:
             with tempfile.TemporaryDirectory() as tmp:
                 client.upload_file(str(package_zip(tmp)))
-        n_workers = max(1, len(client.scheduler_info().get("workers", {})))
-        if chunk is None:
-            chunk = max(1, min(16, math.ceil(len(runs) / (n_workers * 8))))
         data = Path(study.fmu).read_bytes()
         digest = digest_of(data)
         # A worker plugin, not scattered data: a worker that dies (e.g. in the FMU) would
         # take scattered data with it, and every task depending on it.
         plugin = worker.InstallFMU(data, digest)
         client.register_plugin(plugin)
-        fmu = None
+        threads = _threads(client)
         bar = Progress(len(runs), progress)
-        pending = {}  # future -> its runs
-        for i in range(0, len(runs), chunk):
-            part = runs[i:i + chunk]
-            pending[client.submit(worker.run_chunk, fmu, digest, part, pure=False)] = part
+        queue = deque(runs)
         results = {}
-        ac = as_completed(list(pending))
+        cost = [0.0, 0]  # task seconds (child start-up excluded), runs
+        sizes = []
+        totals = {"fmu_s": 0.0, "wall_s": 0.0, "start_s": 0.0}
+        ac = as_completed()
+
+        def batch_size() -> int:
+            if chunk is not None:
+                return chunk
+            if cost[1] == 0:
+                return PROBE_BATCH
+            per_run = max(cost[0] / cost[1], 1e-6)
+            size = max(1, round(TASK_SECONDS / per_run))
+            # Towards the end, smaller batches: every worker thread gets a share of what is left.
+            tail = math.ceil(len(queue) / (IN_FLIGHT * threads))
+            return max(1, min(size, tail, MAX_BATCH))
+
+        def submit(part):
+            f = client.submit(worker.run_batch, digest, part, limit, pure=False)
+            pending[f] = part
+            ac.add(f)
+            sizes.append(len(part))
+
+        def top_up():
+            while queue and len(pending) < IN_FLIGHT * threads:
+                n = batch_size()
+                submit([queue.popleft() for _ in range(min(n, len(queue)))])
+
+        top_up()
         for f in ac:
             part = pending.pop(f)
             try:
-                res = f.result()
+                out = f.result()
+                res = out["results"]
+                for k in totals:
+                    totals[k] += out[k]
+                cost[0] += out["wall_s"] - out["start_s"]
+                cost[1] += len(res)
             except Exception as e:  # noqa: BLE001 - a lost task: retry its runs one by one
                 if len(part) > 1:
                     for r in part:
-                        g = client.submit(worker.run_chunk, fmu, digest, [r], pure=False)
-                        pending[g] = [r]
-                        ac.add(g)
+                        submit([r])
                     continue
                 res = [worker.failed(part[0], f"task failed: {type(e).__name__}: {e}")]
             finally:
                 f.release()
             for r in res:
                 results[r["index"]] = r
+            if sink is not None:
+                sink(res)
             bar.update(res)
+            threads = _threads(client) if not pending else threads
+            top_up()
         bar.finish()
         missing = [r for r in runs if r.index not in results]
         for r in missing:  # cannot happen; kept so that no run is ever silently dropped
             results[r.index] = worker.failed(r, "no result came back from the cluster")
+            if sink is not None:
+                sink([results[r.index]])
+        if stats is not None:
+            stats.runs, stats.workers, stats.tasks, stats.batch_sizes = len(runs), threads, len(sizes), sizes
+            stats.fmu_s, stats.task_s, stats.start_s = totals["fmu_s"], totals["wall_s"], totals["start_s"]
+            stats.wall_s = time.perf_counter() - t_start
         return [results[k] for k in sorted(results)]
     finally:
+        if pending:  # interrupted: the cluster stops what it has not started
+            try:
+                client.cancel(list(pending))
+            except Exception:  # noqa: BLE001
+                pass
         if own_client is None and plugin is not None:
             try:  # a shared cluster: leave no plugin behind (the workers keep their extraction)
                 client.unregister_worker_plugin(plugin.name)
@@ -184,4 +299,3 @@ def run_dask(study, client=None, scheduler: str | None = None, workers: int | No
             own_client.close()
         if own_cluster is not None:
             own_cluster.close()
-

@@ -16,6 +16,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +44,15 @@ def columns(study) -> list[str]:
     return cols + ["status", "rms_error", "peak_error", "current_rms", "diverged_at", "message"]
 
 
+RESULT_KEYS = ("status", "rms_error", "peak_error", "current_rms", "diverged_at", "message", "stop_time")
+
+
+def _row(run, res) -> dict:
+    row = {"run": run.index, "controller": run.controller, **run.params, **run.derived, "seed": run.seed}
+    row.update({k: res.get(k) for k in RESULT_KEYS})
+    return row
+
+
 def rows(study, runs, results) -> list[dict]:
     by_index = {r["index"]: r for r in results}
     out = []
@@ -50,29 +60,209 @@ def rows(study, runs, results) -> list[dict]:
         res = by_index.get(run.index)
         if res is None:
             raise ValueError(f"run {run.index} has no result")
-        row = {"run": run.index, "controller": run.controller, **run.params, **run.derived, "seed": run.seed}
-        row.update({k: res.get(k) for k in ("status", "rms_error", "peak_error", "current_rms", "diverged_at", "message", "stop_time")})
-        out.append(row)
+        out.append(_row(run, res))
     return out
 
 
-def csv_text(study, runs, results) -> str:
-    cols = columns(study)
+def _lines(cols, table) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(cols)
-    for row in rows(study, runs, results):
+    for row in table:
         w.writerow([_fmt(row.get(c)) for c in cols])
     return buf.getvalue()
+
+
+def header_text(study) -> str:
+    return _lines(columns(study), [{c: c for c in columns(study)}])
+
+
+def csv_text(study, runs, results) -> str:
+    return header_text(study) + _lines(columns(study), rows(study, runs, results))
 
 
 def write_csv(path: str | Path, study, runs, results) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(csv_text(study, runs, results))
+    tmp.write_bytes(csv_text(study, runs, results).encode("utf-8"))
     tmp.replace(path)
     return path
+
+
+# --------------------------------------------------------------------------------------
+# sweep.csv while the sweep runs, and resuming from it
+# --------------------------------------------------------------------------------------
+
+
+class ResumeError(ValueError):
+    """The CSV to resume from does not belong to this study; the message says why."""
+
+
+def study_identity(study, runs) -> dict:
+    """What a partial sweep.csv must have been written for (kept beside it while it grows):
+    the archive, the number of runs, the fixed values, the stop time and a digest of every
+    run's start values."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for r in runs:
+        h.update(repr((r.index, sorted(r.start_values.items()), r.stop_time)).encode())
+    return {
+        "fmu_sha256": hashlib.sha256(Path(study.fmu).read_bytes()).hexdigest(),
+        "runs": len(runs),
+        "columns": columns(study),
+        "fixed": {k: study.fixed[k] for k in sorted(study.fixed)},
+        "stop_time": study.stop_time,
+        "runs_sha256": h.hexdigest(),
+    }
+
+
+def identity_path(csv_path: Path) -> Path:
+    return Path(csv_path).with_name(Path(csv_path).name + ".partial.json")
+
+
+class CsvWriter:
+    """``sweep.csv`` written as results arrive: each row is appended (and on disk, one write
+    per group of rows) as soon as it and every earlier run are done, so the file is always
+    the header and the first runs in run order, and complete it is byte for byte the file
+    of a serial sweep. `done` (resume) is the number of rows the file already holds."""
+
+    def __init__(self, path: str | Path, study, runs, done: int = 0):
+        self.path = Path(path)
+        self.study = study
+        self.cols = columns(study)
+        self.runs = sorted(runs, key=lambda r: r.index)
+        self.next = done
+        self.waiting: dict[int, dict] = {}
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        import json
+
+        ident = identity_path(self.path)
+        ident.write_text(json.dumps(study_identity(study, self.runs), indent=1) + "\n")
+        if done:
+            self.fd = os.open(self.path, os.O_WRONLY | os.O_APPEND)
+        else:
+            self.fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+            os.write(self.fd, header_text(study).encode("utf-8"))
+
+    @property
+    def written(self) -> int:
+        """Runs in the file."""
+        return self.next
+
+    def add(self, results) -> None:
+        for r in results:
+            self.waiting[r["index"]] = r
+        table = []
+        while self.next < len(self.runs) and self.runs[self.next].index in self.waiting:
+            run = self.runs[self.next]
+            table.append(_row(run, self.waiting.pop(run.index)))
+            self.next += 1
+        if table:
+            data = memoryview(_lines(self.cols, table).encode("utf-8"))
+            while data:
+                data = data[os.write(self.fd, data):]
+
+    def close(self, complete: bool = False) -> None:
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
+        if complete:
+            identity_path(self.path).unlink(missing_ok=True)
+
+
+def _parse_float(s: str):
+    return None if s == "" else float(s)
+
+
+def read_partial(path: str | Path, study, runs, default_step: float) -> tuple[list[dict], int]:
+    """The results in a (partial) sweep.csv of this study, for --resume: (results of its
+    first rows, in run order; its length in bytes up to the last complete row). Raises
+    ResumeError naming what does not match: the file, its columns, a row's run, controller,
+    parameter or seed, or (from the identity kept beside a partial file) the archive, the
+    fixed values, the stop time or the runs."""
+    import json
+
+    path = Path(path)
+    if not path.is_file():
+        raise ResumeError(f"--resume: {path}: no such file (nothing to resume; run without --resume)")
+    raw = path.read_bytes()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ResumeError(f"--resume: {path} is not a sweep.csv (not UTF-8 text: {e})") from e
+    runs = sorted(runs, key=lambda r: r.index)
+    cols = columns(study)
+    head = header_text(study)
+    if not text.startswith(head):
+        got = text.split("\n", 1)[0]
+        raise ResumeError(f"--resume: {path} has the columns {got!r}; this spec writes {head.strip()!r}")
+    ident = identity_path(path)
+    if ident.is_file():
+        try:
+            have = json.loads(ident.read_text())
+        except ValueError as e:
+            raise ResumeError(f"--resume: {ident}: unreadable ({e})") from e
+        want = json.loads(json.dumps(study_identity(study, runs)))
+        names = {"fmu_sha256": f"the archive's SHA-256 ({study.fmu})", "runs": "the number of runs",
+                 "columns": "the columns", "fixed": "[fixed]", "stop_time": "stop_time",
+                 "runs_sha256": "the runs' start values (a parameter, seed or controller of the spec)"}
+        for key, label in names.items():
+            if have.get(key) != want[key]:
+                raise ResumeError(f"--resume: {path} was written for another study: {label} is {have.get(key)!r} "
+                                  f"there, this spec gives {want[key]!r} (from {ident})")
+    ident_cols = ["run", "controller", *study.varied, *study.derived_columns, "seed"]
+    pos = len(head)
+    results = []
+    try:
+        table = list(csv.reader(io.StringIO(text[pos:], newline="")))
+    except csv.Error as e:
+        raise ResumeError(f"--resume: {path} is not a sweep.csv: {e}") from e
+    if len(table) > len(runs):
+        raise ResumeError(f"--resume: {path} has {len(table)} rows; this spec has {len(runs)} runs")
+    for i, fields in enumerate(table):
+        # Rows are written whole and end with a newline; a last row without one was cut
+        # off by an interruption: it is dropped and its run done again.
+        cut = i == len(table) - 1 and not text.endswith("\n")
+        run = runs[i]
+        row = dict(zip(cols, fields))
+        expect = _row(run, {})
+        bad = next((c for c in ident_cols if row.get(c) != _fmt(expect[c])), None)
+        if bad is not None:
+            if cut:
+                break
+            raise ResumeError(f"--resume: {path} row {i + 1} (run {run.index}): {bad} = {row.get(bad)!r}; "
+                              f"this spec has {bad} = {_fmt(expect[bad])!r} for run {run.index}")
+        try:
+            res = _result_of(row, run, study, default_step)
+        except (ValueError, KeyError) as e:
+            if cut:
+                break
+            raise ResumeError(f"--resume: {path} row {i + 1} (run {run.index}) is not a result: {e}") from e
+        line = _lines(cols, [_row(run, res)])
+        if not text.startswith(line, pos):
+            if cut:
+                break
+            raise ResumeError(f"--resume: {path} row {i + 1} (run {run.index}) is not as the sweep writes it: "
+                              f"{text[pos:pos + len(line)]!r}, expected {line!r}")
+        results.append(res)
+        pos += len(line)
+    return results, len(text[:pos].encode("utf-8"))
+
+
+def _result_of(row: dict, run, study, default_step: float) -> dict:
+    """A run's result from its CSV row (the inverse of _row)."""
+    if row["status"] not in ("ok", "diverged", "failed"):
+        raise ValueError(f"status = {row['status']!r}, expected ok, diverged or failed")
+    res = {"index": run.index, "status": row["status"], "message": row["message"]}
+    for k in ("rms_error", "peak_error", "current_rms", "diverged_at"):
+        res[k] = _parse_float(row[k])
+    if "stop_time" in row:
+        res["stop_time"] = _parse_float(row["stop_time"])
+    else:  # a number in the spec: the run's whole number of internal steps (as the run computes it)
+        step = float(run.start_values.get("step", default_step))
+        res["stop_time"] = max(1, round(float(run.stop_time) / step)) * step
+    return res
 
 
 # --------------------------------------------------------------------------------------

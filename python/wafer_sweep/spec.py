@@ -11,6 +11,7 @@ Format (every key optional except ``[parameters]`` or ``noise_seeds``)::
                              # noise_seeds = "random")
     seed = 0                 # sampling seed
     noise_seeds = [1, 2, 3]  # plant.noise_seed values (a grid dimension) or "random"
+    run_timeout = 300        # s: the time limit of one run (then recorded as failed)
 
     [parameters]             # what varies: exactly one of the four per parameter
     delta_A = { linspace = [-0.5, 0.5, 11] }
@@ -73,7 +74,9 @@ DERIVED = {
     "delta_B": ("plant.force_constant", B_BAR, "Ke = B_bar (1 + delta_B) M"),
 }
 
-TOP_KEYS = ("fmu", "controllers", "stop_time", "samples", "seed", "noise_seeds", "parameters", "fixed", "plot", "description")
+TOP_KEYS = ("fmu", "controllers", "stop_time", "samples", "seed", "noise_seeds", "parameters", "fixed", "plot", "description",
+            "run_timeout")
+DEFAULT_RUN_TIMEOUT = 300.0  # s: a run that takes longer is stopped and recorded as failed
 DIST_KEYS = ("values", "linspace", "uniform", "normal")
 PLOT_KEYS = ("heatmap",)
 OUTPUTS = ("rms_error", "peak_error", "current_rms", "diverged")
@@ -138,6 +141,7 @@ class Study:
     vars: dict = field(repr=False, default_factory=dict)  # name -> Var
     description: str = ""
     outputs: tuple = OUTPUTS
+    run_timeout: float = DEFAULT_RUN_TIMEOUT  # s per run; not part of the results
 
     # -- derived views -------------------------------------------------------------------
 
@@ -562,10 +566,13 @@ def parse_spec(spec: dict, md=None, fmu: str | Path | None = None, path: Path | 
     description = spec.get("description", "")
     if not isinstance(description, str):
         raise SpecError(f"description = {description!r}: expected a string")
+    run_timeout = spec.get("run_timeout", DEFAULT_RUN_TIMEOUT)
+    if not (_is_number(run_timeout) and math.isfinite(run_timeout) and run_timeout > 0):
+        raise SpecError(f"run_timeout = {run_timeout!r}: expected a number of seconds > 0 (the time limit of one run)")
     study = Study(
         path=path, fmu=fmu_path, model_name=model, controllers=controllers, grid=grid, random=random,
         fixed=fixed, noise_seeds=noise, samples=samples, seed=seed, stop_time=stop, heatmap=heatmap,
-        vars=variables, description=description,
+        vars=variables, description=description, run_timeout=float(run_timeout),
     )
     return study
 

@@ -19,12 +19,18 @@ Exit status: 0 when the sweep ran (diverged and failed runs are results, in the 
 from __future__ import annotations
 
 import argparse
+import math
 import os
+import signal
 import sys
 import time
 from pathlib import Path
 
 from .spec import SpecError, Study, load_spec
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt()
 
 
 def describe(study: Study) -> str:
@@ -40,24 +46,55 @@ def describe(study: Study) -> str:
 
 
 def run_study(spec, out: str | Path | None = "results", scheduler: str | None = None, workers: int | None = None,
-              serial: bool = False, client=None, fmu=None, chunk: int | None = None, progress: bool = True):
-    """Runs a study (a spec path or a Study); writes the CSV and figures to `out` (None:
-    nothing written). Returns (study, runs, results, paths)."""
+              serial: bool = False, client=None, fmu=None, chunk: int | None = None, progress: bool = True,
+              resume: bool = False, run_timeout: float | None = None, stats=None):
+    """Runs a study (a spec path or a Study); writes the CSV (as the results arrive) and
+    the figures to `out` (None: nothing written). `resume` continues from the sweep.csv in
+    `out`: its runs are kept, the others run (ResumeError when it belongs to another study;
+    nothing is written then). `run_timeout` (s) overrides the spec's time limit per run;
+    `stats` (an engine.Stats) is filled. Returns (study, runs, results, paths)."""
+    from .report import CsvWriter, ResumeError, read_partial
+
     study = spec if isinstance(spec, Study) else load_spec(spec, fmu=fmu)
     runs = study.runs()
-    if serial:
-        from .engine import run_serial
+    prior, writer = [], None
+    if out is not None:
+        csv_path = Path(out) / "sweep.csv"
+        if resume:
+            step = float(study.vars["step"].start) if "step" in study.vars else 1e-3
+            prior, size = read_partial(csv_path, study, runs, step)
+            with open(csv_path, "r+b") as f:  # a row cut off by the interruption goes
+                f.truncate(size)
+        writer = CsvWriter(csv_path, study, runs, done=len(prior))
+    elif resume:
+        raise ResumeError("--resume needs the output directory of the interrupted sweep")
+    todo = runs[len(prior):]
+    if resume and progress:
+        print(f"resuming: {len(prior)} of {len(runs)} runs already in {csv_path}, {len(todo)} to run", file=sys.stderr,
+              flush=True)
+    sink = writer.add if writer is not None else None
+    try:
+        if not todo:
+            results = []
+        elif serial:
+            from .engine import run_serial
 
-        results = run_serial(study, runs, progress=progress)
-    else:
-        from .engine import run_dask
+            results = run_serial(study, todo, progress=progress, run_timeout=run_timeout, sink=sink, stats=stats)
+        else:
+            from .engine import run_dask
 
-        results = run_dask(study, client=client, scheduler=scheduler, workers=workers, runs=runs, chunk=chunk, progress=progress)
+            results = run_dask(study, client=client, scheduler=scheduler, workers=workers, runs=todo, chunk=chunk,
+                               progress=progress, run_timeout=run_timeout, sink=sink, stats=stats)
+    finally:
+        if writer is not None:
+            writer.close()
+    results = prior + results
     paths = {}
     if out is not None:
         from .report import write_all
 
         paths = write_all(out, study, runs, results)
+        writer.close(complete=True)
     return study, runs, results, paths
 
 
@@ -72,6 +109,10 @@ def main(argv=None) -> int:
     p.add_argument("--chunk", type=int, help="runs per Dask task (default: automatic)")
     p.add_argument("--check", action="store_true", help="validate the spec, print the runs' count, run nothing")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.add_argument("--resume", action="store_true",
+                   help="continue the interrupted sweep whose sweep.csv is in --out (its runs are kept)")
+    p.add_argument("--run-timeout", type=float, metavar="S",
+                   help="time limit of one run in seconds (default: the spec's run_timeout, else 300)")
     a = p.parse_args(argv)
     if a.workers is not None and a.workers < 1:
         p.error("--workers must be >= 1")
@@ -79,6 +120,8 @@ def main(argv=None) -> int:
         p.error("--chunk must be >= 1")
     if a.serial and a.scheduler:
         p.error("--serial and --scheduler exclude each other")
+    if a.run_timeout is not None and not (math.isfinite(a.run_timeout) and a.run_timeout > 0):
+        p.error(f"--run-timeout {a.run_timeout:g}: expected a number of seconds > 0")
     try:
         study = load_spec(a.spec, fmu=a.fmu)
     except SpecError as e:
@@ -90,11 +133,30 @@ def main(argv=None) -> int:
     where = "in this process" if a.serial else (f"on {a.scheduler}" if a.scheduler else
                                                  f"on a LocalCluster with {a.workers or os.cpu_count()} worker processes")
     print(f"running {where}", flush=True)
+    from .engine import Stats
+    from .report import ResumeError
+
+    # A polite kill (SIGTERM) ends like Ctrl-C: the cluster is closed, sweep.csv keeps every row.
+    signal.signal(signal.SIGTERM, _interrupt)
+    stats = Stats()
     t0 = time.perf_counter()
-    study, runs, results, paths = run_study(study, out=a.out, scheduler=a.scheduler, workers=a.workers, serial=a.serial,
-                                            chunk=a.chunk, progress=not a.quiet)
+    try:
+        study, runs, results, paths = run_study(study, out=a.out, scheduler=a.scheduler, workers=a.workers,
+                                                serial=a.serial, chunk=a.chunk, progress=not a.quiet, resume=a.resume,
+                                                run_timeout=a.run_timeout, stats=stats)
+    except ResumeError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: the finished runs are in {Path(a.out) / 'sweep.csv'}; continue with --resume",
+              file=sys.stderr, flush=True)
+        return 130
     dt = time.perf_counter() - t0
     print(f"{len(runs)} runs in {dt:.1f} s ({len(runs) / dt:.1f} runs/s, including start-up and figures)")
+    if stats.runs:
+        print(f"{stats.runs} runs executed in {stats.wall_s:.1f} s on {stats.workers} worker thread"
+              f"{'s' if stats.workers > 1 else ''}, {stats.tasks} task{'s' if stats.tasks > 1 else ''}; "
+              f"{stats.fmu_s / stats.runs * 1e3:.1f} ms per run in the FMU; overhead {stats.overhead * 100:.1f} %")
     for key in ("csv", "hist", "heatmap", "summary"):
         if key in paths:
             print(f"wrote {paths[key]}")

@@ -1,34 +1,24 @@
-"""The sweep's task: closed-loop scans of the testbed FMU through ``fmpy.simulate_fmu``.
+"""The sweep's task: a batch of closed-loop scans of the testbed FMU.
 
-Runs in the Dask workers (and in-process for ``--serial``). The archive is given as a path
-(serial) or installed on every worker by the :class:`InstallFMU` worker plugin, which
-carries its bytes (so workers on other machines need no shared file system, and a worker
-that restarts after a crash gets it again); each process extracts it once, keyed by its
-SHA-256, and keeps the unzip directory and the model description for every later task.
+Runs in the Dask workers (and in the sweep's own process for ``--serial``). The archive is
+given as a path (serial) or installed on every worker by the :class:`InstallFMU` worker
+plugin, which carries its bytes (so workers on other machines need no shared file system,
+and a worker that restarts after a crash gets it again); each process extracts it once,
+keyed by its SHA-256 (:func:`wafer_sweep.testbed.prepare`).
 
-Status of a run: ``ok``; ``diverged`` (the FMU's Boolean ``diverged``: |tracking error|
-exceeded ``divergence_limit``, the loop stopped, the metrics are those up to that point);
-``failed`` (fmpy or the FMU raised, e.g. a parameter outside its range, or a metric is not
-finite). The FMU's warning and error log messages are kept as the run's message.
+Each process keeps one FMU child process per thread (:class:`wafer_sweep.runner.Runner`),
+started by its first batch and reused by every later one: the FMU is instantiated once per
+child and reset between runs, and a run that exceeds the time limit only costs a restart of
+the child. See :mod:`wafer_sweep.testbed` for the statuses of a run.
 """
 
 from __future__ import annotations
 
 import atexit
-import math
-import os
-import re
-import shutil
-import tempfile
-from pathlib import Path
+import threading
+import time
 
-OUTPUTS = ("rms_error", "peak_error", "current_rms", "diverged")
-METRICS = ("rms_error", "peak_error", "current_rms")
-_DIVERGED_AT = re.compile(r"diverged at t = ([-+0-9.eE]+)")
-
-# sha256 -> (unzip directory, model description, default step)
-_CACHE: dict[str, tuple[str, object, float]] = {}
-
+from .testbed import METRICS, OUTPUTS, Testbed, empty_result, prepare  # noqa: F401 - re-exported
 
 try:
     from distributed.diagnostics.plugin import WorkerPlugin
@@ -49,99 +39,83 @@ class InstallFMU(WorkerPlugin):
         prepare(self.data, self.digest)
 
 
-def prepare(fmu, digest: str):
-    """(unzip directory, model description, default internal step) of the archive, extracted
-    once per process. `fmu` is a path, the archive's bytes, or None (already installed)."""
-    hit = _CACHE.get(digest)
-    if hit is not None:
-        return hit
-    if fmu is None:
-        raise RuntimeError(f"the testbed archive {digest[:16]} is not installed in this process (InstallFMU plugin missing)")
-    from fmpy import extract, read_model_description
-
-    root = tempfile.mkdtemp(prefix=f"wafer-sweep-{os.getpid()}-")
-    atexit.register(shutil.rmtree, root, ignore_errors=True)
-    if isinstance(fmu, (bytes, bytearray, memoryview)):
-        archive = Path(root) / "testbed.fmu"
-        archive.write_bytes(bytes(fmu))
-    else:
-        archive = Path(fmu)
-    unzipdir = extract(str(archive), unzipdir=str(Path(root) / "unzipped"))
-    md = read_model_description(str(archive))
-    step = next((float(v.start) for v in md.modelVariables if v.name == "step"), 1e-3)
-    _CACHE[digest] = (unzipdir, md, step)
-    return _CACHE[digest]
+# (digest, limit) -> idle runners of this process; a batch takes one and gives it back.
+_IDLE: dict[tuple, list] = {}
+_ALL: list = []
+_LOCK = threading.Lock()
 
 
-def _simulate(unzipdir, md, start_values, stop, outputs, logger):
-    from fmpy import simulate_fmu
+def _take(digest: str, limit: float | None):
+    from .runner import Runner
 
-    return simulate_fmu(
-        unzipdir,
-        model_description=md,
-        validate=False,
-        start_values=dict(start_values),
-        stop_time=stop,
-        output_interval=stop,
-        output=list(outputs),
-        debug_logging=True,  # the FMU logs only enabled categories; we keep warnings and errors
-        logger=logger,
-    )
+    with _LOCK:
+        idle = _IDLE.setdefault((digest, limit), [])
+        if idle:
+            return idle.pop()
+    unzipdir, _, _ = prepare(None, digest)
+    r = Runner(unzipdir, digest, limit)
+    with _LOCK:
+        _ALL.append(r)
+    return r
+
+
+def _give_back(runner) -> None:
+    with _LOCK:
+        _IDLE.setdefault((runner.digest, runner.limit), []).append(runner)
+
+
+@atexit.register
+def close_runners() -> None:
+    """Ends this process's FMU children (they also exit by themselves when it dies)."""
+    with _LOCK:
+        runners = list(_ALL)
+        _ALL.clear()
+        _IDLE.clear()
+    for r in runners:
+        try:
+            r.close()
+        except Exception:  # noqa: BLE001
+            pass
+
+
+def run_batch(digest: str, runs, limit: float | None = None, fmu=None) -> dict:
+    """The Dask task: runs in order on this process's FMU child. `fmu` (a path) is needed
+    only where the InstallFMU plugin has not prepared the archive (serial use).
+
+    Returns {"results": [one per run], "fmu_s": seconds in the FMU's doStep, "wall_s":
+    seconds of this task, "start_s": seconds spent starting FMU children}."""
+    t0 = time.perf_counter()
+    if fmu is not None:
+        prepare(fmu, digest)
+    runner = _take(digest, limit)
+    start_before = runner.start_s
+    results, fmu_s = [], 0.0
+    try:
+        for r in runs:
+            res, dt = runner.run(r)
+            results.append(res)
+            fmu_s += dt
+    finally:
+        _give_back(runner)
+    return {"results": results, "fmu_s": fmu_s, "wall_s": time.perf_counter() - t0,
+            "start_s": runner.start_s - start_before}
+
+
+# -- in-process use (no time limit) ------------------------------------------------------
+
+_BEDS: dict[str, Testbed] = {}
 
 
 def run_one(run, unzipdir, md, default_step) -> dict:
-    """Runs one scan; never raises: a problem becomes status "failed" with its message."""
-    messages: list[str] = []
-
-    def logger(_env, _instance, status, _category, message):
-        if status >= 1:  # fmi2Warning and worse
-            text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
-            messages.append(text)
-
-    out = {"index": run.index, "status": "failed", "message": "", "diverged_at": None, "stop_time": None}
-    out.update({m: None for m in METRICS})
-    try:
-        step = float(run.start_values.get("step", default_step))
-        stop = run.stop_time
-        if stop == "duration":
-            res = _simulate(unzipdir, md, run.start_values, step, ["trajectory.duration"], logger)
-            stop = float(res["trajectory.duration"][-1])
-            messages.clear()
-        n = max(1, round(float(stop) / step))
-        stop = n * step  # a whole number of internal steps, as the native master does
-        out["stop_time"] = stop
-        res = _simulate(unzipdir, md, run.start_values, stop, OUTPUTS, logger)
-        last = res[-1]
-        for m in METRICS:
-            out[m] = float(last[m])
-        if bool(last["diverged"]):
-            out["status"] = "diverged"
-            for msg in messages:
-                hit = _DIVERGED_AT.search(msg)
-                if hit:
-                    out["diverged_at"] = float(hit.group(1))
-                    break
-        elif not all(math.isfinite(out[m]) for m in METRICS):
-            out["status"] = "failed"
-            messages.append("a metric is not finite")
-        else:
-            out["status"] = "ok"
-    except Exception as e:  # noqa: BLE001 - the run is recorded, not lost
-        out["status"] = "failed"
-        messages.append(f"{type(e).__name__}: {e}")
-    out["message"] = " | ".join(dict.fromkeys(messages))  # de-duplicated, in order
-    return out
-
-
-def run_chunk(fmu, digest: str, runs) -> list[dict]:
-    """The Dask task: a few runs (a chunk keeps the scheduler overhead small). `fmu` is None
-    on a cluster (the InstallFMU plugin has extracted it)."""
-    unzipdir, md, step = prepare(fmu, digest)
-    return [run_one(r, unzipdir, md, step) for r in runs]
+    """One scan in this process, on an instance kept for the archive at `unzipdir`."""
+    bed = _BEDS.get(unzipdir)
+    if bed is None:
+        bed = _BEDS[unzipdir] = Testbed(unzipdir, md, default_step)
+    return bed.run(run.index, run.start_values, run.stop_time)
 
 
 def failed(run, message: str) -> dict:
-    """The record of a run whose task itself was lost (a crashed worker)."""
-    out = {"index": run.index, "status": "failed", "message": message, "diverged_at": None, "stop_time": None}
-    out.update({m: None for m in METRICS})
+    """The record of a run whose task itself was lost (e.g. every worker that ran it died)."""
+    out = empty_result(run.index)
+    out["message"] = message
     return out
