@@ -1,0 +1,245 @@
+"""The sweep tool under faults: on a real cluster (a ``dask scheduler`` and two ``dask worker``
+processes on loopback, started here and always torn down), and interrupted.
+
+* a worker killed in the middle of a sweep costs no row: the CSV equals the serial one,
+  byte for byte;
+* a run that exceeds the per-run time limit (a tiny plant.integrator_step: hours of RK4
+  substeps) is recorded as failed with its parameters, serially and on the cluster, and the
+  sweep goes on;
+* a sweep interrupted by Ctrl-C, then killed (SIGKILL), then resumed with ``--resume``
+  ends with the serial file, byte for byte, and redoes no finished run.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from conftest import REPO, dist_dir, tool
+
+PYTHON_DIR = REPO / "python"
+if str(PYTHON_DIR) not in sys.path:
+    sys.path.insert(0, str(PYTHON_DIR))
+
+from wafer_sweep.engine import Stats, run_dask, run_serial  # noqa: E402
+from wafer_sweep.report import csv_text  # noqa: E402
+from wafer_sweep.spec import parse_spec  # noqa: E402
+
+# 2 controllers x 2 grid values x 24 noise seeds = 96 scans of ~20 ms.
+SPEC96 = """
+controllers = ["PID", "SMC"]
+noise_seeds = [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23, 24]
+[parameters]
+delta_B = { values = [-0.3, 0.3] }
+"""
+
+# The second run needs ~7e8 RK4 substeps: far beyond its 1.5 s.
+SPEC_SLOW = """
+controllers = ["PID"]
+run_timeout = 1.5
+[parameters]
+"plant.integrator_step" = { values = [1e-4, 1e-8, 2e-4] }
+"""
+
+
+@pytest.fixture(scope="module")
+def testbed():
+    path = dist_dir() / "WaferStageTestbed.fmu"
+    assert path.is_file(), f"missing {path} (set WAFER_FMU_DIST or run the export)"
+    return path
+
+
+def spec_of(text: str, testbed):
+    import tomllib
+
+    return parse_spec(tomllib.loads(text), fmu=testbed)
+
+
+def sweep_cmd(args):
+    return [sys.executable, "-m", "wafer_sweep.sweep", *map(str, args)]
+
+
+def sweep_env():
+    return dict(os.environ, PYTHONPATH=str(PYTHON_DIR))
+
+
+def data_rows(path) -> int:
+    try:
+        return max(0, path.read_bytes().count(b"\n") - 1)
+    except FileNotFoundError:
+        return 0
+
+
+def wait_for(cond, timeout: float, what: str, proc=None):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if cond():
+            return
+        if proc is not None and proc.poll() is not None:
+            out, err = proc.communicate()
+            raise AssertionError(f"{what}: the process ended first ({proc.returncode}):\n{out}\n{err}")
+        time.sleep(0.02)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def stop_group(p: subprocess.Popen) -> None:
+    """Kills a process started with start_new_session=True and everything it started."""
+    if p.poll() is None:
+        try:
+            os.killpg(p.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
+    try:
+        p.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        pass
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    """A dask scheduler and two single-threaded dask workers (with nannies) on 127.0.0.1."""
+    d = tmp_path_factory.mktemp("cluster")
+    sched_file = d / "scheduler.json"
+    dask = tool("dask")
+    procs = {}
+    logs = []
+
+    def start(name, args):
+        log = open(d / f"{name}.log", "w")
+        logs.append(log)
+        procs[name] = subprocess.Popen([dask, *args], cwd=d, stdout=log, stderr=subprocess.STDOUT,
+                                       start_new_session=True, env=sweep_env())
+
+    try:
+        start("scheduler", ["scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                            "--scheduler-file", str(sched_file)])
+        wait_for(lambda: sched_file.is_file() and sched_file.stat().st_size > 0, 60, "the scheduler", procs["scheduler"])
+        address = json.loads(sched_file.read_text())["address"]
+        for i in (1, 2):
+            start(f"worker{i}", ["worker", address, "--nthreads", "1", "--nworkers", "1", "--host", "127.0.0.1",
+                                 "--no-dashboard", "--name", f"w{i}", "--local-directory", str(d / f"w{i}")])
+        from dask.distributed import Client
+
+        with Client(address, timeout=30) as c:
+            c.wait_for_workers(2, timeout=60)
+        yield {"address": address, "procs": procs, "dir": d}
+    finally:
+        for name in [n for n in procs if n != "scheduler"] + ["scheduler"]:
+            if name in procs:
+                stop_group(procs[name])
+        for log in logs:
+            log.close()
+
+
+def test_timeout_run_is_failed_and_sweep_goes_on(testbed, cluster):
+    study = spec_of(SPEC_SLOW, testbed)
+    runs = study.runs()
+    t0 = time.perf_counter()
+    serial = run_serial(study, runs, progress=False)
+    assert time.perf_counter() - t0 < 30
+    assert [r["status"] for r in serial] == ["ok", "failed", "ok"], serial
+    assert "time limit of 1.5 s" in serial[1]["message"] and serial[1]["rms_error"] is None
+    text = csv_text(study, runs, serial)
+    row = list(csv.DictReader(io.StringIO(text)))[1]
+    assert row["plant.integrator_step"] == "1e-08" and row["status"] == "failed" and "run_timeout" in row["message"]
+
+    from dask.distributed import Client
+
+    with Client(cluster["address"], timeout=30) as client:
+        stats = Stats()
+        dist = run_dask(study, client=client, runs=runs, progress=False, upload=True, stats=stats)
+    assert csv_text(study, runs, dist) == text
+    assert stats.runs == 3 and stats.workers == 2
+
+
+def test_worker_killed_mid_sweep_costs_no_row(testbed, cluster, tmp_path):
+    spec = tmp_path / "spec96.toml"
+    spec.write_text(SPEC96)
+    study = spec_of(SPEC96, testbed)
+    runs = study.runs()
+    expected = csv_text(study, runs, run_serial(study, runs, progress=False))
+    out = tmp_path / "cluster"
+    csv_path = out / "sweep.csv"
+    p = subprocess.Popen(sweep_cmd(["--spec", spec, "--fmu", testbed, "--scheduler", cluster["address"], "--out", out,
+                                    "--quiet"]), env=sweep_env(), cwd=tmp_path, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for(lambda: data_rows(csv_path) >= 4, 90, "the first rows of sweep.csv", p)
+        victim = cluster["procs"]["worker2"]
+        os.killpg(victim.pid, signal.SIGKILL)
+        victim.wait(timeout=10)
+        at_kill = data_rows(csv_path)
+        stdout, stderr = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.communicate()
+    assert p.returncode == 0, stdout + stderr
+    assert at_kill < len(runs), "the sweep ended before the worker was killed"
+    assert csv_path.read_text() == expected
+    assert not (out / "sweep.csv.partial.json").exists()
+
+
+def test_interrupted_sweep_resumes_to_the_serial_file(testbed, tmp_path):
+    spec = tmp_path / "spec96.toml"
+    spec.write_text(SPEC96)
+    study = spec_of(SPEC96, testbed)
+    runs = study.runs()
+    expected = csv_text(study, runs, run_serial(study, runs, progress=False))
+    out = tmp_path / "out"
+    csv_path = out / "sweep.csv"
+    base = ["--spec", spec, "--fmu", testbed, "--serial", "--out", out, "--quiet"]
+
+    def start(extra=()):
+        return subprocess.Popen(sweep_cmd([*base, *extra]), env=sweep_env(), cwd=tmp_path, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+
+    # Ctrl-C after a few rows: exit 130, the rows kept.
+    p = start()
+    try:
+        wait_for(lambda: data_rows(csv_path) >= 10, 60, "10 rows", p)
+        p.send_signal(signal.SIGINT)
+        stdout, stderr = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.communicate()
+    assert p.returncode == 130, stdout + stderr
+    assert "--resume" in stderr
+    first = data_rows(csv_path)
+    assert 10 <= first < len(runs)
+    assert expected.startswith(csv_path.read_text())
+
+    # Resumed, then killed outright (SIGKILL: no clean-up at all).
+    p = start(["--resume"])
+    try:
+        wait_for(lambda: data_rows(csv_path) >= first + 10, 60, "10 more rows", p)
+        p.kill()
+        p.communicate(timeout=30)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.communicate()
+    second = data_rows(csv_path)
+    assert first + 10 <= second < len(runs)
+    assert (out / "sweep.csv.partial.json").is_file()
+
+    # Resumed to the end: the serial file, and only the missing runs were run.
+    p = subprocess.run(sweep_cmd([*base, "--resume"]), env=sweep_env(), cwd=tmp_path, capture_output=True, text=True,
+                       timeout=120)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert csv_path.read_text() == expected
+    done = int(p.stdout.split(" runs executed")[0].rsplit("\n", 1)[-1])
+    assert done == len(runs) - second, p.stdout
+    assert not (out / "sweep.csv.partial.json").exists()
+    for name in ("sweep_hist.png", "sweep_summary.md"):
+        assert (out / name).stat().st_size > 0
+
