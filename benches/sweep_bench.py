@@ -1,22 +1,34 @@
-"""Throughput of the Dask sweep tool, and the testbed FMU against the fmpy three-FMU loop.
+"""Throughput of the Dask sweep tool: a running cluster against one process, and where the
+time goes.
 
-1. Runs per second of a study (default: ``python/specs/default.toml``, 484 full scans, or
-   its first ``--subset N`` runs): serial in one process (``wafer_sweep.engine.run_serial``)
-   vs a LocalCluster with ``--workers`` (2) single-threaded worker processes
-   (``run_dask``). The cluster's start-up and each worker's one-off FMU extraction are timed
-   apart (a warm-up sweep); both modes must give the same results.
-2. Time per run of one full scan (ANN_FSA, default parameters, 6.796 s at 1 kHz): the testbed
-   FMU through one ``fmpy.simulate_fmu`` call (the sweep's task, archive extracted once) vs
-   the fmpy ``FMU2Slave`` Jacobi master over ScanTrajectory + WaferStageController +
-   WaferStagePlant of the test suite (``tests/python/conftest.py`` ``jacobi_loop``), with
-   the RMS error of both (they compute the same loop).
+1. The study (default: ``python/specs/default.toml`` with ``--noise-seeds 5`` noise seeds,
+   11 x 11 x 4 x 5 = 2,420 full scans; ``--subset N`` keeps the first N runs) is run, in
+   this one invocation:
 
-Prints the ratios. Run from the repository root with the project's virtualenv::
+   * serially (``run_study(serial=True)``: the scans in this process's FMU child, one
+     after the other);
+   * on a running cluster of ``--workers`` (2) single-threaded worker processes on
+     loopback, reached through its scheduler address as ``--scheduler`` does
+     (``run_study(scheduler=...)``: the package is uploaded, the FMU installed on the
+     workers, each worker starts its FMU child). The LocalCluster's own start-up is timed
+     apart and not counted.
 
-    .venv/bin/python benches/sweep_bench.py [--fmus DIR] [--spec FILE] [--subset N]
-                                            [--workers N] [--repeat N] [--json FILE]
+   Both write sweep.csv as the results arrive; the two files must be equal, byte for byte.
+   The sweep's overhead is everything but the FMU's own work (its doStep, timed in the FMU
+   children): 1 - FMU time / (workers x execution time).
+2. Per run (ANN_FSA, default parameters, 6.796 s at 1 kHz): the reused FMU instance of the
+   sweep (fmi2Reset between runs) against one ``fmpy.simulate_fmu`` call per scan (the
+   archive extracted once; the shared library loaded and the FMU instantiated per call).
+3. The client's memory per run (the runs and their results, which it holds).
 
-DIR (the four archives) defaults to ``$WAFER_FMU_DIST`` or ``target/bench-fmus``.
+Prints a table and the cost model ``runs x per-run cost / workers + overhead``. Run from the
+repository root with the project's virtualenv::
+
+    .venv/bin/python benches/sweep_bench.py [--fmus DIR] [--spec FILE] [--noise-seeds N]
+                                            [--subset N] [--workers N] [--json FILE]
+
+DIR holds WaferStageTestbed.fmu and defaults to ``$WAFER_FMU_DIST`` or ``target/bench-fmus``.
+Never asserts a timing; on a loaded machine the ratios drop (the load average is printed).
 """
 
 from __future__ import annotations
@@ -24,20 +36,23 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
+import tomllib
+import tracemalloc
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO / "tests" / "python"))
 sys.path.insert(0, str(REPO / "python"))
 
-from conftest import MODELS, jacobi_loop, rms  # noqa: E402
-from wafer_sweep import worker  # noqa: E402
-from wafer_sweep.engine import digest_of, run_dask, run_serial  # noqa: E402
-from wafer_sweep.spec import Run, load_spec  # noqa: E402
+from wafer_sweep import testbed as tb  # noqa: E402
+from wafer_sweep.engine import Stats, digest_of  # noqa: E402
+from wafer_sweep.spec import parse_spec  # noqa: E402
+from wafer_sweep.sweep import run_study  # noqa: E402
 
 
 def cpu() -> str:
@@ -50,132 +65,172 @@ def cpu() -> str:
     return "unknown"
 
 
-def throughput(study, runs, workers: int) -> dict:
-    from dask.distributed import Client, LocalCluster
+def load_study(spec: Path, fmu: Path, noise_seeds: int):
+    with open(spec, "rb") as f:
+        data = tomllib.load(f)
+    if noise_seeds:
+        data["noise_seeds"] = list(range(1, noise_seeds + 1))
+    return parse_spec(data, fmu=fmu, path=spec)
 
-    t0 = time.perf_counter()
-    serial = run_serial(study, runs[:1], progress=False)  # extraction, untimed
-    t0 = time.perf_counter()
-    serial = run_serial(study, runs, progress=False)
-    t_serial = time.perf_counter() - t0
-    print(f"serial, 1 process:          {len(runs)} runs in {t_serial:6.2f} s = {len(runs) / t_serial:6.1f} runs/s", flush=True)
 
-    t0 = time.perf_counter()
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
-            Client(cluster) as client:
-        client.wait_for_workers(workers)
-        t_start = time.perf_counter() - t0
+def sweep(study, out: Path, subset: int | None, **kw) -> tuple[Stats, float, bytes]:
+    """One sweep through run_study (progressive CSV included, figures not timed)."""
+    import wafer_sweep.report as report
+
+    if subset:
+        runs = study.runs()[:subset]
+        study.runs = lambda: runs  # the first N runs only
+    stats = Stats()
+    write_all = report.write_all
+    report.write_all = lambda out, study, runs, results: {"csv": report.write_csv(Path(out) / "sweep.csv", study, runs,
+                                                                                   results)}
+    try:
         t0 = time.perf_counter()
-        run_dask(study, client=client, runs=runs[: 4 * workers], chunk=1, progress=False)  # every worker extracts
-        t_warm = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        dist = run_dask(study, client=client, runs=runs, progress=False)
-        t_dask = time.perf_counter() - t0
-    same = dist == serial
-    print(f"LocalCluster, {workers} workers:   {len(runs)} runs in {t_dask:6.2f} s = {len(runs) / t_dask:6.1f} runs/s "
-          f"(start-up {t_start:.2f} s, warm-up {t_warm:.2f} s, results identical to serial: {same})", flush=True)
-    total = t_start + t_warm + t_dask
-    return {
-        "runs": len(runs),
-        "serial_s": t_serial,
-        "serial_runs_per_s": len(runs) / t_serial,
-        "dask_s": t_dask,
-        "dask_runs_per_s": len(runs) / t_dask,
-        "dask_startup_s": t_start,
-        "dask_warmup_s": t_warm,
-        "dask_cold_runs_per_s": len(runs) / total,
-        "speedup": t_serial / t_dask,
-        "speedup_cold": t_serial / total,
-        "identical": same,
-    }
+        run_study(study, out=out, progress=False, stats=stats, **kw)
+        dt = time.perf_counter() - t0
+    finally:
+        report.write_all = write_all
+    return stats, dt, (out / "sweep.csv").read_bytes()
 
 
-def per_run(fmus: dict, testbed: Path, repeat: int, controller: dict | None = None, plant: dict | None = None,
-            label: str = "") -> dict:
-    """One full scan, testbed vs fmpy loop; `controller`/`plant` override the archives'
-    defaults (ANN_FSA, the full plant) in both."""
-    data = testbed.read_bytes()
-    unzipdir, md, step = worker.prepare(str(testbed), digest_of(data))
+def per_run(fmu: Path, repeat: int) -> dict:
+    """One full scan: the reused instance vs one simulate_fmu call."""
+    from fmpy import simulate_fmu
+
+    unzipdir, md, step = tb.prepare(str(fmu), digest_of(fmu.read_bytes()))
+    sv = {"controller.algorithm": 4}
     stop = 6.796
-    sv = {f"controller.{k}": v for k, v in (controller or {}).items()}
-    sv.update({f"plant.{k}": v for k, v in (plant or {}).items()})
-    if "controller.algorithm" in sv:
-        sv["controller.algorithm"] = ("PID", "SMC", "FOSTA", "ANN_FSA").index(sv["controller.algorithm"]) + 1
-    run = Run(0, label, {}, {}, 1, sv, stop)
-    empty = Run(0, label, {}, {}, 1, sv, step)  # one internal step: simulate_fmu's fixed cost
+    bed = tb.Testbed(unzipdir, md, step)
 
-    def timed(fn, n):
+    def reused():
+        return bed.run(0, sv, stop)
+
+    def one_call():
+        return simulate_fmu(unzipdir, model_description=md, validate=False, start_values=dict(sv), stop_time=stop,
+                            output_interval=stop, output=list(tb.OUTPUTS), debug_logging=True,
+                            logger=lambda *a: None)[-1]
+
+    def one_step_call():  # simulate_fmu's fixed cost: a scan of one internal step
+        return simulate_fmu(unzipdir, model_description=md, validate=False, start_values=dict(sv), stop_time=step,
+                            output_interval=step, output=list(tb.OUTPUTS), debug_logging=True, logger=lambda *a: None)
+
+    def timed(fn):
         fn()
         ts = []
-        for _ in range(n):
+        for _ in range(repeat):
             t0 = time.perf_counter()
-            out = fn()
+            fn()
             ts.append(time.perf_counter() - t0)
-        return statistics.median(ts), min(ts), out
+        return statistics.median(ts)
 
-    tb, tb_min, res = timed(lambda: worker.run_one(run, unzipdir, md, step), max(repeat, 10))
-    t0, _, _ = timed(lambda: worker.run_one(empty, unzipdir, md, step), max(repeat, 10))
-    assert res["status"] == "ok", res
-    jl, jl_min, trace = timed(lambda: jacobi_loop(fmus, controller=controller, plant=plant, stop=stop), repeat)
-    e_rms = rms(trace["error"])
-    print(f"[{label}] testbed FMU, one simulate_fmu call: {tb * 1e3:8.2f} ms per run (min {tb_min * 1e3:.2f}; fixed cost of "
-          f"a call {t0 * 1e3:.2f} ms), RMS error {res['rms_error'] * 1e6:.6f} um", flush=True)
-    print(f"[{label}] fmpy FMU2Slave loop over 3 FMUs:    {jl * 1e3:8.2f} ms per run (min {jl_min * 1e3:.2f}), "
-          f"RMS error {e_rms * 1e6:.6f} um", flush=True)
-    return {
-        "testbed_s": tb, "testbed_min_s": tb_min, "testbed_call_overhead_s": t0,
-        "fmpy_loop_s": jl, "fmpy_loop_min_s": jl_min,
-        "testbed_rms_m": res["rms_error"], "fmpy_loop_rms_m": e_rms,
-        "ratio": jl / tb,
-        "steps": int(round(stop / step)),
-        "label": label,
-    }
+    before = bed.fmu_s
+    t_reused = timed(reused)
+    fmu_per_run = (bed.fmu_s - before) / (repeat + 1)
+    t_call = timed(one_call)
+    t_fixed = timed(one_step_call)
+    res = reused()
+    assert res["status"] == "ok" and res["rms_error"] == float(one_call()["rms_error"]), res
+    bed.close()
+    return {"reused_s": t_reused, "simulate_fmu_s": t_call, "simulate_fmu_fixed_s": t_fixed, "fmu_dostep_s": fmu_per_run}
+
+
+def client_memory_per_run(study, n: int) -> float:
+    """Bytes the client holds per run: the Run and its result."""
+    tracemalloc.start()
+    runs = study.runs()[:n]
+    results = [dict(tb.empty_result(r.index), status="ok", rms_error=1e-6 * (1 + r.index), peak_error=2e-6,
+                    current_rms=0.05, stop_time=6.796) for r in runs]
+    size, _ = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    del results
+    return size / n
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--fmus", default=os.environ.get("WAFER_FMU_DIST", str(REPO / "target" / "bench-fmus")))
     ap.add_argument("--spec", default=str(REPO / "python" / "specs" / "default.toml"))
+    ap.add_argument("--noise-seeds", type=int, default=5, help="noise seeds 1..N as one more grid dimension (0: the spec's)")
     ap.add_argument("--subset", type=int, help="only the first N runs of the study")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--repeat", type=int, default=5, help="timed repetitions of the per-run comparison")
+    ap.add_argument("--repeat", type=int, default=10, help="timed repetitions of the per-run comparison")
     ap.add_argument("--json", help="write the figures to this file")
     a = ap.parse_args()
 
-    d = Path(a.fmus)
-    fmus = {m: d / f"{m}.fmu" for m in MODELS}
-    testbed = d / "WaferStageTestbed.fmu"
-    missing = [str(p) for p in [*fmus.values(), testbed] if not p.is_file()]
-    if missing:
-        raise SystemExit(f"missing archives {missing}: run `wafer-fmu export --out {d}`")
-    study = load_spec(a.spec, fmu=testbed)
-    runs = study.runs()[: a.subset] if a.subset else study.runs()
-    print(f"CPU: {cpu()} ({os.cpu_count()} cores); load average {os.getloadavg()[0]:.2f}; study {a.spec}: {len(runs)} runs", flush=True)
+    fmu = Path(a.fmus) / "WaferStageTestbed.fmu"
+    if not fmu.is_file():
+        raise SystemExit(f"missing {fmu}: run `wafer-fmu export --out {a.fmus}`")
+    study = load_study(Path(a.spec), fmu, a.noise_seeds)
+    n_runs = min(a.subset or study.n_runs, study.n_runs)
+    print(f"CPU: {cpu()} ({os.cpu_count()} cores); load average {os.getloadavg()[0]:.2f}; "
+          f"study {a.spec} with {a.noise_seeds or 'its'} noise seeds: {n_runs} runs", flush=True)
 
-    tp = throughput(study, runs, a.workers)
-    pr = per_run(fmus, testbed, a.repeat, label="ANN_FSA, full plant (defaults)")
-    # The same loop with the cheapest model: PID and one RK4 substep per 1 ms step; the
-    # testbed's own computing time shrinks, fmpy's per-call cost does not.
-    cheap = per_run(fmus, testbed, a.repeat, controller={"algorithm": "PID"}, plant={"integrator_step": 1e-3},
-                    label="PID, 1 RK4 substep")
+    tmp = Path(tempfile.mkdtemp(prefix="sweep-bench-"))
+    try:
+        s_stats, s_total, s_csv = sweep(load_study(Path(a.spec), fmu, a.noise_seeds), tmp / "serial", a.subset,
+                                        serial=True)
+        print(f"serial:   {n_runs} runs in {s_stats.wall_s:6.2f} s ({n_runs / s_stats.wall_s:.1f} runs/s), "
+              f"overhead {s_stats.overhead * 100:.1f} %", flush=True)
+
+        from dask.distributed import LocalCluster
+
+        t0 = time.perf_counter()
+        cluster = LocalCluster(n_workers=a.workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                               dashboard_address=None)
+        from dask.distributed import Client
+
+        with Client(cluster) as c:
+            c.wait_for_workers(a.workers)
+        t_cluster = time.perf_counter() - t0
+        try:
+            load = os.getloadavg()[0]
+            d_stats, d_total, d_csv = sweep(load_study(Path(a.spec), fmu, a.noise_seeds), tmp / "cluster", a.subset,
+                                            scheduler=cluster.scheduler_address)
+        finally:
+            cluster.close()
+        print(f"cluster:  {n_runs} runs in {d_stats.wall_s:6.2f} s ({n_runs / d_stats.wall_s:.1f} runs/s) on "
+              f"{d_stats.workers} workers, {d_stats.tasks} tasks of {d_stats.as_dict()['batch_min']}-"
+              f"{d_stats.as_dict()['batch_max']} runs, overhead {d_stats.overhead * 100:.1f} % "
+              f"(LocalCluster start-up {t_cluster:.2f} s, not counted; load average before {load:.2f})", flush=True)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    identical = s_csv == d_csv
+    speedup = s_stats.wall_s / d_stats.wall_s
+    pr = per_run(fmu, a.repeat)
+    mem = client_memory_per_run(load_study(Path(a.spec), fmu, a.noise_seeds), min(n_runs, 2000))
+
+    c_run = s_stats.fmu_s / s_stats.runs  # the FMU's own work per run
+    fixed = d_stats.wall_s - d_stats.runs * c_run / d_stats.workers
     print()
     print("| measurement | figure | target | met |")
     print("| --- | --- | --- | --- |")
-    print(f"| sweep, {len(runs)} runs: serial, 1 process | {tp['serial_runs_per_s']:.1f} runs/s | | |")
-    print(f"| sweep: LocalCluster, {a.workers} workers (warm) | {tp['dask_runs_per_s']:.1f} runs/s = "
-          f"{tp['speedup']:.2f}x serial | | |")
-    print(f"| sweep: LocalCluster incl. start-up {tp['dask_startup_s']:.1f} s + warm-up {tp['dask_warmup_s']:.1f} s | "
-          f"{tp['dask_cold_runs_per_s']:.1f} runs/s = {tp['speedup_cold']:.2f}x serial | | |")
-    met = pr["ratio"] >= 100
-    print(f"| per run: fmpy 3-FMU loop / testbed FMU | {pr['fmpy_loop_s'] * 1e3:.1f} ms / {pr['testbed_s'] * 1e3:.1f} ms = "
-          f"{pr['ratio']:.1f}x | >= 100x | {'yes' if met else '**no**'} |")
-    print(f"| per run, cheapest model (PID, plant.integrator_step = 1 ms): fmpy 3-FMU loop / testbed FMU | "
-          f"{cheap['fmpy_loop_s'] * 1e3:.1f} ms / {cheap['testbed_s'] * 1e3:.1f} ms = {cheap['ratio']:.1f}x | | |")
-    print(f"| testbed: fixed cost of one simulate_fmu call | {pr['testbed_call_overhead_s'] * 1e3:.2f} ms "
-          f"({pr['testbed_call_overhead_s'] / pr['testbed_s'] * 100:.0f} % of a run) | | |")
-    print(f"| testbed: per internal step (1 ms) | {(pr['testbed_s'] - pr['testbed_call_overhead_s']) / pr['steps'] * 1e6:.2f} us | | |")
+    print(f"| serial, 1 process: {n_runs} runs | {s_stats.wall_s:.1f} s = {n_runs / s_stats.wall_s:.1f} runs/s "
+          f"(overhead {s_stats.overhead * 100:.1f} %) | | |")
+    print(f"| running cluster, {d_stats.workers} workers (`--scheduler`) | {d_stats.wall_s:.1f} s = "
+          f"{n_runs / d_stats.wall_s:.1f} runs/s | | |")
+    print(f"| speed-up, cluster / serial | {speedup:.2f}x | >= 1.7x | {'yes' if speedup >= 1.7 else '**no**'} |")
+    print(f"| sweep.csv of the cluster == serial, byte for byte | {identical} | True | {'yes' if identical else '**no**'} |")
+    print(f"| overhead of the cluster sweep: 1 - FMU time / ({d_stats.workers} x time) | {d_stats.overhead * 100:.1f} % "
+          f"| < 20 % | {'yes' if d_stats.overhead < 0.2 else '**no**'} |")
+    print(f"| of which starting the workers' FMU children | {d_stats.start_s / d_stats.workers:.2f} s per worker | | |")
+    print(f"| LocalCluster start-up ({a.workers} workers), not counted above | {t_cluster:.2f} s | | |")
+    print(f"| per run: FMU doStep (the FMU's own work) | {c_run * 1e3:.2f} ms (serial sweep), "
+          f"{pr['fmu_dostep_s'] * 1e3:.2f} ms (ANN_FSA alone) | | |")
+    print(f"| per run: reused instance / one simulate_fmu call | {pr['reused_s'] * 1e3:.2f} ms / "
+          f"{pr['simulate_fmu_s'] * 1e3:.2f} ms (simulate_fmu's fixed cost {pr['simulate_fmu_fixed_s'] * 1e3:.2f} ms) | | |")
+    print(f"| client memory per run (run + result) | {mem / 1024:.2f} KiB | | |")
+    print()
+    print(f"cost model: time = runs x {c_run * 1e3:.1f} ms / workers + {fixed:.2f} s "
+          f"(overhead measured here: {fixed:.2f} s = {fixed / d_stats.wall_s * 100:.0f} % of this sweep)")
+    for workers in (2, 16, 64, 256):
+        t = 1e6 * c_run / workers
+        print(f"  1e6 runs on {workers:>3} workers: {t / 3600:7.2f} h of FMU work per worker"
+              f" (+ overhead); client memory about {1e6 * mem / 2**30:.1f} GiB")
     if a.json:
-        Path(a.json).write_text(json.dumps({"throughput": tp, "per_run": pr, "per_run_cheap": cheap, "cpu": cpu()}, indent=2) + "\n")
+        Path(a.json).write_text(json.dumps({
+            "runs": n_runs, "serial": s_stats.as_dict(), "cluster": d_stats.as_dict(), "cluster_startup_s": t_cluster,
+            "speedup": speedup, "identical": identical, "per_run": pr, "client_bytes_per_run": mem, "cpu": cpu(),
+        }, indent=2) + "\n")
     return 0
 
 

@@ -66,6 +66,46 @@ def prepare(fmu, digest: str):
     return _CACHE[digest]
 
 
+# fmpy formats an FMU's variadic log call in a native proxy that forwards to one Python
+# logger per process (the last one registered). So the instances of this module register
+# one logger that is never freed, and it hands the messages of the running scan to _SINK
+# (messages outside a scan, also of other FMUs: warnings and errors to fmpy's printer).
+_SINK: list = [None]
+_LOGGER = None
+
+
+def _log(env, instance, status, category, message):
+    sink = _SINK[0]
+    if sink is None:  # outside a scan (e.g. fmi2FreeInstance): warnings and errors printed
+        if status >= 1:
+            from fmpy.fmi1 import printLogMessage
+
+            printLogMessage(env, instance, status, category, message)
+        return
+    if status >= 1:  # fmi2Warning and worse
+        sink.append(message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message))
+
+
+def _callbacks():
+    """A new fmi2CallbackFunctions (one per instance, as fmpy makes them) with the logger;
+    makes it the proxy's logger again (another fmpy instantiation in this process, e.g. a
+    simulate_fmu call, replaces it with its own, which dies with that call)."""
+    global _LOGGER
+    from ctypes import byref
+
+    from fmpy import calloc, free
+    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+                           fmi2CallbackLoggerTYPE)
+    from fmpy.logging import addLoggerProxy
+
+    if _LOGGER is None:
+        _LOGGER = (fmi2CallbackLoggerTYPE(_log), fmi2CallbackAllocateMemoryTYPE(calloc), fmi2CallbackFreeMemoryTYPE(free))
+    cb = fmi2CallbackFunctions()
+    cb.logger, cb.allocateMemory, cb.freeMemory = _LOGGER
+    addLoggerProxy(byref(cb))
+    return cb
+
+
 def empty_result(index: int) -> dict:
     out = {"index": index, "status": "failed", "message": "", "diverged_at": None, "stop_time": None}
     out.update({m: None for m in METRICS})
@@ -88,11 +128,6 @@ class Testbed:
 
     # -- the instance ----------------------------------------------------------------------
 
-    def _logger(self, _env, _instance, status, _category, message):
-        if status >= 1:  # fmi2Warning and worse
-            text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
-            self.messages.append(text)
-
     def _ready(self):
         """An instance in the instantiated state: new, or reset after a run."""
         if self.fmu is not None and self.used:
@@ -102,12 +137,15 @@ class Testbed:
                 self.fmu = None
                 self.messages.clear()
         if self.fmu is None:
-            from fmpy.simulation import instantiate_fmu
+            from fmpy.fmi2 import FMU2Slave
 
-            # As simulate_fmu(debug_logging=True, logger=..., validate=False) instantiates it:
-            # the FMU logs only enabled categories; we keep warnings and errors.
-            self.fmu = instantiate_fmu(self.unzipdir, self.md, "CoSimulation", False, True, self._logger,
-                                       None, None, False, False, None, False)
+            # As simulate_fmu(debug_logging=True, logger=..., validate=False) instantiates it
+            # (the FMU logs only enabled categories; we keep warnings and errors), but with
+            # this module's logger, which lives as long as the process (see _callbacks).
+            fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
+                            modelIdentifier=self.md.coSimulation.modelIdentifier, requireFunctions=False)
+            fmu.instantiate(visible=False, callbacks=_callbacks(), loggingOn=True)
+            self.fmu = fmu
         self.used = True
         return self.fmu
 
@@ -119,6 +157,7 @@ class Testbed:
     def close(self):
         if self.fmu is not None:
             try:
+                _callbacks()  # our logger, whatever was instantiated in between
                 self.fmu.freeInstance()
             except Exception:  # noqa: BLE001
                 pass
@@ -161,6 +200,9 @@ class Testbed:
     def run(self, index: int, start_values: dict, stop_time) -> dict:
         """Runs one scan; never raises: a problem becomes status "failed" with its message."""
         self.messages = messages = []
+        _SINK[0] = messages
+        if self.fmu is not None:
+            _callbacks()  # our logger, whatever was instantiated in between
         out = empty_result(index)
         try:
             step = float(start_values.get("step", self.default_step))
@@ -190,5 +232,7 @@ class Testbed:
             self._drop()
             out["status"] = "failed"
             messages.append(f"{type(e).__name__}: {e}")
+        finally:
+            _SINK[0] = None
         out["message"] = " | ".join(dict.fromkeys(messages))  # de-duplicated, in order
         return out
