@@ -167,10 +167,11 @@ def main() -> int:
 
     tmp = Path(tempfile.mkdtemp(prefix="sweep-bench-"))
     try:
+        load0 = os.getloadavg()[0]
         s_stats, s_total, s_csv = sweep(load_study(Path(a.spec), fmu, a.noise_seeds), tmp / "serial", a.subset,
                                         serial=True)
         print(f"serial:   {n_runs} runs in {s_stats.wall_s:6.2f} s ({n_runs / s_stats.wall_s:.1f} runs/s), "
-              f"overhead {s_stats.overhead * 100:.1f} %", flush=True)
+              f"overhead {s_stats.overhead * 100:.1f} % (load average before {load0:.2f})", flush=True)
 
         from dask.distributed import LocalCluster
 
@@ -199,8 +200,11 @@ def main() -> int:
     pr = per_run(fmu, a.repeat)
     mem = client_memory_per_run(load_study(Path(a.spec), fmu, a.noise_seeds), min(n_runs, 2000))
 
-    c_run = s_stats.fmu_s / s_stats.runs  # the FMU's own work per run
-    fixed = d_stats.wall_s - d_stats.runs * c_run / d_stats.workers
+    c_run = s_stats.fmu_s / s_stats.runs  # the FMU's own work per run, serially
+    c_cluster = d_stats.fmu_s / d_stats.runs  # the same on the cluster (both workers busy)
+    fixed = d_stats.wall_s - d_stats.runs * c_cluster / d_stats.workers  # the sweep's overhead
+    share_s = s_stats.fmu_cpu_s / s_stats.fmu_s
+    share_d = d_stats.fmu_cpu_s / d_stats.fmu_s
     print()
     print("| measurement | figure | target | met |")
     print("| --- | --- | --- | --- |")
@@ -214,18 +218,24 @@ def main() -> int:
           f"| < 20 % | {'yes' if d_stats.overhead < 0.2 else '**no**'} |")
     print(f"| of which starting the workers' FMU children | {d_stats.start_s / d_stats.workers:.2f} s per worker | | |")
     print(f"| LocalCluster start-up ({a.workers} workers), not counted above | {t_cluster:.2f} s | | |")
-    print(f"| per run: FMU doStep (the FMU's own work) | {c_run * 1e3:.2f} ms (serial sweep), "
-          f"{pr['fmu_dostep_s'] * 1e3:.2f} ms (ANN_FSA alone) | | |")
+    print(f"| per run: FMU doStep (the FMU's own work) | {c_run * 1e3:.2f} ms serially, {c_cluster * 1e3:.2f} ms on the "
+          f"cluster, {pr['fmu_dostep_s'] * 1e3:.2f} ms (ANN_FSA alone) | | |")
+    print(f"| CPU the FMU children got while in doStep (1.0 = a whole core each) | serial {share_s:.2f}, "
+          f"cluster {share_d:.2f} | | |")
     print(f"| per run: reused instance / one simulate_fmu call | {pr['reused_s'] * 1e3:.2f} ms / "
           f"{pr['simulate_fmu_s'] * 1e3:.2f} ms (simulate_fmu's fixed cost {pr['simulate_fmu_fixed_s'] * 1e3:.2f} ms) | | |")
     print(f"| client memory per run (run + result) | {mem / 1024:.2f} KiB | | |")
     print()
-    print(f"cost model: time = runs x {c_run * 1e3:.1f} ms / workers + {fixed:.2f} s "
-          f"(overhead measured here: {fixed:.2f} s = {fixed / d_stats.wall_s * 100:.0f} % of this sweep)")
+    print(f"cost model: time = runs x per-run cost / workers + overhead; measured here: per-run cost "
+          f"{c_run * 1e3:.1f} ms serially ({c_cluster * 1e3:.1f} ms with {d_stats.workers} busy workers), overhead "
+          f"{fixed:.2f} s = {fixed / d_stats.wall_s * 100:.1f} % of this sweep "
+          f"({d_stats.runs} x {c_cluster * 1e3:.1f} ms / {d_stats.workers} + {fixed:.2f} s = {d_stats.wall_s:.1f} s)")
+    per_task = fixed / max(1, d_stats.tasks)
     for workers in (2, 16, 64, 256):
         t = 1e6 * c_run / workers
-        print(f"  1e6 runs on {workers:>3} workers: {t / 3600:7.2f} h of FMU work per worker"
-              f" (+ overhead); client memory about {1e6 * mem / 2**30:.1f} GiB")
+        print(f"  1e6 runs on {workers:>3} workers: {t / 3600:7.2f} h ({t:9.0f} s) of FMU work per worker, "
+              f"+ about {per_task * 1e6 * c_run / 1.0 / workers:.0f} s of task overhead at {per_task * 1e3:.0f} ms "
+              f"per 1-s task; client memory about {1e6 * mem / 2**30:.1f} GiB")
     if a.json:
         Path(a.json).write_text(json.dumps({
             "runs": n_runs, "serial": s_stats.as_dict(), "cluster": d_stats.as_dict(), "cluster_startup_s": t_cluster,

@@ -43,6 +43,7 @@ class Stats:
         self.tasks = 0
         self.batch_sizes: list[int] = []
         self.fmu_s = 0.0  # in the FMU's doStep, summed over the workers
+        self.fmu_cpu_s = 0.0  # CPU time of the FMU children in those doSteps (< fmu_s: a loaded machine)
         self.task_s = 0.0  # inside the tasks, summed
         self.start_s = 0.0  # starting FMU children, summed
         self.wall_s = 0.0  # of the whole execution
@@ -134,11 +135,12 @@ def run_serial(study, runs=None, progress: bool = True, run_timeout: float | Non
     unzipdir, _, _ = worker.prepare(str(study.fmu), digest)
     runner = Runner(unzipdir, digest, _limit(study, run_timeout))
     bar = Progress(len(runs), progress)
-    out, fmu_s = [], 0.0
+    out, fmu_s, cpu_s = [], 0.0, 0.0
     try:
         for r in runs:
-            res, dt = runner.run(r)
+            res, dt, dc = runner.run(r)
             fmu_s += dt
+            cpu_s += dc
             out.append(res)
             if sink is not None:
                 sink([res])
@@ -149,7 +151,7 @@ def run_serial(study, runs=None, progress: bool = True, run_timeout: float | Non
     if stats is not None:
         wall = time.perf_counter() - t0
         stats.runs, stats.workers, stats.tasks, stats.batch_sizes = len(runs), 1, 1, [len(runs)]
-        stats.fmu_s, stats.task_s, stats.start_s, stats.wall_s = fmu_s, wall, runner.start_s, wall
+        stats.fmu_s, stats.fmu_cpu_s, stats.task_s, stats.start_s, stats.wall_s = fmu_s, cpu_s, wall, runner.start_s, wall
     return sorted(out, key=lambda r: r["index"])
 
 
@@ -223,7 +225,7 @@ def run_dask(study, client=None, scheduler: str | None = None, workers: int | No
         results = {}
         cost = [0.0, 0]  # task seconds (child start-up excluded), runs
         sizes = []
-        totals = {"fmu_s": 0.0, "wall_s": 0.0, "start_s": 0.0}
+        totals = {"fmu_s": 0.0, "fmu_cpu_s": 0.0, "wall_s": 0.0, "start_s": 0.0}
         ac = as_completed()
 
         def batch_size() -> int:
@@ -271,7 +273,7 @@ def run_dask(study, client=None, scheduler: str | None = None, workers: int | No
             if sink is not None:
                 sink(res)
             bar.update(res)
-            threads = _threads(client) if not pending else threads
+            threads = _threads(client)  # workers may have left or joined
             top_up()
         bar.finish()
         missing = [r for r in runs if r.index not in results]
@@ -281,7 +283,8 @@ def run_dask(study, client=None, scheduler: str | None = None, workers: int | No
                 sink([results[r.index]])
         if stats is not None:
             stats.runs, stats.workers, stats.tasks, stats.batch_sizes = len(runs), threads, len(sizes), sizes
-            stats.fmu_s, stats.task_s, stats.start_s = totals["fmu_s"], totals["wall_s"], totals["start_s"]
+            stats.fmu_s, stats.fmu_cpu_s = totals["fmu_s"], totals["fmu_cpu_s"]
+            stats.task_s, stats.start_s = totals["wall_s"], totals["start_s"]
             stats.wall_s = time.perf_counter() - t_start
         return [results[k] for k in sorted(results)]
     finally:

@@ -11,7 +11,7 @@ parameters, the child is killed and a new one started for the next run.
 Protocol, over two pipes (the child's stdout is redirected to its stderr, so that
 nothing the FMU prints can corrupt it): length-prefixed pickles, ``("init", unzipdir,
 digest)`` -> ``("ready", pid)``, then ``("run", index, start_values, stop_time)`` ->
-``("result", result, fmu_seconds)``. The child exits when its request pipe closes (the
+``("result", result, fmu_seconds, fmu_cpu_seconds)``. The child exits when its request pipe closes (the
 parent exited, however it ended).
 """
 
@@ -82,7 +82,7 @@ def _pythonpath() -> str:
 class Runner:
     """One child process running scans of the archive extracted at `unzipdir`.
 
-    ``run(run)`` -> (result, seconds in the FMU's doStep). `limit` (s, None: no limit) is
+    ``run(run)`` -> (result, seconds in the FMU's doStep, CPU seconds in it). `limit` (s, None: no limit) is
     the time limit of a run.
     """
 
@@ -155,7 +155,9 @@ class Runner:
 
     # -- a run -----------------------------------------------------------------------------
 
-    def run(self, run) -> tuple[dict, float]:
+    def run(self, run) -> tuple[dict, float, float]:
+        if self.proc is not None and self.proc.poll() is not None:  # died between runs
+            self.kill()
         if self.proc is None:
             self.start()
         try:
@@ -165,14 +167,14 @@ class Runner:
             code = self.kill()
             out = empty_result(run.index)
             out["message"] = f"the FMU process died during the run (exit status {code})"
-            return out, 0.0
+            return out, 0.0, 0.0
         if msg is None:
             self.kill()
             out = empty_result(run.index)
             out["message"] = f"exceeded the time limit of {self.limit:g} s per run (run_timeout); stopped"
-            return out, self.limit
-        _, result, fmu_s = msg
-        return result, fmu_s
+            return out, self.limit, self.limit
+        _, result, fmu_s, cpu_s = msg
+        return result, fmu_s, cpu_s
 
 
 def _child(req: int, res: int) -> int:
@@ -194,10 +196,10 @@ def _child(req: int, res: int) -> int:
         except ChildDied:  # the parent closed the pipe or exited
             return 0
         _, index, start_values, stop_time = msg
-        before = bed.fmu_s
+        before, cpu_before = bed.fmu_s, bed.fmu_cpu_s
         result = bed.run(index, start_values, stop_time)
         try:
-            _send(res, ("result", result, bed.fmu_s - before))
+            _send(res, ("result", result, bed.fmu_s - before, bed.fmu_cpu_s - cpu_before))
         except OSError:  # the parent is gone
             return 0
 

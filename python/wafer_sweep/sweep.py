@@ -6,14 +6,23 @@ From the repository root (after ``cargo run --release -- export``, which writes
     PYTHONPATH=python .venv/bin/python -m wafer_sweep.sweep --spec python/specs/default.toml
 
 Options: ``--scheduler ADDRESS`` (an existing Dask cluster, e.g. tcp://host:8786; this
-package is uploaded to its workers, the FMU is scattered to them), ``--workers N`` (the size
+package is uploaded to its workers, the FMU is installed on them), ``--workers N`` (the size
 of the default LocalCluster; default one per core), ``--serial`` (in this process, no Dask),
 ``--out DIR`` (default ``results``), ``--fmu PATH`` (overrides the spec's archive),
-``--chunk N`` (runs per Dask task), ``--check`` (validate the spec and print the runs'
-count, run nothing), ``--quiet`` (no progress line).
+``--chunk N`` (runs per Dask task; default: sized from the measured cost of a run),
+``--run-timeout S`` (time limit of one run; default the spec's ``run_timeout``, else 300 s),
+``--resume`` (continue the interrupted sweep whose ``sweep.csv`` is in ``--out``),
+``--check`` (validate the spec and print the runs' count, run nothing), ``--quiet`` (no
+progress line).
+
+``sweep.csv`` is written as the results arrive (the header and the first runs, in run
+order), so an interrupted sweep (Ctrl-C, SIGTERM, a killed process) keeps its finished runs
+and ``--resume`` runs only the others, to the same final file.
 
 Exit status: 0 when the sweep ran (diverged and failed runs are results, in the CSV);
-2 when the spec is invalid (the message names the key and the valid choices).
+2 when the spec or the options are invalid, or ``--resume`` finds no file or one of another
+study (the message names the key, the row or the column and what was expected; nothing is
+written); 130 when interrupted.
 """
 
 from __future__ import annotations

@@ -125,6 +125,7 @@ class Testbed:
         self.fmu = None
         self.used = False  # the instance has run since it was instantiated or reset
         self.fmu_s = 0.0  # time spent in the FMU's doStep, summed over the runs
+        self.fmu_cpu_s = 0.0  # the CPU time of this process in those doSteps
 
     # -- the instance ----------------------------------------------------------------------
 
@@ -177,7 +178,7 @@ class Testbed:
         apply_start_values(fmu, md, left, settable=settable_in_initialization_mode)
         fmu.exitInitializationMode()
         self._sample(duration)  # simulate_fmu's first sample, at the start time
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         try:
             fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=stop)
         except FMICallException as e:
@@ -186,6 +187,7 @@ class Testbed:
             fmu.getRealStatus(fmi2LastSuccessfulTime)
         finally:
             self.fmu_s += time.perf_counter() - t0
+            self.fmu_cpu_s += time.process_time() - c0
         out = self._sample(duration)
         fmu.terminate()
         return out

@@ -82,22 +82,24 @@ def run_batch(digest: str, runs, limit: float | None = None, fmu=None) -> dict:
     """The Dask task: runs in order on this process's FMU child. `fmu` (a path) is needed
     only where the InstallFMU plugin has not prepared the archive (serial use).
 
-    Returns {"results": [one per run], "fmu_s": seconds in the FMU's doStep, "wall_s":
-    seconds of this task, "start_s": seconds spent starting FMU children}."""
+    Returns {"results": [one per run], "fmu_s": seconds in the FMU's doStep, "fmu_cpu_s":
+    CPU seconds in it, "wall_s": seconds of this task, "start_s": seconds spent starting FMU
+    children}."""
     t0 = time.perf_counter()
     if fmu is not None:
         prepare(fmu, digest)
     runner = _take(digest, limit)
     start_before = runner.start_s
-    results, fmu_s = [], 0.0
+    results, fmu_s, cpu_s = [], 0.0, 0.0
     try:
         for r in runs:
-            res, dt = runner.run(r)
+            res, dt, dc = runner.run(r)
             results.append(res)
             fmu_s += dt
+            cpu_s += dc
     finally:
         _give_back(runner)
-    return {"results": results, "fmu_s": fmu_s, "wall_s": time.perf_counter() - t0,
+    return {"results": results, "fmu_s": fmu_s, "fmu_cpu_s": cpu_s, "wall_s": time.perf_counter() - t0,
             "start_s": runner.start_s - start_before}
 
 
