@@ -3,19 +3,19 @@ time goes.
 
 1. The study (default: ``python/specs/default.toml`` with ``--noise-seeds 5`` noise seeds,
    11 x 11 x 4 x 5 = 2,420 full scans; ``--subset N`` keeps the first N runs) is run, in
-   this one invocation:
-
-   * serially (``run_study(serial=True)``: the scans in this process's FMU child, one
-     after the other);
-   * on a running cluster of ``--workers`` (2) single-threaded worker processes on
-     loopback, reached through its scheduler address as ``--scheduler`` does
-     (``run_study(scheduler=...)``: the package is uploaded, the FMU installed on the
-     workers, each worker starts its FMU child). The LocalCluster's own start-up is timed
-     apart and not counted.
-
-   Both write sweep.csv as the results arrive; the two files must be equal, byte for byte.
-   The sweep's overhead is everything but the FMU's own work (its doStep, timed in the FMU
-   children): 1 - FMU time / (workers x execution time).
+   this one invocation, both
+   * serially (``run_serial``: the scans in this process's FMU child, one after the other),
+   * and on a running cluster of ``--workers`` (2) single-threaded worker processes on
+     loopback, through a client connected to its scheduler address as ``--scheduler``
+     does (``run_dask``: the package uploaded, the FMU installed on the workers, each
+     worker starting its FMU child). The LocalCluster's start-up is timed apart and not
+     counted,
+   in ``--blocks`` (4) blocks of runs, alternating S C C S S C C S, so that other load on
+   the machine falls on both sides alike. Each side writes its sweep.csv as results arrive
+   (as the command line does); the two files must be equal, byte for byte. The sweep's
+   overhead is everything but the FMU's own work (its doStep, timed in the FMU children):
+   1 - FMU time / (workers x execution time); the CPU time the children got in doStep
+   shows how much of the machine the sweep had.
 2. Per run (ANN_FSA, default parameters, 6.796 s at 1 kHz): the reused FMU instance of the
    sweep (fmi2Reset between runs) against one ``fmpy.simulate_fmu`` call per scan (the
    archive extracted once; the shared library loaded and the FMU instantiated per call).
@@ -25,7 +25,7 @@ Prints a table and the cost model ``runs x per-run cost / workers + overhead``. 
 repository root with the project's virtualenv::
 
     .venv/bin/python benches/sweep_bench.py [--fmus DIR] [--spec FILE] [--noise-seeds N]
-                                            [--subset N] [--workers N] [--json FILE]
+                                            [--subset N] [--workers N] [--blocks N] [--json FILE]
 
 DIR holds WaferStageTestbed.fmu and defaults to ``$WAFER_FMU_DIST`` or ``target/bench-fmus``.
 Never asserts a timing; on a loaded machine the ratios drop (the load average is printed).
@@ -52,7 +52,6 @@ sys.path.insert(0, str(REPO / "python"))
 from wafer_sweep import testbed as tb  # noqa: E402
 from wafer_sweep.engine import Stats, digest_of  # noqa: E402
 from wafer_sweep.spec import parse_spec  # noqa: E402
-from wafer_sweep.sweep import run_study  # noqa: E402
 
 
 def cpu() -> str:
@@ -73,24 +72,55 @@ def load_study(spec: Path, fmu: Path, noise_seeds: int):
     return parse_spec(data, fmu=fmu, path=spec)
 
 
-def sweep(study, out: Path, subset: int | None, **kw) -> tuple[Stats, float, bytes]:
-    """One sweep through run_study (progressive CSV included, figures not timed)."""
-    import wafer_sweep.report as report
+def add(total: Stats, part: Stats) -> None:
+    for k in ("runs", "tasks", "fmu_s", "fmu_cpu_s", "task_s", "start_s", "wall_s"):
+        setattr(total, k, getattr(total, k) + getattr(part, k))
+    total.workers = max(total.workers, part.workers)
+    total.batch_sizes += part.batch_sizes
 
-    if subset:
-        runs = study.runs()[:subset]
-        study.runs = lambda: runs  # the first N runs only
-    stats = Stats()
-    write_all = report.write_all
-    report.write_all = lambda out, study, runs, results: {"csv": report.write_csv(Path(out) / "sweep.csv", study, runs,
-                                                                                   results)}
+
+def throughput(study, runs, scheduler: str, blocks: int, tmp: Path) -> dict:
+    """The runs serially and on the cluster, in blocks: S C C S S C C S ... (the two sides
+    alternate, so that other load on the machine falls on both alike). Each side writes its
+    own sweep.csv as results arrive (CsvWriter, as run_study does); one FMU child serves every
+    serial block, one client connected to the scheduler every cluster block."""
+    from dask.distributed import Client
+
+    from wafer_sweep.engine import run_dask, run_serial, serial_runner
+    from wafer_sweep.report import CsvWriter
+
+    size = -(-len(runs) // blocks)
+    parts = [runs[i:i + size] for i in range(0, len(runs), size)]
+    writers = {"serial": CsvWriter(tmp / "serial" / "sweep.csv", study, runs),
+               "cluster": CsvWriter(tmp / "cluster" / "sweep.csv", study, runs)}
+    totals = {"serial": Stats(), "cluster": Stats()}
+    loads = []
+    t0 = time.perf_counter()
+    client = Client(scheduler)
+    t_connect = time.perf_counter() - t0
+    runner = serial_runner(study)
     try:
-        t0 = time.perf_counter()
-        run_study(study, out=out, progress=False, stats=stats, **kw)
-        dt = time.perf_counter() - t0
+        for k, part in enumerate(parts):
+            for side in (("serial", "cluster") if k % 2 == 0 else ("cluster", "serial")):
+                loads.append(os.getloadavg()[0])
+                st = Stats()
+                if side == "serial":
+                    run_serial(study, part, progress=False, sink=writers[side].add, stats=st, runner=runner)
+                else:  # as --scheduler does: the package uploaded (once), the FMU installed on the workers
+                    run_dask(study, client=client, runs=part, progress=False, upload=k == 0, sink=writers[side].add,
+                             stats=st)
+                add(totals[side], st)
+                print(f"  block {k + 1}/{len(parts)} {side:>7}: {len(part)} runs in {st.wall_s:6.2f} s "
+                      f"(CPU share of the FMU children {st.fmu_cpu_s / max(st.fmu_s, 1e-9):.2f})", flush=True)
     finally:
-        report.write_all = write_all
-    return stats, dt, (out / "sweep.csv").read_bytes()
+        runner.close()
+        client.close()
+        for w in writers.values():
+            w.close()
+    csvs = {side: (tmp / side / "sweep.csv").read_bytes() for side in writers}
+    return {"serial": totals["serial"], "cluster": totals["cluster"], "connect_s": t_connect,
+            "identical": csvs["serial"] == csvs["cluster"], "csv_bytes": len(csvs["serial"]),
+            "load_min": min(loads), "load_max": max(loads)}
 
 
 def per_run(fmu: Path, repeat: int) -> dict:
@@ -114,20 +144,21 @@ def per_run(fmu: Path, repeat: int) -> dict:
         return simulate_fmu(unzipdir, model_description=md, validate=False, start_values=dict(sv), stop_time=step,
                             output_interval=step, output=list(tb.OUTPUTS), debug_logging=True, logger=lambda *a: None)
 
-    def timed(fn):
-        fn()
-        ts = []
-        for _ in range(repeat):
-            t0 = time.perf_counter()
+    def timed(*fns):
+        """Median time of each function, the functions alternating (robust to other load)."""
+        for fn in fns:
             fn()
-            ts.append(time.perf_counter() - t0)
-        return statistics.median(ts)
+        ts = [[] for _ in fns]
+        for _ in range(repeat):
+            for t, fn in zip(ts, fns):
+                t0 = time.perf_counter()
+                fn()
+                t.append(time.perf_counter() - t0)
+        return [statistics.median(t) for t in ts]
 
     before = bed.fmu_s
-    t_reused = timed(reused)
+    t_reused, t_call, t_fixed = timed(reused, one_call, one_step_call)
     fmu_per_run = (bed.fmu_s - before) / (repeat + 1)
-    t_call = timed(one_call)
-    t_fixed = timed(one_step_call)
     res = reused()
     assert res["status"] == "ok" and res["rms_error"] == float(one_call()["rms_error"]), res
     bed.close()
@@ -153,6 +184,7 @@ def main() -> int:
     ap.add_argument("--noise-seeds", type=int, default=5, help="noise seeds 1..N as one more grid dimension (0: the spec's)")
     ap.add_argument("--subset", type=int, help="only the first N runs of the study")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--blocks", type=int, default=4, help="alternating serial / cluster blocks (S C C S ...)")
     ap.add_argument("--repeat", type=int, default=10, help="timed repetitions of the per-run comparison")
     ap.add_argument("--json", help="write the figures to this file")
     a = ap.parse_args()
@@ -165,14 +197,9 @@ def main() -> int:
     print(f"CPU: {cpu()} ({os.cpu_count()} cores); load average {os.getloadavg()[0]:.2f}; "
           f"study {a.spec} with {a.noise_seeds or 'its'} noise seeds: {n_runs} runs", flush=True)
 
+    runs = study.runs()[:n_runs]
     tmp = Path(tempfile.mkdtemp(prefix="sweep-bench-"))
     try:
-        load0 = os.getloadavg()[0]
-        s_stats, s_total, s_csv = sweep(load_study(Path(a.spec), fmu, a.noise_seeds), tmp / "serial", a.subset,
-                                        serial=True)
-        print(f"serial:   {n_runs} runs in {s_stats.wall_s:6.2f} s ({n_runs / s_stats.wall_s:.1f} runs/s), "
-              f"overhead {s_stats.overhead * 100:.1f} % (load average before {load0:.2f})", flush=True)
-
         from dask.distributed import LocalCluster
 
         t0 = time.perf_counter()
@@ -184,18 +211,18 @@ def main() -> int:
             c.wait_for_workers(a.workers)
         t_cluster = time.perf_counter() - t0
         try:
-            load = os.getloadavg()[0]
-            d_stats, d_total, d_csv = sweep(load_study(Path(a.spec), fmu, a.noise_seeds), tmp / "cluster", a.subset,
-                                            scheduler=cluster.scheduler_address)
+            tp = throughput(study, runs, cluster.scheduler_address, a.blocks, tmp)
         finally:
             cluster.close()
-        print(f"cluster:  {n_runs} runs in {d_stats.wall_s:6.2f} s ({n_runs / d_stats.wall_s:.1f} runs/s) on "
-              f"{d_stats.workers} workers, {d_stats.tasks} tasks of {d_stats.as_dict()['batch_min']}-"
-              f"{d_stats.as_dict()['batch_max']} runs, overhead {d_stats.overhead * 100:.1f} % "
-              f"(LocalCluster start-up {t_cluster:.2f} s, not counted; load average before {load:.2f})", flush=True)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    identical = s_csv == d_csv
+    s_stats, d_stats, identical = tp["serial"], tp["cluster"], tp["identical"]
+    print(f"serial:   {n_runs} runs in {s_stats.wall_s:6.2f} s ({n_runs / s_stats.wall_s:.1f} runs/s), "
+          f"overhead {s_stats.overhead * 100:.1f} %", flush=True)
+    print(f"cluster:  {n_runs} runs in {d_stats.wall_s:6.2f} s ({n_runs / d_stats.wall_s:.1f} runs/s) on "
+          f"{d_stats.workers} workers, {d_stats.tasks} tasks of {min(d_stats.batch_sizes)}-{max(d_stats.batch_sizes)} "
+          f"runs, overhead {d_stats.overhead * 100:.1f} % (LocalCluster start-up {t_cluster:.2f} s and client connection "
+          f"{tp['connect_s']:.2f} s not counted; load average {tp['load_min']:.2f}-{tp['load_max']:.2f})", flush=True)
     speedup = s_stats.wall_s / d_stats.wall_s
     pr = per_run(fmu, a.repeat)
     mem = client_memory_per_run(load_study(Path(a.spec), fmu, a.noise_seeds), min(n_runs, 2000))
@@ -238,7 +265,7 @@ def main() -> int:
               f"per 1-s task; client memory about {1e6 * mem / 2**30:.1f} GiB")
     if a.json:
         Path(a.json).write_text(json.dumps({
-            "runs": n_runs, "serial": s_stats.as_dict(), "cluster": d_stats.as_dict(), "cluster_startup_s": t_cluster,
+            "runs": n_runs, "blocks": a.blocks, "serial": s_stats.as_dict(), "cluster": d_stats.as_dict(), "cluster_startup_s": t_cluster,
             "speedup": speedup, "identical": identical, "per_run": pr, "client_bytes_per_run": mem, "cpu": cpu(),
         }, indent=2) + "\n")
     return 0

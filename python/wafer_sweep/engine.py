@@ -121,19 +121,27 @@ def _limit(study, run_timeout):
     return None if not limit else float(limit)
 
 
-def run_serial(study, runs=None, progress: bool = True, run_timeout: float | None = None, sink=None,
-               stats: Stats | None = None) -> list[dict]:
-    """Every run in this process's FMU child, one after the other (the same code as on
-    Dask). `run_timeout` (s) overrides the study's time limit per run; `sink(results)` gets
-    the results as they come; `stats` (a Stats) is filled."""
+def serial_runner(study, run_timeout: float | None = None):
+    """The FMU child of run_serial (a Runner), for several calls of run_serial."""
     from .runner import Runner
 
+    digest = digest_of(Path(study.fmu).read_bytes())
+    unzipdir, _, _ = worker.prepare(str(study.fmu), digest)
+    return Runner(unzipdir, digest, _limit(study, run_timeout))
+
+
+def run_serial(study, runs=None, progress: bool = True, run_timeout: float | None = None, sink=None,
+               stats: Stats | None = None, runner=None) -> list[dict]:
+    """Every run in this process's FMU child, one after the other (the same code as on
+    Dask). `run_timeout` (s) overrides the study's time limit per run; `sink(results)` gets
+    the results as they come; `stats` (a Stats) is filled. `runner` (from serial_runner)
+    is used and left running; by default a new one is started and closed."""
     runs = study.runs() if runs is None else runs
     t0 = time.perf_counter()
-    data = Path(study.fmu).read_bytes()
-    digest = digest_of(data)
-    unzipdir, _, _ = worker.prepare(str(study.fmu), digest)
-    runner = Runner(unzipdir, digest, _limit(study, run_timeout))
+    own = runner is None
+    if own:
+        runner = serial_runner(study, run_timeout)
+    start_before = runner.start_s
     bar = Progress(len(runs), progress)
     out, fmu_s, cpu_s = [], 0.0, 0.0
     try:
@@ -146,12 +154,14 @@ def run_serial(study, runs=None, progress: bool = True, run_timeout: float | Non
                 sink([res])
             bar.update([res])
     finally:
-        runner.close()
+        if own:
+            runner.close()
     bar.finish()
     if stats is not None:
         wall = time.perf_counter() - t0
         stats.runs, stats.workers, stats.tasks, stats.batch_sizes = len(runs), 1, 1, [len(runs)]
-        stats.fmu_s, stats.fmu_cpu_s, stats.task_s, stats.start_s, stats.wall_s = fmu_s, cpu_s, wall, runner.start_s, wall
+        stats.fmu_s, stats.fmu_cpu_s, stats.task_s, stats.wall_s = fmu_s, cpu_s, wall, wall
+        stats.start_s = runner.start_s - start_before
     return sorted(out, key=lambda r: r["index"])
 
 
