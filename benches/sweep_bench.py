@@ -19,6 +19,9 @@ time goes.
 2. Per run (ANN_FSA, default parameters, 6.796 s at 1 kHz): the reused FMU instance of the
    sweep (fmi2Reset between runs) against one ``fmpy.simulate_fmu`` call per scan (the
    archive extracted once; the shared library loaded and the FMU instantiated per call).
+   Also the fmpy ``FMU2Slave`` Jacobi master of the test suite over ScanTrajectory +
+   WaferStageController + WaferStagePlant (``tests/python/conftest.py`` ``jacobi_loop``,
+   the same loop with one fmpy call per component and 1 ms step) against the testbed.
 3. The client's memory per run (the runs and their results, which it holds).
 
 Prints a table and the cost model ``runs x per-run cost / workers + overhead``. Run from the
@@ -27,7 +30,7 @@ repository root with the project's virtualenv::
     .venv/bin/python benches/sweep_bench.py [--fmus DIR] [--spec FILE] [--noise-seeds N]
                                             [--subset N] [--workers N] [--blocks N] [--json FILE]
 
-DIR holds WaferStageTestbed.fmu and defaults to ``$WAFER_FMU_DIST`` or ``target/bench-fmus``.
+DIR holds the four archives and defaults to ``$WAFER_FMU_DIST`` or ``target/bench-fmus``.
 Never asserts a timing; on a loaded machine the ratios drop (the load average is printed).
 """
 
@@ -47,6 +50,7 @@ import tracemalloc
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "tests" / "python"))
 sys.path.insert(0, str(REPO / "python"))
 
 from wafer_sweep import testbed as tb  # noqa: E402
@@ -124,8 +128,12 @@ def throughput(study, runs, scheduler: str, blocks: int, tmp: Path) -> dict:
 
 
 def per_run(fmu: Path, repeat: int) -> dict:
-    """One full scan: the reused instance vs one simulate_fmu call."""
+    """One full scan: the reused instance vs one simulate_fmu call vs the fmpy 3-FMU loop."""
     from fmpy import simulate_fmu
+
+    from conftest import MODELS, jacobi_loop, rms
+
+    fmus = {m: fmu.parent / f"{m}.fmu" for m in MODELS}
 
     unzipdir, md, step = tb.prepare(str(fmu), digest_of(fmu.read_bytes()))
     sv = {"controller.algorithm": 4}
@@ -156,13 +164,19 @@ def per_run(fmu: Path, repeat: int) -> dict:
                 t.append(time.perf_counter() - t0)
         return [statistics.median(t) for t in ts]
 
+    loop = {}
+
+    def three_fmus():  # ANN_FSA is the archives' default controller
+        loop["trace"] = jacobi_loop(fmus, stop=stop)
+
     before = bed.fmu_s
-    t_reused, t_call, t_fixed = timed(reused, one_call, one_step_call)
+    t_reused, t_call, t_fixed, t_loop = timed(reused, one_call, one_step_call, three_fmus)
     fmu_per_run = (bed.fmu_s - before) / (repeat + 1)
     res = reused()
     assert res["status"] == "ok" and res["rms_error"] == float(one_call()["rms_error"]), res
     bed.close()
-    return {"reused_s": t_reused, "simulate_fmu_s": t_call, "simulate_fmu_fixed_s": t_fixed, "fmu_dostep_s": fmu_per_run}
+    return {"reused_s": t_reused, "simulate_fmu_s": t_call, "simulate_fmu_fixed_s": t_fixed, "fmu_dostep_s": fmu_per_run,
+            "fmpy_loop_s": t_loop, "testbed_rms_m": res["rms_error"], "fmpy_loop_rms_m": rms(loop["trace"]["error"])}
 
 
 def client_memory_per_run(study, n: int) -> float:
@@ -190,8 +204,11 @@ def main() -> int:
     a = ap.parse_args()
 
     fmu = Path(a.fmus) / "WaferStageTestbed.fmu"
-    if not fmu.is_file():
-        raise SystemExit(f"missing {fmu}: run `wafer-fmu export --out {a.fmus}`")
+    missing = [str(p) for p in (Path(a.fmus) / f"{m}.fmu" for m in
+                                ("WaferStageTestbed", "ScanTrajectory", "WaferStageController", "WaferStagePlant"))
+               if not p.is_file()]
+    if missing:
+        raise SystemExit(f"missing {missing}: run `wafer-fmu export --out {a.fmus}`")
     study = load_study(Path(a.spec), fmu, a.noise_seeds)
     n_runs = min(a.subset or study.n_runs, study.n_runs)
     print(f"CPU: {cpu()} ({os.cpu_count()} cores); load average {os.getloadavg()[0]:.2f}; "
@@ -251,6 +268,10 @@ def main() -> int:
           f"cluster {share_d:.2f} | | |")
     print(f"| per run: reused instance / one simulate_fmu call | {pr['reused_s'] * 1e3:.2f} ms / "
           f"{pr['simulate_fmu_s'] * 1e3:.2f} ms (simulate_fmu's fixed cost {pr['simulate_fmu_fixed_s'] * 1e3:.2f} ms) | | |")
+    print(f"| per run: fmpy FMU2Slave 3-FMU loop / testbed FMU (reused instance) | {pr['fmpy_loop_s'] * 1e3:.1f} ms / "
+          f"{pr['reused_s'] * 1e3:.1f} ms = {pr['fmpy_loop_s'] / pr['reused_s']:.1f}x (RMS error "
+          f"{pr['fmpy_loop_rms_m'] * 1e6:.4f} / {pr['testbed_rms_m'] * 1e6:.4f} um) | >= 100x | "
+          f"{'yes' if pr['fmpy_loop_s'] / pr['reused_s'] >= 100 else '**no**'} |")
     print(f"| client memory per run (run + result) | {mem / 1024:.2f} KiB | | |")
     print()
     print(f"cost model: time = runs x per-run cost / workers + overhead; measured here: per-run cost "
