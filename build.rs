@@ -241,6 +241,9 @@ fn generate_model(
         index.entry(kind).or_default().push(decl);
         let vr = *counters.entry(kind).or_insert(0);
         *counters.get_mut(kind).unwrap() += 1;
+        // FMI 3.0 value references are these plus a per-type offset in steps of 1000
+        // (src/description/mod.rs, fmi3_vr).
+        assert!(vr < 1000, "{what}: more than 1000 variables of one base type");
         let start = match (&v.start, rust_ty) {
             (None, "f64") => ("None".to_string(), "0.0".to_string()),
             (None, "i32") => ("None".to_string(), "0".to_string()),

@@ -4,7 +4,8 @@
 //!   the four controllers over 10 noise seeds through the archives, with the paper's gains
 //!   and with the tuned presets of `presets/tuned/`, print Table 1 and write `results/`;
 //! * `export [--config FILE.toml] [--out DIR] [--library PATH] [--platforms linux64,win64]
-//!   [--win64-library PATH] [--ssp]`: write the archives (and the SSP package);
+//!   [--win64-library PATH] [--fmi-version 2|3|2,3] [--ssp]`: write the archives (and the
+//!   SSP package);
 //! * `simulate`: one closed loop, its trace as CSV;
 //! * `tune --controller NAME [--out preset.toml]`: optimise a controller's gains.
 
@@ -13,7 +14,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use wafer_fmu::description::Start;
+use wafer_fmu::description::{FmiVersion, Start};
 use wafer_fmu::experiment::{self, plots, tune, ExperimentSpec, Row, CONTROLLERS, PAPER_TABLE1};
 use wafer_fmu::export::{
     config::Config, export, export_with, find_library, find_windows_library, trajectory_of, ExportOptions,
@@ -22,7 +23,11 @@ use wafer_fmu::export::{
 use wafer_fmu::master::{simulate, LoopFmus, LoopSetup, PlantMap};
 
 #[derive(Parser)]
-#[command(name = "wafer-fmu", version, about = "FMI 2.0 wafer-stage FMUs: export, experiment, tuning")]
+#[command(
+    name = "wafer-fmu",
+    version,
+    about = "FMI 2.0 and 3.0 wafer-stage FMUs: export, experiment, tuning"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
@@ -119,6 +124,10 @@ enum Command {
         /// The win64 DLL (default: target/x86_64-pc-windows-gnu/release/wafer_fmu.dll).
         #[arg(long)]
         win64_library: Option<PathBuf>,
+        /// FMI versions to export: 2, 3, or 2,3 (both, into the sub-folders fmi2/ and fmi3/
+        /// of --out). FMI 3.0 archives put the binaries under x86_64-linux and x86_64-windows.
+        #[arg(long, default_value = "2")]
+        fmi_version: String,
         /// Also write WaferStageLoop.ssp: the closed loop of the three FMUs as an SSP 1.0 package
         /// (with --plant and --map: with your plant in place of WaferStagePlant).
         #[arg(long)]
@@ -235,11 +244,13 @@ fn export_cmd(
     library: Option<&PathBuf>,
     platforms: &str,
     win64_library: Option<&PathBuf>,
+    fmi_version: &str,
     ssp: bool,
     presets: &Path,
     plant: &PlantArgs,
 ) -> Result<(), String> {
     let platforms = Platform::parse_list(platforms)?;
+    let versions = FmiVersion::parse_list(fmi_version)?;
     let cfg = load_config(config)?;
     if let Some(first) = plant.plant_set.first() {
         return Err(format!(
@@ -272,7 +283,7 @@ fn export_cmd(
     for w in &cfg.warnings {
         eprintln!("warning: {w}");
     }
-    let opts = ExportOptions { libraries, ssp, ssp_plant, presets: Some(presets.to_path_buf()) };
+    let opts = ExportOptions { libraries, ssp, ssp_plant, presets: Some(presets.to_path_buf()), versions };
     let (paths, warnings) = export_with(&cfg, &opts, out)?;
     for w in warnings {
         eprintln!("warning: {w}");
@@ -579,18 +590,27 @@ fn main() -> ExitCode {
         Some(Command::Simulate { fmus, set, step, stop, csv, plant }) => {
             simulate_cmd(fmus, set, *step, *stop, csv.as_ref(), plant)
         }
-        Some(Command::Export { config, out, library, platforms, win64_library, ssp, presets, plant }) => {
-            export_cmd(
-                config.as_ref(),
-                out,
-                library.as_ref(),
-                platforms,
-                win64_library.as_ref(),
-                *ssp,
-                presets,
-                plant,
-            )
-        }
+        Some(Command::Export {
+            config,
+            out,
+            library,
+            platforms,
+            win64_library,
+            fmi_version,
+            ssp,
+            presets,
+            plant,
+        }) => export_cmd(
+            config.as_ref(),
+            out,
+            library.as_ref(),
+            platforms,
+            win64_library.as_ref(),
+            fmi_version,
+            *ssp,
+            presets,
+            plant,
+        ),
         Some(Command::Tune { controller, out, fmus, iterations, start, start_from, plant }) => {
             tune_cmd(controller, out.as_ref(), fmus, *iterations, start, start_from.as_ref(), plant)
         }

@@ -37,6 +37,54 @@ fn golden_model_descriptions_are_current() {
     }
 }
 
+/// The committed `modelDescription/golden/fmi3/*.xml` are what the FMI 3.0 export writes.
+/// Regenerate with `UPDATE_GOLDEN=1 cargo test --test export`.
+#[test]
+fn golden_fmi3_model_descriptions_are_current() {
+    for model in ModelMeta::all() {
+        let xml = wafer_fmu::description::xml3::render(model, &BTreeMap::new(), Some(default_experiment()));
+        let path =
+            repo().join("modelDescription/golden/fmi3").join(format!("{}.xml", model.model_identifier));
+        if std::env::var_os("UPDATE_GOLDEN").is_some() {
+            std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+            std::fs::write(&path, &xml).unwrap();
+        }
+        let golden = std::fs::read_to_string(&path).unwrap_or_default();
+        assert!(
+            golden == xml,
+            "{} differs from the generated description; run UPDATE_GOLDEN=1 cargo test --test export and review the diff",
+            path.display()
+        );
+    }
+}
+
+/// FMI 3.0 value references are unique across all types, `time` is the one independent
+/// variable, and every value reference of the XML resolves to its variable.
+#[test]
+fn fmi3_value_references_are_unique_and_resolve() {
+    use wafer_fmu::description::{fmi3_vr, Fmi3Ref};
+    for model in ModelMeta::all() {
+        let xml = wafer_fmu::description::xml3::render(model, &BTreeMap::new(), None);
+        assert_eq!(xml.matches("causality=\"independent\"").count(), 1);
+        assert!(xml.contains(&format!("<Float64 name=\"time\" valueReference=\"{}\"", fmi3_vr::TIME)));
+        let mut seen = std::collections::BTreeSet::from([fmi3_vr::TIME]);
+        for v in model.variables {
+            assert!(
+                seen.insert(v.fmi3_vr()),
+                "{}: value reference {} twice",
+                model.model_identifier,
+                v.fmi3_vr()
+            );
+            match model.lookup_fmi3(v.fmi3_vr()) {
+                Some(Fmi3Ref::Var(w)) => assert_eq!(w.name, v.name),
+                other => panic!("{}: {other:?}", v.name),
+            }
+        }
+        assert!(matches!(model.lookup_fmi3(fmi3_vr::TIME), Some(Fmi3Ref::Time)));
+        assert!(model.lookup_fmi3(1).is_none() && model.lookup_fmi3(999_999).is_none());
+    }
+}
+
 #[test]
 fn default_experiment_stop_time_is_the_scan_duration() {
     let t = wafer_fmu::export::trajectory_of(&Config::default()).unwrap();
@@ -61,6 +109,7 @@ fn archives_are_deterministic_and_carry_the_overrides() {
     let model = ModelMeta::by_identifier("WaferStagePlant").unwrap();
     let spec = ArchiveSpec {
         model,
+        version: wafer_fmu::description::FmiVersion::V2,
         overrides: cfg.of("WaferStagePlant"),
         experiment: Some(default_experiment()),
         binaries: &binaries,

@@ -1,5 +1,6 @@
 //! Writes an FMU's `documentation/index.html` from the same metadata as
-//! `modelDescription.xml` (the FMI 2.0 standard's entry point of an archive's documentation).
+//! `modelDescription.xml` (the entry point of an archive's documentation in FMI 2.0 and
+//! 3.0), for the FMI version of the archive.
 //!
 //! The page lists every variable with its causality, variability, initial, type, unit,
 //! range, start value (with the exporter's overrides applied, exactly as [`super::xml`]
@@ -17,7 +18,7 @@
 //! deterministic (no date), so archives rebuilt from the same inputs stay byte-identical.
 
 use super::xml::{DefaultExperiment, LOG_CATEGORIES};
-use super::{Causality, ModelMeta, Start, VarMeta, VarType, UNITS};
+use super::{fmi3_vr, Causality, FmiVersion, ModelMeta, Start, VarMeta, VarType, UNITS};
 use quick_xml::escape::escape;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -86,12 +87,23 @@ fn enum_item(model: &ModelMeta, v: &VarMeta, value: Start) -> Option<&'static st
     en.items.iter().find(|(_, x, _)| *x == i64::from(i)).map(|(name, _, _)| *name)
 }
 
-/// Renders the page; `overrides` replace start values by variable name, as in
-/// [`super::xml::render`].
+/// Renders the page of an FMI 2.0 archive; `overrides` replace start values by variable
+/// name, as in [`super::xml::render`].
 pub fn render(
     model: &ModelMeta,
     overrides: &BTreeMap<String, Start>,
     experiment: Option<DefaultExperiment>,
+) -> String {
+    render_for(model, overrides, experiment, FmiVersion::V2)
+}
+
+/// Renders the page of an archive of FMI `version` (its value references, binaries and
+/// function names).
+pub fn render_for(
+    model: &ModelMeta,
+    overrides: &BTreeMap<String, Start>,
+    experiment: Option<DefaultExperiment>,
+    version: FmiVersion,
 ) -> String {
     let id = model.model_identifier;
     let mut s = String::with_capacity(64 * 1024);
@@ -124,11 +136,11 @@ pub fn render(
     }
     s.push_str("</ul>\n</nav>\n");
 
-    facts(&mut s, model, experiment);
+    facts(&mut s, model, experiment, version);
     if has_inputs || has_outputs {
         interface(&mut s, model);
     }
-    variables(&mut s, model, overrides);
+    variables(&mut s, model, overrides, version);
     if !model.enumerations.is_empty() {
         s.push_str("<h2 id=\"types\">Types</h2>\n");
         for en in model.enumerations {
@@ -151,8 +163,11 @@ pub fn render(
     }
     units(&mut s, model);
     s.push_str(&prose_html);
-    usage(&mut s, model, overrides, experiment);
-    s.push_str("<h2 id=\"logging\">Log categories</h2>\n<p>Accepted by <code>fmi2SetDebugLogging</code>; the FMU calls the logger with the format <code>\"%s\"</code> and one message.</p>\n<table>\n<tr><th>category</th><th>what is logged</th></tr>\n");
+    usage(&mut s, model, overrides, experiment, version);
+    s.push_str(match version {
+        FmiVersion::V2 => "<h2 id=\"logging\">Log categories</h2>\n<p>Accepted by <code>fmi2SetDebugLogging</code>; the FMU calls the logger with the format <code>\"%s\"</code> and one message.</p>\n<table>\n<tr><th>category</th><th>what is logged</th></tr>\n",
+        FmiVersion::V3 => "<h2 id=\"logging\">Log categories</h2>\n<p>Accepted by <code>fmi3SetDebugLogging</code>; the FMU calls <code>logMessage</code> with the category and one message, which starts with the instance name in brackets.</p>\n<table>\n<tr><th>category</th><th>what is logged</th></tr>\n",
+    });
     for (name, desc) in LOG_CATEGORIES {
         let _ = writeln!(s, "<tr><td><code>{name}</code></td><td>{}</td></tr>", esc(desc));
     }
@@ -166,14 +181,17 @@ pub fn render(
     s
 }
 
-fn facts(s: &mut String, model: &ModelMeta, experiment: Option<DefaultExperiment>) {
+fn facts(s: &mut String, model: &ModelMeta, experiment: Option<DefaultExperiment>, version: FmiVersion) {
     s.push_str("<h2 id=\"facts\">Summary</h2>\n<dl class=\"facts\">\n");
     let mut row = |k: &str, v: String| {
         let _ = writeln!(s, "<dt>{k}</dt><dd>{v}</dd>");
     };
-    row("FMI", "2.0, Co-Simulation".into());
+    row("FMI", format!("{}, Co-Simulation", version.text()));
     row("modelIdentifier", format!("<code>{}</code>", esc(model.model_identifier)));
-    row("GUID", format!("<code>{}</code>", esc(model.guid)));
+    row(
+        if version == FmiVersion::V2 { "GUID" } else { "instantiationToken" },
+        format!("<code>{}</code>", esc(model.guid)),
+    );
     row("generationTool", format!("wafer-fmu {}", env!("CARGO_PKG_VERSION")));
     if let Some(x) = experiment {
         row(
@@ -190,18 +208,23 @@ fn facts(s: &mut String, model: &ModelMeta, experiment: Option<DefaultExperiment
          no directional derivatives"
             .into(),
     );
+    let (linux, windows, instantiate) = match version {
+        FmiVersion::V2 => ("linux64", "win64", "fmi2Instantiate"),
+        FmiVersion::V3 => ("x86_64-linux", "x86_64-windows", "fmi3InstantiateCoSimulation"),
+    };
     row(
         "binaries",
         format!(
-            "<code>binaries/linux64/{id}.so</code>; <code>binaries/win64/{id}.dll</code> when exported with \
+            "<code>binaries/{linux}/{id}.so</code>; <code>binaries/{windows}/{id}.dll</code> when exported with \
              <code>--platforms linux64,win64</code>",
             id = esc(model.model_identifier)
         ),
     );
     row(
         "start values",
-        "<code>resources/start_values.toml</code>, read at fmi2Instantiate; the same values as modelDescription.xml"
-            .into(),
+        format!(
+            "<code>resources/start_values.toml</code>, read at {instantiate}; the same values as modelDescription.xml"
+        ),
     );
     s.push_str("</dl>\n");
 }
@@ -222,16 +245,26 @@ fn interface(s: &mut String, model: &ModelMeta) {
     s.push_str("</table>\n<p>Every output is declared without direct feedthrough (<code>dependencies=\"\"</code>): an output at a communication point does not depend on the inputs set at that point.</p>\n");
 }
 
-fn variables(s: &mut String, model: &ModelMeta, overrides: &BTreeMap<String, Start>) {
+fn variables(s: &mut String, model: &ModelMeta, overrides: &BTreeMap<String, Start>, version: FmiVersion) {
     s.push_str("<h2 id=\"variables\">Variables</h2>\n");
-    s.push_str("<p>In the order of modelDescription.xml (index = row number). Start values are those of this archive; a highlighted one was set by the exporter's configuration (the compiled default follows it).</p>\n");
+    match version {
+        FmiVersion::V2 => s.push_str("<p>In the order of modelDescription.xml (index = row number). Start values are those of this archive; a highlighted one was set by the exporter's configuration (the compiled default follows it).</p>\n"),
+        FmiVersion::V3 => {
+            let _ = writeln!(
+                s,
+                "<p>In the order of modelDescription.xml, after the independent variable <code>time</code> (Float64, value reference {}, in s). Value references are unique across all types; Enumerations are read and written with <code>fmi3GetInt64</code> and <code>fmi3SetInt64</code>. Start values are those of this archive; a highlighted one was set by the exporter's configuration (the compiled default follows it).</p>",
+                fmi3_vr::TIME
+            );
+        }
+    }
     s.push_str("<div class=\"wide\">\n<table id=\"variable-table\">\n<tr><th>#</th><th>name</th><th>value reference</th><th>causality</th><th>variability</th><th>initial</th><th>type</th><th>unit</th><th>min</th><th>max</th><th>start</th><th>description</th></tr>\n");
     for (i, v) in model.variables.iter().enumerate() {
         let start = start_text(v, overrides);
         let overridden = overrides.contains_key(v.name);
+        let ty_name = if version == FmiVersion::V2 { v.ty.name() } else { v.fmi3_type() };
         let ty = match v.declared_type {
-            Some(d) => format!("{} <code>{}</code>", v.ty.name(), esc(d)),
-            None => v.ty.name().to_string(),
+            Some(d) => format!("{ty_name} <code>{}</code>", esc(d)),
+            None => ty_name.to_string(),
         };
         let (min, max) = if v.ty == VarType::Boolean {
             (String::new(), String::new())
@@ -261,7 +294,7 @@ fn variables(s: &mut String, model: &ModelMeta, overrides: &BTreeMap<String, Sta
             class = if overridden { " class=\"override\"" } else { "" },
             data = start.map(|t| esc(&t)).unwrap_or_default(),
             index = i + 1,
-            vr = v.vr,
+            vr = if version == FmiVersion::V2 { v.vr } else { v.fmi3_vr() },
             causality = v.causality.name(),
             variability = v.variability.name(),
             initial = v.initial.map(|x| x.name()).unwrap_or(""),
@@ -291,6 +324,7 @@ fn usage(
     model: &ModelMeta,
     overrides: &BTreeMap<String, Start>,
     experiment: Option<DefaultExperiment>,
+    version: FmiVersion,
 ) {
     let id = model.model_identifier;
     let step = experiment.map_or(1e-3, |x| x.step_size);
@@ -333,7 +367,11 @@ fn usage(
         let _ = writeln!(py, "print(result[\"time\"][-1], result[\"{first}\"][-1])");
     }
     s.push_str("<h2 id=\"usage\">Usage with fmpy</h2>\n");
-    s.push_str("<p>Any FMI 2.0 Co-Simulation importer loads this archive. With fmpy (a Python package), one run with a start value changed:</p>\n");
+    let _ = writeln!(
+        s,
+        "<p>Any FMI {} Co-Simulation importer loads this archive. With fmpy (a Python package), one run with a start value changed:</p>",
+        version.text()
+    );
     let _ = writeln!(s, "<pre><code>{}</code></pre>", esc(&py));
     let _ = writeln!(s, "<p>The closed loop of the three FMUs (trajectory, controller, plant) comes as the SSP package <code>WaferStageLoop.ssp</code> (<code>wafer-fmu export --ssp</code>): <code>from fmpy.ssp.simulation import simulate_ssp; simulate_ssp(\"WaferStageLoop.ssp\", stop_time={stop:?}, step_size={step:?})</code>; the Open Simulation Platform (libcosim) loads it too. Tools that import single FMUs connect trajectory <code>position</code>, <code>velocity</code>, <code>acceleration</code> to the controller's <code>reference_*</code> inputs, the plant's <code>position_measured</code> to the controller's, and the controller's <code>current</code> to the plant's.</p>");
 }

@@ -7,8 +7,112 @@
 
 pub mod html;
 pub mod xml;
+pub mod xml3;
 
 use std::fmt;
+
+/// The version of the FMI standard an archive, a description or an instance follows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum FmiVersion {
+    V2,
+    V3,
+}
+
+impl FmiVersion {
+    /// Both versions, in export order.
+    pub const ALL: [FmiVersion; 2] = [FmiVersion::V2, FmiVersion::V3];
+
+    /// `2.0` or `3.0`, as in the description's `fmiVersion`.
+    pub fn text(self) -> &'static str {
+        match self {
+            FmiVersion::V2 => "2.0",
+            FmiVersion::V3 => "3.0",
+        }
+    }
+
+    /// `fmi2` or `fmi3`: the prefix of the C functions and the export sub-folder.
+    pub fn prefix(self) -> &'static str {
+        match self {
+            FmiVersion::V2 => "fmi2",
+            FmiVersion::V3 => "fmi3",
+        }
+    }
+
+    /// Parses a comma-separated list such as `2`, `3` or `2,3` (sorted, no duplicates).
+    pub fn parse_list(text: &str) -> Result<Vec<FmiVersion>, String> {
+        let mut out = Vec::new();
+        for item in text.split(',').map(str::trim).filter(|s| !s.is_empty()) {
+            let v = match item {
+                "2" | "2.0" => FmiVersion::V2,
+                "3" | "3.0" => FmiVersion::V3,
+                _ => {
+                    return Err(format!(
+                        "unknown FMI version {item:?}; expected a comma-separated list of 2 and 3"
+                    ))
+                }
+            };
+            if !out.contains(&v) {
+                out.push(v);
+            }
+        }
+        if out.is_empty() {
+            return Err("no FMI version given; expected 2, 3 or 2,3".into());
+        }
+        out.sort();
+        Ok(out)
+    }
+}
+
+/// FMI 3.0 value references, unique across all types (FMI 2.0's are unique per base type).
+///
+/// They are derived from the FMI 2.0 numbering in this one place, which the FMI 3.0
+/// description writer and the FMI 3.0 C functions both use: the independent variable
+/// `time` that FMI 3.0 requires is value reference 0, and every other variable is its
+/// FMI 2.0 value reference plus the offset of its base type (Real: 1000, Integer and
+/// Enumeration, which share FMI 2.0's Integer numbering: 2000, Boolean: 3000). `build.rs`
+/// checks that no base type has more than [`fmi3_vr::STRIDE`] variables.
+pub mod fmi3_vr {
+    use super::Kind;
+
+    /// The independent variable `time`.
+    pub const TIME: u32 = 0;
+    /// Room for the value references of one base type.
+    pub const STRIDE: u32 = 1000;
+
+    /// The offset of a base type.
+    pub fn offset(kind: Kind) -> u32 {
+        match kind {
+            Kind::Real => STRIDE,
+            Kind::Integer => 2 * STRIDE,
+            Kind::Boolean => 3 * STRIDE,
+        }
+    }
+
+    /// The FMI 3.0 value reference of the FMI 2.0 value reference `vr` of `kind`.
+    pub fn of(kind: Kind, vr: u32) -> u32 {
+        offset(kind) + vr
+    }
+
+    /// The base type and FMI 2.0 value reference of an FMI 3.0 value reference (not `time`).
+    pub fn split(vr: u32) -> Option<(Kind, u32)> {
+        let kind = match vr / STRIDE {
+            1 => Kind::Real,
+            2 => Kind::Integer,
+            3 => Kind::Boolean,
+            _ => return None,
+        };
+        Some((kind, vr % STRIDE))
+    }
+}
+
+/// What an FMI 3.0 value reference names.
+#[derive(Debug, Clone, Copy)]
+pub enum Fmi3Ref {
+    /// The independent variable `time`.
+    Time,
+    /// A variable of the model (with its FMI 2.0 base type and value reference in it).
+    Var(&'static VarMeta),
+}
 
 /// FMI 2.0 base type of a variable (Enumeration is read and written as Integer).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -166,6 +270,30 @@ impl VarMeta {
         Ok(())
     }
 
+    /// The table of FMI 2.0 value references this variable is in.
+    pub fn kind(&self) -> Kind {
+        match self.ty {
+            VarType::Real => Kind::Real,
+            VarType::Integer | VarType::Enumeration => Kind::Integer,
+            VarType::Boolean => Kind::Boolean,
+        }
+    }
+
+    /// The FMI 3.0 value reference (see [`fmi3_vr`]).
+    pub fn fmi3_vr(&self) -> u32 {
+        fmi3_vr::of(self.kind(), self.vr)
+    }
+
+    /// The FMI 3.0 type name: Float64, Int32, Enumeration or Boolean.
+    pub fn fmi3_type(&self) -> &'static str {
+        match self.ty {
+            VarType::Real => "Float64",
+            VarType::Integer => "Int32",
+            VarType::Enumeration => "Enumeration",
+            VarType::Boolean => "Boolean",
+        }
+    }
+
     /// Whether this is a parameter the user may set (causality parameter).
     pub fn is_parameter(&self) -> bool {
         self.causality == Causality::Parameter
@@ -236,6 +364,15 @@ impl ModelMeta {
             Kind::Boolean => self.booleans,
         };
         table.get(vr as usize).map(|&i| &self.variables[i])
+    }
+
+    /// What the FMI 3.0 value reference `vr` names (see [`fmi3_vr`]).
+    pub fn lookup_fmi3(&self, vr: u32) -> Option<Fmi3Ref> {
+        if vr == fmi3_vr::TIME {
+            return Some(Fmi3Ref::Time);
+        }
+        let (kind, vr2) = fmi3_vr::split(vr)?;
+        self.lookup(kind, vr2).map(Fmi3Ref::Var)
     }
 
     /// The variable called `name`.

@@ -13,7 +13,7 @@ use quick_xml::escape::escape;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
-/// Log categories the FMUs understand in `fmi2SetDebugLogging`.
+/// Log categories the FMUs understand in `fmi2SetDebugLogging` and `fmi3SetDebugLogging`.
 pub const LOG_CATEGORIES: [(&str, &str); 4] = [
     ("logStatusError", "Errors: rejected calls and arguments"),
     ("logStatusWarning", "Warnings, e.g. parameters outside a theorem's conditions"),
@@ -56,23 +56,7 @@ pub fn render(
          canGetAndSetFMUstate=\"true\" canSerializeFMUstate=\"true\" providesDirectionalDerivative=\"false\"/>",
         model.model_identifier
     );
-    let used: Vec<&str> = {
-        let mut u: Vec<&str> = model.variables.iter().filter_map(|v| v.unit).collect();
-        u.sort_unstable();
-        u.dedup();
-        u
-    };
-    if !used.is_empty() {
-        s.push_str("  <UnitDefinitions>\n");
-        for unit in UNITS.iter().filter(|u| used.contains(&u.name)) {
-            let _ = write!(s, "    <Unit name=\"{}\"><BaseUnit", e(unit.name));
-            for (b, x) in unit.base {
-                let _ = write!(s, " {b}=\"{x}\"");
-            }
-            s.push_str("/></Unit>\n");
-        }
-        s.push_str("  </UnitDefinitions>\n");
-    }
+    s.push_str(&unit_definitions(model, &[]));
     if !model.enumerations.is_empty() {
         s.push_str("  <TypeDefinitions>\n");
         for en in model.enumerations {
@@ -91,18 +75,7 @@ pub fn render(
         }
         s.push_str("  </TypeDefinitions>\n");
     }
-    s.push_str("  <LogCategories>\n");
-    for (name, desc) in LOG_CATEGORIES {
-        let _ = writeln!(s, "    <Category name=\"{name}\" description=\"{}\"/>", e(desc));
-    }
-    s.push_str("  </LogCategories>\n");
-    if let Some(x) = experiment {
-        let _ = writeln!(
-            s,
-            "  <DefaultExperiment startTime=\"{:?}\" stopTime=\"{:?}\" stepSize=\"{:?}\"/>",
-            x.start_time, x.stop_time, x.step_size
-        );
-    }
+    s.push_str(&log_categories_and_experiment(experiment));
     s.push_str("  <ModelVariables>\n");
     for (i, v) in model.variables.iter().enumerate() {
         let _ = write!(
@@ -156,10 +129,7 @@ pub fn render(
         }
         s.push_str("    </Outputs>\n");
     }
-    let initial: Vec<usize> = indices(model, |v| {
-        matches!(v.causality, Causality::Output | Causality::CalculatedParameter)
-            && matches!(v.initial, Some(Initial::Calculated) | Some(Initial::Approx))
-    });
+    let initial: Vec<usize> = indices(model, is_initial_unknown);
     if !initial.is_empty() {
         s.push_str("    <InitialUnknowns>\n");
         for i in &initial {
@@ -169,6 +139,56 @@ pub fn render(
     }
     s.push_str("  </ModelStructure>\n</fmiModelDescription>\n");
     s
+}
+
+/// `<UnitDefinitions>` with the units the model uses (the same in FMI 2.0 and 3.0).
+/// `extra` names units used besides the model's variables.
+pub(crate) fn unit_definitions(model: &ModelMeta, extra: &[&'static str]) -> String {
+    let e = |t: &str| escape(t).into_owned();
+    let mut s = String::new();
+    let used: Vec<&str> = {
+        let mut u: Vec<&str> =
+            model.variables.iter().filter_map(|v| v.unit).chain(extra.iter().copied()).collect();
+        u.sort_unstable();
+        u.dedup();
+        u
+    };
+    if !used.is_empty() {
+        s.push_str("  <UnitDefinitions>\n");
+        for unit in UNITS.iter().filter(|u| used.contains(&u.name)) {
+            let _ = write!(s, "    <Unit name=\"{}\"><BaseUnit", e(unit.name));
+            for (b, x) in unit.base {
+                let _ = write!(s, " {b}=\"{x}\"");
+            }
+            s.push_str("/></Unit>\n");
+        }
+        s.push_str("  </UnitDefinitions>\n");
+    }
+    s
+}
+
+/// `<LogCategories>` and `<DefaultExperiment>` (the same in FMI 2.0 and 3.0).
+pub(crate) fn log_categories_and_experiment(experiment: Option<DefaultExperiment>) -> String {
+    let mut s = String::from("  <LogCategories>\n");
+    for (name, desc) in LOG_CATEGORIES {
+        let _ = writeln!(s, "    <Category name=\"{name}\" description=\"{}\"/>", escape(desc));
+    }
+    s.push_str("  </LogCategories>\n");
+    if let Some(x) = experiment {
+        let _ = writeln!(
+            s,
+            "  <DefaultExperiment startTime=\"{:?}\" stopTime=\"{:?}\" stepSize=\"{:?}\"/>",
+            x.start_time, x.stop_time, x.step_size
+        );
+    }
+    s
+}
+
+/// Whether `v` is an InitialUnknown: an output or calculated parameter computed in
+/// initialization mode.
+pub(crate) fn is_initial_unknown(v: &super::VarMeta) -> bool {
+    matches!(v.causality, Causality::Output | Causality::CalculatedParameter)
+        && matches!(v.initial, Some(Initial::Calculated) | Some(Initial::Approx))
 }
 
 fn indices(model: &ModelMeta, keep: impl Fn(&super::VarMeta) -> bool) -> Vec<usize> {

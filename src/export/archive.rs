@@ -7,7 +7,7 @@
 //! and renamed into place, so a failure never leaves a partial archive behind.
 
 use crate::description::xml::{render, DefaultExperiment};
-use crate::description::{ModelMeta, Start};
+use crate::description::{xml3, FmiVersion, ModelMeta, Start};
 use crate::fmi2::resources::{StartValues, START_VALUES_FILE};
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -18,7 +18,7 @@ use zip::{CompressionMethod, DateTime, ZipWriter};
 /// One binary to place in the archive.
 #[derive(Debug, Clone)]
 pub struct Binary {
-    /// FMI platform folder, e.g. `linux64` or `win64`.
+    /// Platform folder, e.g. `linux64` or `win64` (FMI 2.0), `x86_64-linux` (FMI 3.0).
     pub platform: &'static str,
     /// File extension of the shared library on that platform (`so`, `dll`).
     pub extension: &'static str,
@@ -29,6 +29,8 @@ pub struct Binary {
 #[derive(Debug, Clone)]
 pub struct ArchiveSpec<'a> {
     pub model: &'static ModelMeta,
+    /// The FMI version of the description (the binaries carry both interfaces).
+    pub version: FmiVersion,
     pub overrides: BTreeMap<String, Start>,
     pub experiment: Option<DefaultExperiment>,
     pub binaries: &'a [Binary],
@@ -77,10 +79,11 @@ pub fn zip_entries(entries: Vec<ZipEntry>) -> Result<Vec<u8>, String> {
 
 /// The archive's bytes.
 pub fn build(spec: &ArchiveSpec) -> Result<Vec<u8>, String> {
-    let mut entries = vec![ZipEntry::deflated(
-        "modelDescription.xml",
-        render(spec.model, &spec.overrides, spec.experiment).into_bytes(),
-    )];
+    let xml = match spec.version {
+        FmiVersion::V2 => render(spec.model, &spec.overrides, spec.experiment),
+        FmiVersion::V3 => xml3::render(spec.model, &spec.overrides, spec.experiment),
+    };
+    let mut entries = vec![ZipEntry::deflated("modelDescription.xml", xml.into_bytes())];
     for b in spec.binaries {
         entries.push(ZipEntry {
             mode: 0o755,

@@ -1,7 +1,8 @@
-//! The exporter: a checked configuration in, one `.fmu` archive per model out, each with
-//! its `documentation/index.html`, the binaries of the requested platforms (linux64, and
-//! win64 when the cross-compiled DLL is there) and, on request, the SSP package of the
-//! closed loop (`WaferStageLoop.ssp`).
+//! The exporter: a checked configuration in, one `.fmu` archive per model and FMI version
+//! out, each with its `documentation/index.html`, the binaries of the requested platforms
+//! (linux64, and win64 when the cross-compiled DLL is there; `x86_64-linux` and
+//! `x86_64-windows` in FMI 3.0 archives) and, on request, the SSP package of the closed
+//! loop (`WaferStageLoop.ssp`, of the FMI 2.0 archives). One binary serves both versions.
 
 pub mod archive;
 pub mod config;
@@ -9,7 +10,7 @@ pub mod ssp;
 
 use crate::description::html;
 use crate::description::xml::DefaultExperiment;
-use crate::description::{ModelMeta, Start};
+use crate::description::{FmiVersion, ModelMeta, Start};
 use crate::fmi2::import_description::Description;
 use crate::master::{LoopFmus, PlantMap};
 use crate::trajectory::{Trajectory, TrajectoryParams};
@@ -83,11 +84,21 @@ impl Platform {
     /// Every platform, in archive order.
     pub const ALL: [Platform; 2] = [Platform::Linux64, Platform::Win64];
 
-    /// The folder under `binaries/`.
+    /// The folder under `binaries/` of an FMI 2.0 archive (the name `--platforms` takes).
     pub fn folder(self) -> &'static str {
         match self {
             Platform::Linux64 => "linux64",
             Platform::Win64 => "win64",
+        }
+    }
+
+    /// The folder under `binaries/` in an archive of FMI `version` (FMI 3.0 names
+    /// platforms by `<arch>-<os>` tuples).
+    pub fn folder_for(self, version: FmiVersion) -> &'static str {
+        match (self, version) {
+            (p, FmiVersion::V2) => p.folder(),
+            (Platform::Linux64, FmiVersion::V3) => "x86_64-linux",
+            (Platform::Win64, FmiVersion::V3) => "x86_64-windows",
         }
     }
 
@@ -205,6 +216,28 @@ pub struct ExportOptions {
     /// Folder of tuned presets (`<controller>.toml`): when it holds the preset of the
     /// exported controller's algorithm, the SSP package gets the tuned variants too.
     pub presets: Option<PathBuf>,
+    /// FMI versions to export (empty: 2.0). One version writes into the output folder,
+    /// both into its sub-folders `fmi2/` and `fmi3/`.
+    pub versions: Vec<FmiVersion>,
+}
+
+impl ExportOptions {
+    /// The versions to export, sorted (2.0 when none was given).
+    pub fn versions(&self) -> Vec<FmiVersion> {
+        let mut v = if self.versions.is_empty() { vec![FmiVersion::V2] } else { self.versions.clone() };
+        v.sort();
+        v.dedup();
+        v
+    }
+}
+
+/// The folder the archives of `version` go to when `versions` are exported into `out`.
+pub fn version_dir(out: &Path, versions: &[FmiVersion], version: FmiVersion) -> PathBuf {
+    if versions.len() > 1 {
+        out.join(version.prefix())
+    } else {
+        out.to_path_buf()
+    }
 }
 
 /// The parameter sets and SSD variants of the package: the controller's gains (the
@@ -331,8 +364,8 @@ pub fn default_experiment(cfg: &Config) -> Result<DefaultExperiment, String> {
     Ok(DefaultExperiment { start_time: 0.0, stop_time: duration, step_size: 1e-3 })
 }
 
-/// Writes one archive per model into `out`, with the linux64 `library`, and returns
-/// their paths.
+/// Writes one FMI 2.0 archive per model into `out`, with the linux64 `library`, and
+/// returns their paths.
 pub fn export(cfg: &Config, library: &Path, out: &Path) -> Result<Vec<PathBuf>, String> {
     let opts =
         ExportOptions { libraries: vec![(Platform::Linux64, library.to_path_buf())], ..Default::default() };
@@ -354,30 +387,51 @@ pub fn export_with(
     if opts.libraries.is_empty() {
         return Err("no platform to export a binary for".into());
     }
-    let mut binaries = Vec::new();
+    let versions = opts.versions();
+    if opts.ssp && !versions.contains(&FmiVersion::V2) {
+        return Err(
+            "--ssp packages the FMI 2.0 archives: add 2 to --fmi-version (e.g. --fmi-version 2,3)".into()
+        );
+    }
+    let mut libraries = Vec::new();
     for (platform, path) in &opts.libraries {
         let bytes = std::fs::read(path)
             .map_err(|e| format!("cannot read the {} library {}: {e}", platform.folder(), path.display()))?;
         platform.check_library(&bytes, path)?;
-        binaries.push(Binary { platform: platform.folder(), extension: platform.extension(), bytes });
+        libraries.push((*platform, bytes));
     }
     let experiment = default_experiment(cfg)?;
     let mut archives = Vec::new();
     let mut built: Vec<(&str, Vec<u8>)> = Vec::new();
-    for model in ModelMeta::all() {
-        let overrides = cfg.of(model.model_identifier);
-        let doc = html::render(model, &overrides, Some(experiment));
-        let spec = ArchiveSpec {
-            model,
-            overrides,
-            experiment: Some(experiment),
-            binaries: &binaries,
-            extra: vec![(html::DOCUMENTATION_FILE.to_string(), doc.into_bytes())],
-        };
-        let bytes = build(&spec)?;
-        built.push((model.model_identifier, bytes.clone()));
-        archives.push((archive_path(out, model), bytes));
+    for &version in &versions {
+        let dir = version_dir(out, &versions, version);
+        let binaries: Vec<Binary> = libraries
+            .iter()
+            .map(|(p, bytes)| Binary {
+                platform: p.folder_for(version),
+                extension: p.extension(),
+                bytes: bytes.clone(),
+            })
+            .collect();
+        for model in ModelMeta::all() {
+            let overrides = cfg.of(model.model_identifier);
+            let doc = html::render_for(model, &overrides, Some(experiment), version);
+            let spec = ArchiveSpec {
+                model,
+                version,
+                overrides,
+                experiment: Some(experiment),
+                binaries: &binaries,
+                extra: vec![(html::DOCUMENTATION_FILE.to_string(), doc.into_bytes())],
+            };
+            let bytes = build(&spec)?;
+            if version == FmiVersion::V2 {
+                built.push((model.model_identifier, bytes.clone()));
+            }
+            archives.push((archive_path(&dir, model), bytes));
+        }
     }
+    let ssp_dir = version_dir(out, &versions, FmiVersion::V2);
     let mut warnings = Vec::new();
     if opts.ssp {
         let component =
@@ -428,10 +482,13 @@ pub fn export_with(
         let package = ssp::Package { components, map, experiment, sets, variants };
         let (bytes, w) = package.build()?;
         warnings.extend(w);
-        archives.push((out.join(ssp::SSP_FILE), bytes));
+        archives.push((ssp_dir.join(ssp::SSP_FILE), bytes));
     }
-    std::fs::create_dir_all(out)
-        .map_err(|e| format!("cannot create the output folder {}: {e}", out.display()))?;
+    for &version in &versions {
+        let dir = version_dir(out, &versions, version);
+        std::fs::create_dir_all(&dir)
+            .map_err(|e| format!("cannot create the output folder {}: {e}", dir.display()))?;
+    }
     for (path, bytes) in &archives {
         write_atomically(path, bytes)?;
     }

@@ -6,6 +6,10 @@
 //! C arrays into slices (a NULL array with n > 0 is refused, n = 0 needs no array), and
 //! converts a refusal into its status and a logged message. Output arguments are written
 //! only when the call succeeds.
+//!
+//! The instance and FMU-state handles, their registries, the boundary and the argument
+//! helpers are shared with the FMI 3.0 functions (`crate::fmi3::api`): a handle records
+//! the version that created it, and each version's functions refuse the other's instances.
 
 #![allow(non_snake_case, clippy::missing_safety_doc)]
 
@@ -14,26 +18,27 @@ use super::logger::{Category, Logger};
 use super::model::Model;
 use super::resources::{resource_dir, StartValues, START_VALUES_FILE};
 use super::types::*;
-use crate::description::{ModelMeta, VarStore};
+use crate::description::{FmiVersion, ModelMeta, VarStore};
 use crate::models::{ControllerModel, PlantModel, TestbedModel, TrajectoryModel};
 use std::any::Any;
 use std::collections::BTreeSet;
 use std::ffi::{CStr, CString};
 use std::os::raw::{c_char, c_int};
 use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::path::Path;
 use std::ptr;
 use std::sync::{Mutex, MutexGuard};
 
-const LIVE: u64 = 0x5746_4d55_4c49_5645; // "WFMULIVE"
-const DEAD: u64 = 0x5746_4d55_4445_4144; // "WFMUDEAD"
+pub(crate) const LIVE: u64 = 0x5746_4d55_4c49_5645; // "WFMULIVE"
+pub(crate) const DEAD: u64 = 0x5746_4d55_4445_4144; // "WFMUDEAD"
 const STATE_LIVE: u64 = 0x5746_4d55_5354_4154; // "WFMUSTAT"
 
-struct Handle {
-    magic: u64,
-    component: Box<dyn Component>,
+pub(crate) struct Handle {
+    pub(crate) magic: u64,
+    pub(crate) component: Box<dyn Component>,
 }
 
-struct StateHandle {
+pub(crate) struct StateHandle {
     magic: u64,
     guid: &'static str,
     snapshot: Box<dyn Any + Send>,
@@ -43,20 +48,20 @@ struct StateHandle {
 /// touches it, so a second `fmi2FreeInstance` of the same pointer is a no-op that reads no
 /// freed memory. (The other functions only check the magic word: a set lookup on every
 /// call would cost more than the call itself.)
-static INSTANCES: Mutex<BTreeSet<usize>> = Mutex::new(BTreeSet::new());
+pub(crate) static INSTANCES: Mutex<BTreeSet<usize>> = Mutex::new(BTreeSet::new());
 /// Addresses of the live FMU states: every FMU-state function looks a state up here before
 /// it touches it, so a state freed before (through another copy of the pointer) is refused
 /// with a message instead of being read or freed twice.
 static STATES: Mutex<BTreeSet<usize>> = Mutex::new(BTreeSet::new());
 
-fn registry(set: &'static Mutex<BTreeSet<usize>>) -> MutexGuard<'static, BTreeSet<usize>> {
+pub(crate) fn registry(set: &'static Mutex<BTreeSet<usize>>) -> MutexGuard<'static, BTreeSet<usize>> {
     // Nothing panics while the lock is held; a poisoned set is still consistent.
     set.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 /// The instance behind `c`, if `c` is one of ours and alive (best effort: a pointer that
 /// was never an instance or was freed cannot always be recognised).
-unsafe fn handle<'a>(c: fmi2Component) -> Option<&'a mut Handle> {
+pub(crate) unsafe fn handle<'a>(c: fmi2Component) -> Option<&'a mut Handle> {
     let h = c as *mut Handle;
     if h.is_null() || (h as usize) % std::mem::align_of::<Handle>() != 0 {
         return None;
@@ -66,7 +71,7 @@ unsafe fn handle<'a>(c: fmi2Component) -> Option<&'a mut Handle> {
     (h.magic == LIVE).then_some(h)
 }
 
-fn status_of(r: CallResult, logger: &Logger) -> fmi2Status {
+pub(crate) fn status_of(r: CallResult, logger: &Logger) -> fmi2Status {
     match r {
         Ok(false) => fmi2Status::fmi2OK,
         Ok(true) => fmi2Status::fmi2Warning,
@@ -80,16 +85,29 @@ fn status_of(r: CallResult, logger: &Logger) -> fmi2Status {
     }
 }
 
-fn panic_text(p: &(dyn Any + Send)) -> String {
+pub(crate) fn panic_text(p: &(dyn Any + Send)) -> String {
     p.downcast_ref::<&str>()
         .map(|s| s.to_string())
         .or_else(|| p.downcast_ref::<String>().cloned())
         .unwrap_or_else(|| "unknown panic".into())
 }
 
-/// The boundary of every function that takes an instance.
+/// The boundary of every FMI 2.0 function that takes an instance.
 fn call(
     c: fmi2Component,
+    function: &'static str,
+    allowed: u8,
+    f: impl FnOnce(&mut dyn Component) -> CallResult,
+) -> fmi2Status {
+    call_as(c, FmiVersion::V2, function, allowed, f)
+}
+
+/// The boundary of every function of FMI `version` that takes an instance: refuses an
+/// instance of the other version, checks the state, runs `f` catching panics, logs a
+/// refusal. An FMI 3.0 instance enters Terminated when a call fails (FMI 3.0, 2.3.1).
+pub(crate) fn call_as(
+    c: fmi2Component,
+    version: FmiVersion,
     function: &'static str,
     allowed: u8,
     f: impl FnOnce(&mut dyn Component) -> CallResult,
@@ -98,20 +116,41 @@ fn call(
     let Some(h) = (unsafe { handle(c) }) else { return fmi2Status::fmi2Error };
     let component: &mut dyn Component = &mut *h.component;
     let result = catch_unwind(AssertUnwindSafe(|| {
+        if component.version() != version {
+            let other = component.version();
+            return Err(Refusal::error(format!(
+                "{function}: this instance was created by the FMI {} interface ({}...); use its {} functions",
+                other.text(),
+                match other {
+                    FmiVersion::V2 => "fmi2Instantiate",
+                    FmiVersion::V3 => "fmi3InstantiateCoSimulation",
+                },
+                other.prefix()
+            )));
+        }
         component.check_state(function, allowed)?;
         f(component)
     }));
-    match result {
+    let status = match result {
         Ok(r) => status_of(r, h.component.logger()),
         Err(p) => {
             let msg = format!("{function}: internal error ({}); please report it", panic_text(&*p));
             h.component.logger().log(Category::Error, &msg);
             fmi2Status::fmi2Error
         }
+    };
+    if status >= fmi2Status::fmi2Error && h.component.version() == version {
+        h.component.enter_terminated();
     }
+    status
 }
 
-unsafe fn slice<'a, T>(p: *const T, n: usize, function: &str, what: &str) -> Result<&'a [T], Refusal> {
+pub(crate) unsafe fn slice<'a, T>(
+    p: *const T,
+    n: usize,
+    function: &str,
+    what: &str,
+) -> Result<&'a [T], Refusal> {
     if n == 0 {
         Ok(&[])
     } else if p.is_null() {
@@ -122,7 +161,12 @@ unsafe fn slice<'a, T>(p: *const T, n: usize, function: &str, what: &str) -> Res
     }
 }
 
-unsafe fn slice_mut<'a, T>(p: *mut T, n: usize, function: &str, what: &str) -> Result<&'a mut [T], Refusal> {
+pub(crate) unsafe fn slice_mut<'a, T>(
+    p: *mut T,
+    n: usize,
+    function: &str,
+    what: &str,
+) -> Result<&'a mut [T], Refusal> {
     if n == 0 {
         Ok(&mut [])
     } else if p.is_null() {
@@ -134,7 +178,7 @@ unsafe fn slice_mut<'a, T>(p: *mut T, n: usize, function: &str, what: &str) -> R
 }
 
 /// A C string argument: `Ok(None)` for NULL, `Err` when it is not UTF-8.
-unsafe fn c_str<'a>(p: fmi2String, what: &str) -> Result<Option<&'a str>, String> {
+pub(crate) unsafe fn c_str<'a>(p: fmi2String, what: &str) -> Result<Option<&'a str>, String> {
     if p.is_null() {
         Ok(None)
     } else {
@@ -143,7 +187,7 @@ unsafe fn c_str<'a>(p: fmi2String, what: &str) -> Result<Option<&'a str>, String
     }
 }
 
-fn null(function: &str, what: &str) -> Refusal {
+pub(crate) fn null(function: &str, what: &str) -> Refusal {
     Refusal::error(format!("{function}: {what} is NULL"))
 }
 
@@ -184,12 +228,86 @@ pub unsafe extern "C" fn fmi2SetDebugLogging(
 
 // ---------------------------------------------------------------- life cycle
 
-fn create<M: Model>(logger: Logger, start: &StartValues) -> Result<Box<dyn Component>, String> {
+fn create<M: Model>(
+    logger: Logger,
+    start: &StartValues,
+    version: FmiVersion,
+) -> Result<Box<dyn Component>, String> {
     let mut vars = M::Vars::default();
     for (name, value) in &start.values {
         vars.set_start(name, *value)?;
     }
-    Ok(Box::new(Instance::<M>::new(logger, vars)))
+    Ok(Box::new(Instance::<M>::for_version(logger, vars, version)))
+}
+
+/// The start values in the resource folder `dir` (the compiled ones without a folder or
+/// without the file).
+pub(crate) fn start_values(
+    meta: &ModelMeta,
+    dir: Option<&Path>,
+    logger: &Logger,
+) -> Result<StartValues, String> {
+    let Some(dir) = dir else {
+        logger.log(Category::Events, "no resource location: using the compiled start values");
+        return Ok(StartValues::default());
+    };
+    let file = dir.join(START_VALUES_FILE);
+    match std::fs::read_to_string(&file) {
+        Ok(text) => StartValues::parse(meta, &text).map_err(|e| format!("{}: {e}", file.display())),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            logger.log(
+                Category::Events,
+                &format!("{} not found: using the compiled start values", file.display()),
+            );
+            Ok(StartValues::default())
+        }
+        Err(e) => Err(format!("cannot read {}: {e}", file.display())),
+    }
+}
+
+/// A new instance of the model `meta` serving FMI `version`.
+pub(crate) fn create_instance(
+    meta: &ModelMeta,
+    logger: Logger,
+    start: &StartValues,
+    version: FmiVersion,
+) -> Result<Box<dyn Component>, String> {
+    let id = meta.model_identifier;
+    if id == <ControllerModel as Model>::Vars::meta().model_identifier {
+        create::<ControllerModel>(logger, start, version)
+    } else if id == <PlantModel as Model>::Vars::meta().model_identifier {
+        create::<PlantModel>(logger, start, version)
+    } else if id == <TestbedModel as Model>::Vars::meta().model_identifier {
+        create::<TestbedModel>(logger, start, version)
+    } else {
+        create::<TrajectoryModel>(logger, start, version)
+    }
+}
+
+/// Boxes an instance into a registered handle.
+pub(crate) fn register(component: Box<dyn Component>) -> fmi2Component {
+    let c = Box::into_raw(Box::new(Handle { magic: LIVE, component }));
+    registry(&INSTANCES).insert(c as usize);
+    c as fmi2Component
+}
+
+/// Frees a handle made by [`register`]; a pointer freed before or never ours is ignored.
+pub(crate) unsafe fn unregister(c: fmi2Component) {
+    // Freed before (or never ours): do not touch it.
+    if !registry(&INSTANCES).remove(&(c as usize)) {
+        return;
+    }
+    // SAFETY: see `handle`.
+    if unsafe { handle(c) }.is_none() {
+        return;
+    }
+    let _ = catch_unwind(AssertUnwindSafe(|| {
+        // SAFETY: a live handle created by Box::into_raw in `register`.
+        let mut h = unsafe { Box::from_raw(c as *mut Handle) };
+        h.magic = DEAD;
+        h.component.logger().log(Category::Events, "freed");
+        drop(h);
+    }));
 }
 
 fn instantiate(
@@ -237,43 +355,19 @@ fn instantiate(
         Ok(l) => l,
         Err(e) => return fail(e),
     };
-    let start = match location {
-        None | Some("") => {
-            logger.log(Category::Events, "no resource location: using the compiled start values");
-            StartValues::default()
-        }
-        Some(uri) => {
-            let dir = match resource_dir(uri) {
-                Ok(d) => d,
-                Err(e) => return fail(e),
-            };
-            let file = dir.join(START_VALUES_FILE);
-            match std::fs::read_to_string(&file) {
-                Ok(text) => match StartValues::parse(meta, &text) {
-                    Ok(s) => s,
-                    Err(e) => return fail(format!("{}: {e}", file.display())),
-                },
-                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
-                    logger.log(
-                        Category::Events,
-                        &format!("{} not found: using the compiled start values", file.display()),
-                    );
-                    StartValues::default()
-                }
-                Err(e) => return fail(format!("cannot read {}: {e}", file.display())),
-            }
-        }
+    let dir = match location {
+        None | Some("") => None,
+        Some(uri) => match resource_dir(uri) {
+            Ok(d) => Some(d),
+            Err(e) => return fail(e),
+        },
+    };
+    let start = match start_values(meta, dir.as_deref(), &logger) {
+        Ok(s) => s,
+        Err(e) => return fail(e),
     };
     let id = meta.model_identifier;
-    let created = if id == <ControllerModel as Model>::Vars::meta().model_identifier {
-        create::<ControllerModel>(logger, &start)
-    } else if id == <PlantModel as Model>::Vars::meta().model_identifier {
-        create::<PlantModel>(logger, &start)
-    } else if id == <TestbedModel as Model>::Vars::meta().model_identifier {
-        create::<TestbedModel>(logger, &start)
-    } else {
-        create::<TrajectoryModel>(logger, &start)
-    };
+    let created = create_instance(meta, logger, &start, FmiVersion::V2);
     match created {
         Ok(c) => {
             c.logger().log(Category::Events, &format!("instantiated {id}"));
@@ -312,32 +406,15 @@ pub unsafe extern "C" fn fmi2Instantiate(
         instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, &functions, loggingOn != FMI2_FALSE)
     }));
     match r {
-        Ok(Some(component)) => {
-            let c = Box::into_raw(Box::new(Handle { magic: LIVE, component }));
-            registry(&INSTANCES).insert(c as usize);
-            c as fmi2Component
-        }
+        Ok(Some(component)) => register(component),
         _ => ptr::null_mut(),
     }
 }
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi2FreeInstance(c: fmi2Component) {
-    // Freed before (or never ours): do not touch it.
-    if !registry(&INSTANCES).remove(&(c as usize)) {
-        return;
-    }
-    // SAFETY: see `handle`.
-    if unsafe { handle(c) }.is_none() {
-        return;
-    }
-    let _ = catch_unwind(AssertUnwindSafe(|| {
-        // SAFETY: a live handle created by Box::into_raw in fmi2Instantiate.
-        let mut h = unsafe { Box::from_raw(c as *mut Handle) };
-        h.magic = DEAD;
-        h.component.logger().log(Category::Events, "freed");
-        drop(h);
-    }));
+    // SAFETY: `unregister` touches only registered handles.
+    unsafe { unregister(c) }
 }
 
 #[no_mangle]
@@ -457,18 +534,24 @@ pub unsafe extern "C" fn fmi2SetString(
 
 // ---------------------------------------------------------------- FMU state
 
-unsafe fn state_handle<'a>(
+/// The live FMU state behind `s`, taken from the model with `guid`.
+pub(crate) unsafe fn state_handle_as<'a>(
     s: fmi2FMUstate,
+    version: FmiVersion,
     function: &str,
     guid: &str,
 ) -> Result<&'a mut StateHandle, Refusal> {
+    let (get, deserialize) = match version {
+        FmiVersion::V2 => ("fmi2GetFMUstate", "fmi2DeSerializeFMUstate"),
+        FmiVersion::V3 => ("fmi3GetFMUState", "fmi3DeserializeFMUState"),
+    };
     let p = s as *mut StateHandle;
     if p.is_null() {
         return Err(null(function, "FMUstate"));
     }
     if !registry(&STATES).contains(&(p as usize)) {
         return Err(Refusal::error(format!(
-            "{function}: FMUstate is not a live state of this FMU (freed already, or never returned by fmi2GetFMUstate or fmi2DeSerializeFMUstate)"
+            "{function}: FMUstate is not a live state of this FMU (freed already, or never returned by {get} or {deserialize})"
         )));
     }
     // SAFETY: a live state created by `put_state` (registered there, unregistered when freed).
@@ -485,9 +568,11 @@ unsafe fn state_handle<'a>(
     Ok(h)
 }
 
-/// Stores `snapshot` in `*out`: a new state when `*out` is NULL, else in place.
-unsafe fn put_state(
+/// Stores `snapshot` in `*out`: a new state when `*out` is NULL, else in place (FMI
+/// `version` names the functions in messages).
+pub(crate) unsafe fn put_state_as(
     out: *mut fmi2FMUstate,
+    version: FmiVersion,
     guid: &'static str,
     snapshot: Box<dyn Any + Send>,
     function: &str,
@@ -499,50 +584,140 @@ unsafe fn put_state(
         registry(&STATES).insert(h as usize);
         unsafe { *out = h as fmi2FMUstate };
     } else {
-        let h = unsafe { state_handle(current, function, guid)? };
+        let h = unsafe { state_handle_as(current, version, function, guid)? };
         h.snapshot = snapshot;
     }
     Ok(false)
 }
 
-#[no_mangle]
-pub unsafe extern "C" fn fmi2GetFMUstate(c: fmi2Component, FMUstate: *mut fmi2FMUstate) -> fmi2Status {
-    call(c, "fmi2GetFMUstate", mask::FMU_STATE, |i| {
-        if FMUstate.is_null() {
-            return Err(null("fmi2GetFMUstate", "FMUstate"));
+/// The FMU-state functions of both versions, on an instance that passed the boundary.
+/// `names` are the version's function names: get, set, free, size, serialize, deserialize.
+pub(crate) mod fmu_state {
+    use super::*;
+
+    fn f(version: FmiVersion, fmi2: &'static str) -> &'static str {
+        crate::fmi2::instance::function_name(version, fmi2)
+    }
+
+    pub(crate) unsafe fn get(
+        i: &mut dyn Component,
+        version: FmiVersion,
+        out: *mut fmi2FMUstate,
+    ) -> CallResult {
+        let name = f(version, "fmi2GetFMUstate");
+        if out.is_null() {
+            return Err(null(name, if version == FmiVersion::V2 { "FMUstate" } else { "FMUState" }));
         }
         let snap = i.snapshot();
-        unsafe { put_state(FMUstate, i.meta().guid, snap, "fmi2GetFMUstate") }
-    })
+        unsafe { put_state_as(out, version, i.meta().guid, snap, name) }
+    }
+
+    pub(crate) unsafe fn set(i: &mut dyn Component, version: FmiVersion, state: fmi2FMUstate) -> CallResult {
+        let name = f(version, "fmi2SetFMUstate");
+        let h = unsafe { state_handle_as(state, version, name, i.meta().guid)? };
+        i.restore(&*h.snapshot)
+    }
+
+    pub(crate) unsafe fn free(
+        i: &mut dyn Component,
+        version: FmiVersion,
+        name: &'static str,
+        state: *mut fmi2FMUstate,
+    ) -> CallResult {
+        let what = if version == FmiVersion::V2 { "FMUstate" } else { "FMUState" };
+        if state.is_null() {
+            return Err(null(name, what));
+        }
+        let s = unsafe { *state };
+        if s.is_null() {
+            return Ok(false);
+        }
+        let h = unsafe { state_handle_as(s, version, name, i.meta().guid)? };
+        if !registry(&STATES).remove(&(s as usize)) {
+            return Err(Refusal::error(format!("{name}: {what} was freed already")));
+        }
+        h.magic = DEAD;
+        // SAFETY: a live state created by Box::into_raw in put_state_as.
+        drop(unsafe { Box::from_raw(h as *mut StateHandle) });
+        unsafe { *state = ptr::null_mut() };
+        Ok(false)
+    }
+
+    pub(crate) unsafe fn size(
+        i: &mut dyn Component,
+        version: FmiVersion,
+        name: &'static str,
+        state: fmi2FMUstate,
+        size: *mut usize,
+    ) -> CallResult {
+        if size.is_null() {
+            return Err(null(name, "size"));
+        }
+        let h = unsafe { state_handle_as(state, version, name, i.meta().guid)? };
+        let bytes = i.serialize(&*h.snapshot)?;
+        unsafe { *size = bytes.len() };
+        Ok(false)
+    }
+
+    pub(crate) unsafe fn serialize(
+        i: &mut dyn Component,
+        version: FmiVersion,
+        name: &'static str,
+        size_function: &str,
+        state: fmi2FMUstate,
+        out: *mut u8,
+        size: usize,
+    ) -> CallResult {
+        if out.is_null() {
+            return Err(null(name, "serializedState"));
+        }
+        let h = unsafe { state_handle_as(state, version, name, i.meta().guid)? };
+        let bytes = i.serialize(&*h.snapshot)?;
+        if size < bytes.len() {
+            return Err(Refusal::error(format!(
+                "{name}: the buffer holds {size} bytes; the state needs {} (ask {size_function})",
+                bytes.len()
+            )));
+        }
+        let out = unsafe { slice_mut(out, bytes.len(), name, "serializedState")? };
+        out.copy_from_slice(&bytes);
+        Ok(false)
+    }
+
+    pub(crate) unsafe fn deserialize(
+        i: &mut dyn Component,
+        version: FmiVersion,
+        bytes: *const u8,
+        size: usize,
+        state: *mut fmi2FMUstate,
+    ) -> CallResult {
+        let name = f(version, "fmi2DeSerializeFMUstate");
+        if bytes.is_null() {
+            return Err(null(name, "serializedState"));
+        }
+        if state.is_null() {
+            return Err(null(name, if version == FmiVersion::V2 { "FMUstate" } else { "FMUState" }));
+        }
+        let bytes = unsafe { slice(bytes, size, name, "serializedState")? };
+        let snap = i.deserialize(bytes)?;
+        unsafe { put_state_as(state, version, i.meta().guid, snap, name) }
+    }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetFMUstate(c: fmi2Component, FMUstate: *mut fmi2FMUstate) -> fmi2Status {
+    call(c, "fmi2GetFMUstate", mask::FMU_STATE, |i| unsafe { fmu_state::get(i, FmiVersion::V2, FMUstate) })
 }
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi2SetFMUstate(c: fmi2Component, FMUstate: fmi2FMUstate) -> fmi2Status {
-    call(c, "fmi2SetFMUstate", mask::FMU_STATE, |i| {
-        let h = unsafe { state_handle(FMUstate, "fmi2SetFMUstate", i.meta().guid)? };
-        i.restore(&*h.snapshot)
-    })
+    call(c, "fmi2SetFMUstate", mask::FMU_STATE, |i| unsafe { fmu_state::set(i, FmiVersion::V2, FMUstate) })
 }
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi2FreeFMUstate(c: fmi2Component, FMUstate: *mut fmi2FMUstate) -> fmi2Status {
-    call(c, "fmi2FreeFMUstate", mask::FMU_STATE, |i| {
-        if FMUstate.is_null() {
-            return Err(null("fmi2FreeFMUstate", "FMUstate"));
-        }
-        let s = unsafe { *FMUstate };
-        if s.is_null() {
-            return Ok(false);
-        }
-        let h = unsafe { state_handle(s, "fmi2FreeFMUstate", i.meta().guid)? };
-        if !registry(&STATES).remove(&(s as usize)) {
-            return Err(Refusal::error("fmi2FreeFMUstate: FMUstate was freed already"));
-        }
-        h.magic = DEAD;
-        // SAFETY: a live state created by Box::into_raw in put_state.
-        drop(unsafe { Box::from_raw(h as *mut StateHandle) });
-        unsafe { *FMUstate = ptr::null_mut() };
-        Ok(false)
+    call(c, "fmi2FreeFMUstate", mask::FMU_STATE, |i| unsafe {
+        fmu_state::free(i, FmiVersion::V2, "fmi2FreeFMUstate", FMUstate)
     })
 }
 
@@ -552,15 +727,8 @@ pub unsafe extern "C" fn fmi2SerializedFMUstateSize(
     FMUstate: fmi2FMUstate,
     size: *mut usize,
 ) -> fmi2Status {
-    call(c, "fmi2SerializedFMUstateSize", mask::FMU_STATE, |i| {
-        let f = "fmi2SerializedFMUstateSize";
-        if size.is_null() {
-            return Err(null(f, "size"));
-        }
-        let h = unsafe { state_handle(FMUstate, f, i.meta().guid)? };
-        let bytes = i.serialize(&*h.snapshot)?;
-        unsafe { *size = bytes.len() };
-        Ok(false)
+    call(c, "fmi2SerializedFMUstateSize", mask::FMU_STATE, |i| unsafe {
+        fmu_state::size(i, FmiVersion::V2, "fmi2SerializedFMUstateSize", FMUstate, size)
     })
 }
 
@@ -571,22 +739,16 @@ pub unsafe extern "C" fn fmi2SerializeFMUstate(
     serializedState: *mut fmi2Byte,
     size: usize,
 ) -> fmi2Status {
-    call(c, "fmi2SerializeFMUstate", mask::FMU_STATE, |i| {
-        let f = "fmi2SerializeFMUstate";
-        if serializedState.is_null() {
-            return Err(null(f, "serializedState"));
-        }
-        let h = unsafe { state_handle(FMUstate, f, i.meta().guid)? };
-        let bytes = i.serialize(&*h.snapshot)?;
-        if size < bytes.len() {
-            return Err(Refusal::error(format!(
-                "{f}: the buffer holds {size} bytes; the state needs {} (ask fmi2SerializedFMUstateSize)",
-                bytes.len()
-            )));
-        }
-        let out = unsafe { slice_mut(serializedState as *mut u8, bytes.len(), f, "serializedState")? };
-        out.copy_from_slice(&bytes);
-        Ok(false)
+    call(c, "fmi2SerializeFMUstate", mask::FMU_STATE, |i| unsafe {
+        fmu_state::serialize(
+            i,
+            FmiVersion::V2,
+            "fmi2SerializeFMUstate",
+            "fmi2SerializedFMUstateSize",
+            FMUstate,
+            serializedState as *mut u8,
+            size,
+        )
     })
 }
 
@@ -597,17 +759,8 @@ pub unsafe extern "C" fn fmi2DeSerializeFMUstate(
     size: usize,
     FMUstate: *mut fmi2FMUstate,
 ) -> fmi2Status {
-    call(c, "fmi2DeSerializeFMUstate", mask::FMU_STATE, |i| {
-        let f = "fmi2DeSerializeFMUstate";
-        if serializedState.is_null() {
-            return Err(null(f, "serializedState"));
-        }
-        if FMUstate.is_null() {
-            return Err(null(f, "FMUstate"));
-        }
-        let bytes = unsafe { slice(serializedState as *const u8, size, f, "serializedState")? };
-        let snap = i.deserialize(bytes)?;
-        unsafe { put_state(FMUstate, i.meta().guid, snap, f) }
+    call(c, "fmi2DeSerializeFMUstate", mask::FMU_STATE, |i| unsafe {
+        fmu_state::deserialize(i, FmiVersion::V2, serializedState as *const u8, size, FMUstate)
     })
 }
 

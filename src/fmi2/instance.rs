@@ -1,11 +1,15 @@
-//! The generic instance: FMI 2.0 Co-Simulation state machine, argument checks and the
-//! variable store, shared by every model. Safe Rust; `api.rs` turns C arguments into the
-//! slices used here.
+//! The generic instance: the Co-Simulation state machine, argument checks and the
+//! variable store, shared by every model and by both FMI versions (an instance knows which
+//! one it serves, for the names in its messages and the few rules that differ). Safe Rust;
+//! `api.rs` (and `crate::fmi3::api`) turn C arguments into the slices used here.
 
 use super::logger::{Category, Logger};
 use super::model::Model;
 use super::state;
-use crate::description::{Causality, Initial, Kind, ModelMeta, VarMeta, VarStore, Variability};
+use crate::description::{
+    fmi3_vr, Causality, Fmi3Ref, FmiVersion, Initial, Kind, ModelMeta, VarMeta, VarStore, VarType,
+    Variability,
+};
 use serde::{Deserialize, Serialize};
 use std::any::Any;
 
@@ -21,15 +25,36 @@ pub enum FsmState {
 }
 
 impl FsmState {
-    fn name(self) -> &'static str {
-        match self {
-            FsmState::Instantiated => "Instantiated",
-            FsmState::InitializationMode => "InitializationMode",
-            FsmState::StepComplete => "StepComplete",
-            FsmState::StepFailed => "StepFailed",
-            FsmState::Terminated => "Terminated",
-            FsmState::Error => "Error",
+    /// The state's name in the standard of `version` (FMI 3.0 calls StepComplete Step Mode
+    /// and StepFailed Step Discarded).
+    fn name(self, version: FmiVersion) -> &'static str {
+        match (self, version) {
+            (FsmState::Instantiated, _) => "Instantiated",
+            (FsmState::InitializationMode, _) => "InitializationMode",
+            (FsmState::StepComplete, FmiVersion::V2) => "StepComplete",
+            (FsmState::StepComplete, FmiVersion::V3) => "StepMode",
+            (FsmState::StepFailed, FmiVersion::V2) => "StepFailed",
+            (FsmState::StepFailed, FmiVersion::V3) => "StepDiscarded",
+            (FsmState::Terminated, _) => "Terminated",
+            (FsmState::Error, _) => "Error",
         }
+    }
+}
+
+/// The FMI 3.0 name of an FMI 2.0 function whose checks both versions share.
+pub fn function_name(version: FmiVersion, fmi2: &'static str) -> &'static str {
+    if version == FmiVersion::V2 {
+        return fmi2;
+    }
+    match fmi2 {
+        "fmi2SetupExperiment" | "fmi2EnterInitializationMode" => "fmi3EnterInitializationMode",
+        "fmi2ExitInitializationMode" => "fmi3ExitInitializationMode",
+        "fmi2DoStep" => "fmi3DoStep",
+        "fmi2Reset" => "fmi3Reset",
+        "fmi2GetFMUstate" => "fmi3GetFMUState",
+        "fmi2SetFMUstate" => "fmi3SetFMUState",
+        "fmi2DeSerializeFMUstate" => "fmi3DeserializeFMUState",
+        other => other,
     }
 }
 
@@ -60,6 +85,11 @@ pub mod mask {
     /// fmi2CancelStep is only allowed while an asynchronous step is in progress, which a
     /// synchronous slave never has.
     pub const CANCEL_STEP: u8 = 0;
+
+    /// FMI 3.0 (section 2.3): getters also serve the start values in Instantiated.
+    pub const GET3: u8 = GET | Instantiated as u8;
+    /// Functions of modes this FMU never enters (Event Mode, Configuration Mode, ...).
+    pub const NEVER: u8 = 0;
 }
 
 /// A refused call: the status to return and the message to log.
@@ -120,6 +150,28 @@ pub trait Component {
     fn set_boolean(&mut self, vr: &[u32], values: &[i32]) -> CallResult;
     /// Checks value references for String access (no model has String variables).
     fn check_string_refs(&self, function: &str, vr: &[u32]) -> CallResult;
+    /// The FMI version this instance serves.
+    fn version(&self) -> FmiVersion;
+    /// FMI 3.0 (section 2.3.1): a call that returned fmi3Error leaves the instance in
+    /// Terminated.
+    fn enter_terminated(&mut self);
+    /// FMI 3.0 getters and setters by FMI 3.0 value reference ([`fmi3_vr`]); `time` (value
+    /// reference 0) is read through Float64. Enumerations go through Int64.
+    fn get_float64(&mut self, function: &str, vr: &[u32], out: &mut [f64]) -> CallResult;
+    fn set_float64(&mut self, function: &str, vr: &[u32], values: &[f64]) -> CallResult;
+    fn get_int32(&mut self, function: &str, vr: &[u32], out: &mut [i32]) -> CallResult;
+    fn set_int32(&mut self, function: &str, vr: &[u32], values: &[i32]) -> CallResult;
+    fn get_int64(&mut self, function: &str, vr: &[u32], out: &mut [i64]) -> CallResult;
+    fn set_int64(&mut self, function: &str, vr: &[u32], values: &[i64]) -> CallResult;
+    /// fmi3Boolean is a C `bool`: one byte, written as 0 or 1, read as "non-zero is true".
+    fn get_boolean3(&mut self, function: &str, vr: &[u32], out: &mut [u8]) -> CallResult;
+    fn set_boolean3(&mut self, function: &str, vr: &[u32], values: &[u8]) -> CallResult;
+    /// Refuses value references for an FMI 3.0 type none of the models has (`type_name`:
+    /// Float32, Int8, ..., String, Binary, Clock); no references is a successful no-op.
+    fn check_fmi3_refs(&self, function: &str, type_name: &str, vr: &[u32]) -> CallResult;
+    /// The number of variables the FMI 3.0 value reference `vr` depends on in the current
+    /// state (fmi3GetNumberOfVariableDependencies).
+    fn dependencies(&self, function: &str, vr: u32) -> Result<usize, Refusal>;
     fn do_step(&mut self, t: f64, h: f64) -> CallResult;
     fn time(&self) -> f64;
     fn snapshot(&self) -> Box<dyn Any + Send>;
@@ -131,6 +183,7 @@ pub trait Component {
 /// One instance of model `M`.
 pub struct Instance<M: Model> {
     logger: Logger,
+    version: FmiVersion,
     /// Start values (the description's, overridden by the archive's resources): what
     /// `fmi2Reset` returns to.
     start_vars: M::Vars,
@@ -139,6 +192,11 @@ pub struct Instance<M: Model> {
 
 impl<M: Model> Instance<M> {
     pub fn new(logger: Logger, start_vars: M::Vars) -> Self {
+        Self::for_version(logger, start_vars, FmiVersion::V2)
+    }
+
+    /// An instance serving the FMI `version`.
+    pub fn for_version(logger: Logger, start_vars: M::Vars, version: FmiVersion) -> Self {
         let s = Snapshot {
             fsm: FsmState::Instantiated,
             time: 0.0,
@@ -148,7 +206,7 @@ impl<M: Model> Instance<M> {
             model: None,
             dirty: true,
         };
-        Instance { logger, start_vars, s }
+        Instance { logger, version, start_vars, s }
     }
 
     fn meta_of() -> &'static ModelMeta {
@@ -226,12 +284,17 @@ impl<M: Model> Instance<M> {
         }
         let why = match (v.causality, v.variability) {
             (_, Variability::Constant) => "it is a constant".to_string(),
-            (Causality::Parameter, Variability::Fixed) => {
-                "it is a fixed parameter, settable only before fmi2ExitInitializationMode".to_string()
-            }
+            (Causality::Parameter, Variability::Fixed) => format!(
+                "it is a fixed parameter, settable only before {}",
+                self.n("fmi2ExitInitializationMode")
+            ),
             (c, _) => format!("its causality is {}", c.name()),
         };
-        Err(Refusal::error(format!("{function}: {} cannot be set in state {}: {why}", v.name, fsm.name())))
+        Err(Refusal::error(format!(
+            "{function}: {} cannot be set in state {}: {why}",
+            v.name,
+            fsm.name(self.version)
+        )))
     }
 
     fn check_real_value(&self, function: &str, v: &VarMeta, x: f64) -> Result<(), Refusal> {
@@ -295,6 +358,116 @@ impl<M: Model> Instance<M> {
         Ok(false)
     }
 
+    fn n(&self, fmi2: &'static str) -> &'static str {
+        function_name(self.version, fmi2)
+    }
+
+    /// The valid FMI 3.0 value references, in words.
+    fn fmi3_ranges() -> String {
+        let meta = Self::meta_of();
+        let mut parts = vec![format!("{} (time)", fmi3_vr::TIME)];
+        for (kind, n, what) in [
+            (Kind::Real, meta.reals.len(), "Float64"),
+            (Kind::Integer, meta.integers.len(), "Int32 and Enumeration"),
+            (Kind::Boolean, meta.booleans.len(), "Boolean"),
+        ] {
+            if n > 0 {
+                let first = fmi3_vr::of(kind, 0);
+                parts.push(format!("{first} to {} ({what})", first + n as u32 - 1));
+            }
+        }
+        parts.join(", ")
+    }
+
+    /// Resolves an FMI 3.0 value reference for `function`, which accepts variables of
+    /// type `ty` (and `time` when `ty` is Real).
+    fn resolve3(function: &str, vr: u32, ty: VarType) -> Result<Fmi3Ref, Refusal> {
+        let meta = Self::meta_of();
+        let r = meta.lookup_fmi3(vr).ok_or_else(|| {
+            Refusal::error(format!(
+                "{function}: unknown value reference {vr}; {} has value references {}",
+                meta.model_identifier,
+                Self::fmi3_ranges()
+            ))
+        })?;
+        match r {
+            Fmi3Ref::Time if ty == VarType::Real => Ok(r),
+            Fmi3Ref::Time => Err(Refusal::error(format!(
+                "{function}: value reference {vr} is time, the independent variable, a Float64 variable; use fmi3GetFloat64"
+            ))),
+            Fmi3Ref::Var(v) if v.ty == ty => Ok(r),
+            Fmi3Ref::Var(v) => Err(Refusal::error(format!(
+                "{function}: value reference {vr} is {}, a{} {} variable; use fmi3Get{t} or fmi3Set{t}",
+                v.name,
+                if v.ty == VarType::Enumeration { "n" } else { "" },
+                v.fmi3_type(),
+                t = match v.ty {
+                    VarType::Enumeration => "Int64",
+                    _ => v.fmi3_type(),
+                }
+            ))),
+        }
+    }
+
+    fn get3<T: Copy>(
+        &mut self,
+        function: &str,
+        ty: VarType,
+        vr: &[u32],
+        out: &mut [T],
+        time: impl Fn(f64) -> T,
+        load: impl Fn(&M::Vars, u32) -> Option<T>,
+    ) -> CallResult {
+        self.refresh(function)?;
+        for &r in vr {
+            Self::resolve3(function, r, ty)?;
+        }
+        let meta = Self::meta_of();
+        for (o, &r) in out.iter_mut().zip(vr) {
+            match meta.lookup_fmi3(r) {
+                Some(Fmi3Ref::Time) => *o = time(self.s.time),
+                Some(Fmi3Ref::Var(v)) => {
+                    if let Some(x) = load(&self.s.vars, v.vr) {
+                        *o = x;
+                    }
+                }
+                None => {}
+            }
+        }
+        Ok(false)
+    }
+
+    fn set3<T: Copy>(
+        &mut self,
+        function: &str,
+        ty: VarType,
+        vr: &[u32],
+        values: &[T],
+        check: impl Fn(&Self, &VarMeta, T) -> Result<(), Refusal>,
+        store: impl Fn(&mut M::Vars, u32, T) -> bool,
+    ) -> CallResult {
+        // Check everything first: a refused call changes nothing.
+        for (&r, &x) in vr.iter().zip(values) {
+            let v = match Self::resolve3(function, r, ty)? {
+                Fmi3Ref::Var(v) => v,
+                Fmi3Ref::Time => {
+                    return Err(Refusal::error(format!(
+                        "{function}: value reference {r} is time, the independent variable; it cannot be set (fmi3EnterInitializationMode and fmi3DoStep advance it)"
+                    )))
+                }
+            };
+            self.check_settable(function, v)?;
+            check(self, v, x)?;
+        }
+        let meta = Self::meta_of();
+        for (&r, &x) in vr.iter().zip(values) {
+            if let Some(Fmi3Ref::Var(v)) = meta.lookup_fmi3(r) {
+                store(&mut self.s.vars, v.vr, x);
+            }
+        }
+        self.after_set()
+    }
+
     fn log_warnings(&self, warnings: &[String]) -> bool {
         for w in warnings {
             self.logger.log(Category::Warning, w);
@@ -330,11 +503,11 @@ impl<M: Model> Component for Instance<M> {
         ]
         .into_iter()
         .filter(|s| allowed & *s as u8 != 0)
-        .map(FsmState::name)
+        .map(|s| s.name(self.version))
         .collect();
         Err(Refusal::error(format!(
             "{function} must not be called in state {}; allowed in: {}",
-            self.s.fsm.name(),
+            self.s.fsm.name(self.version),
             if expected.is_empty() {
                 "none (not supported by this slave)".to_string()
             } else {
@@ -344,20 +517,19 @@ impl<M: Model> Component for Instance<M> {
     }
 
     fn setup_experiment(&mut self, tolerance: Option<f64>, start: f64, stop: Option<f64>) -> CallResult {
+        let f = self.n("fmi2SetupExperiment");
         if !start.is_finite() {
-            return Err(Refusal::error(format!(
-                "fmi2SetupExperiment: startTime = {start}; expected a finite number"
-            )));
+            return Err(Refusal::error(format!("{f}: startTime = {start}; expected a finite number")));
         }
         if let Some(tol) = tolerance {
             if !(tol.is_finite() && tol > 0.0) {
-                return Err(Refusal::error(format!("fmi2SetupExperiment: tolerance = {tol}; expected > 0")));
+                return Err(Refusal::error(format!("{f}: tolerance = {tol}; expected > 0")));
             }
         }
         if let Some(stop) = stop {
             if !(stop.is_finite() && stop >= start) {
                 return Err(Refusal::error(format!(
-                    "fmi2SetupExperiment: stopTime = {stop}; expected a finite number >= startTime = {start}"
+                    "{f}: stopTime = {stop}; expected a finite number >= startTime = {start}"
                 )));
             }
         }
@@ -380,7 +552,7 @@ impl<M: Model> Component for Instance<M> {
         let mut warnings = Vec::new();
         let (vars, model) = self
             .initialized(&mut warnings)
-            .map_err(|e| Refusal::error(format!("fmi2ExitInitializationMode: {e}")))?;
+            .map_err(|e| Refusal::error(format!("{}: {e}", self.n("fmi2ExitInitializationMode"))))?;
         self.s.vars = vars;
         self.s.model = Some(model);
         self.s.dirty = false;
@@ -462,6 +634,146 @@ impl<M: Model> Component for Instance<M> {
         )
     }
 
+    fn version(&self) -> FmiVersion {
+        self.version
+    }
+
+    fn enter_terminated(&mut self) {
+        if self.version == FmiVersion::V3 {
+            self.s.fsm = FsmState::Terminated;
+        }
+    }
+
+    fn get_float64(&mut self, function: &str, vr: &[u32], out: &mut [f64]) -> CallResult {
+        self.get3(function, VarType::Real, vr, out, |t| t, |v, r| v.get_real(r))
+    }
+
+    fn set_float64(&mut self, function: &str, vr: &[u32], values: &[f64]) -> CallResult {
+        self.set3(
+            function,
+            VarType::Real,
+            vr,
+            values,
+            |s, v, x| s.check_real_value(function, v, x),
+            |vars, r, x| vars.set_real(r, x),
+        )
+    }
+
+    fn get_int32(&mut self, function: &str, vr: &[u32], out: &mut [i32]) -> CallResult {
+        self.get3(function, VarType::Integer, vr, out, |_| 0, |v, r| v.get_integer(r))
+    }
+
+    fn set_int32(&mut self, function: &str, vr: &[u32], values: &[i32]) -> CallResult {
+        self.set3(
+            function,
+            VarType::Integer,
+            vr,
+            values,
+            |_, v, x| {
+                if v.causality == Causality::Parameter {
+                    v.check_range(f64::from(x)).map_err(|e| Refusal::error(format!("{function}: {e}")))?;
+                }
+                Ok(())
+            },
+            |vars, r, x| vars.set_integer(r, x),
+        )
+    }
+
+    fn get_int64(&mut self, function: &str, vr: &[u32], out: &mut [i64]) -> CallResult {
+        self.get3(function, VarType::Enumeration, vr, out, |_| 0, |v, r| v.get_integer(r).map(i64::from))
+    }
+
+    fn set_int64(&mut self, function: &str, vr: &[u32], values: &[i64]) -> CallResult {
+        self.set3(
+            function,
+            VarType::Enumeration,
+            vr,
+            values,
+            |_, v, x| {
+                // Every item value fits in 32 bits; a wider value is no item.
+                let narrow = i32::try_from(x).map_err(|_| {
+                    Refusal::error(format!(
+                        "{function}: {} = {x} is out of range; expected a value in {}",
+                        v.name,
+                        v.range_text().unwrap_or_default()
+                    ))
+                })?;
+                v.check_range(f64::from(narrow)).map_err(|e| Refusal::error(format!("{function}: {e}")))
+            },
+            |vars, r, x| vars.set_integer(r, x as i32),
+        )
+    }
+
+    fn get_boolean3(&mut self, function: &str, vr: &[u32], out: &mut [u8]) -> CallResult {
+        self.get3(function, VarType::Boolean, vr, out, |_| 0, |v, r| v.get_boolean(r).map(u8::from))
+    }
+
+    fn set_boolean3(&mut self, function: &str, vr: &[u32], values: &[u8]) -> CallResult {
+        self.set3(
+            function,
+            VarType::Boolean,
+            vr,
+            values,
+            |_, _, _| Ok(()),
+            |vars, r, x| vars.set_boolean(r, x != 0),
+        )
+    }
+
+    fn check_fmi3_refs(&self, function: &str, type_name: &str, vr: &[u32]) -> CallResult {
+        let Some(&r) = vr.first() else { return Ok(false) };
+        let meta = Self::meta_of();
+        let id = meta.model_identifier;
+        Err(Refusal::error(match meta.lookup_fmi3(r) {
+            Some(Fmi3Ref::Time) => {
+                format!("{function}: value reference {r} is time, a Float64 variable; {id} has no {type_name} variables")
+            }
+            Some(Fmi3Ref::Var(v)) => format!(
+                "{function}: value reference {r} is {}, a {} variable; {id} has no {type_name} variables",
+                v.name,
+                v.fmi3_type(),
+            ),
+            None => format!(
+                "{function}: unknown value reference {r}; {id} has no {type_name} variables (its value references: {})",
+                Self::fmi3_ranges()
+            ),
+        }))
+    }
+
+    fn dependencies(&self, function: &str, vr: u32) -> Result<usize, Refusal> {
+        let meta = Self::meta_of();
+        let v = match meta.lookup_fmi3(vr) {
+            None => {
+                return Err(Refusal::error(format!(
+                    "{function}: unknown value reference {vr}; {} has value references {}",
+                    meta.model_identifier,
+                    Self::fmi3_ranges()
+                )))
+            }
+            Some(Fmi3Ref::Time) => {
+                return Err(Refusal::error(format!(
+                    "{function}: value reference {vr} is time, the independent variable, not an unknown"
+                )))
+            }
+            Some(Fmi3Ref::Var(v)) => v,
+        };
+        if v.causality != Causality::Output {
+            return Err(Refusal::error(format!(
+                "{function}: {} (value reference {vr}) is a{} {} variable; dependencies are given for the outputs (ModelStructure/Output)",
+                v.name,
+                if v.causality == Causality::Input { "n" } else { "" },
+                v.causality.name()
+            )));
+        }
+        if self.s.fsm == FsmState::InitializationMode && crate::description::xml::is_initial_unknown(v) {
+            return Err(Refusal::error(format!(
+                "{function}: in InitializationMode {} is an InitialUnknown, which may depend on every parameter; outside InitializationMode it depends on no input (dependencies=\"\")",
+                v.name
+            )));
+        }
+        // No direct feedthrough: every output is a function of the state alone.
+        Ok(0)
+    }
+
     fn check_string_refs(&self, function: &str, vr: &[u32]) -> CallResult {
         match vr.first() {
             None => Ok(false),
@@ -473,44 +785,46 @@ impl<M: Model> Component for Instance<M> {
     }
 
     fn do_step(&mut self, t: f64, h: f64) -> CallResult {
+        let f = self.n("fmi2DoStep");
         if !t.is_finite() {
             return Err(Refusal::error(format!(
-                "fmi2DoStep: currentCommunicationPoint = {t}; expected a finite number"
+                "{f}: currentCommunicationPoint = {t}; expected a finite number"
             )));
         }
         if !(h.is_finite() && h > 0.0) {
             return Err(Refusal::error(format!(
-                "fmi2DoStep: communicationStepSize = {h}; expected a finite number > 0"
+                "{f}: communicationStepSize = {h}; expected a finite number > 0"
             )));
         }
         let now = self.s.time;
         if (t - now).abs() > TIME_TOLERANCE * now.abs().max(1.0) {
             return Err(Refusal::error(format!(
-                "fmi2DoStep: expected currentCommunicationPoint = {now:.16} but was {t:.16}"
+                "{f}: expected currentCommunicationPoint = {now:.16} but was {t:.16}"
             )));
         }
         let end = t + h;
         if !end.is_finite() {
-            return Err(Refusal::error(format!("fmi2DoStep: t + h = {end} is not finite")));
+            return Err(Refusal::error(format!("{f}: t + h = {end} is not finite")));
         }
         if let Some(stop) = self.s.stop_time {
             if end > stop + TIME_TOLERANCE * stop.abs().max(1.0) {
                 return Err(Refusal::error(format!(
-                    "fmi2DoStep: the step from {t} to {end} goes past the stop time {stop} given in fmi2SetupExperiment"
+                    "{f}: the step from {t} to {end} goes past the stop time {stop} given in {}",
+                    self.n("fmi2SetupExperiment")
                 )));
             }
         }
         let Some(model) = self.s.model.as_mut() else {
-            return Err(Refusal::error("fmi2DoStep: the model is not initialized"));
+            return Err(Refusal::error(format!("{f}: the model is not initialized")));
         };
         // The model advances from its own time to t + h: bound that span, not only h (at a
         // large time a communication point within the tolerance can be far from it).
         let span = (end - now).max(h);
         model.check_step(span).map_err(|e| {
             Refusal::error(if span > h {
-                format!("fmi2DoStep: the step from the FMU's time {now} to t + h = {end} spans {span} s: {e}")
+                format!("{f}: the step from the FMU's time {now} to t + h = {end} spans {span} s: {e}")
             } else {
-                format!("fmi2DoStep: communicationStepSize = {h}: {e}")
+                format!("{f}: communicationStepSize = {h}: {e}")
             })
         })?;
         let result = model.do_step(&mut self.s.vars, t, h).and_then(|warning| {
@@ -528,13 +842,18 @@ impl<M: Model> Component for Instance<M> {
             }
             Ok(Some(warning)) => {
                 self.s.time = end;
-                self.logger.log(Category::Warning, &format!("fmi2DoStep from t = {t}: {warning}"));
+                self.logger.log(Category::Warning, &format!("{f} from t = {t}: {warning}"));
                 Ok(true)
             }
             Err(e) => {
-                self.s.fsm = FsmState::Error;
+                let (state, reset, set) = match self.version {
+                    FmiVersion::V2 => (FsmState::Error, "fmi2Reset", "fmi2SetFMUstate"),
+                    FmiVersion::V3 => (FsmState::Terminated, "fmi3Reset", "fmi3SetFMUState"),
+                };
+                self.s.fsm = state;
                 Err(Refusal::error(format!(
-                    "fmi2DoStep from t = {t}: {e}; the instance is now in the Error state (fmi2Reset or fmi2SetFMUstate recover it)"
+                    "{f} from t = {t}: {e}; the instance is now in the {} state ({reset} or {set} recover it)",
+                    state.name(self.version)
                 )))
             }
         }
@@ -551,7 +870,8 @@ impl<M: Model> Component for Instance<M> {
     fn restore(&mut self, snapshot: &(dyn Any + Send)) -> CallResult {
         let s = snapshot.downcast_ref::<Snapshot<M>>().ok_or_else(|| {
             Refusal::error(format!(
-                "fmi2SetFMUstate: the state was taken from another model, not {}",
+                "{}: the state was taken from another model, not {}",
+                self.n("fmi2SetFMUstate"),
                 Self::meta_of().model_identifier
             ))
         })?;
@@ -571,7 +891,7 @@ impl<M: Model> Component for Instance<M> {
 
     fn deserialize(&self, bytes: &[u8]) -> Result<Box<dyn Any + Send>, Refusal> {
         let s: Snapshot<M> = state::deserialize(Self::meta_of().guid, bytes)
-            .map_err(|e| Refusal::error(format!("fmi2DeSerializeFMUstate: {e}")))?;
+            .map_err(|e| Refusal::error(format!("{}: {e}", self.n("fmi2DeSerializeFMUstate"))))?;
         Ok(Box::new(s))
     }
 }

@@ -1,11 +1,14 @@
-//! Messages to the host's logger, with the categories of `fmi2SetDebugLogging`.
+//! Messages to the host's logger, with the categories of `fmi2SetDebugLogging` and
+//! `fmi3SetDebugLogging`.
 //!
 //! Errors always reach the logger; warnings, events and call traces only when logging
-//! is on for their category. The logger is called with the format `"%s"` and the text as
-//! its argument, so a '%' in a message cannot be read as a conversion.
+//! is on for their category. The FMI 2.0 logger is called with the format `"%s"` and the
+//! text as its argument, so a '%' in a message cannot be read as a conversion; the FMI 3.0
+//! `logMessage` callback takes the message itself.
 
 use super::types::*;
 use crate::description::xml::LOG_CATEGORIES;
+use crate::fmi3::types::fmi3LogMessageCallback;
 use std::ffi::CString;
 
 /// Message categories (the names declared in `LogCategories`).
@@ -31,10 +34,17 @@ impl Category {
     }
 }
 
+/// The host's callback: FMI 2.0's variadic logger or FMI 3.0's logMessage.
+#[derive(Debug, Clone, Copy)]
+enum Sink {
+    Fmi2(fmi2CallbackLogger),
+    Fmi3(fmi3LogMessageCallback),
+}
+
 /// The host's logger and what it wants to hear.
 #[derive(Debug)]
 pub struct Logger {
-    callback: fmi2CallbackLogger,
+    callback: Sink,
     environment: fmi2ComponentEnvironment,
     instance_name: CString,
     logging_on: bool,
@@ -51,7 +61,25 @@ impl Logger {
         instance_name: CString,
         logging_on: bool,
     ) -> Self {
-        Logger { callback, environment, instance_name, logging_on, enabled: ALL }
+        Logger { callback: Sink::Fmi2(callback), environment, instance_name, logging_on, enabled: ALL }
+    }
+
+    /// A logger that calls FMI 3.0's `logMessage(instanceEnvironment, status, category,
+    /// message)`.
+    pub fn new_fmi3(
+        callback: fmi3LogMessageCallback,
+        environment: fmi2ComponentEnvironment,
+        instance_name: CString,
+        logging_on: bool,
+    ) -> Self {
+        Logger { callback: Sink::Fmi3(callback), environment, instance_name, logging_on, enabled: ALL }
+    }
+
+    fn has_callback(&self) -> bool {
+        match self.callback {
+            Sink::Fmi2(cb) => cb.is_some(),
+            Sink::Fmi3(cb) => cb.is_some(),
+        }
     }
 
     /// The instance name given at instantiation (copied).
@@ -78,7 +106,7 @@ impl Logger {
 
     /// Whether a message of this category would be passed on.
     pub fn wants(&self, category: Category) -> bool {
-        self.callback.is_some()
+        self.has_callback()
             && (category == Category::Error || (self.logging_on && self.enabled & (1 << category as u8) != 0))
     }
 
@@ -92,21 +120,33 @@ impl Logger {
         if !self.wants(category) {
             return;
         }
-        let Some(cb) = self.callback else { return };
         let text = CString::new(message.replace('\0', " ")).unwrap_or_default();
         let cat = CString::new(category.name()).unwrap_or_default();
-        // SAFETY: the host gave us this callback for this purpose; every pointer passed is
-        // a valid NUL-terminated string that outlives the call, and the format "%s" takes
-        // exactly the one string argument supplied.
-        unsafe {
-            cb(
-                self.environment,
-                self.instance_name.as_ptr(),
-                status as std::os::raw::c_int,
-                cat.as_ptr(),
-                c"%s".as_ptr(),
-                text.as_ptr(),
-            );
+        match self.callback {
+            Sink::Fmi2(Some(cb)) => {
+                // SAFETY: the host gave us this callback for this purpose; every pointer
+                // passed is a valid NUL-terminated string that outlives the call, and the
+                // format "%s" takes exactly the one string argument supplied.
+                unsafe {
+                    cb(
+                        self.environment,
+                        self.instance_name.as_ptr(),
+                        status as std::os::raw::c_int,
+                        cat.as_ptr(),
+                        c"%s".as_ptr(),
+                        text.as_ptr(),
+                    );
+                }
+            }
+            Sink::Fmi3(Some(cb)) => {
+                // SAFETY: as above; fmi3Status has the values of fmi2Status up to fmi3Fatal
+                // (fmi2Pending is never logged). FMI 3.0's callback has no instance name:
+                // the message carries it.
+                let text = CString::new(format!("[{}] {}", self.instance_name(), text.to_string_lossy()))
+                    .unwrap_or_default();
+                unsafe { cb(self.environment, status as std::os::raw::c_int, cat.as_ptr(), text.as_ptr()) }
+            }
+            _ => {}
         }
     }
 }

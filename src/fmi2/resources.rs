@@ -65,7 +65,7 @@ impl StartValues {
     /// Renders the file for `model`. Values must have been checked.
     pub fn render(model: &ModelMeta, values: &BTreeMap<String, Start>) -> String {
         let mut s = format!(
-            "# Start values of {} written by the exporter; read at fmi2Instantiate.\nmodel = \"{}\"\n\n[start]\n",
+            "# Start values of {} written by the exporter; read at instantiation.\nmodel = \"{}\"\n\n[start]\n",
             model.model_identifier, model.model_identifier
         );
         for (k, v) in values {

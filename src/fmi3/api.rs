@@ -1,0 +1,1074 @@
+//! The exported FMI 3.0 functions: every function of `fmi3Functions.h`.
+//!
+//! Each goes through the boundary shared with FMI 2.0 (`crate::fmi2::api::call_as`): panics
+//! are caught, the instance pointer and its version are checked, the state is checked
+//! against the function's mask, C arrays become slices (a NULL array with a non-zero
+//! length is refused), and a refusal becomes fmi3Error with a logged message, after which
+//! the instance is in Terminated (FMI 3.0, section 2.3.1; fmi3Reset or fmi3SetFMUState
+//! recover it). Output arguments are written only when the call succeeds.
+//!
+//! Implemented: Co-Simulation without Event Mode, the Float64, Int32, Int64 (the
+//! Enumerations), Boolean and String accessors, variable dependencies and FMU states.
+//! Refused with fmi3Error and a message: Model Exchange and Scheduled Execution, the
+//! types the models do not have, Event and Configuration Mode, clocks, derivatives.
+
+#![allow(non_snake_case, clippy::missing_safety_doc, clippy::too_many_arguments)]
+
+use super::types::*;
+use crate::description::{FmiVersion, ModelMeta};
+use crate::fmi2::api::{
+    c_str, call_as, create_instance, fmu_state, null, register, slice, slice_mut, start_values, unregister,
+};
+use crate::fmi2::instance::{mask, CallResult, Component, Refusal};
+use crate::fmi2::logger::{Category, Logger};
+use crate::fmi2::types::fmi2Status;
+use std::ffi::CString;
+use std::os::raw::c_char;
+use std::panic::{catch_unwind, AssertUnwindSafe};
+use std::path::PathBuf;
+use std::ptr;
+
+const V3: FmiVersion = FmiVersion::V3;
+
+fn status(s: fmi2Status) -> fmi3Status {
+    match s {
+        fmi2Status::fmi2OK => fmi3Status::fmi3OK,
+        fmi2Status::fmi2Warning => fmi3Status::fmi3Warning,
+        fmi2Status::fmi2Discard => fmi3Status::fmi3Discard,
+        fmi2Status::fmi2Error | fmi2Status::fmi2Pending => fmi3Status::fmi3Error,
+        fmi2Status::fmi2Fatal => fmi3Status::fmi3Fatal,
+    }
+}
+
+/// The boundary of every function that takes an instance.
+fn call(
+    c: fmi3Instance,
+    function: &'static str,
+    allowed: u8,
+    f: impl FnOnce(&mut dyn Component) -> CallResult,
+) -> fmi3Status {
+    status(call_as(c, V3, function, allowed, f))
+}
+
+/// A function that is never allowed for this FMU: refused with `why`.
+fn refuse(c: fmi3Instance, function: &'static str, why: &str) -> fmi3Status {
+    call(c, function, mask::ANY, |_| Err(Refusal::error(format!("{function}: {why}"))))
+}
+
+const MODEL_EXCHANGE: &str =
+    "a Model Exchange function; this FMU provides Co-Simulation only (fmi3InstantiateCoSimulation)";
+const NO_EVENT_MODE: &str = "this FMU has no Event Mode (hasEventMode=\"false\"): fmi3ExitInitializationMode enters Step Mode and fmi3DoStep never needs event handling";
+const NO_CLOCKS: &str = "this FMU has no clocks";
+
+/// The value array of a scalar accessor: `nValues` must equal `nValueReferences` (every
+/// variable of these models is a scalar).
+fn check_counts(function: &str, nvr: usize, n_values: usize) -> Result<(), Refusal> {
+    if nvr != n_values {
+        return Err(Refusal::error(format!(
+            "{function}: nValues = {n_values} but the {nvr} value references name {nvr} scalar variables"
+        )));
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------- inquiry, logging
+
+#[no_mangle]
+pub extern "C" fn fmi3GetVersion() -> *const c_char {
+    c"3.0".as_ptr()
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3SetDebugLogging(
+    c: fmi3Instance,
+    loggingOn: fmi3Boolean,
+    nCategories: usize,
+    categories: *const fmi3String,
+) -> fmi3Status {
+    call(c, "fmi3SetDebugLogging", mask::ANY, |inst| {
+        let f = "fmi3SetDebugLogging";
+        let cats = unsafe { slice(categories, nCategories, f, "categories[]")? };
+        let mut names = Vec::with_capacity(cats.len());
+        for (i, &p) in cats.iter().enumerate() {
+            let what = format!("categories[{i}]");
+            let name = unsafe { c_str(p, &what) }.map_err(|e| Refusal::error(format!("{f}: {e}")))?;
+            names.push(name.ok_or_else(|| null(f, &what))?);
+        }
+        inst.logger_mut()
+            .set_debug_logging(loggingOn != FMI3_FALSE, &names)
+            .map_err(|e| Refusal::error(format!("{f}: {e}")))?;
+        Ok(false)
+    })
+}
+
+// ---------------------------------------------------------------- instantiation
+
+fn logger_for(
+    name: fmi3String,
+    env: fmi3InstanceEnvironment,
+    log: fmi3LogMessageCallback,
+    on: bool,
+) -> Logger {
+    let n = unsafe { c_str(name, "instanceName") }.ok().flatten().filter(|n| !n.is_empty()).unwrap_or("?");
+    Logger::new_fmi3(log, env, CString::new(n).unwrap_or_default(), on)
+}
+
+struct CoSimulationArgs {
+    name: fmi3String,
+    token: fmi3String,
+    resource_path: fmi3String,
+    logging_on: bool,
+    event_mode_used: bool,
+    required_intermediate: usize,
+    required_intermediate_ptr: *const fmi3ValueReference,
+    env: fmi3InstanceEnvironment,
+    log: fmi3LogMessageCallback,
+}
+
+fn instantiate(a: &CoSimulationArgs) -> Option<Box<dyn Component>> {
+    let logger = logger_for(a.name, a.env, a.log, a.logging_on);
+    let fail = |msg: String| {
+        logger.log(Category::Error, &format!("fmi3InstantiateCoSimulation: {msg}"));
+        None
+    };
+    let name = match unsafe { c_str(a.name, "instanceName") } {
+        Ok(Some(n)) if !n.is_empty() => n,
+        Ok(_) => return fail("instanceName is NULL or empty; expected a non-empty name".into()),
+        Err(e) => return fail(e),
+    };
+    let token = match unsafe { c_str(a.token, "instantiationToken") } {
+        Ok(Some(g)) => g,
+        Ok(None) => return fail("instantiationToken is NULL".into()),
+        Err(e) => return fail(e),
+    };
+    let Some(meta) = ModelMeta::by_guid(token) else {
+        let known: Vec<String> =
+            ModelMeta::all().iter().map(|m| format!("{} {}", m.model_identifier, m.guid)).collect();
+        return fail(format!(
+            "instantiationToken {token} is not one of this binary's models ({})",
+            known.join("; ")
+        ));
+    };
+    if a.event_mode_used {
+        return fail(
+            "eventModeUsed = true, but this FMU has no Event Mode (hasEventMode=\"false\"); instantiate with eventModeUsed = false"
+                .into(),
+        );
+    }
+    if a.required_intermediate > 0 {
+        if a.required_intermediate_ptr.is_null() {
+            return fail(format!(
+                "requiredIntermediateVariables is NULL but nRequiredIntermediateVariables = {}",
+                a.required_intermediate
+            ));
+        }
+        return fail(format!(
+            "nRequiredIntermediateVariables = {}, but this FMU provides no intermediate update (providesIntermediateUpdate=\"false\"); expected 0",
+            a.required_intermediate
+        ));
+    }
+    let dir = match unsafe { c_str(a.resource_path, "resourcePath") } {
+        Ok(None) | Ok(Some("")) => None,
+        Ok(Some(p)) => {
+            let dir = PathBuf::from(p);
+            if !dir.is_absolute() {
+                return fail(format!(
+                    "resourcePath {p:?} is not an absolute path; FMI 3.0 passes the absolute path of the resources folder (not a URI)"
+                ));
+            }
+            Some(dir)
+        }
+        Err(e) => return fail(e),
+    };
+    let start = match start_values(meta, dir.as_deref(), &logger) {
+        Ok(s) => s,
+        Err(e) => return fail(e),
+    };
+    let id = meta.model_identifier;
+    match create_instance(meta, logger, &start, V3) {
+        Ok(c) => {
+            c.logger().log(Category::Events, &format!("instantiated {id} (FMI 3.0 Co-Simulation)"));
+            Some(c)
+        }
+        Err(e) => {
+            // The logger moved into the failed instance; report through a fresh one.
+            let l = Logger::new_fmi3(a.log, a.env, CString::new(name).unwrap_or_default(), true);
+            l.log(Category::Error, &format!("fmi3InstantiateCoSimulation: {e}"));
+            None
+        }
+    }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3InstantiateCoSimulation(
+    instanceName: fmi3String,
+    instantiationToken: fmi3String,
+    resourcePath: fmi3String,
+    _visible: fmi3Boolean,
+    loggingOn: fmi3Boolean,
+    eventModeUsed: fmi3Boolean,
+    _earlyReturnAllowed: fmi3Boolean,
+    requiredIntermediateVariables: *const fmi3ValueReference,
+    nRequiredIntermediateVariables: usize,
+    instanceEnvironment: fmi3InstanceEnvironment,
+    logMessage: fmi3LogMessageCallback,
+    _intermediateUpdate: fmi3IntermediateUpdateCallback,
+) -> fmi3Instance {
+    let args = CoSimulationArgs {
+        name: instanceName,
+        token: instantiationToken,
+        resource_path: resourcePath,
+        logging_on: loggingOn != FMI3_FALSE,
+        event_mode_used: eventModeUsed != FMI3_FALSE,
+        required_intermediate: nRequiredIntermediateVariables,
+        required_intermediate_ptr: requiredIntermediateVariables,
+        env: instanceEnvironment,
+        log: logMessage,
+    };
+    match catch_unwind(AssertUnwindSafe(|| instantiate(&args))) {
+        Ok(Some(component)) => register(component),
+        _ => ptr::null_mut(),
+    }
+}
+
+fn refuse_instantiation(
+    function: &str,
+    name: fmi3String,
+    env: fmi3InstanceEnvironment,
+    log: fmi3LogMessageCallback,
+    what: &str,
+) -> fmi3Instance {
+    let _ = catch_unwind(AssertUnwindSafe(|| {
+        logger_for(name, env, log, true).log(
+            Category::Error,
+            &format!("{function}: this FMU provides no {what} interface (no <{what}> element in modelDescription.xml); use fmi3InstantiateCoSimulation"),
+        );
+    }));
+    ptr::null_mut()
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3InstantiateModelExchange(
+    instanceName: fmi3String,
+    _instantiationToken: fmi3String,
+    _resourcePath: fmi3String,
+    _visible: fmi3Boolean,
+    _loggingOn: fmi3Boolean,
+    instanceEnvironment: fmi3InstanceEnvironment,
+    logMessage: fmi3LogMessageCallback,
+) -> fmi3Instance {
+    refuse_instantiation(
+        "fmi3InstantiateModelExchange",
+        instanceName,
+        instanceEnvironment,
+        logMessage,
+        "ModelExchange",
+    )
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3InstantiateScheduledExecution(
+    instanceName: fmi3String,
+    _instantiationToken: fmi3String,
+    _resourcePath: fmi3String,
+    _visible: fmi3Boolean,
+    _loggingOn: fmi3Boolean,
+    instanceEnvironment: fmi3InstanceEnvironment,
+    logMessage: fmi3LogMessageCallback,
+    _clockUpdate: fmi3ClockUpdateCallback,
+    _lockPreemption: fmi3PreemptionCallback,
+    _unlockPreemption: fmi3PreemptionCallback,
+) -> fmi3Instance {
+    refuse_instantiation(
+        "fmi3InstantiateScheduledExecution",
+        instanceName,
+        instanceEnvironment,
+        logMessage,
+        "ScheduledExecution",
+    )
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3FreeInstance(c: fmi3Instance) {
+    // SAFETY: `unregister` touches only registered handles.
+    unsafe { unregister(c) }
+}
+
+// ---------------------------------------------------------------- life cycle
+
+#[no_mangle]
+pub extern "C" fn fmi3EnterInitializationMode(
+    c: fmi3Instance,
+    toleranceDefined: fmi3Boolean,
+    tolerance: fmi3Float64,
+    startTime: fmi3Float64,
+    stopTimeDefined: fmi3Boolean,
+    stopTime: fmi3Float64,
+) -> fmi3Status {
+    call(c, "fmi3EnterInitializationMode", mask::ENTER_INIT, |i| {
+        i.setup_experiment(
+            (toleranceDefined != FMI3_FALSE).then_some(tolerance),
+            startTime,
+            (stopTimeDefined != FMI3_FALSE).then_some(stopTime),
+        )?;
+        i.enter_initialization_mode()
+    })
+}
+
+#[no_mangle]
+pub extern "C" fn fmi3ExitInitializationMode(c: fmi3Instance) -> fmi3Status {
+    call(c, "fmi3ExitInitializationMode", mask::EXIT_INIT, |i| i.exit_initialization_mode())
+}
+
+#[no_mangle]
+pub extern "C" fn fmi3EnterEventMode(c: fmi3Instance) -> fmi3Status {
+    refuse(c, "fmi3EnterEventMode", NO_EVENT_MODE)
+}
+
+#[no_mangle]
+pub extern "C" fn fmi3Terminate(c: fmi3Instance) -> fmi3Status {
+    call(c, "fmi3Terminate", mask::TERMINATE, |i| i.terminate())
+}
+
+#[no_mangle]
+pub extern "C" fn fmi3Reset(c: fmi3Instance) -> fmi3Status {
+    call(c, "fmi3Reset", mask::RESET, |i| i.reset())
+}
+
+// ---------------------------------------------------------------- values
+
+macro_rules! getter {
+    ($name:ident, $t:ty, $method:ident) => {
+        #[no_mangle]
+        pub unsafe extern "C" fn $name(
+            c: fmi3Instance,
+            valueReferences: *const fmi3ValueReference,
+            nValueReferences: usize,
+            values: *mut $t,
+            nValues: usize,
+        ) -> fmi3Status {
+            call(c, stringify!($name), mask::GET3, |i| {
+                let f = stringify!($name);
+                let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
+                let out = unsafe { slice_mut(values, nValues, f, "values[]")? };
+                check_counts(f, nValueReferences, nValues)?;
+                i.$method(f, vr, out)
+            })
+        }
+    };
+}
+
+macro_rules! setter {
+    ($name:ident, $t:ty, $method:ident, $mask:expr) => {
+        #[no_mangle]
+        pub unsafe extern "C" fn $name(
+            c: fmi3Instance,
+            valueReferences: *const fmi3ValueReference,
+            nValueReferences: usize,
+            values: *const $t,
+            nValues: usize,
+        ) -> fmi3Status {
+            call(c, stringify!($name), $mask, |i| {
+                let f = stringify!($name);
+                let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
+                let v = unsafe { slice(values, nValues, f, "values[]")? };
+                check_counts(f, nValueReferences, nValues)?;
+                i.$method(f, vr, v)
+            })
+        }
+    };
+}
+
+getter!(fmi3GetFloat64, fmi3Float64, get_float64);
+getter!(fmi3GetInt32, fmi3Int32, get_int32);
+getter!(fmi3GetInt64, fmi3Int64, get_int64);
+getter!(fmi3GetBoolean, fmi3Boolean, get_boolean3);
+setter!(fmi3SetFloat64, fmi3Float64, set_float64, mask::SET_REAL);
+setter!(fmi3SetInt32, fmi3Int32, set_int32, mask::SET_OTHER);
+setter!(fmi3SetInt64, fmi3Int64, set_int64, mask::SET_OTHER);
+setter!(fmi3SetBoolean, fmi3Boolean, set_boolean3, mask::SET_OTHER);
+
+/// Accessors of a type none of the models has: the arguments are checked, and any value
+/// reference is refused with what it names.
+macro_rules! absent_getter {
+    ($name:ident, $t:ty, $type_name:literal) => {
+        #[no_mangle]
+        pub unsafe extern "C" fn $name(
+            c: fmi3Instance,
+            valueReferences: *const fmi3ValueReference,
+            nValueReferences: usize,
+            values: *mut $t,
+            nValues: usize,
+        ) -> fmi3Status {
+            call(c, stringify!($name), mask::GET3, |i| {
+                let f = stringify!($name);
+                let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
+                unsafe { slice_mut(values, nValues, f, "values[]")? };
+                check_counts(f, nValueReferences, nValues)?;
+                i.check_fmi3_refs(f, $type_name, vr)
+            })
+        }
+    };
+}
+
+macro_rules! absent_setter {
+    ($name:ident, $t:ty, $type_name:literal) => {
+        #[no_mangle]
+        pub unsafe extern "C" fn $name(
+            c: fmi3Instance,
+            valueReferences: *const fmi3ValueReference,
+            nValueReferences: usize,
+            values: *const $t,
+            nValues: usize,
+        ) -> fmi3Status {
+            call(c, stringify!($name), mask::SET_OTHER, |i| {
+                let f = stringify!($name);
+                let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
+                unsafe { slice(values, nValues, f, "values[]")? };
+                check_counts(f, nValueReferences, nValues)?;
+                i.check_fmi3_refs(f, $type_name, vr)
+            })
+        }
+    };
+}
+
+absent_getter!(fmi3GetFloat32, fmi3Float32, "Float32");
+absent_getter!(fmi3GetInt8, fmi3Int8, "Int8");
+absent_getter!(fmi3GetUInt8, fmi3UInt8, "UInt8");
+absent_getter!(fmi3GetInt16, fmi3Int16, "Int16");
+absent_getter!(fmi3GetUInt16, fmi3UInt16, "UInt16");
+absent_getter!(fmi3GetUInt32, fmi3UInt32, "UInt32");
+absent_getter!(fmi3GetUInt64, fmi3UInt64, "UInt64");
+absent_getter!(fmi3GetString, fmi3String, "String");
+absent_setter!(fmi3SetFloat32, fmi3Float32, "Float32");
+absent_setter!(fmi3SetInt8, fmi3Int8, "Int8");
+absent_setter!(fmi3SetUInt8, fmi3UInt8, "UInt8");
+absent_setter!(fmi3SetInt16, fmi3Int16, "Int16");
+absent_setter!(fmi3SetUInt16, fmi3UInt16, "UInt16");
+absent_setter!(fmi3SetUInt32, fmi3UInt32, "UInt32");
+absent_setter!(fmi3SetUInt64, fmi3UInt64, "UInt64");
+absent_setter!(fmi3SetString, fmi3String, "String");
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3GetBinary(
+    c: fmi3Instance,
+    valueReferences: *const fmi3ValueReference,
+    nValueReferences: usize,
+    valueSizes: *mut usize,
+    values: *mut fmi3Binary,
+    nValues: usize,
+) -> fmi3Status {
+    call(c, "fmi3GetBinary", mask::GET3, |i| {
+        let f = "fmi3GetBinary";
+        let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
+        unsafe { slice_mut(valueSizes, nValues, f, "valueSizes[]")? };
+        unsafe { slice_mut(values, nValues, f, "values[]")? };
+        check_counts(f, nValueReferences, nValues)?;
+        i.check_fmi3_refs(f, "Binary", vr)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3SetBinary(
+    c: fmi3Instance,
+    valueReferences: *const fmi3ValueReference,
+    nValueReferences: usize,
+    valueSizes: *const usize,
+    values: *const fmi3Binary,
+    nValues: usize,
+) -> fmi3Status {
+    call(c, "fmi3SetBinary", mask::SET_OTHER, |i| {
+        let f = "fmi3SetBinary";
+        let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
+        unsafe { slice(valueSizes, nValues, f, "valueSizes[]")? };
+        unsafe { slice(values, nValues, f, "values[]")? };
+        check_counts(f, nValueReferences, nValues)?;
+        i.check_fmi3_refs(f, "Binary", vr)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3GetClock(
+    c: fmi3Instance,
+    valueReferences: *const fmi3ValueReference,
+    nValueReferences: usize,
+    values: *mut fmi3Clock,
+) -> fmi3Status {
+    call(c, "fmi3GetClock", mask::ANY, |i| {
+        let f = "fmi3GetClock";
+        let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
+        unsafe { slice_mut(values, nValueReferences, f, "values[]")? };
+        i.check_fmi3_refs(f, "Clock", vr)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3SetClock(
+    c: fmi3Instance,
+    valueReferences: *const fmi3ValueReference,
+    nValueReferences: usize,
+    values: *const fmi3Clock,
+) -> fmi3Status {
+    call(c, "fmi3SetClock", mask::ANY, |i| {
+        let f = "fmi3SetClock";
+        let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
+        unsafe { slice(values, nValueReferences, f, "values[]")? };
+        i.check_fmi3_refs(f, "Clock", vr)
+    })
+}
+
+// ---------------------------------------------------------------- dependencies
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3GetNumberOfVariableDependencies(
+    c: fmi3Instance,
+    valueReference: fmi3ValueReference,
+    nDependencies: *mut usize,
+) -> fmi3Status {
+    call(c, "fmi3GetNumberOfVariableDependencies", mask::ANY, |i| {
+        let f = "fmi3GetNumberOfVariableDependencies";
+        if nDependencies.is_null() {
+            return Err(null(f, "nDependencies"));
+        }
+        let n = i.dependencies(f, valueReference)?;
+        unsafe { *nDependencies = n };
+        Ok(false)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3GetVariableDependencies(
+    c: fmi3Instance,
+    dependent: fmi3ValueReference,
+    elementIndicesOfDependent: *mut usize,
+    independents: *mut fmi3ValueReference,
+    elementIndicesOfIndependents: *mut usize,
+    dependencyKinds: *mut fmi3DependencyKind,
+    nDependencies: usize,
+) -> fmi3Status {
+    call(c, "fmi3GetVariableDependencies", mask::ANY, |i| {
+        let f = "fmi3GetVariableDependencies";
+        unsafe {
+            slice_mut(elementIndicesOfDependent, nDependencies, f, "elementIndicesOfDependent[]")?;
+            slice_mut(independents, nDependencies, f, "independents[]")?;
+            slice_mut(elementIndicesOfIndependents, nDependencies, f, "elementIndicesOfIndependents[]")?;
+            slice_mut(dependencyKinds, nDependencies, f, "dependencyKinds[]")?;
+        }
+        let n = i.dependencies(f, dependent)?;
+        if n != nDependencies {
+            return Err(Refusal::error(format!(
+                "{f}: nDependencies = {nDependencies}, but value reference {dependent} has {n} dependencies (ask fmi3GetNumberOfVariableDependencies)"
+            )));
+        }
+        Ok(false)
+    })
+}
+
+// ---------------------------------------------------------------- FMU state
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3GetFMUState(c: fmi3Instance, FMUState: *mut fmi3FMUState) -> fmi3Status {
+    call(c, "fmi3GetFMUState", mask::FMU_STATE, |i| unsafe { fmu_state::get(i, V3, FMUState) })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3SetFMUState(c: fmi3Instance, FMUState: fmi3FMUState) -> fmi3Status {
+    call(c, "fmi3SetFMUState", mask::FMU_STATE, |i| unsafe { fmu_state::set(i, V3, FMUState) })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3FreeFMUState(c: fmi3Instance, FMUState: *mut fmi3FMUState) -> fmi3Status {
+    call(c, "fmi3FreeFMUState", mask::FMU_STATE, |i| unsafe {
+        fmu_state::free(i, V3, "fmi3FreeFMUState", FMUState)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3SerializedFMUStateSize(
+    c: fmi3Instance,
+    FMUState: fmi3FMUState,
+    size: *mut usize,
+) -> fmi3Status {
+    call(c, "fmi3SerializedFMUStateSize", mask::FMU_STATE, |i| unsafe {
+        fmu_state::size(i, V3, "fmi3SerializedFMUStateSize", FMUState, size)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3SerializeFMUState(
+    c: fmi3Instance,
+    FMUState: fmi3FMUState,
+    serializedState: *mut fmi3Byte,
+    size: usize,
+) -> fmi3Status {
+    call(c, "fmi3SerializeFMUState", mask::FMU_STATE, |i| unsafe {
+        fmu_state::serialize(
+            i,
+            V3,
+            "fmi3SerializeFMUState",
+            "fmi3SerializedFMUStateSize",
+            FMUState,
+            serializedState,
+            size,
+        )
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3DeserializeFMUState(
+    c: fmi3Instance,
+    serializedState: *const fmi3Byte,
+    size: usize,
+    FMUState: *mut fmi3FMUState,
+) -> fmi3Status {
+    call(c, "fmi3DeserializeFMUState", mask::FMU_STATE, |i| unsafe {
+        fmu_state::deserialize(i, V3, serializedState, size, FMUState)
+    })
+}
+
+// ---------------------------------------------------------------- derivatives
+
+fn derivative(
+    c: fmi3Instance,
+    f: &'static str,
+    unknowns: *const fmi3ValueReference,
+    nUnknowns: usize,
+    knowns: *const fmi3ValueReference,
+    nKnowns: usize,
+    seed: *const fmi3Float64,
+    nSeed: usize,
+    sensitivity: *mut fmi3Float64,
+    nSensitivity: usize,
+    attribute: &str,
+) -> fmi3Status {
+    call(c, f, mask::DIRECTIONAL_DERIVATIVE, |_| {
+        unsafe {
+            slice(unknowns, nUnknowns, f, "unknowns[]")?;
+            slice(knowns, nKnowns, f, "knowns[]")?;
+            slice(seed, nSeed, f, "seed[]")?;
+            slice_mut(sensitivity, nSensitivity, f, "sensitivity[]")?;
+        }
+        Err(Refusal::error(format!("{f} is not provided by this FMU ({attribute}=\"false\")")))
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3GetDirectionalDerivative(
+    c: fmi3Instance,
+    unknowns: *const fmi3ValueReference,
+    nUnknowns: usize,
+    knowns: *const fmi3ValueReference,
+    nKnowns: usize,
+    seed: *const fmi3Float64,
+    nSeed: usize,
+    sensitivity: *mut fmi3Float64,
+    nSensitivity: usize,
+) -> fmi3Status {
+    derivative(
+        c,
+        "fmi3GetDirectionalDerivative",
+        unknowns,
+        nUnknowns,
+        knowns,
+        nKnowns,
+        seed,
+        nSeed,
+        sensitivity,
+        nSensitivity,
+        "providesDirectionalDerivatives",
+    )
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3GetAdjointDerivative(
+    c: fmi3Instance,
+    unknowns: *const fmi3ValueReference,
+    nUnknowns: usize,
+    knowns: *const fmi3ValueReference,
+    nKnowns: usize,
+    seed: *const fmi3Float64,
+    nSeed: usize,
+    sensitivity: *mut fmi3Float64,
+    nSensitivity: usize,
+) -> fmi3Status {
+    derivative(
+        c,
+        "fmi3GetAdjointDerivative",
+        unknowns,
+        nUnknowns,
+        knowns,
+        nKnowns,
+        seed,
+        nSeed,
+        sensitivity,
+        nSensitivity,
+        "providesAdjointDerivatives",
+    )
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3GetOutputDerivatives(
+    c: fmi3Instance,
+    valueReferences: *const fmi3ValueReference,
+    nValueReferences: usize,
+    orders: *const fmi3Int32,
+    values: *mut fmi3Float64,
+    nValues: usize,
+) -> fmi3Status {
+    call(c, "fmi3GetOutputDerivatives", mask::OUTPUT_DERIVATIVES, |_| {
+        let f = "fmi3GetOutputDerivatives";
+        unsafe {
+            slice(valueReferences, nValueReferences, f, "valueReferences[]")?;
+            slice(orders, nValueReferences, f, "orders[]")?;
+            slice_mut(values, nValues, f, "values[]")?;
+        }
+        Err(Refusal::error(format!(
+            "{f}: this FMU provides no output derivatives (maxOutputDerivativeOrder=\"0\")"
+        )))
+    })
+}
+
+// ---------------------------------------------------------------- configuration mode
+
+#[no_mangle]
+pub extern "C" fn fmi3EnterConfigurationMode(c: fmi3Instance) -> fmi3Status {
+    refuse(
+        c,
+        "fmi3EnterConfigurationMode",
+        "this FMU has no structural parameters, so it has no Configuration Mode",
+    )
+}
+
+#[no_mangle]
+pub extern "C" fn fmi3ExitConfigurationMode(c: fmi3Instance) -> fmi3Status {
+    refuse(
+        c,
+        "fmi3ExitConfigurationMode",
+        "this FMU has no structural parameters and is never in Configuration Mode",
+    )
+}
+
+// ---------------------------------------------------------------- clocks
+
+/// A clock function: the arrays are checked, then any value reference is refused.
+fn clock_call(
+    c: fmi3Instance,
+    f: &'static str,
+    valueReferences: *const fmi3ValueReference,
+    nValueReferences: usize,
+    check: impl FnOnce() -> Result<(), Refusal>,
+) -> fmi3Status {
+    call(c, f, mask::ANY, |i| {
+        let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
+        check()?;
+        i.check_fmi3_refs(f, "Clock", vr)?;
+        Err(Refusal::error(format!("{f}: {NO_CLOCKS}")))
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3GetIntervalDecimal(
+    c: fmi3Instance,
+    valueReferences: *const fmi3ValueReference,
+    nValueReferences: usize,
+    intervals: *mut fmi3Float64,
+    qualifiers: *mut fmi3IntervalQualifier,
+) -> fmi3Status {
+    let f = "fmi3GetIntervalDecimal";
+    clock_call(c, f, valueReferences, nValueReferences, || unsafe {
+        slice_mut(intervals, nValueReferences, f, "intervals[]")?;
+        slice_mut(qualifiers, nValueReferences, f, "qualifiers[]")?;
+        Ok(())
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3GetIntervalFraction(
+    c: fmi3Instance,
+    valueReferences: *const fmi3ValueReference,
+    nValueReferences: usize,
+    counters: *mut fmi3UInt64,
+    resolutions: *mut fmi3UInt64,
+    qualifiers: *mut fmi3IntervalQualifier,
+) -> fmi3Status {
+    let f = "fmi3GetIntervalFraction";
+    clock_call(c, f, valueReferences, nValueReferences, || unsafe {
+        slice_mut(counters, nValueReferences, f, "counters[]")?;
+        slice_mut(resolutions, nValueReferences, f, "resolutions[]")?;
+        slice_mut(qualifiers, nValueReferences, f, "qualifiers[]")?;
+        Ok(())
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3GetShiftDecimal(
+    c: fmi3Instance,
+    valueReferences: *const fmi3ValueReference,
+    nValueReferences: usize,
+    shifts: *mut fmi3Float64,
+) -> fmi3Status {
+    let f = "fmi3GetShiftDecimal";
+    clock_call(c, f, valueReferences, nValueReferences, || unsafe {
+        slice_mut(shifts, nValueReferences, f, "shifts[]")?;
+        Ok(())
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3GetShiftFraction(
+    c: fmi3Instance,
+    valueReferences: *const fmi3ValueReference,
+    nValueReferences: usize,
+    counters: *mut fmi3UInt64,
+    resolutions: *mut fmi3UInt64,
+) -> fmi3Status {
+    let f = "fmi3GetShiftFraction";
+    clock_call(c, f, valueReferences, nValueReferences, || unsafe {
+        slice_mut(counters, nValueReferences, f, "counters[]")?;
+        slice_mut(resolutions, nValueReferences, f, "resolutions[]")?;
+        Ok(())
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3SetIntervalDecimal(
+    c: fmi3Instance,
+    valueReferences: *const fmi3ValueReference,
+    nValueReferences: usize,
+    intervals: *const fmi3Float64,
+) -> fmi3Status {
+    let f = "fmi3SetIntervalDecimal";
+    clock_call(c, f, valueReferences, nValueReferences, || unsafe {
+        slice(intervals, nValueReferences, f, "intervals[]")?;
+        Ok(())
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3SetIntervalFraction(
+    c: fmi3Instance,
+    valueReferences: *const fmi3ValueReference,
+    nValueReferences: usize,
+    counters: *const fmi3UInt64,
+    resolutions: *const fmi3UInt64,
+) -> fmi3Status {
+    let f = "fmi3SetIntervalFraction";
+    clock_call(c, f, valueReferences, nValueReferences, || unsafe {
+        slice(counters, nValueReferences, f, "counters[]")?;
+        slice(resolutions, nValueReferences, f, "resolutions[]")?;
+        Ok(())
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3SetShiftDecimal(
+    c: fmi3Instance,
+    valueReferences: *const fmi3ValueReference,
+    nValueReferences: usize,
+    shifts: *const fmi3Float64,
+) -> fmi3Status {
+    let f = "fmi3SetShiftDecimal";
+    clock_call(c, f, valueReferences, nValueReferences, || unsafe {
+        slice(shifts, nValueReferences, f, "shifts[]")?;
+        Ok(())
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3SetShiftFraction(
+    c: fmi3Instance,
+    valueReferences: *const fmi3ValueReference,
+    nValueReferences: usize,
+    counters: *const fmi3UInt64,
+    resolutions: *const fmi3UInt64,
+) -> fmi3Status {
+    let f = "fmi3SetShiftFraction";
+    clock_call(c, f, valueReferences, nValueReferences, || unsafe {
+        slice(counters, nValueReferences, f, "counters[]")?;
+        slice(resolutions, nValueReferences, f, "resolutions[]")?;
+        Ok(())
+    })
+}
+
+#[no_mangle]
+pub extern "C" fn fmi3EvaluateDiscreteStates(c: fmi3Instance) -> fmi3Status {
+    refuse(
+        c,
+        "fmi3EvaluateDiscreteStates",
+        "not provided (providesEvaluateDiscreteStates=\"false\"); this FMU has no Event Mode",
+    )
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3UpdateDiscreteStates(
+    c: fmi3Instance,
+    discreteStatesNeedUpdate: *mut fmi3Boolean,
+    terminateSimulation: *mut fmi3Boolean,
+    nominalsOfContinuousStatesChanged: *mut fmi3Boolean,
+    valuesOfContinuousStatesChanged: *mut fmi3Boolean,
+    nextEventTimeDefined: *mut fmi3Boolean,
+    nextEventTime: *mut fmi3Float64,
+) -> fmi3Status {
+    call(c, "fmi3UpdateDiscreteStates", mask::ANY, |_| {
+        let f = "fmi3UpdateDiscreteStates";
+        for (p, what) in [
+            (discreteStatesNeedUpdate as *const u8, "discreteStatesNeedUpdate"),
+            (terminateSimulation as *const u8, "terminateSimulation"),
+            (nominalsOfContinuousStatesChanged as *const u8, "nominalsOfContinuousStatesChanged"),
+            (valuesOfContinuousStatesChanged as *const u8, "valuesOfContinuousStatesChanged"),
+            (nextEventTimeDefined as *const u8, "nextEventTimeDefined"),
+            (nextEventTime as *const u8, "nextEventTime"),
+        ] {
+            if p.is_null() {
+                return Err(null(f, what));
+            }
+        }
+        Err(Refusal::error(format!("{f}: {NO_EVENT_MODE}")))
+    })
+}
+
+// ---------------------------------------------------------------- Model Exchange (refused)
+
+#[no_mangle]
+pub extern "C" fn fmi3EnterContinuousTimeMode(c: fmi3Instance) -> fmi3Status {
+    refuse(c, "fmi3EnterContinuousTimeMode", MODEL_EXCHANGE)
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3CompletedIntegratorStep(
+    c: fmi3Instance,
+    _noSetFMUStatePriorToCurrentPoint: fmi3Boolean,
+    _enterEventMode: *mut fmi3Boolean,
+    _terminateSimulation: *mut fmi3Boolean,
+) -> fmi3Status {
+    refuse(c, "fmi3CompletedIntegratorStep", MODEL_EXCHANGE)
+}
+
+#[no_mangle]
+pub extern "C" fn fmi3SetTime(c: fmi3Instance, _time: fmi3Float64) -> fmi3Status {
+    refuse(c, "fmi3SetTime", MODEL_EXCHANGE)
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3SetContinuousStates(
+    c: fmi3Instance,
+    _continuousStates: *const fmi3Float64,
+    _nContinuousStates: usize,
+) -> fmi3Status {
+    refuse(c, "fmi3SetContinuousStates", MODEL_EXCHANGE)
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3GetContinuousStateDerivatives(
+    c: fmi3Instance,
+    _derivatives: *mut fmi3Float64,
+    _nContinuousStates: usize,
+) -> fmi3Status {
+    refuse(c, "fmi3GetContinuousStateDerivatives", MODEL_EXCHANGE)
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3GetEventIndicators(
+    c: fmi3Instance,
+    _eventIndicators: *mut fmi3Float64,
+    _nEventIndicators: usize,
+) -> fmi3Status {
+    refuse(c, "fmi3GetEventIndicators", MODEL_EXCHANGE)
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3GetContinuousStates(
+    c: fmi3Instance,
+    _continuousStates: *mut fmi3Float64,
+    _nContinuousStates: usize,
+) -> fmi3Status {
+    refuse(c, "fmi3GetContinuousStates", MODEL_EXCHANGE)
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3GetNominalsOfContinuousStates(
+    c: fmi3Instance,
+    _nominals: *mut fmi3Float64,
+    _nContinuousStates: usize,
+) -> fmi3Status {
+    refuse(c, "fmi3GetNominalsOfContinuousStates", MODEL_EXCHANGE)
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3GetNumberOfEventIndicators(
+    c: fmi3Instance,
+    _nEventIndicators: *mut usize,
+) -> fmi3Status {
+    refuse(c, "fmi3GetNumberOfEventIndicators", MODEL_EXCHANGE)
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3GetNumberOfContinuousStates(
+    c: fmi3Instance,
+    _nContinuousStates: *mut usize,
+) -> fmi3Status {
+    refuse(c, "fmi3GetNumberOfContinuousStates", MODEL_EXCHANGE)
+}
+
+// ---------------------------------------------------------------- Co-Simulation
+
+#[no_mangle]
+pub extern "C" fn fmi3EnterStepMode(c: fmi3Instance) -> fmi3Status {
+    refuse(c, "fmi3EnterStepMode", NO_EVENT_MODE)
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi3DoStep(
+    c: fmi3Instance,
+    currentCommunicationPoint: fmi3Float64,
+    communicationStepSize: fmi3Float64,
+    _noSetFMUStatePriorToCurrentPoint: fmi3Boolean,
+    eventHandlingNeeded: *mut fmi3Boolean,
+    terminateSimulation: *mut fmi3Boolean,
+    earlyReturn: *mut fmi3Boolean,
+    lastSuccessfulTime: *mut fmi3Float64,
+) -> fmi3Status {
+    call(c, "fmi3DoStep", mask::DO_STEP, |i| {
+        let f = "fmi3DoStep";
+        for (p, what) in [
+            (eventHandlingNeeded as *const u8, "eventHandlingNeeded"),
+            (terminateSimulation as *const u8, "terminateSimulation"),
+            (earlyReturn as *const u8, "earlyReturn"),
+            (lastSuccessfulTime as *const u8, "lastSuccessfulTime"),
+        ] {
+            if p.is_null() {
+                return Err(null(f, what));
+            }
+        }
+        if i.logger().wants(Category::Calls) {
+            i.logger().log(
+                Category::Calls,
+                &format!("fmi3DoStep(currentCommunicationPoint = {currentCommunicationPoint}, communicationStepSize = {communicationStepSize})"),
+            );
+        }
+        let r = i.do_step(currentCommunicationPoint, communicationStepSize)?;
+        // SAFETY: checked non-NULL above; the host promises writable values.
+        unsafe {
+            *eventHandlingNeeded = FMI3_FALSE;
+            *terminateSimulation = FMI3_FALSE;
+            *earlyReturn = FMI3_FALSE;
+            *lastSuccessfulTime = i.time();
+        }
+        Ok(r)
+    })
+}
+
+// ---------------------------------------------------------------- Scheduled Execution
+
+#[no_mangle]
+pub extern "C" fn fmi3ActivateModelPartition(
+    c: fmi3Instance,
+    _clockReference: fmi3ValueReference,
+    _activationTime: fmi3Float64,
+) -> fmi3Status {
+    refuse(
+        c,
+        "fmi3ActivateModelPartition",
+        "a Scheduled Execution function; this FMU provides Co-Simulation only",
+    )
+}

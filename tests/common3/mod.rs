@@ -1,0 +1,301 @@
+//! Shared helpers of the FMI 3.0 C-API tests: the built cdylib opened with libloading and
+//! driven through raw `extern "C"` function pointers with the signatures of
+//! `fmi3FunctionTypes.h`, as an FMI 3.0 importer calls it.
+
+#![allow(dead_code, non_snake_case, clippy::missing_safety_doc, clippy::type_complexity)]
+
+use libloading::Library;
+use std::ffi::{c_void, CStr, CString};
+use std::os::raw::{c_char, c_int};
+use std::path::{Path, PathBuf};
+use std::ptr;
+use std::sync::{Mutex, OnceLock};
+
+pub use wafer_fmu::description::{fmi3_vr, ModelMeta};
+pub use wafer_fmu::fmi3::types::fmi3Status::{self, *};
+pub use wafer_fmu::fmi3::types::*;
+
+type I = fmi3Instance;
+type Vr = fmi3ValueReference;
+type B = fmi3Boolean;
+type S = fmi3Status;
+
+macro_rules! api3 {
+    ($($name:ident: fn($($arg:ty),*) $(-> $ret:ty)?;)*) => {
+        /// Every function of `fmi3Functions.h`.
+        pub struct Api3 {
+            $(pub $name: unsafe extern "C" fn($($arg),*) $(-> $ret)?,)*
+            pub lib: Library,
+        }
+
+        /// The names of every function of `fmi3Functions.h`.
+        pub const FUNCTIONS3: &[&str] = &[$(concat!("fmi3", stringify!($name))),*];
+
+        impl Api3 {
+            pub fn load(path: &Path) -> Api3 {
+                // SAFETY: loading the crate's own cdylib.
+                let lib = unsafe { Library::new(path) }
+                    .unwrap_or_else(|e| panic!("cannot dlopen {}: {e}", path.display()));
+                // SAFETY: each symbol is looked up with its fmi3FunctionTypes.h signature.
+                unsafe {
+                    Api3 {
+                        $($name: *lib
+                            .get::<unsafe extern "C" fn($($arg),*) $(-> $ret)?>(
+                                concat!("fmi3", stringify!($name), "\0").as_bytes(),
+                            )
+                            .unwrap_or_else(|e| panic!("missing fmi3{}: {e}", stringify!($name))),)*
+                        lib,
+                    }
+                }
+            }
+        }
+    };
+}
+
+api3! {
+    GetVersion: fn() -> *const c_char;
+    SetDebugLogging: fn(I, B, usize, *const fmi3String) -> S;
+    InstantiateModelExchange: fn(fmi3String, fmi3String, fmi3String, B, B, *mut c_void, fmi3LogMessageCallback) -> I;
+    InstantiateCoSimulation: fn(fmi3String, fmi3String, fmi3String, B, B, B, B, *const Vr, usize, *mut c_void, fmi3LogMessageCallback, fmi3IntermediateUpdateCallback) -> I;
+    InstantiateScheduledExecution: fn(fmi3String, fmi3String, fmi3String, B, B, *mut c_void, fmi3LogMessageCallback, fmi3ClockUpdateCallback, fmi3PreemptionCallback, fmi3PreemptionCallback) -> I;
+    FreeInstance: fn(I);
+    EnterInitializationMode: fn(I, B, f64, f64, B, f64) -> S;
+    ExitInitializationMode: fn(I) -> S;
+    EnterEventMode: fn(I) -> S;
+    Terminate: fn(I) -> S;
+    Reset: fn(I) -> S;
+    GetFloat32: fn(I, *const Vr, usize, *mut f32, usize) -> S;
+    GetFloat64: fn(I, *const Vr, usize, *mut f64, usize) -> S;
+    GetInt8: fn(I, *const Vr, usize, *mut i8, usize) -> S;
+    GetUInt8: fn(I, *const Vr, usize, *mut u8, usize) -> S;
+    GetInt16: fn(I, *const Vr, usize, *mut i16, usize) -> S;
+    GetUInt16: fn(I, *const Vr, usize, *mut u16, usize) -> S;
+    GetInt32: fn(I, *const Vr, usize, *mut i32, usize) -> S;
+    GetUInt32: fn(I, *const Vr, usize, *mut u32, usize) -> S;
+    GetInt64: fn(I, *const Vr, usize, *mut i64, usize) -> S;
+    GetUInt64: fn(I, *const Vr, usize, *mut u64, usize) -> S;
+    GetBoolean: fn(I, *const Vr, usize, *mut B, usize) -> S;
+    GetString: fn(I, *const Vr, usize, *mut fmi3String, usize) -> S;
+    GetBinary: fn(I, *const Vr, usize, *mut usize, *mut fmi3Binary, usize) -> S;
+    GetClock: fn(I, *const Vr, usize, *mut B) -> S;
+    SetFloat32: fn(I, *const Vr, usize, *const f32, usize) -> S;
+    SetFloat64: fn(I, *const Vr, usize, *const f64, usize) -> S;
+    SetInt8: fn(I, *const Vr, usize, *const i8, usize) -> S;
+    SetUInt8: fn(I, *const Vr, usize, *const u8, usize) -> S;
+    SetInt16: fn(I, *const Vr, usize, *const i16, usize) -> S;
+    SetUInt16: fn(I, *const Vr, usize, *const u16, usize) -> S;
+    SetInt32: fn(I, *const Vr, usize, *const i32, usize) -> S;
+    SetUInt32: fn(I, *const Vr, usize, *const u32, usize) -> S;
+    SetInt64: fn(I, *const Vr, usize, *const i64, usize) -> S;
+    SetUInt64: fn(I, *const Vr, usize, *const u64, usize) -> S;
+    SetBoolean: fn(I, *const Vr, usize, *const B, usize) -> S;
+    SetString: fn(I, *const Vr, usize, *const fmi3String, usize) -> S;
+    SetBinary: fn(I, *const Vr, usize, *const usize, *const fmi3Binary, usize) -> S;
+    SetClock: fn(I, *const Vr, usize, *const B) -> S;
+    GetNumberOfVariableDependencies: fn(I, Vr, *mut usize) -> S;
+    GetVariableDependencies: fn(I, Vr, *mut usize, *mut Vr, *mut usize, *mut c_int, usize) -> S;
+    GetFMUState: fn(I, *mut fmi3FMUState) -> S;
+    SetFMUState: fn(I, fmi3FMUState) -> S;
+    FreeFMUState: fn(I, *mut fmi3FMUState) -> S;
+    SerializedFMUStateSize: fn(I, fmi3FMUState, *mut usize) -> S;
+    SerializeFMUState: fn(I, fmi3FMUState, *mut u8, usize) -> S;
+    DeserializeFMUState: fn(I, *const u8, usize, *mut fmi3FMUState) -> S;
+    GetDirectionalDerivative: fn(I, *const Vr, usize, *const Vr, usize, *const f64, usize, *mut f64, usize) -> S;
+    GetAdjointDerivative: fn(I, *const Vr, usize, *const Vr, usize, *const f64, usize, *mut f64, usize) -> S;
+    EnterConfigurationMode: fn(I) -> S;
+    ExitConfigurationMode: fn(I) -> S;
+    GetIntervalDecimal: fn(I, *const Vr, usize, *mut f64, *mut c_int) -> S;
+    GetIntervalFraction: fn(I, *const Vr, usize, *mut u64, *mut u64, *mut c_int) -> S;
+    GetShiftDecimal: fn(I, *const Vr, usize, *mut f64) -> S;
+    GetShiftFraction: fn(I, *const Vr, usize, *mut u64, *mut u64) -> S;
+    SetIntervalDecimal: fn(I, *const Vr, usize, *const f64) -> S;
+    SetIntervalFraction: fn(I, *const Vr, usize, *const u64, *const u64) -> S;
+    SetShiftDecimal: fn(I, *const Vr, usize, *const f64) -> S;
+    SetShiftFraction: fn(I, *const Vr, usize, *const u64, *const u64) -> S;
+    EvaluateDiscreteStates: fn(I) -> S;
+    UpdateDiscreteStates: fn(I, *mut B, *mut B, *mut B, *mut B, *mut B, *mut f64) -> S;
+    EnterContinuousTimeMode: fn(I) -> S;
+    CompletedIntegratorStep: fn(I, B, *mut B, *mut B) -> S;
+    SetTime: fn(I, f64) -> S;
+    SetContinuousStates: fn(I, *const f64, usize) -> S;
+    GetContinuousStateDerivatives: fn(I, *mut f64, usize) -> S;
+    GetEventIndicators: fn(I, *mut f64, usize) -> S;
+    GetContinuousStates: fn(I, *mut f64, usize) -> S;
+    GetNominalsOfContinuousStates: fn(I, *mut f64, usize) -> S;
+    GetNumberOfEventIndicators: fn(I, *mut usize) -> S;
+    GetNumberOfContinuousStates: fn(I, *mut usize) -> S;
+    EnterStepMode: fn(I) -> S;
+    GetOutputDerivatives: fn(I, *const Vr, usize, *const i32, *mut f64, usize) -> S;
+    DoStep: fn(I, f64, f64, B, *mut B, *mut B, *mut B, *mut f64) -> S;
+    ActivateModelPartition: fn(I, Vr, f64) -> S;
+}
+
+// SAFETY: plain function pointers into a library that is never unloaded while in use.
+unsafe impl Sync for Api3 {}
+unsafe impl Send for Api3 {}
+
+/// `target/<profile>/libwafer_fmu.so`.
+pub fn lib_path() -> PathBuf {
+    let exe = std::env::current_exe().expect("current_exe");
+    let deps = exe.parent().expect("deps folder");
+    for dir in [deps.parent(), Some(deps)].into_iter().flatten() {
+        let p = dir.join("libwafer_fmu.so");
+        if p.is_file() {
+            return p;
+        }
+    }
+    panic!("cannot find libwafer_fmu.so beside {}", exe.display())
+}
+
+/// The library, opened once per test process.
+pub fn api3() -> &'static Api3 {
+    static API: OnceLock<Api3> = OnceLock::new();
+    API.get_or_init(|| Api3::load(&lib_path()))
+}
+
+/// One call of `logMessage`.
+#[derive(Debug, Clone)]
+pub struct Message3 {
+    pub status: c_int,
+    pub category: String,
+    pub text: String,
+}
+
+/// The per-instance sink passed as `instanceEnvironment`.
+#[derive(Debug, Default)]
+pub struct Log3 {
+    pub messages: Mutex<Vec<Message3>>,
+}
+
+impl Log3 {
+    pub fn take(&self) -> Vec<Message3> {
+        std::mem::take(&mut *self.messages.lock().unwrap())
+    }
+
+    /// The text of every message, one per line.
+    pub fn text(&self) -> String {
+        self.messages.lock().unwrap().iter().map(|m| m.text.clone()).collect::<Vec<_>>().join("\n")
+    }
+}
+
+fn read(p: fmi3String) -> String {
+    if p.is_null() {
+        "<NULL>".into()
+    } else {
+        // SAFETY: the FMU passes NUL-terminated strings valid during the call.
+        unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
+    }
+}
+
+pub unsafe extern "C" fn collect_log3(
+    env: *mut c_void,
+    status: c_int,
+    category: fmi3String,
+    message: fmi3String,
+) {
+    if env.is_null() {
+        return;
+    }
+    // SAFETY: env is the `Log3` passed as instanceEnvironment.
+    let log = unsafe { &*(env as *const Log3) };
+    let m = Message3 { status, category: read(category), text: read(message) };
+    if let Ok(mut v) = log.messages.lock() {
+        v.push(m);
+    }
+}
+
+/// An FMI 3.0 Co-Simulation instance with its log.
+pub struct Inst3 {
+    pub c: fmi3Instance,
+    pub log: Box<Log3>,
+    pub meta: &'static ModelMeta,
+}
+
+impl Inst3 {
+    /// Instantiates `meta` without resources (the compiled start values), logging on.
+    pub fn new(meta: &'static ModelMeta, name: &str) -> Inst3 {
+        Self::with_resources(meta, name, None)
+    }
+
+    pub fn with_resources(meta: &'static ModelMeta, name: &str, resources: Option<&Path>) -> Inst3 {
+        let api = api3();
+        let log = Box::<Log3>::default();
+        let n = CString::new(name).unwrap();
+        let token = CString::new(meta.guid).unwrap();
+        let res = resources.map(|p| CString::new(format!("{}/", p.display())).unwrap());
+        // SAFETY: valid strings; the log outlives the instance (freed in Drop first).
+        let c = unsafe {
+            (api.InstantiateCoSimulation)(
+                n.as_ptr(),
+                token.as_ptr(),
+                res.as_ref().map_or(ptr::null(), |r| r.as_ptr()),
+                0,
+                1,
+                0,
+                0,
+                ptr::null(),
+                0,
+                &*log as *const Log3 as *mut c_void,
+                Some(collect_log3),
+                None,
+            )
+        };
+        assert!(!c.is_null(), "fmi3InstantiateCoSimulation failed: {}", log.text());
+        Inst3 { c, log, meta }
+    }
+
+    /// The FMI 3.0 value reference of a variable.
+    pub fn vr(&self, name: &str) -> u32 {
+        self.meta.by_name(name).unwrap_or_else(|| panic!("no variable {name}")).fmi3_vr()
+    }
+
+    pub fn init(&self, stop: Option<f64>) {
+        let api = api3();
+        unsafe {
+            assert_eq!(
+                (api.EnterInitializationMode)(self.c, 0, 0.0, 0.0, stop.is_some() as u8, stop.unwrap_or(0.0)),
+                fmi3OK,
+                "{}",
+                self.log.text()
+            );
+            // fmi3Warning: parameters outside a theorem's conditions (the paper's h2).
+            let s = (api.ExitInitializationMode)(self.c);
+            assert!(matches!(s, fmi3OK | fmi3Warning), "{s:?}: {}", self.log.text());
+        }
+    }
+
+    pub fn get_f64(&self, vr: &[u32]) -> Vec<f64> {
+        let mut out = vec![0.0; vr.len()];
+        let s = unsafe { (api3().GetFloat64)(self.c, vr.as_ptr(), vr.len(), out.as_mut_ptr(), vr.len()) };
+        assert_eq!(s, fmi3OK, "{}", self.log.text());
+        out
+    }
+
+    pub fn set_f64(&self, vr: &[u32], v: &[f64]) -> fmi3Status {
+        unsafe { (api3().SetFloat64)(self.c, vr.as_ptr(), vr.len(), v.as_ptr(), v.len()) }
+    }
+
+    pub fn set_i64(&self, vr: &[u32], v: &[i64]) -> fmi3Status {
+        unsafe { (api3().SetInt64)(self.c, vr.as_ptr(), vr.len(), v.as_ptr(), v.len()) }
+    }
+
+    pub fn set_i32(&self, vr: &[u32], v: &[i32]) -> fmi3Status {
+        unsafe { (api3().SetInt32)(self.c, vr.as_ptr(), vr.len(), v.as_ptr(), v.len()) }
+    }
+
+    /// doStep with the four output arguments; returns (status, lastSuccessfulTime).
+    pub fn step(&self, t: f64, h: f64) -> (fmi3Status, f64) {
+        let (mut e, mut term, mut early, mut last) = (7u8, 7u8, 7u8, f64::NAN);
+        let s = unsafe { (api3().DoStep)(self.c, t, h, 1, &mut e, &mut term, &mut early, &mut last) };
+        if s == fmi3OK {
+            assert_eq!((e, term, early), (0, 0, 0), "doStep output flags");
+        }
+        (s, last)
+    }
+}
+
+impl Drop for Inst3 {
+    fn drop(&mut self) {
+        unsafe { (api3().FreeInstance)(self.c) };
+    }
+}
