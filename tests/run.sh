@@ -19,6 +19,7 @@ fi
 echo "== Export the FMUs for the Python tests"
 dist=target/test-fmus
 ./target/release/wafer-fmu export --out "$dist"
+./target/release/wafer-fmu export --fmi-version 3 --out "$dist/fmi3"
 
 echo "== Python virtualenv"
 venv=.venv
@@ -33,5 +34,6 @@ fi
 
 echo "== Python tests"
 export WAFER_FMU_DIST="$PWD/$dist"
+export WAFER_FMU_DIST3="$PWD/$dist/fmi3"
 export WAFER_FMU_BIN="$PWD/target/release/wafer-fmu"
 "$venv/bin/python" -m pytest -q -rsx tests/python

@@ -178,7 +178,17 @@ pub fn render_for(
         env!("CARGO_PKG_VERSION")
     );
     s.push_str("</body>\n</html>\n");
-    s
+    match version {
+        FmiVersion::V2 => s,
+        // The prose and the variable descriptions speak of the FMI 2.0 names.
+        FmiVersion::V3 => [
+            ("fmi2ExitInitializationMode", "fmi3ExitInitializationMode"),
+            ("fmi2Error", "fmi3Error"),
+            ("fmi2Warning", "fmi3Warning"),
+        ]
+        .iter()
+        .fold(s, |s, (a, b)| s.replace(a, b)),
+    }
 }
 
 fn facts(s: &mut String, model: &ModelMeta, experiment: Option<DefaultExperiment>, version: FmiVersion) {

@@ -4,7 +4,9 @@
   fallback ``target/test-fmus`` and ``target/release/wafer-fmu`` under the repository root),
 * ``run_native``: runs the native master (``wafer-fmu simulate``) and loads its CSV,
 * ``jacobi_loop``: a hand-written fmpy ``FMU2Slave`` master that follows exactly the native
-  master's scheme (src/master.rs) and returns the same columns.
+  master's scheme (src/master.rs) and returns the same columns; ``jacobi_loop3``: the same
+  master on the FMI 3.0 archives with ``FMU3Slave`` (``WAFER_FMU_DIST3``; fallback the
+  ``fmi3`` folder of the FMI 2.0 archives' folder).
 
 Nothing here skips: a missing archive, binary or tool is a test failure.
 """
@@ -24,6 +26,7 @@ import numpy as np
 import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi3 import FMU3Slave
 
 REPO = Path(__file__).resolve().parents[2]
 VENV_BIN = Path(sys.executable).parent
@@ -49,6 +52,10 @@ def dist_dir() -> Path:
     return Path(os.environ.get("WAFER_FMU_DIST", REPO / "target" / "test-fmus"))
 
 
+def dist3_dir() -> Path:
+    return Path(os.environ.get("WAFER_FMU_DIST3", dist_dir() / "fmi3"))
+
+
 def bin_path() -> Path:
     return Path(os.environ.get("WAFER_FMU_BIN", REPO / "target" / "release" / "wafer-fmu"))
 
@@ -70,6 +77,16 @@ def fmus() -> dict[str, Path]:
     paths = {m: d / f"{m}.fmu" for m in MODELS}
     missing = [str(p) for p in paths.values() if not p.is_file()]
     assert not missing, f"missing archives (set WAFER_FMU_DIST or run the export): {missing}"
+    return paths
+
+
+@pytest.fixture(scope="session")
+def fmus3() -> dict[str, Path]:
+    """Model identifier -> FMI 3.0 archive path (the testbed too); fails when one is missing."""
+    d = dist3_dir()
+    paths = {m: d / f"{m}.fmu" for m in MODELS + ("WaferStageTestbed",)}
+    missing = [str(p) for p in paths.values() if not p.is_file()]
+    assert not missing, f"missing FMI 3.0 archives (set WAFER_FMU_DIST3 or export --fmi-version 3): {missing}"
     return paths
 
 
@@ -276,6 +293,132 @@ def jacobi_loop(
             traj.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
             ctrl.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
             plnt.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+    finally:
+        for s in slaves:
+            s.close()
+    return {name: rows[:, i] for i, name in enumerate(COLUMNS)}
+
+
+# --------------------------------------------------------------------------------------
+# fmpy FMU3Slave Jacobi master
+# --------------------------------------------------------------------------------------
+
+
+@dataclass
+class Slave3:
+    """An instantiated FMU3Slave with name-based access."""
+
+    fmu: FMU3Slave
+    md: object
+    vrs: dict = field(default_factory=dict)
+    running: bool = False
+
+    @classmethod
+    def open(cls, path: Path, instance_name: str) -> "Slave3":
+        unzipdir, md = extracted(path)
+        assert md.fmiVersion == "3.0", f"{path} is not an FMI 3.0 archive"
+        fmu = FMU3Slave(
+            guid=md.guid,
+            unzipDirectory=unzipdir,
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=instance_name,
+        )
+        fmu.instantiate()
+        return cls(fmu, md, {v.name: v for v in md.modelVariables})
+
+    def vr(self, name: str) -> int:
+        assert name in self.vrs, f"{self.md.modelName} has no variable {name!r}"
+        return self.vrs[name].valueReference
+
+    def set(self, name: str, value) -> None:
+        """Sets a Float64, Int32, Enumeration (value or item name, through setInt64) or Boolean."""
+        v = self.vrs.get(name)
+        assert v is not None, f"{self.md.modelName} has no variable {name!r}"
+        if v.type == "Float64":
+            self.fmu.setFloat64([v.valueReference], [float(value)])
+        elif v.type == "Enumeration":
+            if isinstance(value, str):
+                items = {i.name: int(i.value) for i in v.declaredType.items}
+                assert value in items, f"{name}: {value!r} is none of {sorted(items)}"
+                value = items[value]
+            self.fmu.setInt64([v.valueReference], [int(value)])
+        elif v.type == "Int32":
+            self.fmu.setInt32([v.valueReference], [int(value)])
+        elif v.type == "Boolean":
+            if isinstance(value, str):
+                value = value == "true"
+            self.fmu.setBoolean([v.valueReference], [bool(value)])
+        else:
+            raise AssertionError(f"{name}: type {v.type} not handled")
+
+    def set_all(self, values: dict) -> None:
+        for k, val in values.items():
+            self.set(k, val)
+
+    def get(self, name: str) -> float:
+        return self.fmu.getFloat64([self.vr(name)])[0]
+
+    def initialize(self, stop_time: float) -> None:
+        self.fmu.enterInitializationMode(startTime=0.0, stopTime=stop_time)
+        self.fmu.exitInitializationMode()
+        self.running = True
+
+    def close(self) -> None:
+        try:
+            if self.running:
+                self.fmu.terminate()
+        except Exception:
+            pass
+        self.fmu.freeInstance()
+
+
+def jacobi_loop3(
+    fmus3: dict[str, Path],
+    controller: dict | None = None,
+    plant: dict | None = None,
+    trajectory: dict | None = None,
+    step: float = 1e-3,
+    stop: float | None = None,
+) -> dict[str, np.ndarray]:
+    """``jacobi_loop`` on the FMI 3.0 archives: the same scheme through FMU3Slave
+    (enterInitializationMode takes the start and stop time, doStep returns the event and
+    early-return flags, which must stay false)."""
+    traj = Slave3.open(fmus3["ScanTrajectory"], "trajectory")
+    ctrl = Slave3.open(fmus3["WaferStageController"], "controller")
+    plnt = Slave3.open(fmus3["WaferStagePlant"], "plant")
+    slaves = (traj, ctrl, plnt)
+    try:
+        for s, values in ((traj, trajectory), (ctrl, controller), (plnt, plant)):
+            s.set_all(values or {})
+        if stop is None:
+            traj.fmu.enterInitializationMode(startTime=0.0)
+            stop = traj.get("duration")
+            traj.fmu.reset()
+            traj.set_all(trajectory or {})
+        n_steps = int(round(stop / step))
+        for s in slaves:
+            s.initialize(n_steps * step)
+
+        r_vr = [traj.vr(n) for n in ("position", "velocity", "acceleration")]
+        y_vr = [plnt.vr(n) for n in ("position_measured", "position")]
+        u_vr = [ctrl.vr("current")]
+        ctrl_in = [ctrl.vr(n) for n in ("position_measured", "reference_position", "reference_velocity", "reference_acceleration")]
+        plant_in = [plnt.vr("current")]
+
+        rows = np.empty((n_steps + 1, len(COLUMNS)))
+        for n in range(n_steps + 1):
+            t = n * step
+            r = traj.fmu.getFloat64(r_vr)
+            y = plnt.fmu.getFloat64(y_vr)
+            u = ctrl.fmu.getFloat64(u_vr)
+            rows[n] = (t, r[0], y[0], y[1], y[0] - r[0], u[0])
+            if n == n_steps:
+                break
+            ctrl.fmu.setFloat64(ctrl_in, [y[0], r[0], r[1], r[2]])
+            plnt.fmu.setFloat64(plant_in, u)
+            for s in slaves:
+                event, terminate, early, last = s.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=step)
+                assert not (event or terminate or early) and last == t + step
     finally:
         for s in slaves:
             s.close()
