@@ -1095,12 +1095,12 @@ fn variable_cases(cases: &mut Vec<Case>) {
     ));
     // A Real value reference used through another type.
     cases.push(case(
-        "plant SetInteger vr 1 (only noise_seed = 0 is an Integer)",
+        "plant SetInteger vr 2 (only noise_seed = 0 and integrator = 1 are Integers)",
         Plant,
         Instantiated,
         fmi2Error,
-        "unknown value reference 1",
-        |i| i.set_integer(&[1], &[1]),
+        "unknown value reference 2",
+        |i| i.set_integer(&[2], &[1]),
     ));
     cases.push(case(
         "plant GetBoolean vr 0 (no Booleans)",

@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="WaferStagePlant" guid="{fc69737b-7201-5756-8c76-c90b4837a74f}" description="PMLSM wafer stage: M p&apos;&apos; = Ke sat(i) - Kv p&apos; - Fc tanh(p&apos;/v_c) - F_ripple - F_cable + M d_ext(t) + F_ext, with a quantised, seeded noisy position sensor; fixed-step RK4 inside each communication step" generationTool="wafer-fmu 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="WaferStagePlant" guid="{a0a25140-f384-56a8-8c0d-e500028bed99}" description="PMLSM wafer stage: M p&apos;&apos; = Ke sat(i) - Kv p&apos; - Fc tanh(p&apos;/v_c) - F_ripple - F_cable + M d_ext(t) + F_ext, with a quantised, seeded noisy position sensor; Dormand-Prince 5(4) with error control (or fixed-step RK4) inside each communication step, landing on it exactly" generationTool="wafer-fmu 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="WaferStagePlant" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="A"><BaseUnit A="1"/></Unit>
@@ -14,6 +14,14 @@
     <Unit name="m/s2"><BaseUnit m="1" s="-2"/></Unit>
     <Unit name="s"><BaseUnit s="1"/></Unit>
   </UnitDefinitions>
+  <TypeDefinitions>
+    <SimpleType name="Integrator" description="Integrator of the plant inside a communication step">
+      <Enumeration>
+        <Item name="RK4" value="1" description="Classical Runge-Kutta with fixed substeps integrator_step (the plant&apos;s first integrator, for comparison)"/>
+        <Item name="DOPRI5" value="2" description="Dormand-Prince 5(4) embedded pair with error control to integrator_tolerance, landing exactly on every communication point"/>
+      </Enumeration>
+    </SimpleType>
+  </TypeDefinitions>
   <LogCategories>
     <Category name="logStatusError" description="Errors: rejected calls and arguments"/>
     <Category name="logStatusWarning" description="Warnings, e.g. parameters outside a theorem&apos;s conditions"/>
@@ -115,15 +123,23 @@
       <Real unit="s" min="1e-9" max="10.0" start="0.001"/>
     </ScalarVariable>
     <!-- index 24 -->
-    <ScalarVariable name="integrator_step" valueReference="22" description="Fixed RK4 substep; the last substep of a communication step is shortened to reach it exactly" causality="parameter" variability="fixed">
-      <Real unit="s" min="1e-9" max="1.0" start="0.0001"/>
+    <ScalarVariable name="integrator" valueReference="1" description="Integrator: DOPRI5 (2, default: adaptive steps, position within 1e-11 m of a reference over the scan) or RK4 (1: fixed substeps integrator_step)" causality="parameter" variability="fixed">
+      <Enumeration declaredType="Integrator" min="1" max="2" start="2"/>
     </ScalarVariable>
     <!-- index 25 -->
-    <ScalarVariable name="initial_position" valueReference="23" description="Position p at the start time" causality="parameter" variability="fixed">
-      <Real unit="m" min="-10.0" max="10.0" start="0.0"/>
+    <ScalarVariable name="integrator_step" valueReference="22" description="Time grid h_s: communication points within 1e-6 h_s of t_0 + j h_s snap to it (results independent of the master&apos;s rounding of t). RK4: the fixed substep (the last one of a communication step shortened to reach it). DOPRI5: steps are at least h_s / 100" causality="parameter" variability="fixed">
+      <Real unit="s" min="1e-9" max="1.0" start="0.0001"/>
     </ScalarVariable>
     <!-- index 26 -->
-    <ScalarVariable name="initial_velocity" valueReference="24" description="Velocity p&apos; at the start time" causality="parameter" variability="fixed">
+    <ScalarVariable name="integrator_tolerance" valueReference="23" description="DOPRI5: a step is accepted when its embedded error estimate max(|dp|, |dv| * 1 s) is at most this (ignored by RK4)" causality="parameter" variability="fixed">
+      <Real unit="m" min="1e-18" max="1.0" start="1e-13"/>
+    </ScalarVariable>
+    <!-- index 27 -->
+    <ScalarVariable name="initial_position" valueReference="24" description="Position p at the start time" causality="parameter" variability="fixed">
+      <Real unit="m" min="-10.0" max="10.0" start="0.0"/>
+    </ScalarVariable>
+    <!-- index 28 -->
+    <ScalarVariable name="initial_velocity" valueReference="25" description="Velocity p&apos; at the start time" causality="parameter" variability="fixed">
       <Real unit="m/s" min="-100.0" max="100.0" start="0.0"/>
     </ScalarVariable>
   </ModelVariables>

@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="WaferStageTestbed" guid="{555513d2-587e-55e4-9a9d-871daca306d6}" description="Closed loop ScanTrajectory -&gt; WaferStageController &lt;-&gt; WaferStagePlant inside one FMU, exchanged every `step` seconds exactly as the native master does (Jacobi), with running tracking metrics; one doStep may span the whole scan" generationTool="wafer-fmu 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="WaferStageTestbed" guid="{56fd7db2-8b1d-5595-a5e7-aff1f52968ea}" description="Closed loop ScanTrajectory -&gt; WaferStageController &lt;-&gt; WaferStagePlant inside one FMU, exchanged every `step` seconds exactly as the native master does (Jacobi), with running tracking metrics; one doStep may span the whole scan" generationTool="wafer-fmu 0.1.0" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="WaferStageTestbed" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="1/s"><BaseUnit s="-1"/></Unit>
@@ -19,6 +19,12 @@
     <Unit name="s"><BaseUnit s="1"/></Unit>
   </UnitDefinitions>
   <TypeDefinitions>
+    <SimpleType name="Integrator" description="Integrator of the plant inside a communication step">
+      <Enumeration>
+        <Item name="RK4" value="1" description="Classical Runge-Kutta with fixed substeps integrator_step (the plant&apos;s first integrator, for comparison)"/>
+        <Item name="DOPRI5" value="2" description="Dormand-Prince 5(4) embedded pair with error control to integrator_tolerance, landing exactly on every communication point"/>
+      </Enumeration>
+    </SimpleType>
     <SimpleType name="Algorithm" description="Control law of the controller">
       <Enumeration>
         <Item name="PID" value="1" description="Series PID, Tustin-discretised, designed for a crossover frequency"/>
@@ -181,127 +187,135 @@
       <Real unit="s" min="1e-9" max="10.0" start="0.001"/>
     </ScalarVariable>
     <!-- index 37 -->
-    <ScalarVariable name="plant.integrator_step" valueReference="33" description="WaferStagePlant: Fixed RK4 substep; the last substep of a communication step is shortened to reach it exactly" causality="parameter" variability="fixed">
-      <Real unit="s" min="1e-9" max="1.0" start="0.0001"/>
+    <ScalarVariable name="plant.integrator" valueReference="2" description="WaferStagePlant: Integrator: DOPRI5 (2, default: adaptive steps, position within 1e-11 m of a reference over the scan) or RK4 (1: fixed substeps integrator_step)" causality="parameter" variability="fixed">
+      <Enumeration declaredType="Integrator" min="1" max="2" start="2"/>
     </ScalarVariable>
     <!-- index 38 -->
-    <ScalarVariable name="plant.initial_position" valueReference="34" description="WaferStagePlant: Position p at the start time" causality="parameter" variability="fixed">
-      <Real unit="m" min="-10.0" max="10.0" start="0.0"/>
+    <ScalarVariable name="plant.integrator_step" valueReference="33" description="WaferStagePlant: Time grid h_s: communication points within 1e-6 h_s of t_0 + j h_s snap to it (results independent of the master&apos;s rounding of t). RK4: the fixed substep (the last one of a communication step shortened to reach it). DOPRI5: steps are at least h_s / 100" causality="parameter" variability="fixed">
+      <Real unit="s" min="1e-9" max="1.0" start="0.0001"/>
     </ScalarVariable>
     <!-- index 39 -->
-    <ScalarVariable name="plant.initial_velocity" valueReference="35" description="WaferStagePlant: Velocity p&apos; at the start time" causality="parameter" variability="fixed">
-      <Real unit="m/s" min="-100.0" max="100.0" start="0.0"/>
+    <ScalarVariable name="plant.integrator_tolerance" valueReference="34" description="WaferStagePlant: DOPRI5: a step is accepted when its embedded error estimate max(|dp|, |dv| * 1 s) is at most this (ignored by RK4)" causality="parameter" variability="fixed">
+      <Real unit="m" min="1e-18" max="1.0" start="1e-13"/>
     </ScalarVariable>
     <!-- index 40 -->
-    <ScalarVariable name="controller.algorithm" valueReference="2" description="WaferStageController: Control law: 1 PID, 2 SMC, 3 FOSTA, 4 ANN_FSA" causality="parameter" variability="fixed">
-      <Enumeration declaredType="Algorithm" min="1" max="4" start="4"/>
+    <ScalarVariable name="plant.initial_position" valueReference="35" description="WaferStagePlant: Position p at the start time" causality="parameter" variability="fixed">
+      <Real unit="m" min="-10.0" max="10.0" start="0.0"/>
     </ScalarVariable>
     <!-- index 41 -->
-    <ScalarVariable name="controller.sample_period" valueReference="36" description="WaferStageController: Sample period T (&gt; 0)" causality="parameter" variability="fixed">
-      <Real unit="s" min="1e-9" max="10.0" start="0.001"/>
+    <ScalarVariable name="plant.initial_velocity" valueReference="36" description="WaferStagePlant: Velocity p&apos; at the start time" causality="parameter" variability="fixed">
+      <Real unit="m/s" min="-100.0" max="100.0" start="0.0"/>
     </ScalarVariable>
     <!-- index 42 -->
-    <ScalarVariable name="controller.A_nominal" valueReference="37" description="WaferStageController: Nominal model p&apos;&apos; = A_nominal p&apos; + B_nominal u: A_bar (finite)" causality="parameter" variability="fixed">
-      <Real unit="1/s" min="-1000000.0" max="1000000.0" start="-1.092"/>
+    <ScalarVariable name="controller.algorithm" valueReference="3" description="WaferStageController: Control law: 1 PID, 2 SMC, 3 FOSTA, 4 ANN_FSA" causality="parameter" variability="fixed">
+      <Enumeration declaredType="Algorithm" min="1" max="4" start="4"/>
     </ScalarVariable>
     <!-- index 43 -->
-    <ScalarVariable name="controller.B_nominal" valueReference="38" description="WaferStageController: Nominal input gain B_bar in SI units (non-zero); FOSTA and ANN-FSA use B_nominal / length_unit" causality="parameter" variability="fixed">
-      <Real unit="m/(s2.A)" min="-1000000.0" max="1000000.0" start="3.9124"/>
+    <ScalarVariable name="controller.sample_period" valueReference="37" description="WaferStageController: Sample period T (&gt; 0)" causality="parameter" variability="fixed">
+      <Real unit="s" min="1e-9" max="10.0" start="0.001"/>
     </ScalarVariable>
     <!-- index 44 -->
-    <ScalarVariable name="controller.current_limit" valueReference="39" description="WaferStageController: Output saturation +-current_limit (&gt; 0)" causality="parameter" variability="fixed">
-      <Real unit="A" min="1e-9" max="10000.0" start="3.0"/>
+    <ScalarVariable name="controller.A_nominal" valueReference="38" description="WaferStageController: Nominal model p&apos;&apos; = A_nominal p&apos; + B_nominal u: A_bar (finite)" causality="parameter" variability="fixed">
+      <Real unit="1/s" min="-1000000.0" max="1000000.0" start="-1.092"/>
     </ScalarVariable>
     <!-- index 45 -->
-    <ScalarVariable name="controller.length_unit" valueReference="40" description="WaferStageController: Length unit of the FOSTA and ANN-FSA gains: e, e&apos;, z, the fractional term and the network are expressed in multiples of it (0.001: millimetres, as the paper&apos;s gains require)" causality="parameter" variability="fixed">
-      <Real unit="m" min="1e-12" max="1.0" start="0.001"/>
+    <ScalarVariable name="controller.B_nominal" valueReference="39" description="WaferStageController: Nominal input gain B_bar in SI units (non-zero); FOSTA and ANN-FSA use B_nominal / length_unit" causality="parameter" variability="fixed">
+      <Real unit="m/(s2.A)" min="-1000000.0" max="1000000.0" start="3.9124"/>
     </ScalarVariable>
     <!-- index 46 -->
-    <ScalarVariable name="controller.pid_crossover_frequency" valueReference="41" description="WaferStageController: PID: crossover frequency f_c, in (0, 1/(2 sample_period)); w_d = w_c/4, w_t = 4 w_c, w_i = w_c/10" causality="parameter" variability="fixed">
-      <Real unit="Hz" min="1e-6" max="1000000.0" start="30.0"/>
+    <ScalarVariable name="controller.current_limit" valueReference="40" description="WaferStageController: Output saturation +-current_limit (&gt; 0)" causality="parameter" variability="fixed">
+      <Real unit="A" min="1e-9" max="10000.0" start="3.0"/>
     </ScalarVariable>
     <!-- index 47 -->
+    <ScalarVariable name="controller.length_unit" valueReference="41" description="WaferStageController: Length unit of the FOSTA and ANN-FSA gains: e, e&apos;, z, the fractional term and the network are expressed in multiples of it (0.001: millimetres, as the paper&apos;s gains require)" causality="parameter" variability="fixed">
+      <Real unit="m" min="1e-12" max="1.0" start="0.001"/>
+    </ScalarVariable>
+    <!-- index 48 -->
+    <ScalarVariable name="controller.pid_crossover_frequency" valueReference="42" description="WaferStageController: PID: crossover frequency f_c, in (0, 1/(2 sample_period)); w_d = w_c/4, w_t = 4 w_c, w_i = w_c/10" causality="parameter" variability="fixed">
+      <Real unit="Hz" min="1e-6" max="1000000.0" start="30.0"/>
+    </ScalarVariable>
+    <!-- index 49 -->
     <ScalarVariable name="controller.pid_feedforward" valueReference="1" description="WaferStageController: PID: add the acceleration feedforward (r&apos;&apos; - A_bar r&apos;)/B_bar" causality="parameter" variability="fixed">
       <Boolean start="false"/>
     </ScalarVariable>
-    <!-- index 48 -->
-    <ScalarVariable name="controller.smc_lambda" valueReference="42" description="WaferStageController: SMC: slope lambda of s = e&apos; + lambda e (&gt; 0), SI" causality="parameter" variability="fixed">
+    <!-- index 50 -->
+    <ScalarVariable name="controller.smc_lambda" valueReference="43" description="WaferStageController: SMC: slope lambda of s = e&apos; + lambda e (&gt; 0), SI" causality="parameter" variability="fixed">
       <Real unit="1/s" min="1e-9" max="1000000.0" start="175.0"/>
     </ScalarVariable>
-    <!-- index 49 -->
-    <ScalarVariable name="controller.smc_gain" valueReference="43" description="WaferStageController: SMC: switching gain K of -(K/B_bar) sat(s/phi), SI" causality="parameter" variability="fixed">
+    <!-- index 51 -->
+    <ScalarVariable name="controller.smc_gain" valueReference="44" description="WaferStageController: SMC: switching gain K of -(K/B_bar) sat(s/phi), SI" causality="parameter" variability="fixed">
       <Real unit="m/s2" min="0.0" max="1000000.0" start="1.0"/>
     </ScalarVariable>
-    <!-- index 50 -->
-    <ScalarVariable name="controller.smc_boundary_layer" valueReference="44" description="WaferStageController: SMC: boundary-layer width phi (&gt;= 0; 0 gives the sign function), SI" causality="parameter" variability="fixed">
+    <!-- index 52 -->
+    <ScalarVariable name="controller.smc_boundary_layer" valueReference="45" description="WaferStageController: SMC: boundary-layer width phi (&gt;= 0; 0 gives the sign function), SI" causality="parameter" variability="fixed">
       <Real unit="m/s" min="0.0" max="1000.0" start="0.0033333333333333335"/>
     </ScalarVariable>
-    <!-- index 51 -->
-    <ScalarVariable name="controller.eta" valueReference="45" description="WaferStageController: FOSTA/ANN-FSA: fractional order eta in (0, 1); the sliding variable uses D^(eta-1), the equivalent control D^eta" causality="parameter" variability="fixed">
-      <Real min="0.0" max="1.0" start="0.5"/>
-    </ScalarVariable>
-    <!-- index 52 -->
-    <ScalarVariable name="controller.sig_exponent" valueReference="46" description="WaferStageController: FOSTA/ANN-FSA: exponent a in (0, 1] of sig^a(e) = sgn(e)|e|^a" causality="parameter" variability="fixed">
-      <Real min="0.0" max="1.0" start="0.5"/>
-    </ScalarVariable>
     <!-- index 53 -->
-    <ScalarVariable name="controller.alpha1" valueReference="47" description="WaferStageController: FOSTA/ANN-FSA: gain alpha1 (&gt;= 0) of the fractional term of z = e&apos; + alpha1 D^(eta-1) sig^a(e) + alpha2 e (in length_unit for FOSTA and ANN-FSA)" causality="parameter" variability="fixed">
-      <Real min="0.0" max="1000000000.0" start="0.001"/>
+    <ScalarVariable name="controller.eta" valueReference="46" description="WaferStageController: FOSTA/ANN-FSA: fractional order eta in (0, 1); the sliding variable uses D^(eta-1), the equivalent control D^eta" causality="parameter" variability="fixed">
+      <Real min="0.0" max="1.0" start="0.5"/>
     </ScalarVariable>
     <!-- index 54 -->
-    <ScalarVariable name="controller.alpha2" valueReference="48" description="WaferStageController: FOSTA/ANN-FSA: gain alpha2 (&gt; 0) of the proportional term of z" causality="parameter" variability="fixed">
-      <Real unit="1/s" min="0.0" max="1000000000.0" start="175.0"/>
-    </ScalarVariable>
-    <!-- index 55 -->
-    <ScalarVariable name="controller.h1" valueReference="49" description="WaferStageController: FOSTA/ANN-FSA: super-twisting gain h1 (&gt; 0) of -h1 |z|^(1/2) sgn(z) (in length_unit for FOSTA and ANN-FSA)" causality="parameter" variability="fixed">
-      <Real min="0.0" max="1000000000.0" start="500.0"/>
-    </ScalarVariable>
-    <!-- index 56 -->
-    <ScalarVariable name="controller.h2" valueReference="50" description="WaferStageController: FOSTA/ANN-FSA: super-twisting integral gain h2 (&gt; 0) of omega&apos; = -h2 sgn(z)/2; the paper uses 30, Theorem 1 asks for h2 = rho^2 + rho (1 + h1) (see theorem_h2) (in length_unit for FOSTA and ANN-FSA)" causality="parameter" variability="fixed">
-      <Real min="0.0" max="1000000000.0" start="30.0"/>
-    </ScalarVariable>
-    <!-- index 57 -->
-    <ScalarVariable name="controller.rho" valueReference="51" description="WaferStageController: ANN-FSA: rho (&gt; 0) of the adaptive law and of Theorem 1" causality="parameter" variability="fixed">
-      <Real min="0.0" max="1000000.0" start="0.2"/>
-    </ScalarVariable>
-    <!-- index 58 -->
-    <ScalarVariable name="controller.gamma" valueReference="52" description="WaferStageController: ANN-FSA: adaptation gain gamma (&gt;= 0; 0 freezes the network at W = 0, giving FOSTA)" causality="parameter" variability="fixed">
-      <Real min="0.0" max="1000000000.0" start="1.0"/>
-    </ScalarVariable>
-    <!-- index 59 -->
-    <ScalarVariable name="controller.nn_width" valueReference="53" description="WaferStageController: ANN-FSA: width b_j (&gt; 0) of every Gaussian basis function h_j(x) = exp(-||x - c_j||^2 / (2 b_j^2))" causality="parameter" variability="fixed">
-      <Real min="0.0" max="1000000000.0" start="50.0"/>
-    </ScalarVariable>
-    <!-- index 60 -->
-    <ScalarVariable name="controller.kappa" valueReference="54" description="WaferStageController: ANN-FSA: cap of the discrete adaptation gain: Phi1&apos;(z) &lt;= kappa / (T gamma ||h||^2), in (0, 1]" causality="parameter" variability="fixed">
+    <ScalarVariable name="controller.sig_exponent" valueReference="47" description="WaferStageController: FOSTA/ANN-FSA: exponent a in (0, 1] of sig^a(e) = sgn(e)|e|^a" causality="parameter" variability="fixed">
       <Real min="0.0" max="1.0" start="0.5"/>
     </ScalarVariable>
-    <!-- index 61 -->
-    <ScalarVariable name="controller.nn_input_scale_z" valueReference="55" description="WaferStageController: ANN-FSA: the network input is x = [z * nn_input_scale_z, z&apos; * nn_input_scale_dz] (&gt; 0)" causality="parameter" variability="fixed">
+    <!-- index 55 -->
+    <ScalarVariable name="controller.alpha1" valueReference="48" description="WaferStageController: FOSTA/ANN-FSA: gain alpha1 (&gt;= 0) of the fractional term of z = e&apos; + alpha1 D^(eta-1) sig^a(e) + alpha2 e (in length_unit for FOSTA and ANN-FSA)" causality="parameter" variability="fixed">
+      <Real min="0.0" max="1000000000.0" start="0.001"/>
+    </ScalarVariable>
+    <!-- index 56 -->
+    <ScalarVariable name="controller.alpha2" valueReference="49" description="WaferStageController: FOSTA/ANN-FSA: gain alpha2 (&gt; 0) of the proportional term of z" causality="parameter" variability="fixed">
+      <Real unit="1/s" min="0.0" max="1000000000.0" start="175.0"/>
+    </ScalarVariable>
+    <!-- index 57 -->
+    <ScalarVariable name="controller.h1" valueReference="50" description="WaferStageController: FOSTA/ANN-FSA: super-twisting gain h1 (&gt; 0) of -h1 |z|^(1/2) sgn(z) (in length_unit for FOSTA and ANN-FSA)" causality="parameter" variability="fixed">
+      <Real min="0.0" max="1000000000.0" start="500.0"/>
+    </ScalarVariable>
+    <!-- index 58 -->
+    <ScalarVariable name="controller.h2" valueReference="51" description="WaferStageController: FOSTA/ANN-FSA: super-twisting integral gain h2 (&gt; 0) of omega&apos; = -h2 sgn(z)/2; the paper uses 30, Theorem 1 asks for h2 = rho^2 + rho (1 + h1) (see theorem_h2) (in length_unit for FOSTA and ANN-FSA)" causality="parameter" variability="fixed">
+      <Real min="0.0" max="1000000000.0" start="30.0"/>
+    </ScalarVariable>
+    <!-- index 59 -->
+    <ScalarVariable name="controller.rho" valueReference="52" description="WaferStageController: ANN-FSA: rho (&gt; 0) of the adaptive law and of Theorem 1" causality="parameter" variability="fixed">
+      <Real min="0.0" max="1000000.0" start="0.2"/>
+    </ScalarVariable>
+    <!-- index 60 -->
+    <ScalarVariable name="controller.gamma" valueReference="53" description="WaferStageController: ANN-FSA: adaptation gain gamma (&gt;= 0; 0 freezes the network at W = 0, giving FOSTA)" causality="parameter" variability="fixed">
       <Real min="0.0" max="1000000000.0" start="1.0"/>
+    </ScalarVariable>
+    <!-- index 61 -->
+    <ScalarVariable name="controller.nn_width" valueReference="54" description="WaferStageController: ANN-FSA: width b_j (&gt; 0) of every Gaussian basis function h_j(x) = exp(-||x - c_j||^2 / (2 b_j^2))" causality="parameter" variability="fixed">
+      <Real min="0.0" max="1000000000.0" start="50.0"/>
     </ScalarVariable>
     <!-- index 62 -->
-    <ScalarVariable name="controller.nn_input_scale_dz" valueReference="56" description="WaferStageController: ANN-FSA: scale of the z&apos; component of the network input (&gt; 0)" causality="parameter" variability="fixed">
-      <Real min="0.0" max="1000000000.0" start="1.0"/>
+    <ScalarVariable name="controller.kappa" valueReference="55" description="WaferStageController: ANN-FSA: cap of the discrete adaptation gain: Phi1&apos;(z) &lt;= kappa / (T gamma ||h||^2), in (0, 1]" causality="parameter" variability="fixed">
+      <Real min="0.0" max="1.0" start="0.5"/>
     </ScalarVariable>
     <!-- index 63 -->
-    <ScalarVariable name="controller.dz_filter_cutoff" valueReference="57" description="WaferStageController: ANN-FSA: cut-off of the first-order low-pass filter on z&apos; (0: no filter)" causality="parameter" variability="fixed">
-      <Real unit="Hz" min="0.0" max="1000000.0" start="0.0"/>
+    <ScalarVariable name="controller.nn_input_scale_z" valueReference="56" description="WaferStageController: ANN-FSA: the network input is x = [z * nn_input_scale_z, z&apos; * nn_input_scale_dz] (&gt; 0)" causality="parameter" variability="fixed">
+      <Real min="0.0" max="1000000000.0" start="1.0"/>
     </ScalarVariable>
     <!-- index 64 -->
-    <ScalarVariable name="controller.w_max" valueReference="58" description="WaferStageController: ANN-FSA: projection radius ||W|| &lt;= w_max (0: no projection)" causality="parameter" variability="fixed">
-      <Real min="0.0" max="1000000000000.0" start="0.0"/>
+    <ScalarVariable name="controller.nn_input_scale_dz" valueReference="57" description="WaferStageController: ANN-FSA: scale of the z&apos; component of the network input (&gt; 0)" causality="parameter" variability="fixed">
+      <Real min="0.0" max="1000000000.0" start="1.0"/>
     </ScalarVariable>
     <!-- index 65 -->
-    <ScalarVariable name="controller.leakage" valueReference="59" description="WaferStageController: ANN-FSA: sigma-leakage W&apos; = ... - leakage W (0: none)" causality="parameter" variability="fixed">
-      <Real unit="1/s" min="0.0" max="1000000.0" start="0.0"/>
+    <ScalarVariable name="controller.dz_filter_cutoff" valueReference="58" description="WaferStageController: ANN-FSA: cut-off of the first-order low-pass filter on z&apos; (0: no filter)" causality="parameter" variability="fixed">
+      <Real unit="Hz" min="0.0" max="1000000.0" start="0.0"/>
     </ScalarVariable>
     <!-- index 66 -->
-    <ScalarVariable name="controller.pid_kp" valueReference="60" description="WaferStageController: PID: proportional gain Kp from |C(j w_c) P(j w_c)| = 1 with the nominal model" causality="calculatedParameter" variability="fixed" initial="calculated">
-      <Real unit="A/m"/>
+    <ScalarVariable name="controller.w_max" valueReference="59" description="WaferStageController: ANN-FSA: projection radius ||W|| &lt;= w_max (0: no projection)" causality="parameter" variability="fixed">
+      <Real min="0.0" max="1000000000000.0" start="0.0"/>
     </ScalarVariable>
     <!-- index 67 -->
-    <ScalarVariable name="controller.theorem_h2" valueReference="61" description="WaferStageController: ANN-FSA: h2 = rho^2 + rho (1 + h1) that Theorem 1 of the paper requires (100.24 with the paper&apos;s rho, h1)" causality="calculatedParameter" variability="fixed" initial="calculated">
+    <ScalarVariable name="controller.leakage" valueReference="60" description="WaferStageController: ANN-FSA: sigma-leakage W&apos; = ... - leakage W (0: none)" causality="parameter" variability="fixed">
+      <Real unit="1/s" min="0.0" max="1000000.0" start="0.0"/>
+    </ScalarVariable>
+    <!-- index 68 -->
+    <ScalarVariable name="controller.pid_kp" valueReference="61" description="WaferStageController: PID: proportional gain Kp from |C(j w_c) P(j w_c)| = 1 with the nominal model" causality="calculatedParameter" variability="fixed" initial="calculated">
+      <Real unit="A/m"/>
+    </ScalarVariable>
+    <!-- index 69 -->
+    <ScalarVariable name="controller.theorem_h2" valueReference="62" description="WaferStageController: ANN-FSA: h2 = rho^2 + rho (1 + h1) that Theorem 1 of the paper requires (100.24 with the paper&apos;s rho, h1)" causality="calculatedParameter" variability="fixed" initial="calculated">
       <Real/>
     </ScalarVariable>
   </ModelVariables>
@@ -329,8 +343,8 @@
       <Unknown index="11"/>
       <Unknown index="18"/>
       <Unknown index="19"/>
-      <Unknown index="66"/>
-      <Unknown index="67"/>
+      <Unknown index="68"/>
+      <Unknown index="69"/>
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

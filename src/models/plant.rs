@@ -3,7 +3,7 @@
 
 use crate::description::wafer_stage_plant::Vars;
 use crate::fmi2::model::Model;
-use crate::plant::{Plant, PlantParams};
+use crate::plant::{Integrator, Plant, PlantParams};
 use serde::{Deserialize, Serialize};
 
 /// The FMU model of the stage.
@@ -36,7 +36,9 @@ impl PlantModel {
             sensor_noise: vars.sensor_noise,
             noise_seed,
             sensor_period: vars.sensor_period,
+            integrator: Integrator::from_value(vars.integrator)?,
             integrator_step: vars.integrator_step,
+            integrator_tolerance: vars.integrator_tolerance,
             initial_position: vars.initial_position,
             initial_velocity: vars.initial_velocity,
         })
@@ -61,11 +63,12 @@ impl Model for PlantModel {
         Ok(m)
     }
 
-    /// At most 10^7 RK4 substeps per communication step.
+    /// At most 10^7 grid steps (RK4 substeps) per communication step; DOPRI5's steps are
+    /// at least 1e-4 of the call's span, so its work is bounded too.
     fn check_step(&self, h: f64) -> Result<(), String> {
         let max = 1e7 * self.plant.params().integrator_step;
         if h > max {
-            return Err(format!("longer than {max} s (10^7 RK4 substeps); split it into shorter steps"));
+            return Err(format!("longer than {max} s (10^7 integrator_step); split it into shorter steps"));
         }
         Ok(())
     }
@@ -77,7 +80,7 @@ impl Model for PlantModel {
         let span = t + h - self.plant.time();
         if !(span <= 1e7 * self.plant.params().integrator_step) {
             return Err(format!(
-                "the plant's clock is at {} s, {span} s before t + h = {}: more than 10^7 RK4 substeps",
+                "the plant's clock is at {} s, {span} s before t + h = {}: more than 10^7 integrator_step",
                 self.plant.time(),
                 t + h
             ));

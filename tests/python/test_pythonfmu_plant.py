@@ -83,7 +83,8 @@ PLANT_SOURCE = textwrap.dedent(
 )
 
 # WaferStagePlant configured like the external plant: linear, saturation at 3 A.
-OUR_LINEAR_PLANT = {**LINEAR_PLANT, "current_limit": 3.0}
+# The same scheme as the external plant: fixed RK4 substeps of 1e-4 s.
+OUR_LINEAR_PLANT = {**LINEAR_PLANT, "current_limit": 3.0, "integrator": "RK4"}
 STOP = None  # the full scan (the trajectory's duration, 6.796 s)
 
 
