@@ -6,8 +6,8 @@
 //!   [`wafer_fmu::fmi2::host::Fmu`]): one fmi2SetReal of the 4 inputs, one fmi2DoStep of one
 //!   sample period (1 ms), one fmi2GetReal of `current`. `algorithm` is set with
 //!   fmi2SetInteger before initialization (PID = 1, SMC = 2, FOSTA = 3, ANN_FSA = 4).
-//! * `model_capi/plant_doStep`: WaferStagePlant fmi2DoStep of 1 ms (10 RK4 substeps of
-//!   1e-4 s), the current changed (fmi2SetReal) every 16th step.
+//! * `model_capi/plant_doStep`: WaferStagePlant fmi2DoStep of 1 ms (the default DOPRI5
+//!   integrator), the current changed (fmi2SetReal) every 16th step.
 //! * `model_capi/trajectory_doStep`: ScanTrajectory fmi2DoStep of 1 ms.
 //! * `closed_loop/native_scan`: `wafer_fmu::master::simulate` of the full scan (6.796 s at
 //!   1 kHz, three FMUs, Jacobi), instantiation and termination included.

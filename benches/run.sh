@@ -11,10 +11,13 @@
 #    doStep, the native closed loop of the full scan, and the same loop inside
 #    WaferStageTestbed.fmu) and benches/footprint.rs (serialized FMU state sizes, resident
 #    memory over 1e7 ANN-FSA samples);
-# 3. benches/fmpy_loop.py with the project's virtualenv (.venv, created from
+# 3. benches/c: the plant as first written (RK4 at 0.1 ms, every force term at every stage,
+#    libm) in plain C, compiled with gcc -O2, against WaferStageTestbed.fmu (unzipped,
+#    dlopened) driven from C with one fmi2DoStep over the scan, in alternating rounds;
+# 4. benches/fmpy_loop.py with the project's virtualenv (.venv, created from
 #    tests/python/requirements.txt when missing): the fmpy FMU2Slave Jacobi loop, and the
 #    same loop with a pythonfmu plant;
-# 4. prints the table (and writes it to target/bench-results/table.md).
+# 5. prints the table (and writes it to target/bench-results/table.md).
 #
 # Criterion's figures are the medians of target/bench-results/criterion/*/new/estimates.json.
 # The ratios with a target for two sides of one process (fractional flatness, full GL vs
@@ -39,6 +42,22 @@ export WAFER_FMU_DIST="$PWD/$dist"
 
 echo "== cargo bench"
 cargo bench --bench fractional --bench fmi --bench footprint
+
+echo "== plain-C first plant vs WaferStageTestbed driven from C"
+cdir=target/bench-c
+rm -rf "$cdir"
+mkdir -p "$cdir/testbed"
+(cd "$cdir/testbed" && unzip -q "$OLDPWD/$dist/WaferStageTestbed.fmu")
+gcc -O2 -Wall -o "$cdir/bench_plant" benches/c/bench_plant.c benches/c/plant_rk4.c -ldl -lm
+read -r guid vr_current < <(python3 -c '
+import sys
+import xml.etree.ElementTree as ET
+root = ET.parse(sys.argv[1]).getroot()
+vr = next(v.get("valueReference") for v in root.iter("ScalarVariable") if v.get("name") == "current")
+print(root.get("guid"), vr)
+' "$cdir/testbed/modelDescription.xml")
+# 6796 steps of 1 ms: the default scan (6.796 s).
+"$cdir/bench_plant" "$PWD/$cdir/testbed" "$guid" "$vr_current" 6796 101 "$out/plant_c.json"
 
 echo "== fmpy loops"
 venv=.venv
@@ -114,7 +133,14 @@ for alg in ("PID", "SMC", "FOSTA", "ANN_FSA"):
     row(f"controller {alg}: C API (SetReal x4 + DoStep + GetReal x1) / pure Rust step",
         f"{t(c)} / {t(r)} = {c / r:.2f}x (interleaved: {p['capi_ns']:.0f} / {p['rust_ns']:.0f} ns = "
         f"{p['ratio']:.2f}x, overhead {p['capi_ns'] - p['rust_ns']:.0f} ns)", target, met)
-row("plant fmi2DoStep (1 ms, 10 RK4 substeps)", t(ns("model_capi/plant_doStep")))
+row("plant fmi2DoStep (1 ms, DOPRI5)", t(ns("model_capi/plant_doStep")))
+pcj = load("plant_c.json")
+row("first plant in plain C (RK4 at 0.1 ms, every term at every stage, libm sin/tanh), per 1 ms step",
+    t(pcj["c_plant_ns"]))
+row("WaferStageTestbed driven from C (trajectory, ANN-FSA, DOPRI5 plant), one fmi2DoStep per scan: "
+    "per 1 ms step / first plant in C",
+    f"{t(pcj['testbed_ns'])} / {t(pcj['c_plant_ns'])} = {pcj['ratio']:.2f}x (interleaved, median of "
+    f"{pcj['rounds']} rounds)", "<= 0.5x", pcj["ratio"] <= 0.5)
 row("trajectory fmi2DoStep (1 ms)", t(ns("model_capi/trajectory_doStep")))
 
 scan = ns("closed_loop/native_scan")
