@@ -115,6 +115,8 @@ def test_libcosim_equals_the_fmpy_jacobi_loop(algorithm, fmus, wafer_bin, librar
     # 3. Jacobi: the inputs used during the step to t_{n+1} are the outputs at t_n.
     assert np.array_equal(lc["controller.position_measured"][1:], lc["plant.position_measured"][:-1])
     assert np.array_equal(lc["plant.current"][1:], lc["controller.current"][:-1])
-    # ... and the controller's one-sample delay on top: no output before t = 2 ms can depend
-    # on the plant (the cable force moves the stage from t = 0).
-    assert lc["controller.current"][0] == 0.0 and lc["controller.current"][1] == 0.0
+    # ... and the controller's one-sample delay on top: the output at t = 0 is the start value,
+    # and the one at t = 1 ms is sample 0's command, computed from the inputs at t = 0 alone
+    # (whatever the plant did during the first step).
+    assert lc["controller.current"][0] == 0.0
+    assert lc["controller.current"][1] == ours["current"][1]

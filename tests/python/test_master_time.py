@@ -52,8 +52,6 @@ def test_every_clock_gives_the_same_loop(fmus, algorithm):
             fmus, controller={"algorithm": algorithm}, time_of=lambda n: (n * 1_000_000) / 1e9, **SETTINGS
         ),
     }
-    half = jacobi_loop(fmus, controller={"algorithm": algorithm}, step=H / 2, **SETTINGS)
-    variants["h = 0.5 ms, common points"] = {k: v[::2] for k, v in half.items()}
     assert rms(base["error"]) > 1e-7
     for name, got in variants.items():
         assert len(got["error"]) == N + 1, name
@@ -63,3 +61,27 @@ def test_every_clock_gives_the_same_loop(fmus, algorithm):
                 f"{algorithm}, {name}: {col} differs at {bad.size} points, first at t = {base['time'][bad[0]]}"
             )
         assert rms(got["error"]) == rms(base["error"])
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_half_the_step_gives_the_same_loop_at_the_common_points(fmus, algorithm):
+    """h = 0.5 ms: every other point is an instant of the 1 ms loop. The controller samples
+    and the trajectory are the same; the plant's DOPRI5 now also stops at the extra points,
+    which changes its integration within its stated error (2e-11 m, docs/model.md §2.4), and
+    its fixed-step RK4 (substeps on the same grid) gives the same bits."""
+    base = jacobi_loop(fmus, controller={"algorithm": algorithm}, **SETTINGS)
+    half = {k: v[::2] for k, v in jacobi_loop(fmus, controller={"algorithm": algorithm}, step=H / 2,
+                                               **SETTINGS).items()}
+    dev = np.max(np.abs(half["position"] - base["position"]))
+    assert dev <= 2e-11, f"{algorithm}: the true position moved by {dev:.2e} m"
+    # The 1 nm reading absorbs that: the loop is the same.
+    for col in ("reference", "measured", "error", "current"):
+        assert np.array_equal(half[col], base[col]), f"{algorithm}: {col} differs with h = 0.5 ms"
+    assert abs(rms(half["error"]) / rms(base["error"]) - 1) <= 1e-12
+
+    rk4 = {**SETTINGS["plant"], "integrator": 1}
+    settings = {**SETTINGS, "plant": rk4}
+    base = jacobi_loop(fmus, controller={"algorithm": algorithm}, **settings)
+    half = jacobi_loop(fmus, controller={"algorithm": algorithm}, step=H / 2, **settings)
+    for col in TRACES:
+        assert np.array_equal(half[col][::2], base[col]), f"{algorithm}, RK4: {col} differs with h = 0.5 ms"

@@ -47,6 +47,8 @@ controllers = ["PID"]
 run_timeout = 1.5
 [parameters]
 "plant.integrator_step" = { values = [1e-4, 1e-8, 2e-4] }
+[fixed]
+"plant.integrator" = 1   # RK4: its fixed substep makes the run with 1e-8 s slow
 """
 
 

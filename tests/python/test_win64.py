@@ -141,7 +141,14 @@ def test_dll_imports_only_system_dlls_and_exports_the_fmi_api(windows_build):
     table = text.split("[Ordinal/Name Pointer] Table", 1)
     assert len(table) == 2, "no export table"
     exported = set(re.findall(r"^\s*\[\s*\d+\]\s+(\w+)\s*$", table[1].split("\n\n", 1)[0], re.M))
-    assert exported == FMI_FUNCTIONS, f"missing {FMI_FUNCTIONS - exported}, extra {exported - FMI_FUNCTIONS}"
+    # The FMI 3.0 functions: those the linux64 library exports (tests/c_api_fmi3.rs checks
+    # that list against fmi3Functions.h).
+    nm = run(["nm", "-D", "--defined-only", str(REPO / "target" / "release" / "libwafer_fmu.so")])
+    assert nm.returncode == 0, nm.stderr
+    fmi3 = {line.split()[-1] for line in nm.stdout.splitlines() if line.split()[-1].startswith("fmi3")}
+    assert len(fmi3) > 50, f"the linux64 library exports only {len(fmi3)} fmi3 functions"
+    want = FMI_FUNCTIONS | fmi3
+    assert exported == want, f"missing {want - exported}, extra {exported - want}"
 
 
 def find_wine():
