@@ -1,5 +1,6 @@
 //! The C API as a host calls it: the exported symbols, the normal life cycle of each of
-//! the three FMUs, logging, and instances on several threads.
+//! the three FMUs (the controller with each algorithm), logging, and instances on several
+//! threads.
 
 mod common;
 
@@ -53,10 +54,10 @@ fn version_and_types_platform() {
 
 #[test]
 fn life_cycle_of_each_model() {
-    for model in Model::ALL {
+    for (model, alg) in variants(&Model::ALL) {
         let name = format!("{}_life", model.id());
-        let i =
-            Inst::with(model, &Args { name: Some(name.clone()), logging_on: true, ..Args::new(model) }).pid();
+        let i = Inst::with(model, &Args { name: Some(name.clone()), logging_on: true, ..Args::new(model) })
+            .with_algorithm(alg);
         let stop = 1.0;
         // SAFETY: a live instance.
         let s = unsafe { (i.api.SetupExperiment)(i.c, FMI2_TRUE, 1e-6, 0.0, FMI2_TRUE, stop) };
@@ -65,7 +66,7 @@ fn life_cycle_of_each_model() {
         let outputs = model.outputs();
         let (s, _) = i.get_real(&outputs);
         i.ok(s, "fmi2GetReal(outputs) in initialization mode");
-        i.ok(i.exit(), "fmi2ExitInitializationMode");
+        i.exit_ok("fmi2ExitInitializationMode");
         assert_eq!(i.time(), 0.0);
         let n = 1000;
         let mut t = 0.0;
@@ -78,7 +79,7 @@ fn life_cycle_of_each_model() {
             assert!(
                 v.iter().all(|x| x.is_finite()),
                 "{}: non-finite output after step {k}: {v:?}",
-                model.id()
+                variant_id(model, alg)
             );
         }
         assert_eq!(i.time().to_bits(), t.to_bits(), "LastSuccessfulTime is the end of the last step");
@@ -100,7 +101,7 @@ fn life_cycle_of_each_model() {
             assert!(
                 log.iter().any(|m| m.text.contains(event)),
                 "{}: no event {event:?}: {}",
-                model.id(),
+                variant_id(model, alg),
                 describe(&log)
             );
         }
@@ -111,8 +112,8 @@ fn life_cycle_of_each_model() {
 
 #[test]
 fn life_cycle_with_a_nonzero_start_time_and_variable_steps() {
-    for model in Model::ALL {
-        let i = Inst::new(model).pid();
+    for (model, alg) in variants(&Model::ALL) {
+        let i = Inst::new(model).with_algorithm(alg);
         i.init(2.5, Some(3.0));
         assert_eq!(i.time(), 2.5);
         i.expect(fmi2Error, "currentCommunicationPoint", "doStep from 0 when the start is 2.5", |i| {
@@ -222,7 +223,11 @@ fn closed_loop_through_the_c_api_follows_the_scan() {
         }
     }
     assert!(moved > 0.02, "the stage follows the scan (max position {moved})");
-    assert!(worst < 5e-3, "PID tracking error within 5 mm (got {worst})");
+    // PID's known peak error over the scan is 47-49 um (README, Table 1), at the ends of the
+    // accelerations; this run (3 s: the first move out and the start of the move back, the
+    // compiled gains, 1 ms steps) measures 47.0 um after the first 0.5 s. 60 um is that
+    // peak with about 25 % margin: a loop that tracks worse than the PID does fails.
+    assert!(worst < 60e-6, "PID tracking error within 60 um (got {worst})");
 }
 
 #[test]
@@ -361,6 +366,7 @@ fn percent_signs_in_logged_text_do_not_crash_the_host() {
 /// A configuration applied to a fresh instance before its run.
 fn configure(i: &Inst, seed: i32) {
     match i.model {
+        Model::Testbed => unreachable!("the testbed is not run on threads here"),
         Model::Plant => {
             i.ok(i.set_integer(&[plant::vr::NOISE_SEED], &[seed]), "noise_seed");
             i.ok(
@@ -372,28 +378,39 @@ fn configure(i: &Inst, seed: i32) {
             i.ok(i.set_real(&[traj::vr::DWELL_TIME], &[0.01 * seed as f64]), "dwell_time");
         }
         Model::Controller => {
-            i.ok(i.set_real(&[ctrl::vr::PID_CROSSOVER_FREQUENCY], &[20.0 + seed as f64]), "crossover");
+            // PID's design parameter and the nominal gain of SMC, FOSTA and ANN-FSA.
+            i.ok(
+                i.set_real(
+                    &[ctrl::vr::PID_CROSSOVER_FREQUENCY, ctrl::vr::B_NOMINAL],
+                    &[20.0 + seed as f64, 3.0 + 0.1 * seed as f64],
+                ),
+                "crossover, B_nominal",
+            );
         }
     }
 }
 
-fn configured_run(model: Model, seed: i32, n: usize) -> Vec<Vec<u64>> {
-    let i = Inst::new(model);
+/// One instance's run on a thread: the model, the controller's algorithm (0 for the other
+/// models) and the seed of [`configure`].
+type Config = (Model, i32, i32);
+
+fn configured_run(model: Model, algorithm: i32, seed: i32, n: usize) -> Vec<Vec<u64>> {
+    let i = Inst::new(model).with_algorithm(algorithm);
     configure(&i, seed);
     normal_run(&i, n)
 }
 
-fn threads_match_serial(configs: &[(Model, i32)]) {
+fn threads_match_serial(configs: &[Config]) {
     let n = 2000;
-    let serial: Vec<_> = configs.iter().map(|&(m, s)| configured_run(m, s, n)).collect();
+    let serial: Vec<_> = configs.iter().map(|&(m, a, s)| configured_run(m, a, s, n)).collect();
     let barrier = std::sync::Barrier::new(configs.len());
     let parallel: Vec<_> = std::thread::scope(|scope| {
         let handles: Vec<_> = configs
             .iter()
-            .map(|&(m, s)| {
+            .map(|&(m, a, s)| {
                 let b = &barrier;
                 scope.spawn(move || {
-                    let i = Inst::new(m);
+                    let i = Inst::new(m).with_algorithm(a);
                     configure(&i, s);
                     b.wait();
                     normal_run(&i, n)
@@ -402,36 +419,45 @@ fn threads_match_serial(configs: &[(Model, i32)]) {
             .collect();
         handles.into_iter().map(|h| h.join().unwrap()).collect()
     });
-    for (k, ((m, s), (a, b))) in configs.iter().zip(serial.iter().zip(&parallel)).enumerate() {
+    for (k, ((m, a, s), (x, y))) in configs.iter().zip(serial.iter().zip(&parallel)).enumerate() {
         assert_eq!(
-            first_difference(a, b),
+            first_difference(x, y),
             None,
             "thread {k} ({}, seed {s}) differs from its serial run",
-            m.id()
+            variant_id(*m, *a)
         );
     }
     // Different configurations really give different results (the comparison is not vacuous).
-    if configs.len() >= 2 && configs[0].0 == configs[1].0 {
-        assert_ne!(serial[0], serial[1]);
+    if configs.len() >= 2 && configs[0].0 == configs[1].0 && configs[0].1 == configs[1].1 {
+        assert_ne!(
+            serial[0],
+            serial[1],
+            "{}: seeds 1 and 2 give the same run",
+            variant_id(configs[0].0, configs[0].1)
+        );
     }
 }
 
 #[test]
 fn two_instances_on_two_threads_match_serial_runs() {
-    threads_match_serial(&[(Model::Plant, 1), (Model::Plant, 2)]);
+    threads_match_serial(&[(Model::Plant, 0, 1), (Model::Plant, 0, 2)]);
+    for (a, _) in ALGORITHMS {
+        threads_match_serial(&[(Model::Controller, a, 1), (Model::Controller, a, 2)]);
+    }
 }
 
+/// Every algorithm of the controller among plants and trajectories.
 #[test]
 fn eight_instances_on_eight_threads_match_serial_runs() {
     threads_match_serial(&[
-        (Model::Plant, 3),
-        (Model::Plant, 4),
-        (Model::Controller, 1),
-        (Model::Trajectory, 1),
-        (Model::Plant, 5),
-        (Model::Controller, 2),
-        (Model::Trajectory, 2),
-        (Model::Plant, 6),
+        (Model::Plant, 0, 3),
+        (Model::Controller, 1, 1),
+        (Model::Trajectory, 0, 1),
+        (Model::Controller, 2, 2),
+        (Model::Plant, 0, 4),
+        (Model::Controller, 3, 3),
+        (Model::Trajectory, 0, 2),
+        (Model::Controller, 4, 4),
     ]);
 }
 
@@ -453,16 +479,16 @@ fn interleaved_instances_in_one_thread_are_independent() {
             r.push(i.outputs_bits());
         }
     }
-    let sa = configured_run(Model::Plant, 11, 500);
-    let sb = configured_run(Model::Plant, 12, 500);
+    let sa = configured_run(Model::Plant, 0, 11, 500);
+    let sb = configured_run(Model::Plant, 0, 12, 500);
     assert_eq!(first_difference(&ra, &sa[1..]), None);
     assert_eq!(first_difference(&rb, &sb[1..]), None);
 }
 
 #[test]
 fn status_values_after_steps() {
-    for model in Model::ALL {
-        let i = Inst::new(model).pid();
+    for (model, alg) in variants(&Model::ALL) {
+        let i = Inst::new(model).with_algorithm(alg);
         i.init(0.0, None);
         let mut t = 0.0;
         for _ in 0..7 {

@@ -38,14 +38,15 @@ fn force_error(i: &Inst) {
             );
             i.do_step(i.time(), H)
         }
-        Model::Trajectory => panic!("the trajectory has no failing step"),
+        Model::Trajectory | Model::Testbed => panic!("{} has no failing step", i.model.id()),
     };
     i.refused(s, fmi2Error, "Error state", "the step that fails");
 }
 
-/// A fresh instance (logging on) brought into `st`; the log is cleared.
-fn in_state(model: Model, st: St) -> Inst {
-    let i = Inst::logging(model).pid();
+/// A fresh instance (logging on, the controller with `algorithm`) brought into `st`; the
+/// log is cleared.
+fn in_state(model: Model, algorithm: i32, st: St) -> Inst {
+    let i = Inst::logging(model).with_algorithm(algorithm);
     if st == St::Error && model == Model::Plant {
         // A light stage: a huge force gives a non-finite acceleration at once.
         i.ok(i.set_real(&[plant::vr::MASS], &[1e-3]), "mass = 1e-3");
@@ -84,7 +85,7 @@ fn still_usable(i: &Inst, st: St) {
     match st {
         St::Instantiated => finish(i),
         St::InitMode => {
-            i.ok(i.exit(), "exit after the refusal");
+            i.exit_ok("exit after the refusal");
             i.step(H);
             i.ok(i.terminate(), "terminate");
         }
@@ -96,9 +97,7 @@ fn still_usable(i: &Inst, st: St) {
             let (s, _) = i.get_real(&i.model.outputs());
             i.ok(s, "fmi2GetReal after the refusal");
             i.ok(i.reset(), "reset");
-            if i.model == Model::Controller {
-                i.ok(i.set_integer(&[ctrl::vr::ALGORITHM], &[PID]), "PID");
-            }
+            i.reapply();
             finish(i);
         }
     }
@@ -1362,15 +1361,19 @@ fn quiet_panics_on_this_thread(on: bool) {
     QUIET.with(|q| q.set(on));
 }
 
+/// Every case, the controller's once per algorithm (each algorithm has its own
+/// initialization, state and failing step).
 #[test]
 fn misuse_table() {
     let cases = all_cases();
     assert!(cases.len() >= 40);
+    let runs: Vec<(&Case, i32)> =
+        cases.iter().flat_map(|c| variants(&[c.model]).into_iter().map(move |(_, a)| (c, a))).collect();
     let mut failures = Vec::new();
     quiet_panics_on_this_thread(true);
-    for c in &cases {
+    for &(c, alg) in &runs {
         let r = catch_unwind(AssertUnwindSafe(|| {
-            let i = in_state(c.model, c.st);
+            let i = in_state(c.model, alg, c.st);
             i.expect(c.want, c.needle, &c.name, |i| (c.call)(i));
             if let Some(a) = &c.after {
                 a(&i);
@@ -1383,16 +1386,21 @@ fn misuse_table() {
                 .cloned()
                 .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
                 .unwrap_or_default();
-            failures.push(format!("{} ({:?}): {msg}", c.name, c.st));
+            failures.push(format!("{} [{}] ({:?}): {msg}", c.name, variant_id(c.model, alg), c.st));
         }
     }
     quiet_panics_on_this_thread(false);
-    println!("{} misuse cases, {} failed", cases.len(), failures.len());
+    println!(
+        "{} misuse cases in {} runs (the controller's for each algorithm), {} failed",
+        cases.len(),
+        runs.len(),
+        failures.len()
+    );
     assert!(
         failures.is_empty(),
-        "{} of {} misuse cases failed:\n  {}",
+        "{} of {} misuse runs failed:\n  {}",
         failures.len(),
-        cases.len(),
+        runs.len(),
         failures.join("\n  ")
     );
 }
@@ -1568,23 +1576,26 @@ fn perturb(i: &Inst, st: St) {
             "plant params",
         ),
         (Model::Trajectory, _) => i.ok(i.set_integer(&[traj::vr::CYCLES], &[3]), "cycles"),
-        (Model::Controller, _) => {
-            i.ok(i.set_real(&[ctrl::vr::PID_CROSSOVER_FREQUENCY], &[20.0]), "crossover")
-        }
+        (Model::Controller, _) => i.ok(
+            // PID's design parameter and the nominal gain of SMC, FOSTA and ANN-FSA.
+            i.set_real(&[ctrl::vr::PID_CROSSOVER_FREQUENCY, ctrl::vr::B_NOMINAL], &[20.0, 3.5]),
+            "crossover, B_nominal",
+        ),
+        (Model::Testbed, _) => unreachable!("the testbed is not in this matrix"),
     }
 }
 
 #[test]
 fn reset_from_every_state_then_a_run_equals_a_fresh_instance() {
     let n = 300;
-    for m in Model::ALL {
-        let fresh = normal_run(&Inst::new(m), n);
+    for (m, alg) in variants(&Model::ALL) {
+        let fresh = normal_run(&Inst::new(m).with_algorithm(alg), n);
         let mut states = vec![St::Instantiated, St::InitMode, St::StepComplete, St::Terminated];
         if m != Model::Trajectory {
             states.push(St::Error);
         }
         for st in states {
-            let i = Inst::logging(m).pid();
+            let i = Inst::logging(m).with_algorithm(alg);
             perturb(&i, st);
             if st == St::Error && m == Model::Plant {
                 i.ok(i.set_real(&[plant::vr::MASS], &[1e-3]), "mass");
@@ -1616,11 +1627,16 @@ fn reset_from_every_state_then_a_run_equals_a_fresh_instance() {
                 first_difference(&fresh, &again),
                 None,
                 "{}: the run after fmi2Reset in {st:?} differs from a fresh instance's",
-                m.id()
+                variant_id(m, alg)
             );
             // And once more: reset after a complete run.
             i.ok(i.reset(), "second reset");
-            assert_eq!(first_difference(&fresh, &normal_run(&i, n)), None, "{}: second reset", m.id());
+            assert_eq!(
+                first_difference(&fresh, &normal_run(&i, n)),
+                None,
+                "{}: second reset",
+                variant_id(m, alg)
+            );
         }
     }
 }
@@ -1636,8 +1652,8 @@ fn run_steps_from(i: &Inst, t0: f64, n: usize) {
 
 #[test]
 fn error_state_after_a_failed_step() {
-    for m in [Model::Plant, Model::Controller] {
-        let i = in_state(m, St::Error);
+    for (m, alg) in variants(&[Model::Plant, Model::Controller]) {
+        let i = in_state(m, alg, St::Error);
         // Allowed: get values, get a state, reset.
         let (s, v) = i.get_real(&m.outputs());
         i.ok(s, "fmi2GetReal in Error");
@@ -1647,10 +1663,8 @@ fn error_state_after_a_failed_step() {
             i.set_real(&[0], &[0.0])
         });
         i.expect(fmi2OK, "", "reset from Error", |i| i.reset());
-        i.expect(fmi2OK, "", "a run after the reset", |i| {
-            if m == Model::Controller {
-                i.ok(i.set_integer(&[ctrl::vr::ALGORITHM], &[PID]), "PID");
-            }
+        i.expect(fmi2OK, "", &format!("{}: a run after the reset", variant_id(m, alg)), |i| {
+            i.reapply();
             i.init(0.0, None);
             i.do_step(0.0, H)
         });
@@ -1660,7 +1674,7 @@ fn error_state_after_a_failed_step() {
 #[test]
 fn cancel_step_is_refused_in_every_state() {
     for st in [St::Instantiated, St::InitMode, St::StepComplete, St::Terminated, St::Error] {
-        let i = in_state(Model::Plant, st);
+        let i = in_state(Model::Plant, 0, st);
         i.expect(fmi2Error, "fmi2CancelStep", &format!("fmi2CancelStep in {st:?}"), |i| unsafe {
             (i.api.CancelStep)(i.c)
         });

@@ -33,9 +33,11 @@ fn states_of(m: Model) -> Vec<St> {
     STATES.into_iter().filter(|&s| !(m == Model::Trajectory && s == St::Error)).collect()
 }
 
-/// A fresh instance brought into `st` (logging on); the log is cleared.
-fn in_state(model: Model, st: St) -> Inst {
-    let i = Inst::with(model, &Args { name: Some(NAME.into()), logging_on: true, ..Args::new(model) }).pid();
+/// A fresh instance (logging on, the controller with `algorithm`) brought into `st`; the
+/// log is cleared.
+fn in_state(model: Model, algorithm: i32, st: St) -> Inst {
+    let i = Inst::with(model, &Args { name: Some(NAME.into()), logging_on: true, ..Args::new(model) })
+        .with_algorithm(algorithm);
     if st == St::Error && model == Model::Plant {
         // A light stage: a huge force gives a non-finite state at once.
         i.ok(i.set_real(&[plant::vr::MASS], &[1e-3]), "mass = 1e-3");
@@ -87,7 +89,7 @@ fn still_usable(i: &Inst, st: St) {
             i.step(H);
         }
         St::InitMode => {
-            i.ok(i.exit(), "exit");
+            i.exit_ok("exit");
             i.step(H);
         }
         St::StepComplete => i.step(H),
@@ -96,18 +98,11 @@ fn still_usable(i: &Inst, st: St) {
             i.ok(s, "fmi2GetReal");
             assert!(v.iter().all(|x| x.is_finite()), "outputs {v:?}");
             i.ok(i.reset(), "reset");
-            let i = i_pid(i);
+            i.reapply();
             i.init(0.0, None);
             i.step(H);
         }
     }
-}
-
-fn i_pid(i: &Inst) -> &Inst {
-    if i.model == Model::Controller {
-        i.ok(i.set_integer(&[ctrl::vr::ALGORITHM], &[PID]), "PID");
-    }
-    i
 }
 
 /// The functions of the interface that take an instance, each with arguments that are
@@ -139,7 +134,7 @@ fn functions() -> Vec<(&'static str, &'static [St], Call)> {
             let vr = match i.model {
                 Model::Plant => plant::vr::CURRENT,
                 Model::Controller => ctrl::vr::POSITION_MEASURED,
-                Model::Trajectory => return i.set_real(&[], &[]),
+                Model::Trajectory | Model::Testbed => return i.set_real(&[], &[]),
             };
             i.set_real(&[vr], &[1e-4])
         }),
@@ -251,6 +246,13 @@ fn state_table_cases(cases: &mut Vec<Case>) {
                         i.expect(fmi2Error, needle, &what, call);
                         st
                     }));
+                } else if name == "fmi2ExitInitializationMode" {
+                    // fmi2Warning where the model warns about its parameters (ANN_FSA with
+                    // the paper's gains).
+                    cases.push(case(what.clone(), m, st, move |i| {
+                        i.expect_done(&what, call);
+                        after(name, st)
+                    }));
                 } else {
                     cases.push(case(what.clone(), m, st, move |i| {
                         i.expect(fmi2OK, "", &what, call);
@@ -268,13 +270,13 @@ fn any_state_cases(cases: &mut Vec<Case>) {
             let id = m.id();
             cases.push(case(format!("{id} fmi2Reset in {st:?}"), m, st, move |i| {
                 i.expect(fmi2OK, "", "fmi2Reset", |i| i.reset());
-                i_pid(i);
+                i.reapply();
                 St::Instantiated
             }));
             cases.push(case(format!("{id} fmi2Reset twice in {st:?}"), m, st, move |i| {
                 i.expect(fmi2OK, "", "fmi2Reset", |i| i.reset());
                 i.expect(fmi2OK, "", "fmi2Reset again", |i| i.reset());
-                i_pid(i);
+                i.reapply();
                 St::Instantiated
             }));
             cases.push(case(
@@ -369,7 +371,7 @@ fn dangling_cases(cases: &mut Vec<Case>) {
         // must not free whatever took its place): examples/leak_check.rs makes the same
         // calls under valgrind, which would report a read of freed memory.
         cases.push(case(format!("{id} fmi2FreeInstance twice"), m, st, move |i| {
-            let other = Inst::new(m).pid();
+            let other = Inst::new(m).with_algorithm(i.algorithm);
             other.init(0.0, None);
             let mut x = Inst::with(m, &Args::new(m));
             let c = x.c;
@@ -403,10 +405,14 @@ fn misuse_by_state() {
     let any = cases.len() - table;
     dangling_cases(&mut cases);
     let dangling = cases.len() - table - any;
+    // The controller's cases once per algorithm (each has its own initialization, state
+    // and failing step).
+    let runs: Vec<(&Case, i32)> =
+        cases.iter().flat_map(|c| variants(&[c.model]).into_iter().map(move |(_, a)| (c, a))).collect();
     let mut failures = Vec::new();
-    for c in &cases {
+    for &(c, alg) in &runs {
         let r = catch_unwind(AssertUnwindSafe(|| {
-            let i = in_state(c.model, c.st);
+            let i = in_state(c.model, alg, c.st);
             let ends = (c.run)(&i);
             for m in i.log.all() {
                 assert_eq!(m.instance, NAME, "the logger got the instance name {:?}", m.instance);
@@ -419,13 +425,15 @@ fn misuse_by_state() {
                 .cloned()
                 .or_else(|| p.downcast_ref::<&str>().map(|s| s.to_string()))
                 .unwrap_or_default();
-            failures.push(format!("{}: {msg}", c.name));
+            failures.push(format!("{} [{}]: {msg}", c.name, variant_id(c.model, alg)));
         }
     }
     println!(
         "{} misuse-by-state cases: {table} (function, state) pairs of the state table ({forbidden} forbidden by the standard), \
-         {any} allowed-in-every-state calls, {dangling} freed or fake pointers; {} failed",
+         {any} allowed-in-every-state calls, {dangling} freed or fake pointers; {} runs (the controller's \
+         for each algorithm), {} failed",
         cases.len(),
+        runs.len(),
         failures.len()
     );
     assert_eq!(
@@ -435,9 +443,9 @@ fn misuse_by_state() {
     );
     assert!(
         failures.is_empty(),
-        "{} of {} cases failed:\n  {}",
+        "{} of {} runs failed:\n  {}",
         failures.len(),
-        cases.len(),
+        runs.len(),
         failures.join("\n  ")
     );
 }

@@ -31,7 +31,7 @@ fn prepared(model: Model, algorithm: i32) -> Result<Inst, String> {
                 ));
             }
         }
-        Model::Trajectory => {}
+        Model::Trajectory | Model::Testbed => {}
     }
     i.ok(i.setup(0.0, None), "setup");
     i.ok(i.enter(), "enter");
@@ -155,10 +155,10 @@ fn controller_state_for_every_algorithm() {
 #[test]
 fn serialized_size_does_not_grow_with_the_run() {
     let mut differ = Vec::new();
-    for model in Model::ALL {
-        let (a, b) = sizes(model, PID, 10, 10_000).unwrap();
+    for (model, alg) in variants(&Model::ALL) {
+        let (a, b) = sizes(model, alg, 10, 10_000).unwrap();
         if a != b {
-            differ.push(format!("{}: {a} bytes after 10 steps, {b} after 10000", model.id()));
+            differ.push(format!("{}: {a} bytes after 10 steps, {b} after 10000", variant_id(model, alg)));
         }
     }
     assert!(differ.is_empty(), "serialized state size changes with the run: {differ:?}");
@@ -166,24 +166,25 @@ fn serialized_size_does_not_grow_with_the_run() {
 
 #[test]
 fn serialization_is_deterministic() {
-    for model in Model::ALL {
-        let x = prepared(model, PID).unwrap();
-        let y = prepared(model, PID).unwrap();
+    for (model, alg) in variants(&Model::ALL) {
+        let id = variant_id(model, alg);
+        let x = prepared(model, alg).unwrap();
+        let y = prepared(model, alg).unwrap();
         run_steps(&x, 0, 77);
         run_steps(&y, 0, 77);
         let (mut sx, mut sy) = (ptr::null_mut(), ptr::null_mut());
         x.ok(x.get_state(&mut sx), "get");
         y.ok(y.get_state(&mut sy), "get");
         let bx = x.serialize(sx);
-        assert_eq!(bx, x.serialize(sx), "{}: the same state serializes twice alike", model.id());
-        assert_eq!(bx, y.serialize(sy), "{}: equal instances serialize alike", model.id());
+        assert_eq!(bx, x.serialize(sx), "{id}: the same state serializes twice alike");
+        assert_eq!(bx, y.serialize(sy), "{id}: equal instances serialize alike");
         x.ok(x.free_state(&mut sx), "free");
         y.ok(y.free_state(&mut sy), "free");
     }
 }
 
-fn state_bytes(model: Model) -> Vec<u8> {
-    let i = prepared(model, PID).unwrap();
+fn state_bytes(model: Model, algorithm: i32) -> Vec<u8> {
+    let i = prepared(model, algorithm).unwrap();
     run_steps(&i, 0, 20);
     let mut s = ptr::null_mut();
     i.ok(i.get_state(&mut s), "get");
@@ -194,8 +195,9 @@ fn state_bytes(model: Model) -> Vec<u8> {
 
 #[test]
 fn truncated_corrupted_and_foreign_bytes_are_refused() {
-    for model in Model::ALL {
-        let good = state_bytes(model);
+    for (model, alg) in variants(&Model::ALL) {
+        let id = variant_id(model, alg);
+        let good = state_bytes(model, alg);
         let n = good.len();
         let mut cases: Vec<(String, Vec<u8>, &str)> = vec![
             ("empty".into(), vec![], "truncated"),
@@ -212,9 +214,13 @@ fn truncated_corrupted_and_foreign_bytes_are_refused() {
             cases.push((format!("byte {at} of {n} flipped"), b, what));
         }
         for other in Model::ALL.into_iter().filter(|&o| o != model) {
-            cases.push((format!("a state of {}", other.id()), state_bytes(other), "belongs to the model"));
+            cases.push((
+                format!("a state of {}", other.id()),
+                state_bytes(other, PID),
+                "belongs to the model",
+            ));
         }
-        let i = prepared(model, PID).unwrap();
+        let i = prepared(model, alg).unwrap();
         run_steps(&i, 0, 3);
         let before = i.outputs_bits();
         for (what, bytes, needle) in &cases {
@@ -225,7 +231,7 @@ fn truncated_corrupted_and_foreign_bytes_are_refused() {
             // SAFETY: `p` is valid for bytes.len() bytes.
             let st = unsafe { (i.api.DeSerializeFMUstate)(i.c, p as *const _, bytes.len(), &mut s) };
             i.refused(st, fmi2Error, needle, &format!("fmi2DeSerializeFMUstate({what})"));
-            assert!(s.is_null(), "{}: {what}: a refused deserialization created a state", model.id());
+            assert!(s.is_null(), "{id}: {what}: a refused deserialization created a state");
         }
         // Nothing changed and the instance goes on; the good bytes still work.
         assert_eq!(i.outputs_bits(), before);
@@ -278,21 +284,22 @@ fn states_of_another_model_are_refused() {
 
 #[test]
 fn free_state_clears_the_pointer() {
-    for model in Model::ALL {
-        let i = prepared(model, PID).unwrap();
+    for (model, alg) in variants(&Model::ALL) {
+        let i = prepared(model, alg).unwrap();
         let mut s = ptr::null_mut();
         i.ok(i.get_state(&mut s), "get");
         assert!(!s.is_null());
         i.expect(fmi2OK, "", "free", |i| i.free_state(&mut s));
-        assert!(s.is_null(), "{}: fmi2FreeFMUstate sets *FMUstate = NULL", model.id());
+        assert!(s.is_null(), "{}: fmi2FreeFMUstate sets *FMUstate = NULL", variant_id(model, alg));
         i.expect(fmi2OK, "", "free(&NULL) is ignored", |i| i.free_state(&mut s));
     }
 }
 
 #[test]
 fn get_state_into_an_existing_state_overwrites_it() {
-    for model in Model::ALL {
-        let i = prepared(model, PID).unwrap();
+    for (model, alg) in variants(&Model::ALL) {
+        let id = variant_id(model, alg);
+        let i = prepared(model, alg).unwrap();
         run_steps(&i, 0, 10);
         let mut s = ptr::null_mut();
         i.ok(i.get_state(&mut s), "get at step 10");
@@ -302,10 +309,10 @@ fn get_state_into_an_existing_state_overwrites_it() {
         let out20 = i.outputs_bits();
         i.expect(fmi2OK, "", "GetFMUstate into the existing state", |i| i.get_state(&mut s));
         assert!(!s.is_null());
-        assert_ne!(i.serialize(s), at10, "{}: the state was overwritten", model.id());
+        assert_ne!(i.serialize(s), at10, "{id}: the state was overwritten");
         run_steps(&i, 20, 30);
         i.ok(i.set_state(s), "set");
-        assert_eq!(i.time(), t20, "{}: the overwritten state is the one of step 20", model.id());
+        assert_eq!(i.time(), t20, "{id}: the overwritten state is the one of step 20");
         assert_eq!(i.outputs_bits(), out20);
         // DeSerializeFMUstate into an existing state overwrites it too.
         i.expect(fmi2OK, "", "DeSerializeFMUstate into the existing state", |i| i.deserialize(&at10, &mut s));
@@ -317,19 +324,24 @@ fn get_state_into_an_existing_state_overwrites_it() {
 
 #[test]
 fn a_state_is_a_deep_copy_and_restores_the_fsm_state() {
-    for model in Model::ALL {
-        let i = prepared(model, PID).unwrap();
+    for (model, alg) in variants(&Model::ALL) {
+        let i = prepared(model, alg).unwrap();
         run_steps(&i, 0, 5);
         let mut s = ptr::null_mut();
         i.ok(i.get_state(&mut s), "get");
         let bytes = i.serialize(s);
         run_steps(&i, 5, 50);
-        assert_eq!(i.serialize(s), bytes, "{}: stepping on does not change a taken state", model.id());
+        assert_eq!(
+            i.serialize(s),
+            bytes,
+            "{}: stepping on does not change a taken state",
+            variant_id(model, alg)
+        );
         i.ok(i.terminate(), "terminate");
         i.expect(fmi2OK, "", "SetFMUstate from Terminated", |i| i.set_state(s));
         i.expect(fmi2OK, "", "doStep after restoring a StepComplete state", |i| i.do_step(5.0 * H, H));
         // A state taken in Instantiated brings the instance back there.
-        let j = Inst::new(model).pid();
+        let j = Inst::new(model).with_algorithm(alg);
         let mut s0 = ptr::null_mut();
         j.ok(j.get_state(&mut s0), "get in Instantiated");
         j.init(0.0, None);

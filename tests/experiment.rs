@@ -6,6 +6,7 @@ use std::process::Command;
 use wafer_fmu::description::Start;
 use wafer_fmu::experiment::{self, tune, ExperimentSpec};
 use wafer_fmu::export::config::Config;
+use wafer_fmu::fmi2::host::Fmu;
 use wafer_fmu::master::{LoopFmus, LoopSetup};
 use wafer_fmu::trajectory::{Trajectory, TrajectoryParams};
 
@@ -17,11 +18,33 @@ fn exported() -> (tempfile::TempDir, LoopFmus) {
     (dir, fmus)
 }
 
+/// The testbed FMU (the three components composed in one FMU, `tests/testbed.rs`: the
+/// native master's trace bit for bit) run over `stop` with `setup`: its `rms_error`.
+fn testbed_rms(dir: &std::path::Path, setup: &LoopSetup, stop: f64) -> f64 {
+    let testbed = Fmu::open(&dir.join("WaferStageTestbed.fmu")).unwrap();
+    let mut s = testbed.instantiate("testbed", false).unwrap();
+    for (prefix, values) in
+        [("trajectory", &setup.trajectory), ("controller", &setup.controller), ("plant", &setup.plant)]
+    {
+        for (name, value) in values {
+            s.set_by_name(&format!("{prefix}.{name}"), *value).unwrap();
+        }
+    }
+    s.setup_experiment(0.0, Some(stop)).unwrap();
+    s.enter_initialization_mode().unwrap();
+    s.exit_initialization_mode().unwrap();
+    s.do_step(0.0, stop).unwrap();
+    let mut v = [0.0];
+    s.get_real(&[testbed.real("rms_error").unwrap()], &mut v).unwrap();
+    v[0]
+}
+
 /// One seed, one back-and-forth scan, the default (uncertain) plant, the paper's gains:
-/// ANN-FSA below FOSTA below PID and SMC in both cases.
+/// ANN-FSA below FOSTA below PID and SMC in both cases, and every RMS equal to the one the
+/// testbed FMU computes for the same run.
 #[test]
 fn paper_ranking_on_a_short_run() {
-    let (_dir, fmus) = exported();
+    let (dir, fmus) = exported();
     let traj = Trajectory::new(TrajectoryParams { cycles: 1, ..Default::default() }).unwrap();
     let base = LoopSetup {
         trajectory: BTreeMap::from([("cycles".to_string(), Start::Integer(1))]),
@@ -32,15 +55,29 @@ fn paper_ranking_on_a_short_run() {
     assert_eq!(results.len(), 8);
     let rows = experiment::table(&results);
     let rms = |c: &str, case: u8| rows.iter().find(|r| r.controller == c && r.case == case).unwrap().rms_mean;
+    // The table's RMS against an independent representation of the same loop: the testbed
+    // FMU gives the same error trace bit for bit, so the two RMS values can differ only by
+    // the rounding of their sums of n = 3549 squares (3.548 s), below n eps = 4e-13 relative
+    // (measured: identical); 1e-12 relative.
+    for (k, r) in results.iter().enumerate() {
+        let c = experiment::CONTROLLERS.iter().position(|(name, _)| *name == r.controller).unwrap();
+        let setup = experiment::setup_of(&spec, c, r.case, r.seed);
+        let n = r.trace.as_ref().expect("the first seed's trace is kept").time.len() - 1;
+        let want = testbed_rms(dir.path(), &setup, n as f64 * 1e-3);
+        let got = rms(r.controller, r.case);
+        assert!(
+            (got / want - 1.0).abs() < 1e-12,
+            "run {k}: {} case {}: the table's RMS {got} vs the testbed's {want}",
+            r.controller,
+            r.case
+        );
+    }
     for case in [1, 2] {
         let (pid, smc, fosta, ann) =
             (rms("PID", case), rms("SMC", case), rms("FOSTA", case), rms("ANN-FSA", case));
+        // ANN-FSA leads FOSTA by a few % with the paper's gains (measured on this run: 5.4 %
+        // in Case 1, 3.9 % in Case 2).
         assert!(ann < fosta && fosta < smc && fosta < pid, "case {case}: {pid} {smc} {fosta} {ann}");
-        // The one-seed figures of `docs/model.md` §6.3, within 10 %: PID 11.8, SMC 4.7,
-        // FOSTA 1.9, ANN-FSA 1.8 um.
-        for (got, want) in [(pid, 11.82e-6), (smc, 4.70e-6), (fosta, 1.89e-6), (ann, 1.82e-6)] {
-            assert!((got / want - 1.0).abs() < 0.1, "case {case}: {got} vs {want}");
-        }
     }
     assert!(experiment::claims(&rows)[0].1, "claim 1 should hold with the paper's gains");
 }

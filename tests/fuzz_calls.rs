@@ -368,7 +368,7 @@ fn op() -> impl Strategy<Value = Op> {
         1 => Just(Op::Cancel),
         1 => (any::<bool>(), prop::collection::vec(any::<u8>(), 0..3), prop::bool::weighted(0.1))
             .prop_map(|(on, c, n)| Op::DebugLogging(on, c, n)),
-        1 => (0u8..3, any::<bool>(), prop::option::weighted(0.4, any::<u8>()))
+        1 => (0u8..4, any::<bool>(), prop::option::weighted(0.4, any::<u8>()))
             .prop_map(|(m, l, b)| Op::Reinstantiate(m, l, b)),
     ]
 }
@@ -384,7 +384,7 @@ struct Case {
 
 fn case() -> impl Strategy<Value = Case> {
     (
-        [0u8..3, 0u8..3],
+        [0u8..4, 0u8..4],
         [any::<bool>(), any::<bool>()],
         prop::collection::vec((prop::bool::weighted(0.3), op()), 1..40),
     )
@@ -438,8 +438,9 @@ fn fail(msg: String) -> TestCaseError {
     TestCaseError::fail(msg)
 }
 
+/// The models of the binary: the three loop FMUs and the testbed.
 fn model_of(i: u8) -> Model {
-    Model::ALL[i as usize % 3]
+    Model::EVERY[i as usize % Model::EVERY.len()]
 }
 
 fn kind_of(k: u8) -> Kind {
@@ -940,16 +941,29 @@ impl Run {
     // ------------------------------------------------ stepping
 
     /// The parameter that sets the cost of a step and the longest step (FMU-specific: the
-    /// plant's RK4 substep, the controller's sample period; 1e7 of them at most per step).
+    /// plant's RK4 substep, the controller's sample period, 1e7 of them at most per step;
+    /// the testbed's internal step, 1e8 of them at most, and a doStep must span a whole
+    /// number of them).
     fn work_unit(&mut self, k: usize) -> Result<Option<f64>, TestCaseError> {
         let vr = match self.model(k) {
             Model::Trajectory => return Ok(None),
             Model::Plant => plant::vr::INTEGRATOR_STEP,
             Model::Controller => ctrl::vr::SAMPLE_PERIOD,
+            Model::Testbed => testbed::vr::STEP,
         };
         let (s, v) = self.inst(k).get_real(&[vr]);
         self.status(k, s, &[fmi2OK], "fmi2GetReal(step parameter)")?;
         Ok(Some(v[0]))
+    }
+
+    /// The testbed's work per internal step, in component substeps: the larger of its
+    /// plant's RK4 substeps and its controller's samples per internal step (at least 1).
+    fn testbed_inner_work(&mut self, k: usize, step: f64) -> Result<f64, TestCaseError> {
+        let m = Model::Testbed;
+        let vr = [m.var("plant.integrator_step").vr, m.var("controller.sample_period").vr];
+        let (s, v) = self.inst(k).get_real(&vr);
+        self.status(k, s, &[fmi2OK], "fmi2GetReal(plant.integrator_step, controller.sample_period)")?;
+        Ok((step / v[0]).max(step / v[1]).max(1.0))
     }
 
     fn do_step(&mut self, k: usize, ts: &TimeSel, hs: &StepSel) -> R {
@@ -975,23 +989,50 @@ impl Run {
             StepSel::Bad(i) => BAD_STEPS[i as usize % BAD_STEPS.len()],
         };
         let unit = if sh.fsm == Fsm::StepComplete { self.work_unit(k)? } else { None };
-        let max_step = unit.map_or(f64::INFINITY, |u| 1e7 * u);
+        let is_testbed = self.model(k) == Model::Testbed;
+        let max_step = unit.map_or(f64::INFINITY, |u| if is_testbed { 1e8 * u } else { 1e7 * u });
         // Keep the run fast: a valid step of more than 2e4 substeps or samples (possible
-        // with a tiny substep or sample period set at random) becomes one of 100.
+        // with a tiny substep or sample period set at random) becomes one of 100. The
+        // testbed's: at most 2e4 component substeps, in a whole number of internal steps.
         if let Some(u) = unit {
-            if h.is_finite() && h > 0.0 && h <= max_step && h / u > 2e4 {
-                h = 100.0 * u;
+            if h.is_finite() && h > 0.0 && h <= max_step {
+                if is_testbed {
+                    let inner = self.testbed_inner_work(k, u)?;
+                    if (h / u) * inner > 2e4 {
+                        h = u * (2e4 / inner).floor().max(1.0);
+                    }
+                } else if h / u > 2e4 {
+                    h = 100.0 * u;
+                }
             }
         }
         let end = t + h;
+        // The span the model covers: from its own time to t + h.
+        let span = (end - now).max(h);
         let valid = t.is_finite()
             && h.is_finite()
             && h > 0.0
             && (t - now).abs() <= tol
             && end.is_finite()
             && sh.stop.is_none_or(|stop| end <= stop + TIME_TOLERANCE * stop.abs().max(1.0))
-            // The model covers the span from its own time to t + h.
-            && (end - now).max(h) <= max_step;
+            && span <= max_step;
+        // The testbed's span must be a whole number n >= 1 of its internal steps, to
+        // rounding: clearly whole (within 0.5e-9 relative) must be taken, clearly not
+        // (beyond 2e-9) refused with a message saying so; in between either.
+        let whole = match unit {
+            Some(u) if is_testbed && valid => {
+                let n = (span / u).round();
+                let off = (n * u - span).abs() / u.max(span);
+                if n < 1.0 || off > 2e-9 {
+                    Some(false)
+                } else if off <= 0.5e-9 {
+                    Some(true)
+                } else {
+                    None
+                }
+            }
+            _ => Some(true),
+        };
         let call = format!("fmi2DoStep({t:e}, {h:e})");
         let id = self.model(k).id();
         let inst = self.inst(k);
@@ -999,8 +1040,29 @@ impl Run {
             || format!("{}: {call} on {id} with t0 = {:e}", self.what, sh.start),
             || inst.do_step(t, h),
         );
-        if !allowed(F::DoStep, sh.fsm) || !valid {
+        if is_testbed && allowed(F::DoStep, sh.fsm) && valid {
+            let what = match whole {
+                Some(false) => "refused: not a whole multiple".to_string(),
+                _ => format!("whole multiple: {got:?}"),
+            };
+            *self.stats.entry(format!("testbed doStep {what}")).or_default() += 1;
+        }
+        if !allowed(F::DoStep, sh.fsm) || !valid || whole == Some(false) {
+            let msgs = self.inst(k).log.all();
             self.status(k, got, &[fmi2Error], &call)?;
+            if allowed(F::DoStep, sh.fsm) && valid {
+                self.last_error_mentions(&msgs, "whole multiple", &call)?;
+            }
+            return self.time_is(k, &call);
+        }
+        if whole.is_none()
+            && got == fmi2Error
+            && !self.inst(k).log.all().iter().any(|m| m.text.contains("Error state"))
+        {
+            // At the rounding border the testbed may refuse the span: a clean refusal.
+            let msgs = self.inst(k).log.all();
+            self.status(k, got, &[fmi2Error], &call)?;
+            self.last_error_mentions(&msgs, "whole multiple", &call)?;
             return self.time_is(k, &call);
         }
         // The model's computation may fail (non-finite state or output): the Error state.
@@ -1022,7 +1084,7 @@ impl Run {
             let m = self.model(k);
             let x = 0.5 * (f64::from(j) * 0.7).sin();
             let (vr, v): (Vec<u32>, Vec<f64>) = match m {
-                Model::Trajectory => (vec![], vec![]),
+                Model::Trajectory | Model::Testbed => (vec![], vec![]),
                 Model::Plant => (vec![plant::vr::CURRENT, plant::vr::EXTERNAL_FORCE], vec![x, 0.1 * x]),
                 Model::Controller => (
                     vec![
@@ -1251,7 +1313,7 @@ impl Run {
             Mutation::Append(x) => bytes.push(x),
             Mutation::OtherGuid => {
                 // The GUID starts at offset 14; another model's GUID has the same length.
-                let other = Model::ALL.into_iter().find(|&o| Some(o) != from).unwrap_or(Model::Plant);
+                let other = Model::EVERY.into_iter().find(|&o| Some(o) != from).unwrap_or(Model::Plant);
                 let g = other.guid().as_bytes();
                 if n >= 14 + g.len() {
                     bytes[14..14 + g.len()].copy_from_slice(g);
@@ -1533,7 +1595,7 @@ impl Run {
             Op::Extreme(x) => {
                 let big = |j: u8| Val::Special([3u8, 4, 5, 12][(x >> j) as usize % 4]);
                 let items: Vec<(Vr, Val)> = match self.model(k) {
-                    Model::Trajectory => vec![],
+                    Model::Trajectory | Model::Testbed => vec![],
                     Model::Plant => vec![
                         (Vr::Raw(plant::vr::EXTERNAL_FORCE), big(0)),
                         (Vr::Raw(plant::vr::CURRENT), big(2)),
@@ -1661,6 +1723,8 @@ fn random_call_sequences_respect_the_state_machine() {
         ("states deserialized", "fmi2DeSerializeFMUstate fmi2OK"),
         ("deserializations refused", "fmi2DeSerializeFMUstate fmi2Error"),
         ("failed initializations", "fmi2ExitInitializationMode fmi2Error in InitMode"),
+        ("testbed steps of a whole number of internal steps", "testbed doStep whole multiple"),
+        ("testbed steps refused (not a whole multiple)", "testbed doStep refused: not a whole multiple"),
     ] {
         println!("  {what}: {}", count(pat));
     }
@@ -1677,6 +1741,8 @@ fn random_call_sequences_respect_the_state_machine() {
         "in Error",
         "fmi2SetFMUstate fmi2OK",
         "fmi2DeSerializeFMUstate fmi2OK",
+        "testbed doStep whole multiple: fmi2OK",
+        "testbed doStep refused: not a whole multiple",
     ] {
         assert!(count(pat) > 0, "no call matched {pat:?}: the generator does not reach it");
     }
@@ -1684,10 +1750,10 @@ fn random_call_sequences_respect_the_state_machine() {
 
 /// A step at a large time must return: the plant's RK4 loop must not stall when its substep
 /// is below the resolution of the time (1e-4 s substeps at t = 1e13 s, where one ulp is
-/// 2e-3 s), and the trajectory and controller must give finite outputs.
+/// 2e-3 s), and the trajectory, the controller and the testbed must give finite outputs.
 #[test]
 fn steps_at_large_times_return() {
-    for model in Model::ALL {
+    for model in Model::EVERY {
         for t0 in [1e9, 1e13, 1e16, 1e300] {
             let i = Inst::new(model);
             i.init(t0, None);

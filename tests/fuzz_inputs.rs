@@ -2,7 +2,7 @@
 //! `fmi2DeSerializeFMUstate` of the cdylib) and the exporter's configuration parser
 //! (`Config::parse`).
 //!
-//! Deserializer: every truncation and every single-bit flip of real states of each model in
+//! Deserializer: every truncation and every single-bit flip of real states of each model (the three loop FMUs and the testbed) in
 //! each state of the state machine, appended bytes, another model's GUID, another format
 //! version and length fields pointing past the end (with the checksum left and with it
 //! recomputed, so that each check behind the checksum is reached too), then random bytes
@@ -142,7 +142,7 @@ fn refused(i: &Inst, bytes: &[u8], needle: &str, what: &str) -> Result<(), Strin
 fn every_truncation_and_bit_flip_of_real_states_is_refused() {
     let mut tried = 0usize;
     let mut failures = Vec::new();
-    for model in Model::ALL {
+    for model in Model::EVERY {
         for (which, st) in STATES.iter().enumerate() {
             let (i, good) = prepared(model, which);
             let n = good.len();
@@ -171,7 +171,7 @@ fn every_truncation_and_bit_flip_of_real_states_is_refused() {
                 );
             }
             // Behind the checksum: bytes whose CRC is recomputed after the change.
-            for other in Model::ALL.into_iter().filter(|&o| o != model) {
+            for other in Model::EVERY.into_iter().filter(|&o| o != model) {
                 let g = other.guid().as_bytes();
                 let mut b = good.clone();
                 b[GUID_AT..GUID_AT + g.len()].copy_from_slice(g);
@@ -215,7 +215,7 @@ fn every_truncation_and_bit_flip_of_real_states_is_refused() {
                 );
             }
             // Another model's bytes as they are.
-            for other in Model::ALL.into_iter().filter(|&o| o != model) {
+            for other in Model::EVERY.into_iter().filter(|&o| o != model) {
                 let (_, foreign) = prepared(other, which);
                 check(&foreign, "belongs to the model", format!("a state of {}", other.id()));
             }
@@ -241,10 +241,10 @@ fn every_truncation_and_bit_flip_of_real_states_is_refused() {
 
 #[test]
 fn random_bytes_are_refused() {
-    let insts: Vec<Inst> = Model::ALL.into_iter().map(|m| prepared(m, 2).0).collect();
+    let insts: Vec<Inst> = Model::EVERY.into_iter().map(|m| prepared(m, 2).0).collect();
     let header = prepared(Model::Plant, 2).1[..GUID_AT].to_vec();
     let n = AtomicU64::new(0);
-    let strategy = (0usize..3, any::<bool>(), prop::collection::vec(any::<u8>(), 0..2048));
+    let strategy = (0..insts.len(), any::<bool>(), prop::collection::vec(any::<u8>(), 0..2048));
     let r = runner(cases(2000), 11).run(&strategy, |(k, with_header, tail)| {
         n.fetch_add(1, Ordering::Relaxed);
         let bytes = if with_header { [&header[..], &tail[..]].concat() } else { tail };
@@ -308,7 +308,7 @@ fn apply_edits(mut b: Vec<u8>, edits: &[Edit]) -> Vec<u8> {
 
 #[test]
 fn random_mutations_are_refused_and_forged_ones_are_safe() {
-    let prepared_all: Vec<(Model, usize, Inst, Vec<u8>)> = Model::ALL
+    let prepared_all: Vec<(Model, usize, Inst, Vec<u8>)> = Model::EVERY
         .into_iter()
         .flat_map(|m| (0..4).map(move |w| (m, w)))
         .map(|(m, w)| {

@@ -14,8 +14,8 @@ use std::ptr;
 use std::sync::{Mutex, OnceLock};
 
 pub use wafer_fmu::description::{
-    scan_trajectory as traj, wafer_stage_controller as ctrl, wafer_stage_plant as plant, Causality,
-    ModelMeta, VarType,
+    scan_trajectory as traj, wafer_stage_controller as ctrl, wafer_stage_plant as plant,
+    wafer_stage_testbed as testbed, Causality, ModelMeta, VarType,
 };
 pub use wafer_fmu::fmi2::types::fmi2Status::{self, *};
 pub use wafer_fmu::fmi2::types::*;
@@ -309,16 +309,24 @@ pub enum Model {
     Trajectory,
     Plant,
     Controller,
+    /// The three components composed in one FMU; its doStep must span a whole number of
+    /// its internal `step`.
+    Testbed,
 }
 
 impl Model {
+    /// The three loop FMUs.
     pub const ALL: [Model; 3] = [Model::Trajectory, Model::Plant, Model::Controller];
+    /// Every model of the binary: the three loop FMUs and the testbed
+    /// (`ModelMeta::all()`'s order).
+    pub const EVERY: [Model; 4] = [Model::Trajectory, Model::Plant, Model::Controller, Model::Testbed];
 
     pub fn meta(self) -> &'static ModelMeta {
         match self {
             Model::Trajectory => &traj::MODEL,
             Model::Plant => &plant::MODEL,
             Model::Controller => &ctrl::MODEL,
+            Model::Testbed => &testbed::MODEL,
         }
     }
 
@@ -356,8 +364,40 @@ impl Model {
     }
 }
 
-/// PID: the controller algorithm that initializes today (the default is ANN_FSA).
+/// The controller's `algorithm` PID (the start value is ANN_FSA).
 pub const PID: i32 = 1;
+
+/// Every controller algorithm: the values of the `Algorithm` enumeration and their names.
+pub const ALGORITHMS: [(i32, &str); 4] = [(1, "PID"), (2, "SMC"), (3, "FOSTA"), (4, "ANN_FSA")];
+
+/// The name of an `algorithm` value.
+pub fn algorithm_name(a: i32) -> &'static str {
+    ALGORITHMS.iter().find(|(v, _)| *v == a).map_or("?", |(_, n)| n)
+}
+
+/// The (model, algorithm) pairs a matrix runs: the controller once per algorithm, the other
+/// models once (algorithm 0, unused).
+pub fn variants(models: &[Model]) -> Vec<(Model, i32)> {
+    models
+        .iter()
+        .flat_map(|&m| {
+            if m == Model::Controller {
+                ALGORITHMS.iter().map(|&(a, _)| (m, a)).collect::<Vec<_>>()
+            } else {
+                vec![(m, 0)]
+            }
+        })
+        .collect()
+}
+
+/// A model and algorithm for messages: `WaferStageController/SMC`, `WaferStagePlant`.
+pub fn variant_id(m: Model, algorithm: i32) -> String {
+    if m == Model::Controller {
+        format!("{}/{}", m.id(), algorithm_name(algorithm))
+    } else {
+        m.id().to_string()
+    }
+}
 
 // ---------------------------------------------------------------- instances
 
@@ -390,6 +430,10 @@ pub struct Inst {
     pub api: &'static Api,
     pub c: fmi2Component,
     pub model: Model,
+    /// The controller algorithm the helpers (re)apply: [`Inst::with_algorithm`] sets it, and
+    /// [`normal_run`] and [`Inst::reapply`] set the controller's `algorithm` to it (PID
+    /// unless chosen; unused for the other models).
+    pub algorithm: i32,
     pub log: Box<Log>,
     _callbacks: Box<fmi2CallbackFunctions>,
 }
@@ -423,7 +467,7 @@ pub fn instantiate_with(api: &'static Api, model: Model, args: &Args) -> Result<
     if c.is_null() {
         return Err(log.take());
     }
-    Ok(Inst { api, c, model, log, _callbacks: cb })
+    Ok(Inst { api, c, model, algorithm: PID, log, _callbacks: cb })
 }
 
 impl Drop for Inst {
@@ -461,13 +505,32 @@ impl Inst {
             .unwrap_or_else(|m| panic!("fmi2Instantiate({}) returned NULL: {}", model.id(), describe(&m)))
     }
 
-    /// The controller's algorithm set to PID (the only one available today); no-op for
-    /// the other models.
+    /// The controller's algorithm set to PID; no-op for the other models.
     pub fn pid(self) -> Inst {
+        self.with_algorithm(PID)
+    }
+
+    /// The controller's algorithm set to `a` (and remembered for [`Inst::reapply`]); no-op
+    /// for the other models (`a` = 0 there).
+    pub fn with_algorithm(mut self, a: i32) -> Inst {
         if self.model == Model::Controller {
-            self.ok(self.set_integer(&[ctrl::vr::ALGORITHM], &[PID]), "fmi2SetInteger(algorithm = PID)");
+            self.algorithm = a;
+            self.reapply();
         }
         self
+    }
+
+    /// Sets the controller's algorithm again to the remembered one (after fmi2Reset, which
+    /// restores the start value ANN_FSA); no-op for the other models.
+    #[track_caller]
+    pub fn reapply(&self) {
+        if self.model == Model::Controller {
+            let a = self.algorithm;
+            self.ok(
+                self.set_integer(&[ctrl::vr::ALGORITHM], &[a]),
+                &format!("fmi2SetInteger(algorithm = {})", algorithm_name(a)),
+            );
+        }
     }
 
     /// Asserts `got == fmi2OK`, printing the log otherwise.
@@ -499,6 +562,30 @@ impl Inst {
         for m in &msgs {
             assert_eq!(m.format, "%s", "logger called with format {:?}", m.format);
         }
+    }
+
+    /// fmi2ExitInitializationMode, asserting fmi2OK or fmi2Warning (ANN_FSA with the
+    /// paper's gains warns that Theorem 1 does not cover them) and no error logged.
+    #[track_caller]
+    pub fn exit_ok(&self, what: &str) {
+        self.expect_done(what, |i| i.exit());
+    }
+
+    /// Makes the call and checks it returned fmi2OK or fmi2Warning without logging an
+    /// error (the log is kept).
+    #[track_caller]
+    pub fn expect_done(&self, what: &str, f: impl FnOnce(&Inst) -> fmi2Status) {
+        let before = self.log.all().len();
+        let got = f(self);
+        let msgs = self.log.all().split_off(before);
+        assert!(
+            got == fmi2OK || got == fmi2Warning,
+            "{}: {what}: expected fmi2OK or fmi2Warning, got {got:?}; log: {}",
+            self.model.id(),
+            describe(&msgs)
+        );
+        let errors: Vec<&Message> = msgs.iter().filter(|m| m.status >= fmi2Error as c_int).collect();
+        assert!(errors.is_empty(), "{}: {what}: {got:?} but logged errors: {errors:?}", self.model.id());
     }
 
     /// Clears the log, makes the call and checks its status: for fmi2OK that no error was
@@ -694,7 +781,7 @@ pub const H: f64 = 1e-3;
 pub fn drive(inst: &Inst, k: usize) {
     let t = k as f64 * H;
     match inst.model {
-        Model::Trajectory => {}
+        Model::Trajectory | Model::Testbed => {}
         Model::Plant => {
             let i = 0.8 * (2.0 * std::f64::consts::PI * 3.0 * t).sin() + 0.1;
             inst.ok(
@@ -734,12 +821,11 @@ pub fn run_steps(inst: &Inst, from: usize, to: usize) -> Vec<Vec<u64>> {
     out
 }
 
-/// A complete normal run from the Instantiated state: setup, init, `n` steps, terminate.
-/// Returns the initial outputs and those after each step.
+/// A complete normal run from the Instantiated state: the controller's algorithm set to
+/// the instance's (PID unless chosen), setup, init, `n` steps, terminate. Returns the
+/// initial outputs and those after each step.
 pub fn normal_run(inst: &Inst, n: usize) -> Vec<Vec<u64>> {
-    if inst.model == Model::Controller {
-        inst.ok(inst.set_integer(&[ctrl::vr::ALGORITHM], &[PID]), "algorithm = PID");
-    }
+    inst.reapply();
     inst.init(0.0, Some(n as f64 * H + 1.0));
     let mut out = vec![inst.outputs_bits()];
     out.extend(run_steps(inst, 0, n));
