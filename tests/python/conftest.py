@@ -29,6 +29,8 @@ REPO = Path(__file__).resolve().parents[2]
 VENV_BIN = Path(sys.executable).parent
 
 MODELS = ("ScanTrajectory", "WaferStagePlant", "WaferStageController")
+# Every archive of the export: the three loop FMUs and the testbed that composes them.
+ARCHIVES = MODELS + ("WaferStageTestbed",)
 ALGORITHMS = ("PID", "SMC", "FOSTA", "ANN_FSA")
 COLUMNS = ("time", "reference", "measured", "position", "error", "current")
 
@@ -68,6 +70,16 @@ def fmus() -> dict[str, Path]:
     """Model identifier -> archive path; fails when an archive is missing."""
     d = dist_dir()
     paths = {m: d / f"{m}.fmu" for m in MODELS}
+    missing = [str(p) for p in paths.values() if not p.is_file()]
+    assert not missing, f"missing archives (set WAFER_FMU_DIST or run the export): {missing}"
+    return paths
+
+
+@pytest.fixture(scope="session")
+def archives() -> dict[str, Path]:
+    """Model identifier -> archive path for every archive (ARCHIVES); fails when one is missing."""
+    d = dist_dir()
+    paths = {m: d / f"{m}.fmu" for m in ARCHIVES}
     missing = [str(p) for p in paths.values() if not p.is_file()]
     assert not missing, f"missing archives (set WAFER_FMU_DIST or run the export): {missing}"
     return paths

@@ -59,17 +59,24 @@ def test_fmpy_master_equals_native_master_full_scan(loop, run_native):
 
 # docs/model.md §6.3: RMS / peak error of the full scan with the defaults and one seed, um.
 PROTOTYPE = {"PID": (11.82, 47.4), "SMC": (4.70, 7.5), "FOSTA": (1.89, 3.7), "ANN_FSA": (1.82, 3.9)}
+# Relative windows on the peak, from the rounding of the stated figure and the peak's spread
+# over the noise seeds (measured over seeds 1-10): PID, SMC and FOSTA move by <= 7 nm, so
+# the window is the rounding of the stated figure (SMC's 7.5 stands for 7.447: 0.7 %);
+# ANN-FSA's peak moves from 3.75 to 4.00 um (std 0.11 um; seed 3: 3.754, -3.8 %): 5 %.
+PEAK_WINDOW = {"PID": 0.01, "SMC": 0.01, "FOSTA": 0.01, "ANN_FSA": 0.05}
 
 
 @pytest.mark.parametrize("algorithm", ALGORITHMS)
 def test_full_scan_matches_the_spec_prototype(algorithm, run_native):
-    """RMS within 3 % and peak within 5 % of the figures of docs/model.md §6.3 (the 1 nm
-    noise moves these figures by far less from seed to seed)."""
+    """RMS within 1 % of the figures of docs/model.md §6.3: they are given to 3 or 4 digits
+    (rounding <= 0.3 %) and the 1 nm noise moves them by a few nm from seed to seed (std
+    <= 3 nm over seeds 1-10, <= 0.2 %); measured with seed 3: <= 0.3 % off. The peak within
+    PEAK_WINDOW."""
     native = run_native(settings(algorithm))
     e = native["error"] * 1e6
     want_rms, want_peak = PROTOTYPE[algorithm]
-    assert rms(e) == pytest.approx(want_rms, rel=0.03)
-    assert np.max(np.abs(e)) == pytest.approx(want_peak, rel=0.05)
+    assert rms(e) == pytest.approx(want_rms, rel=0.01)
+    assert np.max(np.abs(e)) == pytest.approx(want_peak, rel=PEAK_WINDOW[algorithm])
 
 
 @pytest.mark.parametrize("algorithm", ALGORITHMS)
@@ -77,10 +84,11 @@ def test_half_millisecond_step_gives_the_same_loop(algorithm, loop, run_native):
     """h = 0.5 ms against h = 1 ms. The controller samples at 1 kHz with the inputs of the
     sample instant and holds its output; the plant integrates on the same 0.1 ms substep
     grid; the noise depends on the sensor sample only. So at the common 1 ms points the
-    loops agree to rounding (measured with PID over 2 s: RMS 4.4e-15 relative, current
-    3.6e-13 A, identical sensor readings; tolerance 1e-9). The RMS over all points at
-    h = 0.5 ms also counts the error between samples: 3.3e-5 relative with PID over 2 s
-    (3.7e-5 on the full scan); tolerance 1e-3."""
+    loops agree to rounding (measured over 2 s, every algorithm: identical RMS, current and
+    sensor readings; tolerance 1e-12, rounding level). The RMS over all points at
+    h = 0.5 ms also counts the error between samples: measured over 2 s 3.3e-5 (PID),
+    5.7e-5 (SMC), 4.9e-5 (FOSTA), 7.3e-5 (ANN_FSA) relative; tolerance 9e-5 (about 25 %
+    above the largest)."""
     s = settings(algorithm)
     stop = 2.0
     coarse = loop(controller=s["controller"], plant=s["plant"], stop=stop)
@@ -89,10 +97,11 @@ def test_half_millisecond_step_gives_the_same_loop(algorithm, loop, run_native):
     common = {k: v[::2] for k, v in fine.items()}
     assert np.allclose(common["time"], coarse["time"], rtol=0, atol=1e-12)
     r_coarse, r_common, r_fine = rms(coarse["error"]), rms(common["error"]), rms(fine["error"])
-    assert abs(r_common / r_coarse - 1) <= 1e-9, f"RMS at the common points: {r_common} vs {r_coarse}"
-    assert abs(r_fine / r_coarse - 1) <= 1e-3, f"RMS over all points: {r_fine} vs {r_coarse}"
+    assert abs(r_common / r_coarse - 1) <= 1e-12, f"RMS at the common points: {r_common} vs {r_coarse}"
+    assert abs(r_fine / r_coarse - 1) <= 9e-5, f"RMS over all points: {r_fine} vs {r_coarse}"
     scale = np.max(np.abs(coarse["current"]))
-    assert np.max(np.abs(common["current"] - coarse["current"])) <= 1e-9 * scale
+    assert np.max(np.abs(common["current"] - coarse["current"])) <= 1e-12 * scale
+    assert np.array_equal(common["measured"], coarse["measured"]), "the same sensor readings at the common points"
     # Between samples the controller output is held: at t = k T + T/2 it is the one of k T.
     assert np.array_equal(fine["current"][1::2], fine["current"][0:-1:2])
     # The native master with the same step gives the same trace.

@@ -1,5 +1,6 @@
-"""Static checks of the three archives: fmpy's validator (API and CLI), fmutool -check,
-and the modelDescription.xml against modelDescription/*.toml, the source of truth."""
+"""Static checks of the archives: fmpy's validator (API and CLI) and fmutool -check on all
+four (the three loop FMUs and the testbed), and the loop FMUs' modelDescription.xml against
+modelDescription/*.toml, the source of truth."""
 
 import re
 import subprocess
@@ -7,7 +8,7 @@ import tomllib
 import zipfile
 
 import pytest
-from conftest import MODELS, REPO, tool
+from conftest import ARCHIVES, MODELS, REPO, tool
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 from lxml import etree
@@ -18,21 +19,21 @@ def toml_variables(model):
         return tomllib.load(f)["variable"]
 
 
-@pytest.mark.parametrize("model", MODELS)
-def test_fmpy_validate_fmu_finds_no_problem(fmus, model):
-    assert validate_fmu(str(fmus[model])) == []
+@pytest.mark.parametrize("model", ARCHIVES)
+def test_fmpy_validate_fmu_finds_no_problem(archives, model):
+    assert validate_fmu(str(archives[model])) == []
 
 
-@pytest.mark.parametrize("model", MODELS)
-def test_fmpy_validate_cli_exits_0(fmus, model):
-    p = subprocess.run([tool("fmpy"), "validate", str(fmus[model])], capture_output=True, text=True, timeout=60)
+@pytest.mark.parametrize("model", ARCHIVES)
+def test_fmpy_validate_cli_exits_0(archives, model):
+    p = subprocess.run([tool("fmpy"), "validate", str(archives[model])], capture_output=True, text=True, timeout=60)
     assert p.returncode == 0, p.stdout + p.stderr
     assert "No problems found" in p.stdout
 
 
-@pytest.mark.parametrize("model", MODELS)
-def test_fmutool_check_exits_0_without_error(fmus, model):
-    p = subprocess.run([tool("fmutool"), "-input", str(fmus[model]), "-check"], capture_output=True, text=True, timeout=60)
+@pytest.mark.parametrize("model", ARCHIVES)
+def test_fmutool_check_exits_0_without_error(archives, model):
+    p = subprocess.run([tool("fmutool"), "-input", str(archives[model]), "-check"], capture_output=True, text=True, timeout=60)
     out = p.stdout + p.stderr
     assert p.returncode == 0, out
     # fmutool logs "LEVEL | message"; its success line itself contains the word "error".
@@ -87,9 +88,9 @@ def test_model_description_matches_the_toml_source(fmus, model):
     assert [u.variable.name for u in md.outputs] == outputs
 
 
-def test_guids_differ_between_models(fmus):
-    guids = {read_model_description(str(fmus[m])).guid for m in MODELS}
-    assert len(guids) == len(MODELS)
+def test_guids_differ_between_models(archives):
+    guids = {read_model_description(str(archives[m])).guid for m in ARCHIVES}
+    assert len(guids) == len(ARCHIVES)
 
 
 def test_spec_port_names_are_present(fmus):
