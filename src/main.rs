@@ -556,7 +556,10 @@ fn tune_cmd(
         pb2.set_message(format!("evaluation {n}: best worst-case RMS {:.4} um", best * 1e6));
         pb2.tick();
     });
-    let t = tune::tune(&loaded, &traj, controller, &start_gains, base, iterations, progress)?;
+    let mut t = tune::tune(&loaded, &traj, controller, &start_gains, base, iterations, progress)?;
+    if let Some(file) = start_from {
+        t.start = format!("the gains of {} ({})", file.display(), t.start);
+    }
     pb.finish_and_clear();
     println!(
         "{controller}: worst-case RMS over {} {:.4} um -> {:.4} um ({} evaluations)",

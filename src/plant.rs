@@ -861,6 +861,26 @@ mod tests {
         assert_eq!(Plant::new(PlantParams { mass: 0.0, ..p }, 0.0).unwrap_err().name, "mass");
     }
 
+    /// Every nonlinear term at a position and velocity where its value is known by hand
+    /// (default parameters, i = 2 A, tau = 24 mm, Ke = 33.2554 N/A, M = 10 kg):
+    ///
+    /// * p = tau/4 = 6 mm, v = 0.1 m/s: cogging 0.5 sin(pi/2) = 0.5 N; ripple
+    ///   0.02 Ke 2 sin(pi + 0.7) = -0.8569487 N; cable 1 + 50 x 0.006 = 1.3 N; viscous
+    ///   14.196 x 0.1 = 1.4196 N; Coulomb 0.2 tanh(1000) = 0.2 N:
+    ///   (66.5108 - 1.4196 - 0.2 - 0.5 + 0.8569487 - 1.3) / 10 = 6.394814868 m/s^2;
+    /// * p = -6 mm, v = -0.05 mm/s (inside the Coulomb smoothing, tanh(-0.5) = -0.4621172):
+    ///   cogging -0.5 N, ripple 0.02 Ke 2 sin(-pi + 0.7) = -0.8569487 N, cable 0.7 N, viscous
+    ///   -7.098e-4 N, Coulomb -0.0924234 N: 6.726088191 m/s^2.
+    #[test]
+    fn nonlinear_terms_at_hand_computed_states() {
+        let mut plant = Plant::new(PlantParams::default(), 0.0).unwrap();
+        plant.set_inputs(2.0, 0.0);
+        for (pos, vel, want) in [(0.006, 0.1, 6.394814867504657), (-0.006, -5e-5, 6.726088190649857)] {
+            let a = plant.acceleration(0.0, &Vector2::new(pos, vel));
+            assert!((a - want).abs() < 1e-12, "p = {pos}, v = {vel}: {a} vs {want}");
+        }
+    }
+
     /// The shared trigonometry against the equations written out, at random states.
     #[test]
     fn the_shared_trigonometry_is_the_written_force() {

@@ -52,7 +52,9 @@ pub fn tuned_gains(controller: &str) -> Result<&'static [(&'static str, f64, f64
             ("alpha2", 5.0, 2000.0),
             ("h1", 1.0, 5e4),
             ("h2", 0.1, 1e5),
-            ("gamma", 1e-3, 1e4),
+            // Down to 1e-9: the search may switch the network off (gamma -> 0 is FOSTA), so a
+            // tuned ANN-FSA that beats FOSTA does so by its network, not by the search box.
+            ("gamma", 1e-9, 1e4),
         ]),
         other => Err(format!("unknown controller {other}; expected PID, SMC, FOSTA or ANN-FSA")),
     }
@@ -154,6 +156,8 @@ pub struct Tuned {
     pub start_cost: f64,
     pub cost: f64,
     pub evaluations: usize,
+    /// Where the search started (written into the preset's header).
+    pub start: String,
 }
 
 /// Tunes `controller` from `start` gains (the paper's when empty) with at most
@@ -229,6 +233,13 @@ pub fn tune(
         start_cost,
         cost,
         evaluations: problem.evaluations.load(Ordering::Relaxed),
+        start: if start.is_empty() {
+            "the paper's gains".into()
+        } else {
+            let mut v: Vec<String> = start.iter().map(|(k, x)| format!("{k} = {x}")).collect();
+            v.sort();
+            v.join(", ")
+        },
     })
 }
 
@@ -239,12 +250,14 @@ pub fn preset_toml(t: &Tuned) -> String {
     let mut s = format!(
         "# Tuned gains of {} (wafer-fmu tune --controller {}).\n\
          # Worst RMS error over {}: {:.4} um; with the start gains {:.4} um.\n\
+         # Started from {}.\n\
          # {} cost evaluations. Regenerate with presets/regenerate.sh.\n[controller]\nalgorithm = \"{item}\"\n",
         t.controller,
         t.controller,
         t.plants,
         t.cost * 1e6,
         t.start_cost * 1e6,
+        t.start,
         t.evaluations
     );
     for (k, v) in &t.gains {
