@@ -513,13 +513,7 @@ impl Plant {
     /// `t` on the grid: the grid point within [`INSTANT_TOLERANCE`] substeps of it, or `t`
     /// itself; with the index of the last grid point at or before it.
     fn on_grid(&self, t: f64) -> (f64, f64) {
-        let u = (t - self.start_time) / self.params.integrator_step;
-        let j = u.round();
-        if (u - j).abs() <= INSTANT_TOLERANCE {
-            (self.grid_point(j), j)
-        } else {
-            (t, u.floor())
-        }
+        crate::models::on_grid(t, self.start_time, self.params.integrator_step)
     }
 
     /// Integrates from the current time to `t_end` with the held input (see the module

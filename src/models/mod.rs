@@ -24,13 +24,19 @@ pub const INSTANT_TOLERANCE: f64 = 1e-6;
 
 /// `t` read on the grid `t_0 + k period`: the grid instant within [`INSTANT_TOLERANCE`]
 /// periods of it (computed from the integer k, so every master's rounding of the same
-/// instant gives the same value), or `t` itself when it lies off the grid.
-pub fn grid_instant(t: f64, t0: f64, period: f64) -> f64 {
+/// instant gives the same value), or `t` itself when it lies off the grid; with the index k
+/// of the last grid instant at or before it.
+pub fn on_grid(t: f64, t0: f64, period: f64) -> (f64, f64) {
     let u = (t - t0) / period;
     let k = u.round();
     if (u - k).abs() <= INSTANT_TOLERANCE {
-        t0 + k * period
+        (t0 + k * period, k)
     } else {
-        t
+        (t, u.floor())
     }
+}
+
+/// The instant of [`on_grid`].
+pub fn grid_instant(t: f64, t0: f64, period: f64) -> f64 {
+    on_grid(t, t0, period).0
 }
