@@ -31,6 +31,17 @@ struct ModelHeader {
     /// Components whose parameters this model exposes as `prefix.name`.
     #[serde(default)]
     compose: Vec<Compose>,
+    /// Continuous states for Model Exchange (empty: Co-Simulation only).
+    #[serde(default)]
+    state: Vec<StateDecl>,
+}
+
+/// A continuous state and the variable that is its derivative.
+#[derive(Deserialize, Clone)]
+#[serde(deny_unknown_fields)]
+struct StateDecl {
+    name: String,
+    derivative: String,
 }
 
 #[derive(Deserialize, Clone)]
@@ -344,6 +355,19 @@ fn generate_model(
         out
     };
     let computed_reals = format!("&{computed:?}");
+    let decl_of = |name: &str| -> usize {
+        let i = file.variable.iter().position(|v| v.name == name);
+        let i = i.unwrap_or_else(|| panic!("{model}: state or derivative {name} is not a variable"));
+        let v = &file.variable[i];
+        assert!(
+            v.ty == "Real" && v.variability == "continuous",
+            "{model}: state or derivative {name} must be a continuous Real"
+        );
+        i
+    };
+    let states: Vec<(usize, usize)> =
+        file.model.state.iter().map(|s| (decl_of(&s.name), decl_of(&s.derivative))).collect();
+    let states = format!("&{states:?}");
     let (reals, integers, booleans) = (table("real"), table("integer"), table("boolean"));
     let mut accessors = String::new();
     for (kind, ty) in [("real", "f64"), ("integer", "i32"), ("boolean", "bool")] {
@@ -411,6 +435,7 @@ pub mod {module} {{
         integers: {integers},
         booleans: {booleans},
         computed_reals: {computed_reals},
+        states: {states},
     }};
 
     /// Values of every variable, initialised with the start values of the description.

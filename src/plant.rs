@@ -498,6 +498,22 @@ impl Plant {
         Forces::new(&self.params, self.applied_current(), self.external_force)
     }
 
+    /// The start time t_0 (the integrator grid and the sensor instants start there).
+    pub fn start_time(&self) -> f64 {
+        self.start_time
+    }
+
+    /// Sets the state [p, p'] at time `t` (Model Exchange: the solver owns the state).
+    pub fn set_state(&mut self, t: f64, position: f64, velocity: f64) {
+        self.x = Vector2::new(position, velocity);
+        self.time = t;
+    }
+
+    /// Acceleration p'' at the current time and state with the held inputs.
+    pub fn current_acceleration(&self) -> f64 {
+        self.acceleration(self.time, &self.x)
+    }
+
     /// Acceleration p'' at time `t` and state `x` with the held inputs.
     pub fn acceleration(&self, t: f64, x: &Vector2<f64>) -> f64 {
         let f = self.forces();

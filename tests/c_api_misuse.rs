@@ -1478,7 +1478,6 @@ fn instantiate_refusals() {
         ("GUID NULL", Args { guid: None, ..base.clone() }, "fmuGUID is NULL"),
         ("instance name NULL", Args { name: None, ..base.clone() }, "instanceName"),
         ("instance name empty", Args { name: Some(String::new()), ..base.clone() }, "instanceName"),
-        ("ModelExchange", Args { fmu_type: FMI2_MODEL_EXCHANGE, ..base.clone() }, "fmuType"),
         ("fmuType 7", Args { fmu_type: 7, ..base.clone() }, "fmuType"),
         (
             "GUID all zeros",
@@ -1507,6 +1506,12 @@ fn instantiate_refusals() {
             "not a file URI",
         ),
     ];
+    // Model Exchange: the plant only; the other models refuse it with a message.
+    let me = Args { fmu_type: FMI2_MODEL_EXCHANGE, ..Args::new(Model::Controller) };
+    let msgs = instantiate_with(api(), Model::Controller, &me).err().expect("ModelExchange controller");
+    assert!(msgs.iter().any(|m| m.text.contains("supports only Co-Simulation")), "{}", describe(&msgs));
+    assert!(instantiate_with(api(), Model::Plant, &Args { fmu_type: FMI2_MODEL_EXCHANGE, ..base.clone() })
+        .is_ok());
     for (what, args, needle) in &refused {
         let r = instantiate_with(api(), Model::Plant, args);
         let msgs = match r {

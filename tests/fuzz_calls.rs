@@ -1535,7 +1535,9 @@ impl Run {
                 1 => Args { name: Some(String::new()), ..base },
                 2 => Args { guid: Some("{1AE5E10D-9521-4DE3-80B9-D0EAAA7D5AF1}".into()), ..base },
                 3 => Args { guid: None, ..base },
-                4 => Args { fmu_type: FMI2_MODEL_EXCHANGE, ..base },
+                // Model Exchange is refused by every model but the plant; fmuType 2 by all.
+                4 if model != Model::Plant => Args { fmu_type: FMI2_MODEL_EXCHANGE, ..base },
+                4 => Args { fmu_type: 2, ..base },
                 _ => Args { resources: Some("file://host%s%n/r".into()), ..base },
             };
             self.calls += 1;

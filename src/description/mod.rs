@@ -343,6 +343,10 @@ pub struct ModelMeta {
     /// Value references of the Real outputs, locals and calculated parameters (what the
     /// model computes; inputs and parameters are checked when they are set).
     pub computed_reals: &'static [u32],
+    /// Model Exchange: the continuous states in the order of the state vector, as
+    /// (declaration index of the state, declaration index of its derivative). Empty for a
+    /// model that is Co-Simulation only.
+    pub states: &'static [(usize, usize)],
 }
 
 /// The table a base type's value references index.

@@ -48,6 +48,15 @@ pub fn render(
         desc = e(model.description),
         tool = super::GENERATION_TOOL,
     );
+    if !model.states.is_empty() {
+        let _ = writeln!(
+            s,
+            "  <ModelExchange modelIdentifier=\"{}\" needsExecutionTool=\"false\" completedIntegratorStepNotNeeded=\"false\" \
+             canBeInstantiatedOnlyOncePerProcess=\"false\" canNotUseMemoryManagementFunctions=\"true\" \
+             canGetAndSetFMUstate=\"true\" canSerializeFMUstate=\"true\" providesDirectionalDerivative=\"false\"/>",
+            model.model_identifier
+        );
+    }
     let _ = writeln!(
         s,
         "  <CoSimulation modelIdentifier=\"{}\" needsExecutionTool=\"false\" canHandleVariableCommunicationStepSize=\"true\" \
@@ -99,6 +108,9 @@ pub fn render(
         if let Some(u) = v.unit {
             let _ = write!(s, " unit=\"{}\"", e(u));
         }
+        if let Some(&(state, _)) = model.states.iter().find(|&&(_, d)| d == i) {
+            let _ = write!(s, " derivative=\"{}\"", state + 1);
+        }
         if v.ty != VarType::Boolean {
             let num = |x: f64| -> String {
                 if v.ty == VarType::Real {
@@ -129,7 +141,27 @@ pub fn render(
         }
         s.push_str("    </Outputs>\n");
     }
-    let initial: Vec<usize> = indices(model, is_initial_unknown);
+    if !model.states.is_empty() {
+        s.push_str("    <Derivatives>\n");
+        for &(_, d) in model.states {
+            let _ = writeln!(s, "      <Unknown index=\"{}\"/>", d + 1);
+        }
+        s.push_str("    </Derivatives>\n");
+    }
+    // Model Exchange adds the continuous states and their derivatives computed in
+    // initialization mode.
+    let state_or_derivative = |i: usize| model.states.iter().any(|&(x, d)| x == i || d == i);
+    let initial: Vec<usize> = model
+        .variables
+        .iter()
+        .enumerate()
+        .filter(|&(i, v)| {
+            is_initial_unknown(v)
+                || (state_or_derivative(i)
+                    && matches!(v.initial, Some(Initial::Calculated) | Some(Initial::Approx)))
+        })
+        .map(|(i, _)| i + 1)
+        .collect();
     if !initial.is_empty() {
         s.push_str("    <InitialUnknowns>\n");
         for i in &initial {

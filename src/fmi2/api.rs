@@ -232,10 +232,14 @@ fn create<M: Model>(
     logger: Logger,
     start: &StartValues,
     version: FmiVersion,
+    model_exchange: bool,
 ) -> Result<Box<dyn Component>, String> {
     let mut vars = M::Vars::default();
     for (name, value) in &start.values {
         vars.set_start(name, *value)?;
+    }
+    if model_exchange {
+        return Ok(Box::new(Instance::<M>::model_exchange(logger, vars)?));
     }
     Ok(Box::new(Instance::<M>::for_version(logger, vars, version)))
 }
@@ -272,15 +276,26 @@ pub(crate) fn create_instance(
     start: &StartValues,
     version: FmiVersion,
 ) -> Result<Box<dyn Component>, String> {
+    create_instance_of(meta, logger, start, version, false)
+}
+
+/// A new instance of the model `meta`: FMI 2.0 Model Exchange when `model_exchange`.
+fn create_instance_of(
+    meta: &ModelMeta,
+    logger: Logger,
+    start: &StartValues,
+    version: FmiVersion,
+    me: bool,
+) -> Result<Box<dyn Component>, String> {
     let id = meta.model_identifier;
     if id == <ControllerModel as Model>::Vars::meta().model_identifier {
-        create::<ControllerModel>(logger, start, version)
+        create::<ControllerModel>(logger, start, version, me)
     } else if id == <PlantModel as Model>::Vars::meta().model_identifier {
-        create::<PlantModel>(logger, start, version)
+        create::<PlantModel>(logger, start, version, me)
     } else if id == <TestbedModel as Model>::Vars::meta().model_identifier {
-        create::<TestbedModel>(logger, start, version)
+        create::<TestbedModel>(logger, start, version, me)
     } else {
-        create::<TrajectoryModel>(logger, start, version)
+        create::<TrajectoryModel>(logger, start, version, me)
     }
 }
 
@@ -336,9 +351,9 @@ fn instantiate(
     if name.is_empty() {
         return fail("instanceName is NULL or empty; expected a non-empty name".into());
     }
-    if fmu_type != FMI2_CO_SIMULATION {
+    if fmu_type != FMI2_CO_SIMULATION && fmu_type != FMI2_MODEL_EXCHANGE {
         return fail(format!(
-            "fmuType = {fmu_type}; this FMU supports only Co-Simulation (fmi2CoSimulation = {FMI2_CO_SIMULATION})"
+            "fmuType = {fmu_type}; expected fmi2ModelExchange ({FMI2_MODEL_EXCHANGE}) or fmi2CoSimulation ({FMI2_CO_SIMULATION})"
         ));
     }
     let guid = match unsafe { c_str(guid, "fmuGUID") } {
@@ -367,7 +382,12 @@ fn instantiate(
         Err(e) => return fail(e),
     };
     let id = meta.model_identifier;
-    let created = create_instance(meta, logger, &start, FmiVersion::V2);
+    if fmu_type == FMI2_MODEL_EXCHANGE && meta.states.is_empty() {
+        return fail(format!(
+            "fmuType = fmi2ModelExchange ({FMI2_MODEL_EXCHANGE}); {id} supports only Co-Simulation (fmi2CoSimulation = {FMI2_CO_SIMULATION})"
+        ));
+    }
+    let created = create_instance_of(meta, logger, &start, FmiVersion::V2, fmu_type == FMI2_MODEL_EXCHANGE);
     match created {
         Ok(c) => {
             c.logger().log(Category::Events, &format!("instantiated {id}"));
@@ -937,5 +957,150 @@ pub unsafe extern "C" fn fmi2GetStringStatus(
         Err(Refusal::discard(format!(
             "fmi2GetStringStatus: status kind {s} is not available; fmi2PendingStatus only exists while an asynchronous doStep is pending"
         )))
+    })
+}
+
+// ---------------------------------------------------------------- Model Exchange
+
+#[no_mangle]
+pub extern "C" fn fmi2SetTime(c: fmi2Component, time: fmi2Real) -> fmi2Status {
+    call(c, "fmi2SetTime", mask::SET_TIME, |i| i.set_time(time))
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2SetContinuousStates(
+    c: fmi2Component,
+    x: *const fmi2Real,
+    nx: usize,
+) -> fmi2Status {
+    call(c, "fmi2SetContinuousStates", mask::SET_CONTINUOUS_STATES, |i| {
+        let f = "fmi2SetContinuousStates";
+        if x.is_null() {
+            return Err(null(f, "x[]"));
+        }
+        let x = unsafe { slice(x, nx, f, "x[]")? };
+        i.set_continuous_states(x)
+    })
+}
+
+/// The output array of a Model Exchange function: `nx` values at `p`, refused when NULL.
+unsafe fn states_out<'a>(
+    p: *mut fmi2Real,
+    n: usize,
+    function: &str,
+    what: &str,
+) -> Result<&'a mut [f64], Refusal> {
+    if p.is_null() {
+        return Err(null(function, what));
+    }
+    unsafe { slice_mut(p, n, function, what) }
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetContinuousStates(
+    c: fmi2Component,
+    x: *mut fmi2Real,
+    nx: usize,
+) -> fmi2Status {
+    call(c, "fmi2GetContinuousStates", mask::GET_CONTINUOUS_STATES, |i| {
+        let out = unsafe { states_out(x, nx, "fmi2GetContinuousStates", "x[]")? };
+        i.get_continuous_states(out)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetDerivatives(
+    c: fmi2Component,
+    derivatives: *mut fmi2Real,
+    nx: usize,
+) -> fmi2Status {
+    call(c, "fmi2GetDerivatives", mask::GET_DERIVATIVES, |i| {
+        let out = unsafe { states_out(derivatives, nx, "fmi2GetDerivatives", "derivatives[]")? };
+        i.get_derivatives(out)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetNominalsOfContinuousStates(
+    c: fmi2Component,
+    x_nominal: *mut fmi2Real,
+    nx: usize,
+) -> fmi2Status {
+    call(c, "fmi2GetNominalsOfContinuousStates", mask::GET_NOMINALS, |i| {
+        let out = unsafe { states_out(x_nominal, nx, "fmi2GetNominalsOfContinuousStates", "x_nominal[]")? };
+        i.get_nominals(out)
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2GetEventIndicators(
+    c: fmi2Component,
+    eventIndicators: *mut fmi2Real,
+    ni: usize,
+) -> fmi2Status {
+    call(c, "fmi2GetEventIndicators", mask::GET_EVENT_INDICATORS, |i| {
+        unsafe { slice_mut(eventIndicators, ni, "fmi2GetEventIndicators", "eventIndicators[]")? };
+        i.get_event_indicators(ni)
+    })
+}
+
+#[no_mangle]
+pub extern "C" fn fmi2EnterEventMode(c: fmi2Component) -> fmi2Status {
+    call(c, "fmi2EnterEventMode", mask::ENTER_EVENT_MODE, |i| i.enter_event_mode())
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2NewDiscreteStates(
+    c: fmi2Component,
+    eventInfo: *mut fmi2EventInfo,
+) -> fmi2Status {
+    call(c, "fmi2NewDiscreteStates", mask::NEW_DISCRETE_STATES, |i| {
+        if eventInfo.is_null() {
+            return Err(null("fmi2NewDiscreteStates", "fmi2eventInfo"));
+        }
+        let next = i.new_discrete_states()?;
+        let info = fmi2EventInfo {
+            newDiscreteStatesNeeded: FMI2_FALSE,
+            terminateSimulation: FMI2_FALSE,
+            nominalsOfContinuousStatesChanged: FMI2_FALSE,
+            valuesOfContinuousStatesChanged: FMI2_FALSE,
+            nextEventTimeDefined: if next.is_some() { FMI2_TRUE } else { FMI2_FALSE },
+            nextEventTime: next.unwrap_or(0.0),
+        };
+        // SAFETY: non-NULL; the host promises a writable fmi2EventInfo.
+        unsafe { *eventInfo = info };
+        Ok(false)
+    })
+}
+
+#[no_mangle]
+pub extern "C" fn fmi2EnterContinuousTimeMode(c: fmi2Component) -> fmi2Status {
+    call(c, "fmi2EnterContinuousTimeMode", mask::ENTER_CONTINUOUS_TIME_MODE, |i| {
+        i.enter_continuous_time_mode()
+    })
+}
+
+#[no_mangle]
+pub unsafe extern "C" fn fmi2CompletedIntegratorStep(
+    c: fmi2Component,
+    _noSetFMUStatePriorToCurrentPoint: fmi2Boolean,
+    enterEventMode: *mut fmi2Boolean,
+    terminateSimulation: *mut fmi2Boolean,
+) -> fmi2Status {
+    call(c, "fmi2CompletedIntegratorStep", mask::COMPLETED_INTEGRATOR_STEP, |i| {
+        let f = "fmi2CompletedIntegratorStep";
+        if enterEventMode.is_null() {
+            return Err(null(f, "enterEventMode"));
+        }
+        if terminateSimulation.is_null() {
+            return Err(null(f, "terminateSimulation"));
+        }
+        i.completed_integrator_step()?;
+        // No step events: the only events are the sensor's time events.
+        unsafe {
+            *enterEventMode = FMI2_FALSE;
+            *terminateSimulation = FMI2_FALSE;
+        }
+        Ok(false)
     })
 }

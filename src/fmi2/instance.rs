@@ -22,6 +22,9 @@ pub enum FsmState {
     StepFailed = 8,
     Terminated = 16,
     Error = 32,
+    /// Model Exchange (FMI 2.0, section 3.2.3).
+    EventMode = 64,
+    ContinuousTimeMode = 128,
 }
 
 impl FsmState {
@@ -37,6 +40,8 @@ impl FsmState {
             (FsmState::StepFailed, FmiVersion::V3) => "StepDiscarded",
             (FsmState::Terminated, _) => "Terminated",
             (FsmState::Error, _) => "Error",
+            (FsmState::EventMode, _) => "EventMode",
+            (FsmState::ContinuousTimeMode, _) => "ContinuousTimeMode",
         }
     }
 }
@@ -66,16 +71,29 @@ pub mod mask {
         | StepComplete as u8
         | StepFailed as u8
         | Terminated as u8
-        | Error as u8;
+        | Error as u8
+        | EventMode as u8
+        | ContinuousTimeMode as u8;
     pub const SETUP_EXPERIMENT: u8 = Instantiated as u8;
     pub const ENTER_INIT: u8 = Instantiated as u8;
     pub const EXIT_INIT: u8 = InitializationMode as u8;
-    pub const TERMINATE: u8 = StepComplete as u8 | StepFailed as u8;
+    pub const TERMINATE: u8 =
+        StepComplete as u8 | StepFailed as u8 | EventMode as u8 | ContinuousTimeMode as u8;
     pub const RESET: u8 = ANY;
-    pub const GET: u8 =
-        InitializationMode as u8 | StepComplete as u8 | StepFailed as u8 | Terminated as u8 | Error as u8;
-    pub const SET_REAL: u8 = Instantiated as u8 | InitializationMode as u8 | StepComplete as u8;
-    pub const SET_OTHER: u8 = SET_REAL;
+    pub const GET: u8 = InitializationMode as u8
+        | StepComplete as u8
+        | StepFailed as u8
+        | Terminated as u8
+        | Error as u8
+        | EventMode as u8
+        | ContinuousTimeMode as u8;
+    pub const SET_REAL: u8 = Instantiated as u8
+        | InitializationMode as u8
+        | StepComplete as u8
+        | EventMode as u8
+        | ContinuousTimeMode as u8;
+    pub const SET_OTHER: u8 =
+        Instantiated as u8 | InitializationMode as u8 | StepComplete as u8 | EventMode as u8;
     pub const FMU_STATE: u8 = ANY;
     pub const INPUT_DERIVATIVES: u8 = Instantiated as u8 | InitializationMode as u8 | StepComplete as u8;
     pub const OUTPUT_DERIVATIVES: u8 = StepComplete as u8 | StepFailed as u8 | Terminated as u8 | Error as u8;
@@ -88,6 +106,24 @@ pub mod mask {
 
     /// FMI 3.0 (section 2.3): getters also serve the start values in Instantiated.
     pub const GET3: u8 = GET | Instantiated as u8;
+    /// Model Exchange (the Reference FMUs' masks).
+    pub const ENTER_EVENT_MODE: u8 = EventMode as u8 | ContinuousTimeMode as u8;
+    pub const NEW_DISCRETE_STATES: u8 = EventMode as u8;
+    pub const ENTER_CONTINUOUS_TIME_MODE: u8 = EventMode as u8;
+    pub const COMPLETED_INTEGRATOR_STEP: u8 = ContinuousTimeMode as u8;
+    pub const SET_TIME: u8 = EventMode as u8 | ContinuousTimeMode as u8;
+    pub const SET_CONTINUOUS_STATES: u8 = ContinuousTimeMode as u8;
+    pub const GET_EVENT_INDICATORS: u8 = InitializationMode as u8
+        | EventMode as u8
+        | ContinuousTimeMode as u8
+        | Terminated as u8
+        | Error as u8;
+    pub const GET_CONTINUOUS_STATES: u8 = GET_EVENT_INDICATORS;
+    pub const GET_DERIVATIVES: u8 =
+        EventMode as u8 | ContinuousTimeMode as u8 | Terminated as u8 | Error as u8;
+    pub const GET_NOMINALS: u8 =
+        Instantiated as u8 | EventMode as u8 | ContinuousTimeMode as u8 | Terminated as u8 | Error as u8;
+
     /// Functions of modes this FMU never enters (Event Mode, Configuration Mode, ...).
     pub const NEVER: u8 = 0;
 }
@@ -117,6 +153,9 @@ pub type CallResult = Result<bool, Refusal>;
 /// Relative and absolute tolerance of `currentCommunicationPoint` against the
 /// instance's time (as the Reference FMUs).
 pub const TIME_TOLERANCE: f64 = 1e-9;
+
+/// The most continuous states a Model Exchange model may have (a stack buffer's size).
+pub const MAX_STATES: usize = 16;
 
 /// Snapshot of everything that evolves: what `fmi2GetFMUstate` copies.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -173,6 +212,19 @@ pub trait Component {
     /// state (fmi3GetNumberOfVariableDependencies).
     fn dependencies(&self, function: &str, vr: u32) -> Result<usize, Refusal>;
     fn do_step(&mut self, t: f64, h: f64) -> CallResult;
+    /// Model Exchange (FMI 2.0 only): the number of continuous states.
+    fn number_of_states(&self) -> usize;
+    fn set_time(&mut self, t: f64) -> CallResult;
+    fn set_continuous_states(&mut self, x: &[f64]) -> CallResult;
+    fn get_continuous_states(&mut self, x: &mut [f64]) -> CallResult;
+    fn get_derivatives(&mut self, dx: &mut [f64]) -> CallResult;
+    fn get_nominals(&mut self, nominals: &mut [f64]) -> CallResult;
+    fn get_event_indicators(&mut self, n: usize) -> CallResult;
+    fn enter_event_mode(&mut self) -> CallResult;
+    /// The discrete-state update at an event; the next time event, if any.
+    fn new_discrete_states(&mut self) -> Result<Option<f64>, Refusal>;
+    fn enter_continuous_time_mode(&mut self) -> CallResult;
+    fn completed_integrator_step(&mut self) -> CallResult;
     fn time(&self) -> f64;
     fn snapshot(&self) -> Box<dyn Any + Send>;
     fn restore(&mut self, snapshot: &(dyn Any + Send)) -> CallResult;
@@ -184,6 +236,8 @@ pub trait Component {
 pub struct Instance<M: Model> {
     logger: Logger,
     version: FmiVersion,
+    /// Instantiated for Model Exchange (FMI 2.0 fmi2ModelExchange).
+    model_exchange: bool,
     /// Start values (the description's, overridden by the archive's resources): what
     /// `fmi2Reset` returns to.
     start_vars: M::Vars,
@@ -206,7 +260,69 @@ impl<M: Model> Instance<M> {
             model: None,
             dirty: true,
         };
-        Instance { logger, version, start_vars, s }
+        Instance { logger, version, model_exchange: false, start_vars, s }
+    }
+
+    /// An FMI 2.0 Model Exchange instance (the model's description declares its states).
+    pub fn model_exchange(logger: Logger, start_vars: M::Vars) -> Result<Self, String> {
+        let meta = Self::meta_of();
+        if meta.states.is_empty() {
+            return Err(format!(
+                "{} supports only Co-Simulation (fmi2CoSimulation = 1), not Model Exchange",
+                meta.model_identifier
+            ));
+        }
+        if meta.states.len() > MAX_STATES {
+            return Err(format!("{} has more than {MAX_STATES} continuous states", meta.model_identifier));
+        }
+        let mut i = Self::for_version(logger, start_vars, FmiVersion::V2);
+        i.model_exchange = true;
+        Ok(i)
+    }
+
+    /// Whether the instance is in Event Mode or Continuous-Time Mode, or in a
+    /// Co-Simulation step state: after initialization, before termination.
+    fn running(&self) -> bool {
+        matches!(self.s.fsm, FsmState::StepComplete | FsmState::EventMode | FsmState::ContinuousTimeMode)
+    }
+
+    /// The model of a Model Exchange instance after initialization.
+    fn me_model(&mut self, function: &str) -> Result<(&mut M, &mut M::Vars), Refusal> {
+        if !self.model_exchange {
+            return Err(Refusal::error(format!(
+                "{function}: this instance was instantiated for Co-Simulation; Model Exchange functions need fmi2Instantiate with fmi2ModelExchange"
+            )));
+        }
+        match self.s.model.as_mut() {
+            Some(m) => Ok((m, &mut self.s.vars)),
+            None => Err(Refusal::error(format!("{function}: the model is not initialized"))),
+        }
+    }
+
+    fn check_count(&self, function: &str, what: &str, n: usize) -> Result<(), Refusal> {
+        let expected = Self::meta_of().states.len();
+        if n != expected {
+            return Err(Refusal::error(format!(
+                "{function}: {what} = {n}; {} has {expected} continuous states",
+                Self::meta_of().model_identifier
+            )));
+        }
+        Ok(())
+    }
+
+    /// Model Exchange: recomputes the continuous outputs and locals from the states at the
+    /// current time and the current inputs.
+    fn me_refresh(&mut self, function: &str) -> CallResult {
+        let t = self.s.time;
+        let n = Self::meta_of().states.len();
+        let (model, vars) = self.me_model(function)?;
+        let mut x = [0.0; MAX_STATES];
+        model.states(&mut x[..n]).map_err(|e| Refusal::error(format!("{function}: {e}")))?;
+        model.set_states(vars, t, &x[..n]).map_err(|e| Refusal::error(format!("{function}: {e}")))?;
+        if let Some((name, x)) = Self::non_finite(&self.s.vars) {
+            return Err(Refusal::error(format!("{function}: {name} = {x} is not finite")));
+        }
+        Ok(false)
     }
 
     fn meta_of() -> &'static ModelMeta {
@@ -274,9 +390,10 @@ impl<M: Model> Instance<M> {
         let ok = match (v.causality, v.variability) {
             (_, Variability::Constant) => false,
             (Causality::Input, _) => true,
-            (Causality::Parameter, Variability::Tunable) => true,
-            (Causality::Parameter, _) => fsm != FsmState::StepComplete,
-            (Causality::Output, _) => fsm != FsmState::StepComplete && v.initial == Some(Initial::Exact),
+            // Model Exchange: tunable parameters change at events only.
+            (Causality::Parameter, Variability::Tunable) => fsm != FsmState::ContinuousTimeMode,
+            (Causality::Parameter, _) => !self.running(),
+            (Causality::Output, _) => !self.running() && v.initial == Some(Initial::Exact),
             _ => false,
         };
         if ok {
@@ -284,6 +401,9 @@ impl<M: Model> Instance<M> {
         }
         let why = match (v.causality, v.variability) {
             (_, Variability::Constant) => "it is a constant".to_string(),
+            (Causality::Parameter, Variability::Tunable) => {
+                "a tunable parameter changes in EventMode only".to_string()
+            }
             (Causality::Parameter, Variability::Fixed) => format!(
                 "it is a fixed parameter, settable only before {}",
                 self.n("fmi2ExitInitializationMode")
@@ -310,9 +430,12 @@ impl<M: Model> Instance<M> {
         Ok(())
     }
 
-    fn after_set(&mut self) -> CallResult {
-        if self.s.fsm != FsmState::StepComplete {
+    fn after_set(&mut self, function: &str) -> CallResult {
+        if !self.running() {
             self.s.dirty = true;
+        } else if self.model_exchange && self.s.fsm != FsmState::Terminated {
+            // The outputs that follow from the inputs (an input sets no discrete state).
+            self.me_refresh(function)?;
         }
         Ok(false)
     }
@@ -335,7 +458,7 @@ impl<M: Model> Instance<M> {
         for (&r, &x) in vr.iter().zip(values) {
             store(&mut self.s.vars, r, x);
         }
-        self.after_set()
+        self.after_set(function)
     }
 
     fn get_values<T: Copy>(
@@ -465,7 +588,7 @@ impl<M: Model> Instance<M> {
                 store(&mut self.s.vars, v.vr, x);
             }
         }
-        self.after_set()
+        self.after_set(function)
     }
 
     fn log_warnings(&self, warnings: &[String]) -> bool {
@@ -493,18 +616,27 @@ impl<M: Model> Component for Instance<M> {
         if allowed & self.s.fsm as u8 != 0 {
             return Ok(());
         }
-        let expected: Vec<&str> = [
-            FsmState::Instantiated,
-            FsmState::InitializationMode,
-            FsmState::StepComplete,
-            FsmState::StepFailed,
-            FsmState::Terminated,
-            FsmState::Error,
-        ]
-        .into_iter()
-        .filter(|s| allowed & *s as u8 != 0)
-        .map(|s| s.name(self.version))
-        .collect();
+        let interface: [FsmState; 6] = if self.model_exchange {
+            [
+                FsmState::Instantiated,
+                FsmState::InitializationMode,
+                FsmState::EventMode,
+                FsmState::ContinuousTimeMode,
+                FsmState::Terminated,
+                FsmState::Error,
+            ]
+        } else {
+            [
+                FsmState::Instantiated,
+                FsmState::InitializationMode,
+                FsmState::StepComplete,
+                FsmState::StepFailed,
+                FsmState::Terminated,
+                FsmState::Error,
+            ]
+        };
+        let expected: Vec<&str> =
+            interface.into_iter().filter(|s| allowed & *s as u8 != 0).map(|s| s.name(self.version)).collect();
         Err(Refusal::error(format!(
             "{function} must not be called in state {}; allowed in: {}",
             self.s.fsm.name(self.version),
@@ -556,7 +688,12 @@ impl<M: Model> Component for Instance<M> {
         self.s.vars = vars;
         self.s.model = Some(model);
         self.s.dirty = false;
-        self.s.fsm = FsmState::StepComplete;
+        self.s.fsm = if self.model_exchange {
+            // FMI 2.0, section 3.2.3: Model Exchange continues in Event Mode.
+            FsmState::EventMode
+        } else {
+            FsmState::StepComplete
+        };
         let warned = self.log_warnings(&warnings);
         self.logger.log(Category::Events, "initialized");
         Ok(warned)
@@ -859,6 +996,156 @@ impl<M: Model> Component for Instance<M> {
         }
     }
 
+    fn number_of_states(&self) -> usize {
+        Self::meta_of().states.len()
+    }
+
+    fn set_time(&mut self, t: f64) -> CallResult {
+        let f = "fmi2SetTime";
+        self.me_model(f)?;
+        if !t.is_finite() {
+            return Err(Refusal::error(format!("{f}: time = {t}; expected a finite number")));
+        }
+        // No stop-time check: a variable-step solver evaluates past the stop time and
+        // interpolates back.
+        let before = self.s.time;
+        self.s.time = t;
+        let r = self.me_refresh(f);
+        if r.is_err() {
+            self.s.time = before;
+            let _ = self.me_refresh(f);
+        }
+        r
+    }
+
+    fn set_continuous_states(&mut self, x: &[f64]) -> CallResult {
+        let f = "fmi2SetContinuousStates";
+        self.me_model(f)?;
+        self.check_count(f, "nx", x.len())?;
+        let meta = Self::meta_of();
+        for (&xi, &(state, _)) in x.iter().zip(meta.states) {
+            if !xi.is_finite() {
+                return Err(Refusal::error(format!(
+                    "{f}: {} = {xi} is not finite; expected a finite number",
+                    meta.variables[state].name
+                )));
+            }
+        }
+        let t = self.s.time;
+        let (model, vars) = self.me_model(f)?;
+        let before = model.clone();
+        let r = model.set_states(vars, t, x);
+        match r.map_err(|e| e.to_string()).and_then(|()| match Self::non_finite(&self.s.vars) {
+            Some((name, v)) => Err(format!("{name} = {v} is not finite")),
+            None => Ok(()),
+        }) {
+            Ok(()) => Ok(false),
+            Err(e) => {
+                if let Some(m) = self.s.model.as_mut() {
+                    *m = before;
+                }
+                let _ = self.me_refresh(f);
+                Err(Refusal::error(format!("{f}: {e}; the states are unchanged")))
+            }
+        }
+    }
+
+    fn get_continuous_states(&mut self, x: &mut [f64]) -> CallResult {
+        let f = "fmi2GetContinuousStates";
+        self.check_count(f, "nx", x.len())?;
+        if self.s.fsm == FsmState::InitializationMode {
+            self.refresh(f)?;
+        }
+        let (model, _) = self.me_model(f)?;
+        model.states(x).map_err(|e| Refusal::error(format!("{f}: {e}")))?;
+        Ok(false)
+    }
+
+    fn get_derivatives(&mut self, dx: &mut [f64]) -> CallResult {
+        let f = "fmi2GetDerivatives";
+        self.check_count(f, "nx", dx.len())?;
+        let (model, vars) = self.me_model(f)?;
+        let mut out = [0.0; MAX_STATES];
+        let out = &mut out[..dx.len()];
+        model.derivatives(vars, out).map_err(|e| Refusal::error(format!("{f}: {e}")))?;
+        let meta = Self::meta_of();
+        for (&d, &(_, der)) in out.iter().zip(meta.states) {
+            if !d.is_finite() {
+                return Err(Refusal::error(format!(
+                    "{f}: {} = {d} is not finite at t = {}",
+                    meta.variables[der].name, self.s.time
+                )));
+            }
+        }
+        dx.copy_from_slice(out);
+        Ok(false)
+    }
+
+    fn get_nominals(&mut self, nominals: &mut [f64]) -> CallResult {
+        let f = "fmi2GetNominalsOfContinuousStates";
+        if !self.model_exchange {
+            return Err(Refusal::error(format!(
+                "{f}: this instance was instantiated for Co-Simulation; Model Exchange functions need fmi2Instantiate with fmi2ModelExchange"
+            )));
+        }
+        self.check_count(f, "nx", nominals.len())?;
+        match &self.s.model {
+            Some(m) => m.nominals(nominals),
+            None => nominals.iter_mut().for_each(|n| *n = 1.0),
+        }
+        Ok(false)
+    }
+
+    fn get_event_indicators(&mut self, n: usize) -> CallResult {
+        let f = "fmi2GetEventIndicators";
+        if !self.model_exchange {
+            return Err(Refusal::error(format!(
+                "{f}: this instance was instantiated for Co-Simulation; Model Exchange functions need fmi2Instantiate with fmi2ModelExchange"
+            )));
+        }
+        if n != 0 {
+            return Err(Refusal::error(format!(
+                "{f}: ni = {n}; {} has no event indicators (numberOfEventIndicators=\"0\": time events only)",
+                Self::meta_of().model_identifier
+            )));
+        }
+        Ok(false)
+    }
+
+    fn enter_event_mode(&mut self) -> CallResult {
+        self.me_model("fmi2EnterEventMode")?;
+        self.s.fsm = FsmState::EventMode;
+        Ok(false)
+    }
+
+    fn new_discrete_states(&mut self) -> Result<Option<f64>, Refusal> {
+        let f = "fmi2NewDiscreteStates";
+        let (model, vars) = self.me_model(f)?;
+        let before = vars.clone();
+        model.update_discrete(vars).map_err(|e| Refusal::error(format!("{f}: {e}")))?;
+        if let Some((name, x)) = Self::non_finite(&self.s.vars) {
+            self.s.vars = before;
+            return Err(Refusal::error(format!("{f}: {name} = {x} is not finite")));
+        }
+        let next = self.s.model.as_ref().and_then(|m| m.next_event_time());
+        if self.logger.wants(Category::Calls) {
+            self.logger
+                .log(Category::Calls, &format!("{f} at t = {}: next time event {next:?}", self.s.time));
+        }
+        Ok(next)
+    }
+
+    fn enter_continuous_time_mode(&mut self) -> CallResult {
+        self.me_model("fmi2EnterContinuousTimeMode")?;
+        self.s.fsm = FsmState::ContinuousTimeMode;
+        Ok(false)
+    }
+
+    fn completed_integrator_step(&mut self) -> CallResult {
+        self.me_model("fmi2CompletedIntegratorStep")?;
+        Ok(false)
+    }
+
     fn time(&self) -> f64 {
         self.s.time
     }
@@ -875,6 +1162,15 @@ impl<M: Model> Component for Instance<M> {
                 Self::meta_of().model_identifier
             ))
         })?;
+        let me_state = matches!(s.fsm, FsmState::EventMode | FsmState::ContinuousTimeMode);
+        let cs_state = matches!(s.fsm, FsmState::StepComplete | FsmState::StepFailed);
+        if (me_state && !self.model_exchange) || (cs_state && self.model_exchange) {
+            return Err(Refusal::error(format!(
+                "{}: the state was taken in state {} of the other interface (Co-Simulation or Model Exchange)",
+                self.n("fmi2SetFMUstate"),
+                s.fsm.name(self.version)
+            )));
+        }
         self.s.clone_from(s);
         Ok(false)
     }

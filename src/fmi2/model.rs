@@ -36,4 +36,45 @@ pub trait Model: Sized + Clone + Debug + PartialEq + Send + Serialize + Deserial
     /// that a writer made them from a valid state; a forged state is refused here with a
     /// message, before it can reach a later failure.
     fn check_restored(&self, vars: &Self::Vars) -> Result<(), String>;
+
+    /// Model Exchange (only for a model whose description declares continuous states,
+    /// `ModelMeta::states`): writes the continuous states, in the order of the
+    /// description, into `x` (the framework checks the length).
+    fn states(&self, x: &mut [f64]) -> Result<(), String> {
+        let _ = x;
+        Err("this model has no continuous states (Co-Simulation only)".into())
+    }
+
+    /// Model Exchange: the solver's states `x` at time `t` (the framework has checked the
+    /// length and that every value is finite). Writes the outputs and locals that follow
+    /// from them and from the inputs in `vars` (not the discrete states).
+    fn set_states(&mut self, vars: &mut Self::Vars, t: f64, x: &[f64]) -> Result<(), String> {
+        let _ = (vars, t, x);
+        Err("this model has no continuous states (Co-Simulation only)".into())
+    }
+
+    /// Model Exchange: the derivatives of the states at the current time and states with
+    /// the inputs in `vars`.
+    fn derivatives(&mut self, vars: &Self::Vars, dx: &mut [f64]) -> Result<(), String> {
+        let _ = (vars, dx);
+        Err("this model has no continuous states (Co-Simulation only)".into())
+    }
+
+    /// Model Exchange: the nominal magnitudes of the states.
+    fn nominals(&self, nominals: &mut [f64]) {
+        nominals.iter_mut().for_each(|n| *n = 1.0);
+    }
+
+    /// Model Exchange: the time of the next time event after the current time (None: no
+    /// more time events).
+    fn next_event_time(&self) -> Option<f64> {
+        None
+    }
+
+    /// Model Exchange: the discrete-state update at an event at the current time; writes
+    /// the discrete variables into `vars`.
+    fn update_discrete(&mut self, vars: &mut Self::Vars) -> Result<(), String> {
+        let _ = vars;
+        Ok(())
+    }
 }

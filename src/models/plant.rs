@@ -3,6 +3,7 @@
 
 use crate::description::wafer_stage_plant::Vars;
 use crate::fmi2::model::Model;
+use crate::models::INSTANT_TOLERANCE;
 use crate::plant::{Integrator, Plant, PlantParams};
 use serde::{Deserialize, Serialize};
 
@@ -45,10 +46,25 @@ impl PlantModel {
     }
 
     fn write(&self, vars: &mut Vars) {
+        self.write_continuous(vars);
+        vars.position_measured = self.plant.measured_position();
+    }
+
+    /// The outputs and locals that follow from the state and the inputs.
+    fn write_continuous(&self, vars: &mut Vars) {
         vars.position = self.plant.position();
         vars.velocity = self.plant.velocity();
-        vars.position_measured = self.plant.measured_position();
         vars.applied_current = self.plant.applied_current();
+        vars.acceleration = self.plant.current_acceleration();
+    }
+
+    /// Model Exchange: the index k of the last sensor instant t_0 + k T_s at or before the
+    /// plant's time (within the instants' tolerance).
+    fn sample_index(&self) -> (f64, bool) {
+        let ts = self.plant.params().sensor_period;
+        let u = (self.plant.time() - self.plant.start_time()) / ts;
+        let k = (u + INSTANT_TOLERANCE).floor();
+        (k, (u - u.round()).abs() <= INSTANT_TOLERANCE)
     }
 }
 
@@ -113,5 +129,49 @@ impl Model for PlantModel {
         }
         self.write(vars);
         Ok(None)
+    }
+
+    /// [position, velocity].
+    fn states(&self, x: &mut [f64]) -> Result<(), String> {
+        x.copy_from_slice(&[self.plant.position(), self.plant.velocity()]);
+        Ok(())
+    }
+
+    fn set_states(&mut self, vars: &mut Vars, t: f64, x: &[f64]) -> Result<(), String> {
+        self.plant.set_inputs(vars.current, vars.external_force);
+        self.plant.set_disturbance(vars.disturbance_amplitude, vars.disturbance_frequency);
+        self.plant.set_state(t, x[0], x[1]);
+        self.write_continuous(vars);
+        Ok(())
+    }
+
+    /// [der(position), der(velocity)] = [velocity, acceleration]: the equations the
+    /// co-simulation integrates.
+    fn derivatives(&mut self, vars: &Vars, dx: &mut [f64]) -> Result<(), String> {
+        self.plant.set_inputs(vars.current, vars.external_force);
+        self.plant.set_disturbance(vars.disturbance_amplitude, vars.disturbance_frequency);
+        dx.copy_from_slice(&[self.plant.velocity(), self.plant.current_acceleration()]);
+        Ok(())
+    }
+
+    /// 1 mm and 0.1 m/s: the stage's stroke and speed are of this order.
+    fn nominals(&self, nominals: &mut [f64]) {
+        nominals.copy_from_slice(&[1e-3, 0.1]);
+    }
+
+    /// The next sensor instant t_0 + k T_s after the current time.
+    fn next_event_time(&self) -> Option<f64> {
+        let (k, _) = self.sample_index();
+        let p = self.plant.params();
+        Some(self.plant.start_time() + (k + 1.0) * p.sensor_period)
+    }
+
+    /// At a sensor instant, the reading samples the position (with the noise of its
+    /// sample, quantised) and holds it until the next instant.
+    fn update_discrete(&mut self, vars: &mut Vars) -> Result<(), String> {
+        if self.sample_index().1 {
+            vars.position_measured = self.plant.measured_position();
+        }
+        Ok(())
     }
 }

@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="3.0" modelName="WaferStagePlant" instantiationToken="{a0a25140-f384-56a8-8c0d-e500028bed99}" description="PMLSM wafer stage: M p&apos;&apos; = Ke sat(i) - Kv p&apos; - Fc tanh(p&apos;/v_c) - F_ripple - F_cable + M d_ext(t) + F_ext, with a quantised, seeded noisy position sensor; Dormand-Prince 5(4) with error control (or fixed-step RK4) inside each communication step, landing on it exactly" generationTool="wafer-fmu 0.1.0 (revision REVISION)" variableNamingConvention="flat">
+<fmiModelDescription fmiVersion="3.0" modelName="WaferStagePlant" instantiationToken="{b8fee915-3550-52b4-90c8-54e8cdb774ac}" description="PMLSM wafer stage: M p&apos;&apos; = Ke sat(i) - Kv p&apos; - Fc tanh(p&apos;/v_c) - F_ripple - F_cable + M d_ext(t) + F_ext, with a quantised, seeded noisy position sensor; Dormand-Prince 5(4) with error control (or fixed-step RK4) inside each communication step, landing on it exactly" generationTool="wafer-fmu 0.1.0 (revision REVISION)" variableNamingConvention="flat">
   <CoSimulation modelIdentifier="WaferStagePlant" needsExecutionTool="false" canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false" canHandleVariableCommunicationStepSize="true" maxOutputDerivativeOrder="0" providesIntermediateUpdate="false" mightReturnEarlyFromDoStep="false" canReturnEarlyAfterIntermediateUpdate="false" hasEventMode="false" providesEvaluateDiscreteStates="false"/>
   <UnitDefinitions>
     <Unit name="A"><BaseUnit A="1"/></Unit>
@@ -57,6 +57,7 @@
     <Float64 name="integrator_tolerance" valueReference="1023" description="DOPRI5: a step is accepted when its embedded error estimate max(|dp|, |dv| * 1 s) is at most this (ignored by RK4)" causality="parameter" variability="fixed" unit="m" min="1e-18" max="1.0" start="1e-13"/>
     <Float64 name="initial_position" valueReference="1024" description="Position p at the start time" causality="parameter" variability="fixed" unit="m" min="-10.0" max="10.0" start="0.0"/>
     <Float64 name="initial_velocity" valueReference="1025" description="Velocity p&apos; at the start time" causality="parameter" variability="fixed" unit="m/s" min="-100.0" max="100.0" start="0.0"/>
+    <Float64 name="acceleration" valueReference="1026" description="Stage acceleration p&apos;&apos; with the current inputs: the derivative of velocity (Model Exchange)" causality="local" variability="continuous" initial="calculated" unit="m/s2"/>
   </ModelVariables>
   <ModelStructure>
     <Output valueReference="1002" dependencies=""/>
