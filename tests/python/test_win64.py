@@ -141,13 +141,15 @@ def test_dll_imports_only_system_dlls_and_exports_the_fmi_api(windows_build):
     table = text.split("[Ordinal/Name Pointer] Table", 1)
     assert len(table) == 2, "no export table"
     exported = set(re.findall(r"^\s*\[\s*\d+\]\s+(\w+)\s*$", table[1].split("\n\n", 1)[0], re.M))
-    # The FMI 3.0 functions: those the linux64 library exports (tests/c_api_fmi3.rs checks
-    # that list against fmi3Functions.h).
+    # The same FMI functions as the linux64 library: the 34 of FMI 2.0 Co-Simulation, those of
+    # FMI 2.0 Model Exchange, and the FMI 3.0 ones (tests/c_api_fmi3.rs checks that list
+    # against fmi3Functions.h).
     nm = run(["nm", "-D", "--defined-only", str(REPO / "target" / "release" / "libwafer_fmu.so")])
     assert nm.returncode == 0, nm.stderr
-    fmi3 = {line.split()[-1] for line in nm.stdout.splitlines() if line.split()[-1].startswith("fmi3")}
-    assert len(fmi3) > 50, f"the linux64 library exports only {len(fmi3)} fmi3 functions"
-    want = FMI_FUNCTIONS | fmi3
+    linux = {line.split()[-1] for line in nm.stdout.splitlines() if line.split()[-1].startswith(("fmi2", "fmi3"))}
+    assert FMI_FUNCTIONS <= linux, f"the linux64 library lacks {FMI_FUNCTIONS - linux}"
+    assert len({f for f in linux if f.startswith("fmi3")}) == 75, "fmi3Functions.h has 75 functions"
+    want = linux
     assert exported == want, f"missing {want - exported}, extra {exported - want}"
 
 
