@@ -25,9 +25,7 @@ import pytest
 
 from conftest import REPO, dist_dir, tool
 
-PYTHON_DIR = REPO / "python"
-if str(PYTHON_DIR) not in sys.path:
-    sys.path.insert(0, str(PYTHON_DIR))
+from sweep_support import PYTHON_DIR, spec_of, testbed  # noqa: F401
 
 from wafer_sweep.engine import Stats, run_dask, run_serial  # noqa: E402
 from wafer_sweep.report import csv_text  # noqa: E402
@@ -52,17 +50,6 @@ run_timeout = 1.5
 """
 
 
-@pytest.fixture(scope="module")
-def testbed():
-    path = dist_dir() / "WaferStageTestbed.fmu"
-    assert path.is_file(), f"missing {path} (set WAFER_FMU_DIST or run the export)"
-    return path
-
-
-def spec_of(text: str, testbed):
-    import tomllib
-
-    return parse_spec(tomllib.loads(text), fmu=testbed)
 
 
 def sweep_cmd(args):

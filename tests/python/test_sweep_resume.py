@@ -24,9 +24,7 @@ import pytest
 
 from conftest import REPO, dist_dir
 
-PYTHON_DIR = REPO / "python"
-if str(PYTHON_DIR) not in sys.path:
-    sys.path.insert(0, str(PYTHON_DIR))
+from sweep_support import PYTHON_DIR, SPEC16, cli, spec_of, testbed  # noqa: F401
 
 from wafer_sweep import testbed as tb  # noqa: E402
 from wafer_sweep.engine import digest_of, run_serial  # noqa: E402
@@ -44,37 +42,8 @@ controllers = ["SMC", "PID"]
 "trajectory.cycles" = { values = [1, 2] }
 """
 
-SPEC16 = """
-controllers = ["PID", "SMC", "FOSTA", "ANN-FSA"]
-samples = 2
-seed = 7
-
-[parameters]
-delta_A = { values = [-0.5, 0.5] }
-delta_B = { uniform = [-0.5, 0.5] }
-
-[fixed]
-plant.disturbance_amplitude = 0.03
-"""
 
 
-@pytest.fixture(scope="module")
-def testbed():
-    path = dist_dir() / "WaferStageTestbed.fmu"
-    assert path.is_file(), f"missing {path} (set WAFER_FMU_DIST or run the export)"
-    return path
-
-
-def spec_of(text: str, testbed):
-    import tomllib
-
-    return parse_spec(tomllib.loads(text), fmu=testbed)
-
-
-def cli(args, cwd, timeout=120):
-    env = dict(os.environ, PYTHONPATH=str(PYTHON_DIR))
-    return subprocess.run([sys.executable, "-m", "wafer_sweep.sweep", *map(str, args)], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=timeout)
 
 
 def simulate_fmu_run(run, unzipdir, md, default_step) -> dict:
