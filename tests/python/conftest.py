@@ -232,6 +232,21 @@ class Slave:
         self.fmu.exitInitializationMode()
         self.running = True
 
+    # The typed calls the Jacobi loop makes (FMI 2.0 names; Slave3 has the FMI 3.0 ones).
+    def read(self, vrs) -> list:
+        return self.fmu.getReal(vrs)
+
+    def write(self, vrs, values) -> None:
+        self.fmu.setReal(vrs, values)
+
+    def step(self, t: float, h: float) -> None:
+        self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+
+    def probe_initialization(self) -> None:
+        """Into initialization mode from t = 0, to read calculated parameters."""
+        self.fmu.setupExperiment(startTime=0.0)
+        self.fmu.enterInitializationMode()
+
     def close(self) -> None:
         """terminate (when initialized; an instance in the error state may refuse) and free."""
         try:
@@ -251,6 +266,7 @@ def jacobi_loop(
     stop: float | None = None,
     plant_fmu: Path | None = None,
     time_of=None,
+    slave=None,
 ) -> dict[str, np.ndarray]:
     """The closed loop trajectory -> controller <- plant, controller -> plant, exactly as
     the native master (src/master.rs) runs it:
@@ -265,18 +281,19 @@ def jacobi_loop(
     ``plant_fmu`` replaces WaferStagePlant by another archive with the same port names.
     Returns the native CSV's columns. ``time_of(n)`` replaces t_n = n * step, and then each step is
     doStep(t_n, t_{n+1} - t_n): this reproduces a master that represents time differently
-    (libcosim: integer nanoseconds, converted to double per call).
+    (libcosim: integer nanoseconds, converted to double per call). ``slave`` is the class
+    that opens the archives (``Slave``, FMI 2.0, by default; ``Slave3`` for FMI 3.0).
     """
-    traj = Slave.open(fmus["ScanTrajectory"], "trajectory")
-    ctrl = Slave.open(fmus["WaferStageController"], "controller")
-    plnt = Slave.open(plant_fmu or fmus["WaferStagePlant"], "plant")
+    slave = slave or Slave
+    traj = slave.open(fmus["ScanTrajectory"], "trajectory")
+    ctrl = slave.open(fmus["WaferStageController"], "controller")
+    plnt = slave.open(plant_fmu or fmus["WaferStagePlant"], "plant")
     slaves = (traj, ctrl, plnt)
     try:
         for s, values in ((traj, trajectory), (ctrl, controller), (plnt, plant)):
             s.set_all(values or {})
         if stop is None:
-            traj.fmu.setupExperiment(startTime=0.0)
-            traj.fmu.enterInitializationMode()
+            traj.probe_initialization()
             stop = traj.get("duration")
             traj.fmu.reset()
             traj.set_all(trajectory or {})
@@ -293,18 +310,17 @@ def jacobi_loop(
         rows = np.empty((n_steps + 1, len(COLUMNS)))
         for n in range(n_steps + 1):
             t = n * step if time_of is None else time_of(n)
-            r = traj.fmu.getReal(r_vr)
-            y = plnt.fmu.getReal(y_vr)
-            u = ctrl.fmu.getReal(u_vr)
+            r = traj.read(r_vr)
+            y = plnt.read(y_vr)
+            u = ctrl.read(u_vr)
             rows[n] = (t, r[0], y[0], y[1], y[0] - r[0], u[0])
             if n == n_steps:
                 break
-            ctrl.fmu.setReal(ctrl_in, [y[0], r[0], r[1], r[2]])
-            plnt.fmu.setReal(plant_in, u)
+            ctrl.write(ctrl_in, [y[0], r[0], r[1], r[2]])
+            plnt.write(plant_in, u)
             h = step if time_of is None else time_of(n + 1) - t
-            traj.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
-            ctrl.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
-            plnt.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+            for s in slaves:
+                s.step(t, h)
     finally:
         for s in slaves:
             s.close()
@@ -375,6 +391,20 @@ class Slave3:
         self.fmu.exitInitializationMode()
         self.running = True
 
+    def read(self, vrs) -> list:
+        return self.fmu.getFloat64(vrs)
+
+    def write(self, vrs, values) -> None:
+        self.fmu.setFloat64(vrs, values)
+
+    def step(self, t: float, h: float) -> None:
+        """fmi3DoStep; its event, terminate and early-return flags must stay false."""
+        event, terminate, early, last = self.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=h)
+        assert not (event or terminate or early) and last == t + h
+
+    def probe_initialization(self) -> None:
+        self.fmu.enterInitializationMode(startTime=0.0)
+
     def close(self) -> None:
         try:
             if self.running:
@@ -395,46 +425,8 @@ def jacobi_loop3(
     """``jacobi_loop`` on the FMI 3.0 archives: the same scheme through FMU3Slave
     (enterInitializationMode takes the start and stop time, doStep returns the event and
     early-return flags, which must stay false)."""
-    traj = Slave3.open(fmus3["ScanTrajectory"], "trajectory")
-    ctrl = Slave3.open(fmus3["WaferStageController"], "controller")
-    plnt = Slave3.open(fmus3["WaferStagePlant"], "plant")
-    slaves = (traj, ctrl, plnt)
-    try:
-        for s, values in ((traj, trajectory), (ctrl, controller), (plnt, plant)):
-            s.set_all(values or {})
-        if stop is None:
-            traj.fmu.enterInitializationMode(startTime=0.0)
-            stop = traj.get("duration")
-            traj.fmu.reset()
-            traj.set_all(trajectory or {})
-        n_steps = int(round(stop / step))
-        for s in slaves:
-            s.initialize(n_steps * step)
-
-        r_vr = [traj.vr(n) for n in ("position", "velocity", "acceleration")]
-        y_vr = [plnt.vr(n) for n in ("position_measured", "position")]
-        u_vr = [ctrl.vr("current")]
-        ctrl_in = [ctrl.vr(n) for n in ("position_measured", "reference_position", "reference_velocity", "reference_acceleration")]
-        plant_in = [plnt.vr("current")]
-
-        rows = np.empty((n_steps + 1, len(COLUMNS)))
-        for n in range(n_steps + 1):
-            t = n * step
-            r = traj.fmu.getFloat64(r_vr)
-            y = plnt.fmu.getFloat64(y_vr)
-            u = ctrl.fmu.getFloat64(u_vr)
-            rows[n] = (t, r[0], y[0], y[1], y[0] - r[0], u[0])
-            if n == n_steps:
-                break
-            ctrl.fmu.setFloat64(ctrl_in, [y[0], r[0], r[1], r[2]])
-            plnt.fmu.setFloat64(plant_in, u)
-            for s in slaves:
-                event, terminate, early, last = s.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=step)
-                assert not (event or terminate or early) and last == t + step
-    finally:
-        for s in slaves:
-            s.close()
-    return {name: rows[:, i] for i, name in enumerate(COLUMNS)}
+    return jacobi_loop(fmus3, controller=controller, plant=plant, trajectory=trajectory, step=step, stop=stop,
+                       slave=Slave3)
 
 
 def rms(x) -> float:
