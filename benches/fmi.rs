@@ -3,13 +3,13 @@
 //!
 //! * `controller_rust/<ALG>`: `Controller::step` on the sample stream below.
 //! * `controller_capi/<ALG>`: the controller FMU (the exported archive, dlopened by
-//!   [`wafer_fmu::fmi2::host::Fmu`]): one fmi2SetReal of the 4 inputs, one fmi2DoStep of one
+//!   [`wafer_fmu_tools::import::host::Fmu`]): one fmi2SetReal of the 4 inputs, one fmi2DoStep of one
 //!   sample period (1 ms), one fmi2GetReal of `current`. `algorithm` is set with
 //!   fmi2SetInteger before initialization (PID = 1, SMC = 2, FOSTA = 3, ANN_FSA = 4).
 //! * `model_capi/plant_doStep`: WaferStagePlant fmi2DoStep of 1 ms (the default DOPRI5
 //!   integrator), the current changed (fmi2SetReal) every 16th step.
 //! * `model_capi/trajectory_doStep`: ScanTrajectory fmi2DoStep of 1 ms.
-//! * `closed_loop/native_scan`: `wafer_fmu::master::simulate` of the full scan (6.796 s at
+//! * `closed_loop/native_scan`: `wafer_fmu_tools::master::simulate` of the full scan (6.796 s at
 //!   1 kHz, three FMUs, Jacobi), instantiation and termination included.
 //! * `closed_loop/testbed_scan`: the same loop inside WaferStageTestbed.fmu, one fmi2DoStep
 //!   over the whole scan (when that archive is there).
@@ -30,7 +30,7 @@
 //!
 //! Archives: `$WAFER_FMU_DIST` when it holds the three `.fmu` (benches/run.sh exports
 //! them there, for the Python loop too), otherwise exported to a temporary folder with
-//! `wafer_fmu::export::export`.
+//! `wafer_fmu_tools::export::export`.
 //!
 //! `cargo bench --bench fmi [-- FILTER]` (the filter `paired` runs only the interleaved
 //! part). Under `cargo test` (no `--bench`) criterion runs each benchmark once and the
@@ -48,11 +48,11 @@ use wafer_fmu::control::fosta::{Fosta, FostaParams};
 use wafer_fmu::control::pid::{Pid, PidParams};
 use wafer_fmu::control::smc::{Smc, SmcParams};
 use wafer_fmu::control::{CommonParams, Controller, Sample};
-use wafer_fmu::description::wafer_stage_controller::Vars;
-use wafer_fmu::export::config::Config;
-use wafer_fmu::fmi2::host::{Fmu, Slave};
-use wafer_fmu::master::{simulate, LoopFmus, LoopSetup};
+use wafer_fmu::models::wafer_stage_controller::Vars;
 use wafer_fmu::trajectory::{Trajectory, TrajectoryParams};
+use wafer_fmu_tools::export::config::Config;
+use wafer_fmu_tools::import::host::{Fmu, Slave};
+use wafer_fmu_tools::master::{simulate, LoopFmus, LoopSetup};
 
 const T: f64 = 1e-3;
 const ALGORITHMS: [(&str, i32); 4] = [("PID", 1), ("SMC", 2), ("FOSTA", 3), ("ANN_FSA", 4)];
@@ -69,8 +69,8 @@ fn archives() -> (PathBuf, Option<tempfile::TempDir>) {
         eprintln!("WAFER_FMU_DIST={} lacks the archives: exporting to a temporary folder", d.display());
     }
     let tmp = tempfile::Builder::new().prefix("wafer-fmu-bench-").tempdir().unwrap();
-    let lib = wafer_fmu::export::find_library().unwrap();
-    wafer_fmu::export::export(&Config::default(), &lib, tmp.path()).unwrap();
+    let lib = wafer_fmu_tools::export::find_library().unwrap();
+    wafer_fmu_tools::export::export(&Config::default(), &lib, tmp.path()).unwrap();
     (tmp.path().to_path_buf(), Some(tmp))
 }
 

@@ -21,8 +21,8 @@ use std::fmt::Write as _;
 use std::hint::black_box;
 use std::path::PathBuf;
 use std::time::Instant;
-use wafer_fmu::export::config::Config;
-use wafer_fmu::fmi2::host::{Fmu, Slave};
+use wafer_fmu_tools::export::config::Config;
+use wafer_fmu_tools::import::host::{Fmu, Slave};
 
 const T: f64 = 1e-3;
 
@@ -34,8 +34,8 @@ fn archives() -> (PathBuf, Option<tempfile::TempDir>) {
         }
     }
     let tmp = tempfile::Builder::new().prefix("wafer-fmu-bench-").tempdir().unwrap();
-    let lib = wafer_fmu::export::find_library().unwrap();
-    wafer_fmu::export::export(&Config::default(), &lib, tmp.path()).unwrap();
+    let lib = wafer_fmu_tools::export::find_library().unwrap();
+    wafer_fmu_tools::export::export(&Config::default(), &lib, tmp.path()).unwrap();
     (tmp.path().to_path_buf(), Some(tmp))
 }
 

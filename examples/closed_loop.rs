@@ -6,8 +6,8 @@
 
 use std::collections::BTreeMap;
 use wafer_fmu::description::Start;
-use wafer_fmu::export::{config::Config, export, find_library};
-use wafer_fmu::master::{simulate, LoopFmus, LoopSetup};
+use wafer_fmu_tools::export::{config::Config, export, find_library};
+use wafer_fmu_tools::master::{simulate, LoopFmus, LoopSetup};
 
 fn main() -> Result<(), String> {
     let lib = find_library()?;

@@ -12,9 +12,10 @@
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
-use wafer_fmu::description::{wafer_stage_controller, Start};
-use wafer_fmu::fmi2::host::platform_folder;
-use wafer_fmu::master::{simulate, LoopFmus, LoopSetup};
+use wafer_fmu::description::Start;
+use wafer_fmu::models::wafer_stage_controller;
+use wafer_fmu_tools::import::host::platform_folder;
+use wafer_fmu_tools::master::{simulate, LoopFmus, LoopSetup};
 
 fn usage() -> String {
     "usage: loop_trace DIR OUT.csv [--algorithm PID|SMC|FOSTA|ANN_FSA] [--seed N] [--stop SECONDS]".into()

@@ -7,7 +7,7 @@ use common::*;
 use quick_xml::events::Event;
 use std::path::{Path, PathBuf};
 use std::ptr;
-use wafer_fmu::export::config::Config;
+use wafer_fmu_tools::export::config::Config;
 
 /// A ScalarVariable of modelDescription.xml.
 #[derive(Debug, Clone)]
@@ -84,7 +84,7 @@ fn unzip(archive: &Path, dir: &Path) {
 /// Exports the three archives with `cfg` into `tmp` and unpacks each.
 fn export_and_unpack(cfg: &Config, tmp: &Path) -> Vec<Unpacked> {
     let out = tmp.join("out");
-    let archives = wafer_fmu::export::export(cfg, &lib_path(), &out).expect("export");
+    let archives = wafer_fmu_tools::export::export(cfg, &lib_path(), &out).expect("export");
     assert_eq!(archives.len(), 4);
     // The three loop components; the testbed has its own tests (tests/testbed.rs).
     archives

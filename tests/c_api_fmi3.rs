@@ -9,9 +9,9 @@ use common3::*;
 use std::ffi::CStr;
 use std::ptr;
 use wafer_fmu::description::Start;
-use wafer_fmu::export::config::Config;
-use wafer_fmu::fmi2::host::Fmu;
-use wafer_fmu::master::{simulate, LoopFmus, LoopSetup};
+use wafer_fmu_tools::export::config::Config;
+use wafer_fmu_tools::import::host::Fmu;
+use wafer_fmu_tools::master::{simulate, LoopFmus, LoopSetup};
 
 fn meta(id: &str) -> &'static ModelMeta {
     ModelMeta::by_identifier(id).unwrap()
@@ -72,8 +72,8 @@ fn fmi3_loop(algorithm: i64, stop: f64) -> (Vec<f64>, Vec<f64>) {
 #[test]
 fn the_fmi3_loop_equals_the_fmi2_master_bit_for_bit_for_every_algorithm() {
     let dir = tempfile::tempdir().unwrap();
-    let lib = wafer_fmu::export::find_library().unwrap();
-    wafer_fmu::export::export(&Config::default(), &lib, dir.path()).unwrap();
+    let lib = wafer_fmu_tools::export::find_library().unwrap();
+    wafer_fmu_tools::export::export(&Config::default(), &lib, dir.path()).unwrap();
     let fmus = LoopFmus::open(dir.path()).unwrap();
     for algorithm in 1..=4 {
         let mut setup = LoopSetup::default();
@@ -98,8 +98,8 @@ fn the_fmi3_loop_equals_the_fmi2_master_bit_for_bit_for_every_algorithm() {
 #[test]
 fn the_fmi3_testbed_runs_a_scan_in_one_step_with_the_fmi2_metrics() {
     let dir = tempfile::tempdir().unwrap();
-    let lib = wafer_fmu::export::find_library().unwrap();
-    wafer_fmu::export::export(&Config::default(), &lib, dir.path()).unwrap();
+    let lib = wafer_fmu_tools::export::find_library().unwrap();
+    wafer_fmu_tools::export::export(&Config::default(), &lib, dir.path()).unwrap();
     let testbed2 = Fmu::open(&dir.path().join("WaferStageTestbed.fmu")).unwrap();
     let m = meta("WaferStageTestbed");
     let outs = ["tracking_error", "current", "rms_error", "peak_error", "current_rms"];
@@ -174,8 +174,8 @@ fn fmu_states_round_trip_and_serialize_like_fmi2() {
     // The same state through FMI 2.0 (the Rust host) serializes to the same bytes: one
     // versioned, checksummed format.
     let dir = tempfile::tempdir().unwrap();
-    let lib = wafer_fmu::export::find_library().unwrap();
-    wafer_fmu::export::export(&Config::default(), &lib, dir.path()).unwrap();
+    let lib = wafer_fmu_tools::export::find_library().unwrap();
+    wafer_fmu_tools::export::export(&Config::default(), &lib, dir.path()).unwrap();
     let fmu = Fmu::open(&dir.path().join("WaferStageController.fmu")).unwrap();
     let mut s = fmu.instantiate("fmi2", false).unwrap();
     s.setup_experiment(0.0, None).unwrap();

@@ -30,7 +30,7 @@ use std::os::raw::c_int;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::ptr;
 use std::sync::atomic::{AtomicU64, Ordering};
-use wafer_fmu::export::config::Config;
+use wafer_fmu_tools::export::config::Config;
 use watchdog::watched;
 
 fn long_run() -> bool {
@@ -421,7 +421,7 @@ fn random_mutations_are_refused_and_forged_ones_are_safe() {
 /// Names a configuration may use: the sections and each model's parameter names, plus
 /// near misses.
 fn names() -> (Vec<&'static str>, Vec<Vec<&'static str>>) {
-    let sections = wafer_fmu::export::config::SECTIONS;
+    let sections = wafer_fmu_tools::export::config::SECTIONS;
     let keys = sections
         .iter()
         .map(|(s, id)| {

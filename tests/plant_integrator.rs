@@ -6,8 +6,8 @@
 //! `cargo test --release --test plant_integrator -- --nocapture` prints the errors (about
 //! 20 s in release: the reference is RK4 at 1e-6 s, 2.7e7 evaluations per run).
 
-use wafer_fmu::description::{wafer_stage_plant, wafer_stage_testbed};
 use wafer_fmu::fmi2::model::Model;
+use wafer_fmu::models::{wafer_stage_plant, wafer_stage_testbed};
 use wafer_fmu::models::{PlantModel, TestbedModel};
 use wafer_fmu::plant::{Integrator, Plant, PlantParams};
 

@@ -32,6 +32,27 @@ else
   echo "== skipped: the win64 cross-build (no x86_64-pc-windows-gnu target or no x86_64-w64-mingw32-gcc; .ci/run installs both)"
 fi
 
+echo "== The FMU library links none of the tools' crates"
+tree=$(cargo tree -p wafer-fmu -e normal,build --target all --prefix none)
+for crate in clap plotters argmin argmin-math indicatif zip libloading tempfile quick-xml dejavu; do
+  if grep -q "^$crate v" <<<"$tree"; then
+    echo "error: the FMU library (package wafer-fmu) depends on $crate, a crate of the tools:" >&2
+    cargo tree -p wafer-fmu -e normal,build --target all -i "$crate" >&2
+    exit 1
+  fi
+done
+echo "none of: clap plotters argmin indicatif zip libloading tempfile quick-xml dejavu"
+
+if rustup target list --installed 2>/dev/null | grep -q thumbv7em-none-eabihf; then
+  echo "== The no_std core for a real-time target (thumbv7em-none-eabihf)"
+  cargo build --release -p wafer-core --no-default-features --target thumbv7em-none-eabihf
+elif [ "${CI:-}" = "true" ]; then
+  echo "error: CI installs the thumbv7em-none-eabihf target (.ci/run), but it is missing" >&2
+  exit 1
+else
+  echo "== skipped: the no_std core for thumbv7em-none-eabihf (target not installed; .ci/run installs it)"
+fi
+
 echo "== Export the FMUs for the Python tests"
 dist=target/test-fmus
 ./target/release/wafer-fmu export --out "$dist"

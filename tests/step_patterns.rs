@@ -10,8 +10,8 @@
 //! another pattern), for all four algorithms, through the archive's C API.
 
 use wafer_fmu::description::Start;
-use wafer_fmu::export::config::Config;
-use wafer_fmu::fmi2::host::{Fmu, Slave};
+use wafer_fmu_tools::export::config::Config;
+use wafer_fmu_tools::import::host::{Fmu, Slave};
 
 const T: f64 = 1e-3;
 const SAMPLES: usize = 60;
@@ -27,8 +27,8 @@ const INPUTS: [(&str, f64); 4] = [
 
 fn controller_fmu() -> (tempfile::TempDir, Fmu) {
     let dir = tempfile::tempdir().unwrap();
-    let lib = wafer_fmu::export::find_library().unwrap();
-    wafer_fmu::export::export(&Config::default(), &lib, dir.path()).unwrap();
+    let lib = wafer_fmu_tools::export::find_library().unwrap();
+    wafer_fmu_tools::export::export(&Config::default(), &lib, dir.path()).unwrap();
     let fmu = Fmu::open(&dir.path().join("WaferStageController.fmu")).unwrap();
     (dir, fmu)
 }

@@ -3,14 +3,14 @@
 //! metrics from one doStep over the whole scan.
 
 use wafer_fmu::description::Start;
-use wafer_fmu::export::config::Config;
-use wafer_fmu::fmi2::host::Fmu;
-use wafer_fmu::master::{simulate, LoopFmus, LoopSetup};
+use wafer_fmu_tools::export::config::Config;
+use wafer_fmu_tools::import::host::Fmu;
+use wafer_fmu_tools::master::{simulate, LoopFmus, LoopSetup};
 
 fn export(cfg: &Config) -> tempfile::TempDir {
     let dir = tempfile::tempdir().unwrap();
-    let lib = wafer_fmu::export::find_library().unwrap();
-    wafer_fmu::export::export(cfg, &lib, dir.path()).unwrap();
+    let lib = wafer_fmu_tools::export::find_library().unwrap();
+    wafer_fmu_tools::export::export(cfg, &lib, dir.path()).unwrap();
     dir
 }
 

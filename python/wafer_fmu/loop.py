@@ -1,7 +1,7 @@
 """The closed loop trajectory -> controller <-> plant in fmpy, with any plant.
 
 :func:`closed_loop` runs exactly the scheme of the native master (``wafer-fmu simulate``,
-``src/master.rs``), so both give the same traces for the same archives and settings:
+``crates/wafer-fmu-tools/src/master.rs``), so both give the same traces for the same archives and settings:
 
 * parameters are set after instantiation, before ``setupExperiment``;
 * the stop time is given or the trajectory's calculated parameter ``duration``;

@@ -5,10 +5,6 @@
 //! start values and get/set dispatch, the range checks of the FMI boundary, the
 //! exporter's configuration keys and the XML in each archive all come from it.
 
-pub mod html;
-pub mod xml;
-pub mod xml3;
-
 /// The source revision the crate was built from (`git rev-parse --short=12 HEAD` at build
 /// time; "unknown" outside a git checkout).
 pub const REVISION: &str = env!("WAFER_FMU_REVISION");
@@ -393,26 +389,36 @@ impl ModelMeta {
         self.variables.iter().find(|v| v.name == name)
     }
 
-    /// The models of this crate, in a fixed order: the three loop components, then the
-    /// testbed that composes them.
-    pub fn all() -> [&'static ModelMeta; 4] {
-        [
-            &scan_trajectory::MODEL,
-            &wafer_stage_plant::MODEL,
-            &wafer_stage_controller::MODEL,
-            &wafer_stage_testbed::MODEL,
-        ]
+    /// The models of this library, in the order of their registration
+    /// ([`crate::fmi2::registry`]).
+    pub fn all() -> Vec<&'static ModelMeta> {
+        crate::fmi2::registry::models().collect()
     }
 
     /// The model with this GUID.
     pub fn by_guid(guid: &str) -> Option<&'static ModelMeta> {
-        Self::all().into_iter().find(|m| m.guid == guid)
+        crate::fmi2::registry::models().find(|m| m.guid == guid)
     }
 
     /// The model with this model identifier.
     pub fn by_identifier(id: &str) -> Option<&'static ModelMeta> {
-        Self::all().into_iter().find(|m| m.model_identifier == id)
+        crate::fmi2::registry::models().find(|m| m.model_identifier == id)
     }
+}
+
+/// The log categories of every model (`LogCategories` in the description).
+pub const LOG_CATEGORIES: [(&str, &str); 4] = [
+    ("logStatusError", "Errors: rejected calls and arguments"),
+    ("logStatusWarning", "Warnings, e.g. parameters outside a theorem's conditions"),
+    ("logEvents", "Lifecycle: instantiation, initialization, reset, termination"),
+    ("logCalls", "Every FMI call that changes the instance (verbose)"),
+];
+
+/// Whether `v` is an initial unknown of the description's `ModelStructure` (an output or
+/// calculated parameter computed in Initialization Mode).
+pub fn is_initial_unknown(v: &VarMeta) -> bool {
+    matches!(v.causality, Causality::Output | Causality::CalculatedParameter)
+        && matches!(v.initial, Some(Initial::Calculated) | Some(Initial::Approx))
 }
 
 /// Values of every variable of a model, with get/set by value reference (generated).
@@ -448,4 +454,4 @@ pub trait VarStore: Default + Clone + Send + 'static {
     }
 }
 
-include!(concat!(env!("OUT_DIR"), "/models.rs"));
+include!(concat!(env!("OUT_DIR"), "/units.rs"));

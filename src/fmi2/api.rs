@@ -11,15 +11,13 @@
 //! helpers are shared with the FMI 3.0 functions (`crate::fmi3::api`): a handle records
 //! the version that created it, and each version's functions refuse the other's instances.
 
-#![allow(non_snake_case, clippy::missing_safety_doc)]
+#![allow(unsafe_code, non_snake_case, clippy::missing_safety_doc)]
 
-use super::instance::{mask, CallResult, Component, Instance, Refusal};
+use super::instance::{mask, CallResult, Component, Refusal};
 use super::logger::{Category, Logger};
-use super::model::Model;
 use super::resources::{resource_dir, StartValues, START_VALUES_FILE};
 use super::types::*;
-use crate::description::{FmiVersion, ModelMeta, VarStore};
-use crate::models::{ControllerModel, PlantModel, TestbedModel, TrajectoryModel};
+use crate::description::{FmiVersion, ModelMeta};
 use std::any::Any;
 use std::collections::BTreeSet;
 use std::ffi::{CStr, CString};
@@ -228,22 +226,6 @@ pub unsafe extern "C" fn fmi2SetDebugLogging(
 
 // ---------------------------------------------------------------- life cycle
 
-fn create<M: Model>(
-    logger: Logger,
-    start: &StartValues,
-    version: FmiVersion,
-    model_exchange: bool,
-) -> Result<Box<dyn Component>, String> {
-    let mut vars = M::Vars::default();
-    for (name, value) in &start.values {
-        vars.set_start(name, *value)?;
-    }
-    if model_exchange {
-        return Ok(Box::new(Instance::<M>::model_exchange(logger, vars)?));
-    }
-    Ok(Box::new(Instance::<M>::for_version(logger, vars, version)))
-}
-
 /// The start values in the resource folder `dir` (the compiled ones without a folder or
 /// without the file).
 pub(crate) fn start_values(
@@ -279,7 +261,7 @@ pub(crate) fn create_instance(
     create_instance_of(meta, logger, start, version, false)
 }
 
-/// A new instance of the model `meta`: FMI 2.0 Model Exchange when `model_exchange`.
+/// A new instance of the model `meta`: FMI 2.0 Model Exchange when `me`.
 fn create_instance_of(
     meta: &ModelMeta,
     logger: Logger,
@@ -287,16 +269,9 @@ fn create_instance_of(
     version: FmiVersion,
     me: bool,
 ) -> Result<Box<dyn Component>, String> {
-    let id = meta.model_identifier;
-    if id == <ControllerModel as Model>::Vars::meta().model_identifier {
-        create::<ControllerModel>(logger, start, version, me)
-    } else if id == <PlantModel as Model>::Vars::meta().model_identifier {
-        create::<PlantModel>(logger, start, version, me)
-    } else if id == <TestbedModel as Model>::Vars::meta().model_identifier {
-        create::<TestbedModel>(logger, start, version, me)
-    } else {
-        create::<TrajectoryModel>(logger, start, version, me)
-    }
+    let registration = super::registry::by_identifier(meta.model_identifier)
+        .ok_or_else(|| format!("{} is not a model of this binary", meta.model_identifier))?;
+    (registration.create)(logger, start, version, me)
 }
 
 /// Boxes an instance into a registered handle.

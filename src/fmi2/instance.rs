@@ -901,7 +901,7 @@ impl<M: Model> Component for Instance<M> {
                 v.causality.name()
             )));
         }
-        if self.s.fsm == FsmState::InitializationMode && crate::description::xml::is_initial_unknown(v) {
+        if self.s.fsm == FsmState::InitializationMode && crate::description::is_initial_unknown(v) {
             return Err(Refusal::error(format!(
                 "{function}: in InitializationMode {} is an InitialUnknown, which may depend on every parameter; outside InitializationMode it depends on no input (dependencies=\"\")",
                 v.name

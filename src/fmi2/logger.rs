@@ -6,8 +6,10 @@
 //! text as its argument, so a '%' in a message cannot be read as a conversion; the FMI 3.0
 //! `logMessage` callback takes the message itself.
 
+#![allow(unsafe_code)] // the C boundary: every unsafe block states its SAFETY argument
+
 use super::types::*;
-use crate::description::xml::LOG_CATEGORIES;
+use crate::description::LOG_CATEGORIES;
 use crate::fmi3::types::fmi3LogMessageCallback;
 use std::ffi::CString;
 

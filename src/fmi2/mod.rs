@@ -4,11 +4,10 @@
 //! and `unsafe` live in `api.rs`, `logger.rs` and `types.rs`.
 
 pub mod api;
-pub mod host;
-pub mod import_description;
 pub mod instance;
 pub mod logger;
 pub mod model;
+pub mod registry;
 pub mod resources;
 pub mod state;
 pub mod types;

@@ -1,5 +1,6 @@
 //! The C types of the FMI 2.0 headers (`fmi2TypesPlatform.h`, `fmi2FunctionTypes.h`).
 
+#![allow(unsafe_code)] // the C boundary: every unsafe block states its SAFETY argument
 #![allow(non_camel_case_types, non_snake_case)]
 
 use std::os::raw::{c_char, c_int, c_uint, c_void};

@@ -12,7 +12,7 @@
 //! Refused with fmi3Error and a message: Model Exchange and Scheduled Execution, the
 //! types the models do not have, Event and Configuration Mode, clocks, derivatives.
 
-#![allow(non_snake_case, clippy::missing_safety_doc, clippy::too_many_arguments)]
+#![allow(unsafe_code, non_snake_case, clippy::missing_safety_doc, clippy::too_many_arguments)]
 
 use super::types::*;
 use crate::description::{FmiVersion, ModelMeta};

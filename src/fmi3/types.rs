@@ -1,5 +1,6 @@
 //! The C types of the FMI 3.0 headers (`fmi3PlatformTypes.h`, `fmi3FunctionTypes.h`).
 
+#![allow(unsafe_code)] // the C boundary: every unsafe block states its SAFETY argument
 #![allow(non_camel_case_types, non_snake_case)]
 
 use std::os::raw::{c_char, c_int, c_void};

@@ -22,8 +22,8 @@ use crate::control::fosta::{Fosta, FostaParams};
 use crate::control::pid::{Pid, PidParams};
 use crate::control::smc::{Smc, SmcParams};
 use crate::control::{Command, CommonParams, Controller, ParamError, Sample, StepError};
-use crate::description::wafer_stage_controller::Vars;
 use crate::fmi2::model::Model;
+use crate::models::wafer_stage_controller::Vars;
 use serde::{Deserialize, Serialize};
 
 /// Values of the `algorithm` Enumeration.

@@ -1,42 +1,52 @@
-//! The three FMUs as [`Model`](crate::fmi2::model::Model)s: each binds the generated
-//! variable store of its `modelDescription/*.toml` to a plain Rust component
-//! ([`crate::trajectory`], [`crate::plant`], [`crate::control`]).
+//! The FMUs of this library as [`Model`](crate::fmi2::model::Model)s: each binds the
+//! generated variable store of its `modelDescription/*.toml` to a plain Rust component of
+//! [`wafer_core`] (the trajectory, the plant, the controllers), and [`REGISTRY`] is the
+//! one list of them that the framework's exported functions dispatch through.
+//!
+//! A new model is a module here implementing `Model`, its `modelDescription/NAME.toml`
+//! (from which `build.rs` generates the module `name` with its value references and
+//! `Vars`), and one line in [`REGISTRY`].
 
 mod controller;
 mod plant;
 mod testbed;
 mod trajectory;
 
+use crate::description::*;
+use crate::fmi2::registry::Registration;
+
 pub use controller::{Algorithm, ControllerModel};
 pub use plant::PlantModel;
 pub use testbed::TestbedModel;
 pub use trajectory::TrajectoryModel;
+pub use wafer_core::grid::{grid_instant, on_grid, INSTANT_TOLERANCE};
 
-/// Sample instants (of the controller, the plant's substeps and its sensor) and
-/// communication points closer than this fraction of a period are the same instant.
-///
-/// One period in 10^6 (1 ns at the 1 ms sample period, 0.1 ns at the plant's 0.1 ms
-/// substep) is far above the rounding of any master's clock (t = n h; t accumulated by
-/// adding h, off by about 6e-13 s after 6796 steps of 1 ms; libcosim's nanosecond grid) and
-/// far below any step a master means to take. A master that keeps its time within this
-/// tolerance of the FMUs' grid gets bit-identical results, however it computes t.
-pub const INSTANT_TOLERANCE: f64 = 1e-6;
+// The generated description modules (`scan_trajectory`, `wafer_stage_plant`, ...) and
+// `DESCRIPTIONS`.
+include!(concat!(env!("OUT_DIR"), "/models.rs"));
 
-/// `t` read on the grid `t_0 + k period`: the grid instant within [`INSTANT_TOLERANCE`]
-/// periods of it (computed from the integer k, so every master's rounding of the same
-/// instant gives the same value), or `t` itself when it lies off the grid; with the index k
-/// of the last grid instant at or before it.
-pub fn on_grid(t: f64, t0: f64, period: f64) -> (f64, f64) {
-    let u = (t - t0) / period;
-    let k = u.round();
-    if (u - k).abs() <= INSTANT_TOLERANCE {
-        (t0 + k * period, k)
-    } else {
-        (t, u.floor())
+/// Every model of the library, in export order: the three loop components, then the
+/// testbed that composes them.
+pub static REGISTRY: [Registration; 4] = [
+    Registration::of::<TrajectoryModel>(),
+    Registration::of::<PlantModel>(),
+    Registration::of::<ControllerModel>(),
+    Registration::of::<TestbedModel>(),
+];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_description_is_registered_once_and_every_registration_has_a_description() {
+        let registered: Vec<&str> = REGISTRY.iter().map(|r| (r.meta)().model_identifier).collect();
+        let mut described: Vec<&str> = DESCRIPTIONS.iter().map(|m| m.model_identifier).collect();
+        let mut sorted = registered.clone();
+        sorted.sort();
+        sorted.dedup();
+        described.sort();
+        assert_eq!(sorted.len(), registered.len(), "a model is registered twice: {registered:?}");
+        assert_eq!(sorted, described, "models/REGISTRY against modelDescription/*.toml");
     }
-}
-
-/// The instant of [`on_grid`].
-pub fn grid_instant(t: f64, t0: f64, period: f64) -> f64 {
-    on_grid(t, t0, period).0
 }

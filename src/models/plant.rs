@@ -1,8 +1,8 @@
 //! `WaferStagePlant`: [`crate::plant::Plant`] with the current and external force held
 //! over each communication step, integrated to exactly `t + h`.
 
-use crate::description::wafer_stage_plant::Vars;
 use crate::fmi2::model::Model;
+use crate::models::wafer_stage_plant::Vars;
 use crate::models::INSTANT_TOLERANCE;
 use crate::plant::{Integrator, Plant, PlantParams};
 use serde::{Deserialize, Serialize};

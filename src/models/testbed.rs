@@ -17,10 +17,8 @@
 //! When |e| exceeds `divergence_limit`, or a component fails, `diverged` becomes true, the
 //! loop stops and doStep returns fmi2Warning: a sweep records such a run instead of losing it.
 
+use super::{scan_trajectory, wafer_stage_controller, wafer_stage_plant, wafer_stage_testbed::Vars};
 use super::{ControllerModel, PlantModel, TrajectoryModel};
-use crate::description::{
-    scan_trajectory, wafer_stage_controller, wafer_stage_plant, wafer_stage_testbed::Vars,
-};
 use crate::fmi2::model::Model;
 use serde::{Deserialize, Serialize};
 

@@ -7,8 +7,8 @@
 //! grid get the same samples, bit for bit. Points off the grid are evaluated where they are.
 
 use super::grid_instant;
-use crate::description::scan_trajectory::Vars;
 use crate::fmi2::model::Model;
+use crate::models::scan_trajectory::Vars;
 use crate::trajectory::{Trajectory, TrajectoryParams};
 use serde::{Deserialize, Serialize};
 

@@ -13,12 +13,13 @@ use std::path::{Path, PathBuf};
 use std::ptr;
 use std::sync::{Mutex, OnceLock};
 
-pub use wafer_fmu::description::{
-    scan_trajectory as traj, wafer_stage_controller as ctrl, wafer_stage_plant as plant,
-    wafer_stage_testbed as testbed, Causality, ModelMeta, VarType,
-};
+pub use wafer_fmu::description::{Causality, ModelMeta, VarType};
 pub use wafer_fmu::fmi2::types::fmi2Status::{self, *};
 pub use wafer_fmu::fmi2::types::*;
+pub use wafer_fmu::models::{
+    scan_trajectory as traj, wafer_stage_controller as ctrl, wafer_stage_plant as plant,
+    wafer_stage_testbed as testbed,
+};
 
 /// The 34 functions of the FMI 2.0 Co-Simulation interface (25 common + 9 CS).
 pub const FUNCTIONS: [&str; 34] = [

@@ -1,5 +1,5 @@
 """documentation/index.html inside every archive: generated from the same metadata as
-modelDescription.xml (src/description/html.rs).
+modelDescription.xml (crates/wafer-fmu-tools/src/description/html.rs).
 
 * it parses as HTML (Python's html.parser, tags balanced) and as XML (lxml);
 * it lists every variable of the archive's modelDescription.xml, in order, with the same

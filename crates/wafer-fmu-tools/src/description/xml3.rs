@@ -1,0 +1,129 @@
+//! Writes an FMI 3.0 Co-Simulation `modelDescription.xml` from the same metadata as the
+//! FMI 2.0 one ([`super::xml`]).
+//!
+//! What differs from FMI 2.0: `instantiationToken` (the model's GUID) instead of `guid`;
+//! one element per type (`<Float64>`, `<Int32>`, `<Boolean>`, `<Enumeration>`) instead of
+//! `<ScalarVariable>`; `<EnumerationType>` in TypeDefinitions; the independent variable
+//! `time` first; value references unique across all types ([`super::fmi3_vr`]); and
+//! ModelStructure listing `<Output>` and `<InitialUnknown>` by value reference. Every output
+//! is declared without direct feedthrough (`dependencies=""`), as in FMI 2.0. The output is
+//! deterministic.
+
+use super::is_initial_unknown;
+use super::xml::{log_categories_and_experiment, unit_definitions, DefaultExperiment};
+use super::{fmi3_vr, Causality, ModelMeta, Start, VarType};
+use quick_xml::escape::escape;
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+
+/// Description of the independent variable.
+pub const TIME_DESCRIPTION: &str = "Simulation time (the independent variable)";
+
+/// Renders the description with `overrides` replacing start values by variable name.
+/// The caller has validated the overrides (names, types and ranges).
+pub fn render(
+    model: &ModelMeta,
+    overrides: &BTreeMap<String, Start>,
+    experiment: Option<DefaultExperiment>,
+) -> String {
+    let mut s = String::with_capacity(32 * 1024);
+    let e = |t: &str| escape(t).into_owned();
+    s.push_str("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
+    let _ = writeln!(
+        s,
+        "<fmiModelDescription fmiVersion=\"3.0\" modelName=\"{id}\" instantiationToken=\"{guid}\" description=\"{desc}\" \
+         generationTool=\"{tool}\" variableNamingConvention=\"flat\">",
+        id = model.model_identifier,
+        guid = model.guid,
+        desc = e(model.description),
+        tool = super::GENERATION_TOOL,
+    );
+    let _ = writeln!(
+        s,
+        "  <CoSimulation modelIdentifier=\"{}\" needsExecutionTool=\"false\" canBeInstantiatedOnlyOncePerProcess=\"false\" \
+         canGetAndSetFMUState=\"true\" canSerializeFMUState=\"true\" providesDirectionalDerivatives=\"false\" \
+         providesAdjointDerivatives=\"false\" providesPerElementDependencies=\"false\" \
+         canHandleVariableCommunicationStepSize=\"true\" maxOutputDerivativeOrder=\"0\" providesIntermediateUpdate=\"false\" \
+         mightReturnEarlyFromDoStep=\"false\" canReturnEarlyAfterIntermediateUpdate=\"false\" hasEventMode=\"false\" \
+         providesEvaluateDiscreteStates=\"false\"/>",
+        model.model_identifier
+    );
+    s.push_str(&unit_definitions(model, &["s"]));
+    if !model.enumerations.is_empty() {
+        s.push_str("  <TypeDefinitions>\n");
+        for en in model.enumerations {
+            let _ = writeln!(
+                s,
+                "    <EnumerationType name=\"{}\" description=\"{}\">",
+                e(en.name),
+                e(en.description)
+            );
+            for (name, value, desc) in en.items {
+                let _ = writeln!(
+                    s,
+                    "      <Item name=\"{}\" value=\"{value}\" description=\"{}\"/>",
+                    e(name),
+                    e(desc)
+                );
+            }
+            s.push_str("    </EnumerationType>\n");
+        }
+        s.push_str("  </TypeDefinitions>\n");
+    }
+    s.push_str(&log_categories_and_experiment(experiment));
+    s.push_str("  <ModelVariables>\n");
+    let _ = writeln!(
+        s,
+        "    <Float64 name=\"time\" valueReference=\"{}\" description=\"{TIME_DESCRIPTION}\" causality=\"independent\" variability=\"continuous\" unit=\"s\"/>",
+        fmi3_vr::TIME
+    );
+    for v in model.variables {
+        let _ = write!(
+            s,
+            "    <{ty} name=\"{}\" valueReference=\"{}\" description=\"{}\" causality=\"{}\" variability=\"{}\"",
+            e(v.name),
+            v.fmi3_vr(),
+            e(v.description),
+            v.causality.name(),
+            v.variability.name(),
+            ty = v.fmi3_type(),
+        );
+        if let Some(init) = v.initial {
+            let _ = write!(s, " initial=\"{}\"", init.name());
+        }
+        if let Some(d) = v.declared_type {
+            let _ = write!(s, " declaredType=\"{}\"", e(d));
+        }
+        if let Some(u) = v.unit {
+            let _ = write!(s, " unit=\"{}\"", e(u));
+        }
+        if v.ty != VarType::Boolean {
+            let num = |x: f64| -> String {
+                if v.ty == VarType::Real {
+                    format!("{x:?}")
+                } else {
+                    format!("{}", x as i64)
+                }
+            };
+            if let Some(m) = v.min {
+                let _ = write!(s, " min=\"{}\"", num(m));
+            }
+            if let Some(m) = v.max {
+                let _ = write!(s, " max=\"{}\"", num(m));
+            }
+        }
+        if let Some(st) = overrides.get(v.name).copied().or(v.start) {
+            let _ = write!(s, " start=\"{st}\"");
+        }
+        s.push_str("/>\n");
+    }
+    s.push_str("  </ModelVariables>\n  <ModelStructure>\n");
+    for v in model.variables.iter().filter(|v| v.causality == Causality::Output) {
+        let _ = writeln!(s, "    <Output valueReference=\"{}\" dependencies=\"\"/>", v.fmi3_vr());
+    }
+    for v in model.variables.iter().filter(|v| is_initial_unknown(v)) {
+        let _ = writeln!(s, "    <InitialUnknown valueReference=\"{}\"/>", v.fmi3_vr());
+    }
+    s.push_str("  </ModelStructure>\n</fmiModelDescription>\n");
+    s
+}

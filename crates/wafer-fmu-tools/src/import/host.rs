@@ -1,0 +1,505 @@
+//! The importing side: loads an `.fmu` archive (unzipped to a temporary folder, the
+//! binary opened with dlopen) and drives it through its C API, as any FMI master does.
+//! Used by the native master, the exporter's checks and the tests.
+//!
+//! The logger handed to the FMU is declared with a fixed argument list
+//! `(env, instance, status, category, format, text)`: Rust cannot define a C variadic
+//! function. The FMUs of this project call it with the format "%s" and one string, which
+//! the C calling convention passes exactly as this call; for any other format (an FMU
+//! made by another tool), the logger records the format text itself and never reads an
+//! argument the FMU may not have passed.
+
+#![allow(unsafe_code)] // loads and calls a foreign binary: every unsafe block states its SAFETY argument
+
+use super::description::Description;
+use crate::description::Kind;
+use std::cell::RefCell;
+use std::collections::HashMap;
+use std::ffi::{CStr, CString};
+use std::os::raw::{c_char, c_int};
+use std::path::{Path, PathBuf};
+use std::ptr;
+use wafer_fmu::fmi2::types::*;
+
+type Instantiate = unsafe extern "C" fn(
+    fmi2String,
+    c_int,
+    fmi2String,
+    fmi2String,
+    *const fmi2CallbackFunctions,
+    fmi2Boolean,
+    fmi2Boolean,
+) -> fmi2Component;
+type NoArg = unsafe extern "C" fn(fmi2Component) -> fmi2Status;
+type Free = unsafe extern "C" fn(fmi2Component);
+type Setup = unsafe extern "C" fn(fmi2Component, fmi2Boolean, f64, f64, fmi2Boolean, f64) -> fmi2Status;
+type GetR = unsafe extern "C" fn(fmi2Component, *const u32, usize, *mut f64) -> fmi2Status;
+type SetR = unsafe extern "C" fn(fmi2Component, *const u32, usize, *const f64) -> fmi2Status;
+type GetI = unsafe extern "C" fn(fmi2Component, *const u32, usize, *mut c_int) -> fmi2Status;
+type SetI = unsafe extern "C" fn(fmi2Component, *const u32, usize, *const c_int) -> fmi2Status;
+type DoStep = unsafe extern "C" fn(fmi2Component, f64, f64, fmi2Boolean) -> fmi2Status;
+type GetState = unsafe extern "C" fn(fmi2Component, *mut fmi2FMUstate) -> fmi2Status;
+type SetState = unsafe extern "C" fn(fmi2Component, fmi2FMUstate) -> fmi2Status;
+type StateSize = unsafe extern "C" fn(fmi2Component, fmi2FMUstate, *mut usize) -> fmi2Status;
+type Serialize = unsafe extern "C" fn(fmi2Component, fmi2FMUstate, *mut c_char, usize) -> fmi2Status;
+type Deserialize = unsafe extern "C" fn(fmi2Component, *const c_char, usize, *mut fmi2FMUstate) -> fmi2Status;
+
+struct Functions {
+    instantiate: Instantiate,
+    free: Free,
+    setup: Setup,
+    enter_init: NoArg,
+    exit_init: NoArg,
+    terminate: NoArg,
+    reset: NoArg,
+    get_real: GetR,
+    set_real: SetR,
+    get_integer: GetI,
+    set_integer: SetI,
+    get_boolean: GetI,
+    set_boolean: SetI,
+    do_step: DoStep,
+    get_state: GetState,
+    set_state: SetState,
+    free_state: GetState,
+    state_size: StateSize,
+    serialize: Serialize,
+    deserialize: Deserialize,
+}
+
+/// An error from the FMU: the call, its status and what the FMU logged.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HostError(pub String);
+
+impl std::fmt::Display for HostError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for HostError {}
+
+/// An unpacked FMU with its binary loaded.
+pub struct Fmu {
+    resources: CString,
+    guid: CString,
+    model_identifier: String,
+    variables: HashMap<String, (Kind, u32)>,
+    description: Description,
+    // Declared after everything that may hold its function pointers' results.
+    functions: Functions,
+    _library: libloading::Library,
+    // Last: the folder is removed after the library is unloaded (Windows cannot delete a
+    // loaded DLL).
+    _dir: tempfile::TempDir,
+}
+
+fn unzip(archive: &Path, dir: &Path) -> Result<(), String> {
+    let file = std::fs::File::open(archive).map_err(|e| format!("cannot open {}: {e}", archive.display()))?;
+    let mut zip =
+        zip::ZipArchive::new(file).map_err(|e| format!("{} is not a zip archive: {e}", archive.display()))?;
+    zip.extract(dir).map_err(|e| format!("cannot unpack {}: {e}", archive.display()))
+}
+
+unsafe fn sym<T: Copy>(lib: &libloading::Library, name: &str) -> Result<T, String> {
+    let cname = format!("{name}\0");
+    // SAFETY: the caller names the symbol with its FMI signature T.
+    unsafe { lib.get::<T>(cname.as_bytes()) }
+        .map(|s| *s)
+        .map_err(|e| format!("the binary does not export {name}: {e}"))
+}
+
+impl Fmu {
+    /// Checks that `archive` is an FMI 2.0 Co-Simulation FMU with a binary for this
+    /// platform, unpacks it and loads `binaries/<platform_folder()>/<modelIdentifier>.<so|dll>`.
+    pub fn open(archive: &Path) -> Result<Self, String> {
+        let (description, entries) = Description::read_archive(archive)?;
+        let id = description
+            .check_co_simulation(&entries, platform_folder(), library_extension())
+            .map_err(|e| format!("{}: {e}", archive.display()))?;
+        let dir = tempfile::Builder::new().prefix("wafer-fmu-").tempdir().map_err(|e| e.to_string())?;
+        unzip(archive, dir.path())?;
+        let variables = description
+            .variables
+            .iter()
+            .filter_map(|v| v.kind.map(|k| (v.name.clone(), (k, v.value_reference))))
+            .collect();
+        let guid = description.guid.clone();
+        let lib_path: PathBuf =
+            dir.path().join("binaries").join(platform_folder()).join(format!("{id}.{}", library_extension()));
+        // SAFETY: loading the FMU's binary runs its initialisers, as in any FMI host.
+        let library = unsafe { libloading::Library::new(&lib_path) }.map_err(|e| {
+            let text = e.to_string();
+            let hint = if text.contains("undefined symbol: Py") || text.contains("undefined symbol: _Py") {
+                " (the FMU calls into the Python interpreter, as pythonfmu's FMUs do: run the host with \
+                 LD_PRELOAD=<path of libpython3.x.so> and PYTHONPATH=<the site-packages that hold pythonfmu>)"
+            } else {
+                ""
+            };
+            format!("cannot load {}: {text}{hint}", lib_path.display())
+        })?;
+        // SAFETY: each symbol is looked up with the signature of fmi2Functions.h.
+        let functions = unsafe {
+            Functions {
+                instantiate: sym(&library, "fmi2Instantiate")?,
+                free: sym(&library, "fmi2FreeInstance")?,
+                setup: sym(&library, "fmi2SetupExperiment")?,
+                enter_init: sym(&library, "fmi2EnterInitializationMode")?,
+                exit_init: sym(&library, "fmi2ExitInitializationMode")?,
+                terminate: sym(&library, "fmi2Terminate")?,
+                reset: sym(&library, "fmi2Reset")?,
+                get_real: sym(&library, "fmi2GetReal")?,
+                set_real: sym(&library, "fmi2SetReal")?,
+                get_integer: sym(&library, "fmi2GetInteger")?,
+                set_integer: sym(&library, "fmi2SetInteger")?,
+                get_boolean: sym(&library, "fmi2GetBoolean")?,
+                set_boolean: sym(&library, "fmi2SetBoolean")?,
+                do_step: sym(&library, "fmi2DoStep")?,
+                get_state: sym(&library, "fmi2GetFMUstate")?,
+                set_state: sym(&library, "fmi2SetFMUstate")?,
+                free_state: sym(&library, "fmi2FreeFMUstate")?,
+                state_size: sym(&library, "fmi2SerializedFMUstateSize")?,
+                serialize: sym(&library, "fmi2SerializeFMUstate")?,
+                deserialize: sym(&library, "fmi2DeSerializeFMUstate")?,
+            }
+        };
+        let uri = resource_uri(&dir.path().join("resources"));
+        Ok(Fmu {
+            resources: CString::new(uri).map_err(|e| e.to_string())?,
+            guid: CString::new(guid).map_err(|e| e.to_string())?,
+            model_identifier: id,
+            variables,
+            description,
+            functions,
+            _library: library,
+            _dir: dir,
+        })
+    }
+
+    /// What the archive's modelDescription.xml declares.
+    pub fn description(&self) -> &Description {
+        &self.description
+    }
+
+    /// The model identifier.
+    pub fn model_identifier(&self) -> &str {
+        &self.model_identifier
+    }
+
+    /// The value reference and kind of variable `name`.
+    pub fn variable(&self, name: &str) -> Result<(Kind, u32), HostError> {
+        self.variables
+            .get(name)
+            .copied()
+            .ok_or_else(|| HostError(format!("{} has no variable {name}", self.model_identifier)))
+    }
+
+    /// The value reference of Real variable `name`.
+    pub fn real(&self, name: &str) -> Result<u32, HostError> {
+        match self.variable(name)? {
+            (Kind::Real, vr) => Ok(vr),
+            _ => Err(HostError(format!("{}.{name} is not a Real", self.model_identifier))),
+        }
+    }
+
+    /// Instantiates a co-simulation slave.
+    pub fn instantiate(&self, instance_name: &str, logging_on: bool) -> Result<Slave<'_>, HostError> {
+        let messages = Box::new(RefCell::new(Vec::new()));
+        let callbacks = Box::new(fmi2CallbackFunctions {
+            // SAFETY: see the module doc: the FMU calls it as logger(env, name, status,
+            // category, "%s", text), which passes the same arguments as this signature.
+            logger: unsafe { std::mem::transmute::<FixedLogger, fmi2CallbackLogger>(Some(collect_log)) },
+            allocateMemory: None,
+            freeMemory: None,
+            stepFinished: None,
+            componentEnvironment: &*messages as *const RefCell<Vec<String>> as *mut _,
+        });
+        let name = CString::new(instance_name).map_err(|e| HostError(e.to_string()))?;
+        // SAFETY: every pointer is valid for the call; `callbacks` and `messages` outlive
+        // the instance (they are freed after fmi2FreeInstance).
+        let c = unsafe {
+            (self.functions.instantiate)(
+                name.as_ptr(),
+                FMI2_CO_SIMULATION,
+                self.guid.as_ptr(),
+                self.resources.as_ptr(),
+                &*callbacks,
+                FMI2_FALSE,
+                fmi2Boolean::from(logging_on),
+            )
+        };
+        if c.is_null() {
+            return Err(HostError(format!(
+                "fmi2Instantiate of {} returned NULL: {}",
+                self.model_identifier,
+                messages.borrow().join("; ")
+            )));
+        }
+        Ok(Slave { fmu: self, c, _callbacks: callbacks, messages })
+    }
+}
+
+type FixedLogger = Option<
+    unsafe extern "C" fn(fmi2ComponentEnvironment, fmi2String, c_int, fmi2String, fmi2String, fmi2String),
+>;
+
+unsafe extern "C" fn collect_log(
+    env: fmi2ComponentEnvironment,
+    _instance: fmi2String,
+    status: c_int,
+    category: fmi2String,
+    _format: fmi2String,
+    text: fmi2String,
+) {
+    let read = |p: fmi2String| {
+        if p.is_null() {
+            String::new()
+        } else {
+            // SAFETY: the FMU passes NUL-terminated strings valid during the call.
+            unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
+        }
+    };
+    if env.is_null() {
+        return;
+    }
+    let format = read(_format);
+    // Only "%s" says that a sixth argument, a string, was passed.
+    let text = if format == "%s" { read(text) } else { format };
+    // SAFETY: env is the RefCell we passed as componentEnvironment.
+    let sink = unsafe { &*(env as *const RefCell<Vec<String>>) };
+    if let Ok(mut v) = sink.try_borrow_mut() {
+        v.push(format!("[{}:{}] {}", status, read(category), text));
+    }
+}
+
+const PATH_SET: &percent_encoding::AsciiSet = &percent_encoding::CONTROLS
+    .add(b' ')
+    .add(b'%')
+    .add(b'"')
+    .add(b'#')
+    .add(b'<')
+    .add(b'>')
+    .add(b'?')
+    .add(b'`')
+    .add(b'{')
+    .add(b'}');
+
+/// The `fmuResourceLocation` of a folder: `file:///abs/path` with percent-escapes; on
+/// Windows `file:///C:/abs/path` (forward slashes), the form Windows importers pass.
+fn resource_uri(dir: &Path) -> String {
+    let path = dir.to_string_lossy();
+    if cfg!(windows) {
+        let path = path.replace('\\', "/");
+        format!("file:///{}", percent_encoding::utf8_percent_encode(path.trim_start_matches('/'), PATH_SET))
+    } else {
+        format!("file://{}", percent_encoding::utf8_percent_encode(&path, PATH_SET))
+    }
+}
+
+/// The FMI platform folder of this build.
+pub fn platform_folder() -> &'static str {
+    if cfg!(windows) {
+        "win64"
+    } else {
+        "linux64"
+    }
+}
+
+/// The file extension of FMU binaries on this platform.
+pub fn library_extension() -> &'static str {
+    if cfg!(windows) {
+        "dll"
+    } else {
+        "so"
+    }
+}
+
+/// A saved FMU state (freed with the slave's `free_state`).
+pub struct SavedState(fmi2FMUstate);
+
+/// One instance of an [`Fmu`].
+pub struct Slave<'a> {
+    fmu: &'a Fmu,
+    c: fmi2Component,
+    _callbacks: Box<fmi2CallbackFunctions>,
+    messages: Box<RefCell<Vec<String>>>,
+}
+
+impl Slave<'_> {
+    fn check(&self, call: &str, status: fmi2Status) -> Result<fmi2Status, HostError> {
+        if status <= fmi2Status::fmi2Warning {
+            Ok(status)
+        } else {
+            Err(HostError(format!(
+                "{}: {call} returned {status:?}: {}",
+                self.fmu.model_identifier,
+                self.messages.borrow().join("; ")
+            )))
+        }
+    }
+
+    /// Messages the FMU logged so far.
+    pub fn messages(&self) -> Vec<String> {
+        self.messages.borrow().clone()
+    }
+
+    /// The FMU this slave belongs to.
+    pub fn fmu(&self) -> &Fmu {
+        self.fmu
+    }
+
+    pub fn setup_experiment(&mut self, start: f64, stop: Option<f64>) -> Result<(), HostError> {
+        // SAFETY: a live instance of this FMU.
+        let s = unsafe {
+            (self.fmu.functions.setup)(
+                self.c,
+                FMI2_FALSE,
+                0.0,
+                start,
+                fmi2Boolean::from(stop.is_some()),
+                stop.unwrap_or(0.0),
+            )
+        };
+        self.check("fmi2SetupExperiment", s).map(|_| ())
+    }
+
+    pub fn enter_initialization_mode(&mut self) -> Result<(), HostError> {
+        // SAFETY: a live instance.
+        let s = unsafe { (self.fmu.functions.enter_init)(self.c) };
+        self.check("fmi2EnterInitializationMode", s).map(|_| ())
+    }
+
+    /// Returns the status (OK or Warning).
+    pub fn exit_initialization_mode(&mut self) -> Result<fmi2Status, HostError> {
+        // SAFETY: a live instance.
+        let s = unsafe { (self.fmu.functions.exit_init)(self.c) };
+        self.check("fmi2ExitInitializationMode", s)
+    }
+
+    pub fn terminate(&mut self) -> Result<(), HostError> {
+        // SAFETY: a live instance.
+        let s = unsafe { (self.fmu.functions.terminate)(self.c) };
+        self.check("fmi2Terminate", s).map(|_| ())
+    }
+
+    pub fn reset(&mut self) -> Result<(), HostError> {
+        // SAFETY: a live instance.
+        let s = unsafe { (self.fmu.functions.reset)(self.c) };
+        self.check("fmi2Reset", s).map(|_| ())
+    }
+
+    pub fn set_real(&mut self, vr: &[u32], values: &[f64]) -> Result<(), HostError> {
+        assert_eq!(vr.len(), values.len());
+        // SAFETY: both slices hold vr.len() elements.
+        let s = unsafe { (self.fmu.functions.set_real)(self.c, vr.as_ptr(), vr.len(), values.as_ptr()) };
+        self.check("fmi2SetReal", s).map(|_| ())
+    }
+
+    pub fn get_real(&mut self, vr: &[u32], out: &mut [f64]) -> Result<(), HostError> {
+        assert_eq!(vr.len(), out.len());
+        // SAFETY: both slices hold vr.len() elements.
+        let s = unsafe { (self.fmu.functions.get_real)(self.c, vr.as_ptr(), vr.len(), out.as_mut_ptr()) };
+        self.check("fmi2GetReal", s).map(|_| ())
+    }
+
+    pub fn set_integer(&mut self, vr: &[u32], values: &[i32]) -> Result<(), HostError> {
+        assert_eq!(vr.len(), values.len());
+        // SAFETY: both slices hold vr.len() elements.
+        let s = unsafe { (self.fmu.functions.set_integer)(self.c, vr.as_ptr(), vr.len(), values.as_ptr()) };
+        self.check("fmi2SetInteger", s).map(|_| ())
+    }
+
+    pub fn get_integer(&mut self, vr: &[u32], out: &mut [i32]) -> Result<(), HostError> {
+        assert_eq!(vr.len(), out.len());
+        // SAFETY: both slices hold vr.len() elements.
+        let s = unsafe { (self.fmu.functions.get_integer)(self.c, vr.as_ptr(), vr.len(), out.as_mut_ptr()) };
+        self.check("fmi2GetInteger", s).map(|_| ())
+    }
+
+    pub fn set_boolean(&mut self, vr: &[u32], values: &[bool]) -> Result<(), HostError> {
+        let ints: Vec<c_int> = values.iter().map(|&b| c_int::from(b)).collect();
+        // SAFETY: both slices hold vr.len() elements.
+        let s = unsafe {
+            (self.fmu.functions.set_boolean)(self.c, vr.as_ptr(), vr.len().min(ints.len()), ints.as_ptr())
+        };
+        self.check("fmi2SetBoolean", s).map(|_| ())
+    }
+
+    pub fn get_boolean(&mut self, vr: &[u32], out: &mut [bool]) -> Result<(), HostError> {
+        let mut ints = vec![0 as c_int; vr.len()];
+        // SAFETY: both buffers hold vr.len() elements.
+        let s = unsafe { (self.fmu.functions.get_boolean)(self.c, vr.as_ptr(), vr.len(), ints.as_mut_ptr()) };
+        self.check("fmi2GetBoolean", s)?;
+        for (o, i) in out.iter_mut().zip(ints) {
+            *o = i != 0;
+        }
+        Ok(())
+    }
+
+    /// Sets a start value or input by name (Real, Integer/Enumeration or Boolean).
+    pub fn set_by_name(&mut self, name: &str, value: crate::description::Start) -> Result<(), HostError> {
+        use crate::description::Start;
+        let (kind, vr) = self.fmu.variable(name)?;
+        match (kind, value) {
+            (Kind::Real, Start::Real(x)) => self.set_real(&[vr], &[x]),
+            (Kind::Real, Start::Integer(i)) => self.set_real(&[vr], &[f64::from(i)]),
+            (Kind::Integer, Start::Integer(i)) => self.set_integer(&[vr], &[i]),
+            (Kind::Boolean, Start::Boolean(b)) => self.set_boolean(&[vr], &[b]),
+            (k, v) => Err(HostError(format!("{name} is a {} variable; {v:?} does not fit", k.name()))),
+        }
+    }
+
+    pub fn do_step(&mut self, t: f64, h: f64) -> Result<(), HostError> {
+        // SAFETY: a live instance.
+        let s = unsafe { (self.fmu.functions.do_step)(self.c, t, h, FMI2_TRUE) };
+        self.check("fmi2DoStep", s).map(|_| ())
+    }
+
+    pub fn get_state(&mut self) -> Result<SavedState, HostError> {
+        let mut st: fmi2FMUstate = ptr::null_mut();
+        // SAFETY: `st` is a valid out-pointer.
+        let s = unsafe { (self.fmu.functions.get_state)(self.c, &mut st) };
+        self.check("fmi2GetFMUstate", s).map(|_| SavedState(st))
+    }
+
+    pub fn set_state(&mut self, state: &SavedState) -> Result<(), HostError> {
+        // SAFETY: a state of this FMU.
+        let s = unsafe { (self.fmu.functions.set_state)(self.c, state.0) };
+        self.check("fmi2SetFMUstate", s).map(|_| ())
+    }
+
+    pub fn free_state(&mut self, mut state: SavedState) -> Result<(), HostError> {
+        // SAFETY: a state of this FMU; it is consumed.
+        let s = unsafe { (self.fmu.functions.free_state)(self.c, &mut state.0) };
+        self.check("fmi2FreeFMUstate", s).map(|_| ())
+    }
+
+    pub fn serialize_state(&mut self, state: &SavedState) -> Result<Vec<u8>, HostError> {
+        let mut size = 0usize;
+        // SAFETY: valid out-pointer; a state of this FMU.
+        let s = unsafe { (self.fmu.functions.state_size)(self.c, state.0, &mut size) };
+        self.check("fmi2SerializedFMUstateSize", s)?;
+        let mut bytes = vec![0u8; size];
+        // SAFETY: `bytes` holds `size` bytes.
+        let s = unsafe {
+            (self.fmu.functions.serialize)(self.c, state.0, bytes.as_mut_ptr() as *mut c_char, size)
+        };
+        self.check("fmi2SerializeFMUstate", s).map(|_| bytes)
+    }
+
+    pub fn deserialize_state(&mut self, bytes: &[u8]) -> Result<SavedState, HostError> {
+        let mut st: fmi2FMUstate = ptr::null_mut();
+        // SAFETY: `bytes` is valid for its length; `st` a valid out-pointer.
+        let s = unsafe {
+            (self.fmu.functions.deserialize)(self.c, bytes.as_ptr() as *const c_char, bytes.len(), &mut st)
+        };
+        self.check("fmi2DeSerializeFMUstate", s).map(|_| SavedState(st))
+    }
+}
+
+impl Drop for Slave<'_> {
+    fn drop(&mut self) {
+        // SAFETY: the instance is live and freed exactly once.
+        unsafe { (self.fmu.functions.free)(self.c) };
+    }
+}
