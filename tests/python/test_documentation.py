@@ -13,6 +13,7 @@ modelDescription.xml (crates/wafer-fmu-tools/src/description/html.rs).
 
 import subprocess
 import sys
+import re
 import zipfile
 from html.parser import HTMLParser
 from pathlib import Path
@@ -169,12 +170,31 @@ def test_pages_are_self_contained(fmus):
             assert href.startswith("#") and href[1:] in page.ids, f"{archive.name}: link {href!r}"
 
 
+# The chapter of the model reference (docs/model.md) that each loop model's page includes.
+CHAPTERS = {
+    "ScanTrajectory": ("3. The scan trajectory: ScanTrajectory", "s-3-the-scan-trajectory-scantrajectory"),
+    "WaferStagePlant": ("2. The plant: WaferStagePlant", "s-2-the-plant-waferstageplant"),
+    "WaferStageController": ("4. The controllers: WaferStageController", "s-4-the-controllers-waferstagecontroller"),
+}
+
+
 @pytest.mark.parametrize("model", MODELS)
 def test_loop_models_document_equations_and_deviations(fmus, model):
     page = parse(page_of(fmus[model]))
-    assert "Equations" in page.headings and "Deviations from the paper" in page.headings, page.headings
-    equations = [t for s, t in page.pres if s == "s-equations"]
-    assert equations, f"{model}: no equation block"
+    title, anchor = CHAPTERS[model]
+    assert title in page.headings and "8. Deviations from the paper" in page.headings, page.headings
+    equations = [t for s, t in page.pres if s == anchor]
+    assert equations, f"{model}: no equation block in its chapter"
+
+
+def test_pages_include_the_model_reference_verbatim(fmus):
+    """Every equation block of a page's chapter is the block of docs/model.md, character for character."""
+    reference = (Path(__file__).resolve().parents[2] / "docs" / "model.md").read_text()
+    blocks = set(re.findall(r"```\n(.*?)```", reference, re.S))
+    for model, (_, anchor) in CHAPTERS.items():
+        page = parse(page_of(fmus[model]))
+        mine = [t for s, t in page.pres if s == anchor]
+        assert mine and all(t in blocks for t in mine), f"{model}: a block differs from docs/model.md"
 
 
 def test_documentation_is_byte_identical_across_exports(wafer_bin, tmp_path):

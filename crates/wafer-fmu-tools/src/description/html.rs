@@ -27,16 +27,57 @@ use std::fmt::Write as _;
 /// Path of the page inside an archive.
 pub const DOCUMENTATION_FILE: &str = "documentation/index.html";
 
-/// The prose of each model: equations and deviations from the paper (Markdown subset).
-pub const PROSE: [(&str, &str); 3] = [
-    ("ScanTrajectory", include_str!("../../../../modelDescription/doc/ScanTrajectory.md")),
-    ("WaferStagePlant", include_str!("../../../../modelDescription/doc/WaferStagePlant.md")),
-    ("WaferStageController", include_str!("../../../../modelDescription/doc/WaferStageController.md")),
+/// The model reference, `docs/model.md`: the one copy of the equations, the semantics and
+/// the deviations from the paper. Each page includes the sections of its model
+/// ([`SECTIONS`]) and the deviations (§8).
+pub const MODEL_REFERENCE: &str = include_str!("../../../../docs/model.md");
+
+/// The sections of [`MODEL_REFERENCE`] on each model's page, by number ("2" is a chapter
+/// with its subsections, "1.4" one subsection); every page also gets §8, the deviations.
+pub const SECTIONS: [(&str, &[&str]); 4] = [
+    ("ScanTrajectory", &["3", "1.4"]),
+    ("WaferStagePlant", &["2", "1.2", "1.4"]),
+    ("WaferStageController", &["4", "5", "1.2", "1.4"]),
+    ("WaferStageTestbed", &["1.1", "1.3", "1.4"]),
 ];
 
-/// The prose of a model, when it has one.
-pub fn prose(model_identifier: &str) -> Option<&'static str> {
-    PROSE.iter().find(|(id, _)| *id == model_identifier).map(|(_, text)| *text)
+/// The number of the deviations chapter of [`MODEL_REFERENCE`].
+const DEVIATIONS: &str = "8";
+
+/// The section `number` of the reference `doc` (from its heading to the next heading of
+/// the same or a higher level), as a chapter: a subsection's heading becomes a chapter
+/// heading. `None` when the reference has no such section.
+pub fn section<'a>(doc: &'a str, number: &str) -> Option<String> {
+    let chapter = !number.contains('.');
+    let (mark, head) = if chapter { ("## ", format!("## {number}. ")) } else { ("### ", format!("### {number} ")) };
+    let start = doc.lines().position(|l| l.starts_with(&head))?;
+    let lines: Vec<&'a str> = doc.lines().collect();
+    let end = lines[start + 1..]
+        .iter()
+        .position(|l| l.starts_with("## ") || (!chapter && l.starts_with(mark)))
+        .map_or(lines.len(), |k| start + 1 + k);
+    let mut text = String::new();
+    for (k, l) in lines[start..end].iter().enumerate() {
+        if k == 0 && !chapter {
+            text.push_str(&l.replacen("### ", "## ", 1));
+        } else {
+            text.push_str(l);
+        }
+        text.push('\n');
+    }
+    Some(text)
+}
+
+/// The prose of a model's page: its sections of the reference, then the deviations.
+pub fn prose(model_identifier: &str) -> Option<String> {
+    let (_, numbers) = SECTIONS.iter().find(|(id, _)| *id == model_identifier)?;
+    let mut text = String::new();
+    for n in numbers.iter().copied().chain([DEVIATIONS]) {
+        // SECTIONS names sections of MODEL_REFERENCE; a test checks that each exists.
+        text.push_str(&section(MODEL_REFERENCE, n).unwrap_or_default());
+        text.push('\n');
+    }
+    Some(text)
 }
 
 const STYLE: &str = "\
@@ -116,7 +157,7 @@ pub fn render_for(
 
     let text = prose(id);
     let mut headings: Vec<Heading> = Vec::new();
-    let prose_html = text.map(|t| markdown(t, &mut headings)).unwrap_or_default();
+    let prose_html = text.map(|t| markdown(&t, &mut headings)).unwrap_or_default();
     let has_inputs = model.variables.iter().any(|v| v.causality == Causality::Input);
     let has_outputs = model.variables.iter().any(|v| v.causality == Causality::Output);
     let mut toc: Vec<(String, String)> = vec![("facts".into(), "Summary".into())];
@@ -395,8 +436,11 @@ pub struct Heading {
     pub title: String,
 }
 
-/// Renders the Markdown subset of `modelDescription/doc/`; `headings` collects the
-/// headings with their (unique) anchors.
+/// Renders the Markdown of [`MODEL_REFERENCE`]: `## ` chapters and `### ` sections,
+/// paragraphs separated by blank lines, fenced blocks (preformatted), `- ` and `N. ` list
+/// items (continuation lines indented), `| a | b |` tables (header, then the `|---|` row),
+/// `> ` quotes, and inline `` `code` `` and `**bold**`; everything else is escaped text.
+/// `headings` collects the headings with their (unique) anchors.
 pub fn markdown(src: &str, headings: &mut Vec<Heading>) -> String {
     let mut out = String::new();
     let lines: Vec<&str> = src.lines().collect();
@@ -422,6 +466,13 @@ pub fn markdown(src: &str, headings: &mut Vec<Heading>) -> String {
             headings.push(Heading { level, id: anchor.clone(), title: h.trim().to_string() });
             let _ = writeln!(out, "<h{level} id=\"{anchor}\">{}</h{level}>", inline(h.trim()));
             i += 1;
+        } else if t.starts_with("> ") || t == ">" {
+            let mut quote: Vec<&str> = Vec::new();
+            while i < lines.len() && lines[i].trim_start().starts_with('>') {
+                quote.push(lines[i].trim_start().trim_start_matches('>').trim());
+                i += 1;
+            }
+            let _ = writeln!(out, "<blockquote><p>{}</p></blockquote>", inline(&quote.join("\n")));
         } else if t.starts_with('|') {
             let mut rows: Vec<Vec<String>> = Vec::new();
             while i < lines.len() && lines[i].trim_start().starts_with('|') {
@@ -451,7 +502,14 @@ pub fn markdown(src: &str, headings: &mut Vec<Heading>) -> String {
             out.push_str("</table>\n");
         } else if let Some(marker) = list_marker(t) {
             let tag = if marker == "- " { "ul" } else { "ol" };
-            let _ = writeln!(out, "<{tag}>");
+            match marker.trim_end_matches(". ").parse::<u32>() {
+                Ok(n) if tag == "ol" && n != 1 => {
+                    let _ = writeln!(out, "<ol start=\"{n}\">");
+                }
+                _ => {
+                    let _ = writeln!(out, "<{tag}>");
+                }
+            }
             let mut item: Option<String> = None;
             while i < lines.len() && !lines[i].trim().is_empty() {
                 let l = lines[i];
@@ -479,6 +537,7 @@ pub fn markdown(src: &str, headings: &mut Vec<Heading>) -> String {
                     || l.starts_with('|')
                     || l.starts_with("## ")
                     || l.starts_with("### ")
+                    || l.starts_with("> ")
                 {
                     break;
                 }
@@ -637,6 +696,26 @@ mod tests {
     }
 
     #[test]
+    fn every_section_named_exists_in_the_reference() {
+        for (id, numbers) in SECTIONS {
+            assert!(ModelMeta::by_identifier(id).is_some(), "{id} is not a model");
+            for n in numbers.iter().copied().chain([DEVIATIONS]) {
+                let text = section(MODEL_REFERENCE, n).unwrap_or_else(|| panic!("{id}: no section {n}"));
+                assert!(text.starts_with(&format!("## {n}")), "{id}: section {n} starts with {text:?}");
+            }
+        }
+        for m in ModelMeta::all() {
+            assert!(prose(m.model_identifier).is_some(), "{} has no sections", m.model_identifier);
+        }
+        // A subsection ends at the next subsection; a chapter runs to the next chapter.
+        let doc = "## 1. A\n\n### 1.1 B\nb\n### 1.2 C\nc\n## 2. D\nd\n### 2.1 E\ne\n## 3. F\n";
+        assert_eq!(section(doc, "1.1").unwrap(), "## 1.1 B\nb\n");
+        assert_eq!(section(doc, "2").unwrap(), "## 2. D\nd\n### 2.1 E\ne\n");
+        assert_eq!(section(doc, "3").unwrap(), "## 3. F\n");
+        assert!(section(doc, "4").is_none() && section(doc, "1.3").is_none());
+    }
+
+    #[test]
     fn equations_and_deviations_of_each_loop_model() {
         for (id, needles) in [
             ("ScanTrajectory", &["T_j = A / J", "6.796 s"][..]),
@@ -648,12 +727,12 @@ mod tests {
         ] {
             let m = ModelMeta::by_identifier(id).unwrap();
             let page = render(m, &BTreeMap::new(), Some(experiment()));
-            assert!(page.contains("<h2 id=\"s-equations\">Equations</h2>"), "{id}");
+            assert!(page.contains("<h2 id=\"s-1-4-communication-points-and-time-grids\">"), "{id}");
             assert!(
-                page.contains("<h2 id=\"s-deviations-from-the-paper\">Deviations from the paper</h2>"),
+                page.contains("<h2 id=\"s-8-deviations-from-the-paper\">8. Deviations from the paper</h2>"),
                 "{id}"
             );
-            assert!(page.contains("<a href=\"#s-deviations-from-the-paper\">"), "{id}: table of contents");
+            assert!(page.contains("<a href=\"#s-8-deviations-from-the-paper\">"), "{id}: table of contents");
             for n in needles {
                 assert!(page.contains(&esc(n)), "{id}: {n:?} missing");
             }
