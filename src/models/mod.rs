@@ -37,6 +37,25 @@ pub static REGISTRY: [Registration; 4] = [
 #[cfg(test)]
 mod tests {
     use super::*;
+    use wafer_core::control::{ann_fsa::AnnFsaParams, fosta::FostaParams, pid::PidParams, smc::SmcParams};
+    use wafer_core::plant::PlantParams;
+    use wafer_core::trajectory::TrajectoryParams;
+
+    /// `wafer-core`'s `Default` parameters (what a real-time target gets without a
+    /// description) are the start values of `modelDescription/*.toml`, field by field.
+    #[test]
+    fn the_cores_defaults_are_the_descriptions_start_values() {
+        assert_eq!(PlantModel::params(&wafer_stage_plant::Vars::default()).unwrap(), PlantParams::default());
+        assert_eq!(
+            TrajectoryModel::params(&scan_trajectory::Vars::default()).unwrap(),
+            TrajectoryParams::default()
+        );
+        let c = wafer_stage_controller::Vars::default();
+        assert_eq!(controller::pid_params(&c), PidParams::default());
+        assert_eq!(controller::smc_params(&c), SmcParams::default());
+        assert_eq!(controller::fosta_params(&c), FostaParams::default());
+        assert_eq!(controller::ann_fsa_params(&c), AnnFsaParams::default());
+    }
 
     #[test]
     fn every_description_is_registered_once_and_every_registration_has_a_description() {
