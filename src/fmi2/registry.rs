@@ -10,7 +10,7 @@ use super::instance::{Component, Instance};
 use super::logger::Logger;
 use super::model::Model;
 use super::resources::StartValues;
-use crate::description::{FmiVersion, ModelMeta, VarStore};
+use crate::description::{FmiVersion, ModelMeta, Start, VarStore};
 
 /// Creates an instance of one model: FMI 2.0 Model Exchange when the flag is set, else
 /// Co-Simulation for the FMI version given.
@@ -23,12 +23,15 @@ pub struct Registration {
     pub meta: fn() -> &'static ModelMeta,
     /// Its instance constructor.
     pub create: Create,
+    /// Checks a set of start values as instantiation and initialization would (each value,
+    /// then the conditions across parameters), returning the model's warnings.
+    pub check: fn(&[(String, Start)]) -> Result<Vec<String>, String>,
 }
 
 impl Registration {
     /// The registration of the model `M`.
     pub const fn of<M: Model>() -> Registration {
-        Registration { meta: <M::Vars as VarStore>::meta, create: create::<M> }
+        Registration { meta: <M::Vars as VarStore>::meta, create: create::<M>, check: check::<M> }
     }
 }
 
@@ -47,6 +50,17 @@ fn create<M: Model>(
         return Ok(Box::new(Instance::<M>::model_exchange(logger, vars)?));
     }
     Ok(Box::new(Instance::<M>::for_version(logger, vars, version)))
+}
+
+/// Applies `values` to the start values of `M` and initializes it at t = 0.
+fn check<M: Model>(values: &[(String, Start)]) -> Result<Vec<String>, String> {
+    let mut vars = M::Vars::default();
+    for (name, value) in values {
+        vars.set_start(name, *value)?;
+    }
+    let mut warnings = Vec::new();
+    M::initialize(&mut vars, 0.0, &mut warnings)?;
+    Ok(warnings)
 }
 
 /// The registered models' descriptions, in the order of the registry.

@@ -49,7 +49,8 @@ const DEVIATIONS: &str = "8";
 /// heading. `None` when the reference has no such section.
 pub fn section<'a>(doc: &'a str, number: &str) -> Option<String> {
     let chapter = !number.contains('.');
-    let (mark, head) = if chapter { ("## ", format!("## {number}. ")) } else { ("### ", format!("### {number} ")) };
+    let (mark, head) =
+        if chapter { ("## ", format!("## {number}. ")) } else { ("### ", format!("### {number} ")) };
     let start = doc.lines().position(|l| l.starts_with(&head))?;
     let lines: Vec<&'a str> = doc.lines().collect();
     let end = lines[start + 1..]
@@ -68,9 +69,13 @@ pub fn section<'a>(doc: &'a str, number: &str) -> Option<String> {
     Some(text)
 }
 
+/// The sections of a model that [`SECTIONS`] does not list: the overview of the models and
+/// the communication points.
+const OVERVIEW: &[&str] = &["1.1", "1.4"];
+
 /// The prose of a model's page: its sections of the reference, then the deviations.
 pub fn prose(model_identifier: &str) -> Option<String> {
-    let (_, numbers) = SECTIONS.iter().find(|(id, _)| *id == model_identifier)?;
+    let numbers = SECTIONS.iter().find(|(id, _)| *id == model_identifier).map_or(OVERVIEW, |(_, n)| *n);
     let mut text = String::new();
     for n in numbers.iter().copied().chain([DEVIATIONS]) {
         // SECTIONS names sections of MODEL_REFERENCE; a test checks that each exists.

@@ -16,11 +16,10 @@
 //! conditions (a scan velocity not reachable within the stroke, a crossover above the
 //! Nyquist frequency, ...) are rejected too, each with a message naming the key.
 
-use crate::description::{ModelMeta, Start, VarStore};
+use crate::description::{ModelMeta, Start};
 use std::collections::BTreeMap;
-use wafer_fmu::fmi2::model::Model;
+use wafer_fmu::fmi2::registry;
 use wafer_fmu::fmi2::resources::check_value;
-use wafer_fmu::models::{ControllerModel, PlantModel, TestbedModel, TrajectoryModel};
 
 /// The sections of a configuration file and the model each configures. The testbed's
 /// `trajectory.*`, `plant.*` and `controller.*` parameters take the values of the
@@ -31,6 +30,15 @@ pub const SECTIONS: [(&str, &str); 4] = [
     ("controller", "WaferStageController"),
     ("testbed", "WaferStageTestbed"),
 ];
+
+/// The model whose section also takes the component sections' values.
+const TESTBED: &str = "WaferStageTestbed";
+
+/// The section of a configuration file that configures `model_identifier` (a model
+/// without a short name is configured by its identifier, `[ModelIdentifier]`).
+pub fn section_of(model_identifier: &str) -> &str {
+    SECTIONS.iter().find(|(_, id)| *id == model_identifier).map_or(model_identifier, |(s, _)| *s)
+}
 
 /// Gain presets of the controller (`docs/model.md` §4.8, item 4).
 pub const PRESETS: [&str; 2] = ["paper", "theorem"];
@@ -48,7 +56,7 @@ impl Config {
     /// testbed: its own section plus the component sections under their prefixes.
     pub fn of(&self, model_identifier: &str) -> BTreeMap<String, Start> {
         let mut out = self.overrides.get(model_identifier).cloned().unwrap_or_default();
-        if model_identifier == "WaferStageTestbed" {
+        if model_identifier == TESTBED {
             for (section, id) in &SECTIONS[..3] {
                 for (k, v) in self.overrides.get(id).into_iter().flatten() {
                     out.insert(format!("{section}.{k}"), *v);
@@ -64,7 +72,13 @@ impl Config {
             toml::from_str(text).map_err(|e| format!("{source}: not valid TOML: {e}"))?;
         let mut cfg = Config::default();
         for (section, value) in &table {
-            let Some(&(_, id)) = SECTIONS.iter().find(|(s, _)| s == section) else {
+            let named = SECTIONS.iter().find(|(s, _)| s == section).map(|(_, id)| *id);
+            let unnamed = || {
+                ModelMeta::by_identifier(section)
+                    .map(|m| m.model_identifier)
+                    .filter(|id| section_of(id) == *id)
+            };
+            let Some(id) = named.or_else(unnamed) else {
                 let names: Vec<&str> = SECTIONS.iter().map(|(s, _)| *s).collect();
                 return Err(format!(
                     "{source}: unknown key or section [{section}]; expected one of [{}]",
@@ -116,24 +130,17 @@ impl Config {
 
     /// Initializes each model with its overrides to catch conditions across parameters.
     fn check_models(&mut self, source: &str) -> Result<(), String> {
-        fn check<M: Model>(cfg: &mut Config, section: &str, source: &str) -> Result<(), String> {
-            let id = M::Vars::meta().model_identifier;
-            let mut vars = M::Vars::default();
-            for (k, v) in cfg.of(id) {
-                vars.set_start(&k, v).map_err(|e| format!("{source}: [{section}] {e}"))?;
+        for model in registry::models() {
+            let id = model.model_identifier;
+            let section = section_of(id);
+            let values: Vec<(String, Start)> = self.of(id).into_iter().collect();
+            let r = registry::by_identifier(id).expect("a registered model");
+            let warnings = (r.check)(&values).map_err(|e| format!("{source}: [{section}] {e}"))?;
+            // The testbed repeats its components' warnings.
+            if id != TESTBED {
+                self.warnings.extend(warnings.into_iter().map(|w| format!("[{section}] {w}")));
             }
-            let mut warnings = Vec::new();
-            M::initialize(&mut vars, 0.0, &mut warnings).map_err(|e| format!("{source}: [{section}] {e}"))?;
-            cfg.warnings.extend(warnings.into_iter().map(|w| format!("[{section}] {w}")));
-            Ok(())
         }
-        check::<TrajectoryModel>(self, "trajectory", source)?;
-        check::<PlantModel>(self, "plant", source)?;
-        check::<ControllerModel>(self, "controller", source)?;
-        let warnings = self.warnings.len();
-        check::<TestbedModel>(self, "testbed", source)?;
-        // The testbed repeats its components' warnings.
-        self.warnings.truncate(warnings);
         Ok(())
     }
 }
