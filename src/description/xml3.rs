@@ -1,16 +1,20 @@
-//! Writes an FMI 3.0 Co-Simulation `modelDescription.xml` from the same metadata as the
-//! FMI 2.0 one ([`super::xml`]).
+//! Writes an FMI 3.0 `modelDescription.xml` from the same metadata as the FMI 2.0 one
+//! ([`super::xml`]): Co-Simulation for every model, and Model Exchange beside it for a
+//! model with continuous states (`ModelMeta::states`).
 //!
 //! What differs from FMI 2.0: `instantiationToken` (the model's GUID) instead of `guid`;
 //! one element per type (`<Float64>`, `<Int32>`, `<Boolean>`, `<Enumeration>`) instead of
 //! `<ScalarVariable>`; `<EnumerationType>` in TypeDefinitions; the independent variable
 //! `time` first; value references unique across all types ([`super::fmi3_vr`]); and
-//! ModelStructure listing `<Output>` and `<InitialUnknown>` by value reference. Every output
-//! is declared without direct feedthrough (`dependencies=""`), as in FMI 2.0. The output is
-//! deterministic.
+//! ModelStructure listing `<Output>`, `<ContinuousStateDerivative>` and `<InitialUnknown>`
+//! by value reference. A state derivative names its state by value reference
+//! (`derivative="..."`); the InitialUnknowns add the states and derivatives computed in
+//! Initialization Mode (FMI 3.0, section 2.4.8); there are no event indicators (time
+//! events only). Every output is declared without direct feedthrough (`dependencies=""`),
+//! as in FMI 2.0. The output is deterministic.
 
 use super::xml::{is_initial_unknown, log_categories_and_experiment, unit_definitions, DefaultExperiment};
-use super::{fmi3_vr, Causality, ModelMeta, Start, VarType};
+use super::{fmi3_vr, Causality, Initial, ModelMeta, Start, VarType};
 use quick_xml::escape::escape;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -37,6 +41,16 @@ pub fn render(
         desc = e(model.description),
         tool = super::GENERATION_TOOL,
     );
+    if !model.states.is_empty() {
+        let _ = writeln!(
+            s,
+            "  <ModelExchange modelIdentifier=\"{}\" needsExecutionTool=\"false\" canBeInstantiatedOnlyOncePerProcess=\"false\" \
+             canGetAndSetFMUState=\"true\" canSerializeFMUState=\"true\" providesDirectionalDerivatives=\"false\" \
+             providesAdjointDerivatives=\"false\" providesPerElementDependencies=\"false\" \
+             needsCompletedIntegratorStep=\"true\" providesEvaluateDiscreteStates=\"false\"/>",
+            model.model_identifier
+        );
+    }
     let _ = writeln!(
         s,
         "  <CoSimulation modelIdentifier=\"{}\" needsExecutionTool=\"false\" canBeInstantiatedOnlyOncePerProcess=\"false\" \
@@ -76,7 +90,7 @@ pub fn render(
         "    <Float64 name=\"time\" valueReference=\"{}\" description=\"{TIME_DESCRIPTION}\" causality=\"independent\" variability=\"continuous\" unit=\"s\"/>",
         fmi3_vr::TIME
     );
-    for v in model.variables {
+    for (i, v) in model.variables.iter().enumerate() {
         let _ = write!(
             s,
             "    <{ty} name=\"{}\" valueReference=\"{}\" description=\"{}\" causality=\"{}\" variability=\"{}\"",
@@ -95,6 +109,9 @@ pub fn render(
         }
         if let Some(u) = v.unit {
             let _ = write!(s, " unit=\"{}\"", e(u));
+        }
+        if let Some(&(state, _)) = model.states.iter().find(|&&(_, d)| d == i) {
+            let _ = write!(s, " derivative=\"{}\"", model.variables[state].fmi3_vr());
         }
         if v.ty != VarType::Boolean {
             let num = |x: f64| -> String {
@@ -120,7 +137,16 @@ pub fn render(
     for v in model.variables.iter().filter(|v| v.causality == Causality::Output) {
         let _ = writeln!(s, "    <Output valueReference=\"{}\" dependencies=\"\"/>", v.fmi3_vr());
     }
-    for v in model.variables.iter().filter(|v| is_initial_unknown(v)) {
+    for &(_, d) in model.states {
+        let _ = writeln!(s, "    <ContinuousStateDerivative valueReference=\"{}\"/>", model.variables[d].fmi3_vr());
+    }
+    // Model Exchange adds the continuous states and their derivatives computed in
+    // Initialization Mode.
+    let state_or_derivative = |i: usize| model.states.iter().any(|&(x, d)| x == i || d == i);
+    for (_, v) in model.variables.iter().enumerate().filter(|&(i, v)| {
+        is_initial_unknown(v)
+            || (state_or_derivative(i) && matches!(v.initial, Some(Initial::Calculated) | Some(Initial::Approx)))
+    }) {
         let _ = writeln!(s, "    <InitialUnknown valueReference=\"{}\"/>", v.fmi3_vr());
     }
     s.push_str("  </ModelStructure>\n</fmiModelDescription>\n");

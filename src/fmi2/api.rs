@@ -123,6 +123,7 @@ pub(crate) fn call_as(
                 other.text(),
                 match other {
                     FmiVersion::V2 => "fmi2Instantiate",
+                    FmiVersion::V3 if component.is_model_exchange() => "fmi3InstantiateModelExchange",
                     FmiVersion::V3 => "fmi3InstantiateCoSimulation",
                 },
                 other.prefix()
@@ -239,7 +240,7 @@ fn create<M: Model>(
         vars.set_start(name, *value)?;
     }
     if model_exchange {
-        return Ok(Box::new(Instance::<M>::model_exchange(logger, vars)?));
+        return Ok(Box::new(Instance::<M>::model_exchange(logger, vars, version)?));
     }
     Ok(Box::new(Instance::<M>::for_version(logger, vars, version)))
 }
@@ -269,18 +270,8 @@ pub(crate) fn start_values(
     }
 }
 
-/// A new instance of the model `meta` serving FMI `version`.
-pub(crate) fn create_instance(
-    meta: &ModelMeta,
-    logger: Logger,
-    start: &StartValues,
-    version: FmiVersion,
-) -> Result<Box<dyn Component>, String> {
-    create_instance_of(meta, logger, start, version, false)
-}
-
-/// A new instance of the model `meta`: FMI 2.0 Model Exchange when `model_exchange`.
-fn create_instance_of(
+/// A new instance of the model `meta` serving FMI `version`: Model Exchange when `me`.
+pub(crate) fn create_instance_of(
     meta: &ModelMeta,
     logger: Logger,
     start: &StartValues,

@@ -59,6 +59,16 @@ pub fn function_name(version: FmiVersion, fmi2: &'static str) -> &'static str {
         "fmi2GetFMUstate" => "fmi3GetFMUState",
         "fmi2SetFMUstate" => "fmi3SetFMUState",
         "fmi2DeSerializeFMUstate" => "fmi3DeserializeFMUState",
+        "fmi2SetTime" => "fmi3SetTime",
+        "fmi2SetContinuousStates" => "fmi3SetContinuousStates",
+        "fmi2GetContinuousStates" => "fmi3GetContinuousStates",
+        "fmi2GetDerivatives" => "fmi3GetContinuousStateDerivatives",
+        "fmi2GetNominalsOfContinuousStates" => "fmi3GetNominalsOfContinuousStates",
+        "fmi2GetEventIndicators" => "fmi3GetEventIndicators",
+        "fmi2EnterEventMode" => "fmi3EnterEventMode",
+        "fmi2NewDiscreteStates" => "fmi3UpdateDiscreteStates",
+        "fmi2EnterContinuousTimeMode" => "fmi3EnterContinuousTimeMode",
+        "fmi2CompletedIntegratorStep" => "fmi3CompletedIntegratorStep",
         other => other,
     }
 }
@@ -123,6 +133,15 @@ pub mod mask {
         EventMode as u8 | ContinuousTimeMode as u8 | Terminated as u8 | Error as u8;
     pub const GET_NOMINALS: u8 =
         Instantiated as u8 | EventMode as u8 | ContinuousTimeMode as u8 | Terminated as u8 | Error as u8;
+
+    /// FMI 3.0 Model Exchange (section 3.2; the Reference FMUs' masks): fmi3EnterEventMode
+    /// leaves Continuous-Time Mode only (Initialization Mode already ends in Event Mode);
+    /// the state, derivative and event-indicator getters also serve Initialization Mode.
+    /// An FMI 3.0 instance is never in Error: a failed call leaves it in Terminated.
+    pub const ENTER_EVENT_MODE3: u8 = ContinuousTimeMode as u8;
+    pub const GET_CONTINUOUS3: u8 =
+        InitializationMode as u8 | EventMode as u8 | ContinuousTimeMode as u8 | Terminated as u8;
+    pub const GET_NOMINALS3: u8 = GET_CONTINUOUS3;
 
     /// Functions of modes this FMU never enters (Event Mode, Configuration Mode, ...).
     pub const NEVER: u8 = 0;
@@ -212,7 +231,9 @@ pub trait Component {
     /// state (fmi3GetNumberOfVariableDependencies).
     fn dependencies(&self, function: &str, vr: u32) -> Result<usize, Refusal>;
     fn do_step(&mut self, t: f64, h: f64) -> CallResult;
-    /// Model Exchange (FMI 2.0 only): the number of continuous states.
+    /// Whether the instance was instantiated for Model Exchange.
+    fn is_model_exchange(&self) -> bool;
+    /// Model Exchange: the number of continuous states.
     fn number_of_states(&self) -> usize;
     fn set_time(&mut self, t: f64) -> CallResult;
     fn set_continuous_states(&mut self, x: &[f64]) -> CallResult;
@@ -236,7 +257,7 @@ pub trait Component {
 pub struct Instance<M: Model> {
     logger: Logger,
     version: FmiVersion,
-    /// Instantiated for Model Exchange (FMI 2.0 fmi2ModelExchange).
+    /// Instantiated for Model Exchange (fmi2ModelExchange, fmi3InstantiateModelExchange).
     model_exchange: bool,
     /// Start values (the description's, overridden by the archive's resources): what
     /// `fmi2Reset` returns to.
@@ -263,19 +284,24 @@ impl<M: Model> Instance<M> {
         Instance { logger, version, model_exchange: false, start_vars, s }
     }
 
-    /// An FMI 2.0 Model Exchange instance (the model's description declares its states).
-    pub fn model_exchange(logger: Logger, start_vars: M::Vars) -> Result<Self, String> {
+    /// A Model Exchange instance serving the FMI `version` (the model's description
+    /// declares its states).
+    pub fn model_exchange(logger: Logger, start_vars: M::Vars, version: FmiVersion) -> Result<Self, String> {
         let meta = Self::meta_of();
         if meta.states.is_empty() {
             return Err(format!(
-                "{} supports only Co-Simulation (fmi2CoSimulation = 1), not Model Exchange",
-                meta.model_identifier
+                "{} supports only Co-Simulation ({}), not Model Exchange: it has no continuous states",
+                meta.model_identifier,
+                match version {
+                    FmiVersion::V2 => "fmi2CoSimulation = 1",
+                    FmiVersion::V3 => "fmi3InstantiateCoSimulation",
+                }
             ));
         }
         if meta.states.len() > MAX_STATES {
             return Err(format!("{} has more than {MAX_STATES} continuous states", meta.model_identifier));
         }
-        let mut i = Self::for_version(logger, start_vars, FmiVersion::V2);
+        let mut i = Self::for_version(logger, start_vars, version);
         i.model_exchange = true;
         Ok(i)
     }
@@ -286,20 +312,34 @@ impl<M: Model> Instance<M> {
         matches!(self.s.fsm, FsmState::StepComplete | FsmState::EventMode | FsmState::ContinuousTimeMode)
     }
 
+    /// Refuses a Model Exchange function on a Co-Simulation instance.
+    fn check_model_exchange(&self, function: &str) -> Result<(), Refusal> {
+        if self.model_exchange {
+            return Ok(());
+        }
+        Err(Refusal::error(format!(
+            "{function}: this instance was instantiated for Co-Simulation; Model Exchange functions need {}",
+            match self.version {
+                FmiVersion::V2 => "fmi2Instantiate with fmi2ModelExchange",
+                FmiVersion::V3 => "fmi3InstantiateModelExchange",
+            }
+        )))
+    }
+
     /// The model of a Model Exchange instance after initialization.
     fn me_model(&mut self, function: &str) -> Result<(&mut M, &mut M::Vars), Refusal> {
-        if !self.model_exchange {
-            return Err(Refusal::error(format!(
-                "{function}: this instance was instantiated for Co-Simulation; Model Exchange functions need fmi2Instantiate with fmi2ModelExchange"
-            )));
-        }
+        self.check_model_exchange(function)?;
         match self.s.model.as_mut() {
             Some(m) => Ok((m, &mut self.s.vars)),
             None => Err(Refusal::error(format!("{function}: the model is not initialized"))),
         }
     }
 
-    fn check_count(&self, function: &str, what: &str, n: usize) -> Result<(), Refusal> {
+    fn check_count(&self, function: &str, n: usize) -> Result<(), Refusal> {
+        let what = match self.version {
+            FmiVersion::V2 => "nx",
+            FmiVersion::V3 => "nContinuousStates",
+        };
         let expected = Self::meta_of().states.len();
         if n != expected {
             return Err(Refusal::error(format!(
@@ -575,7 +615,7 @@ impl<M: Model> Instance<M> {
                 Fmi3Ref::Var(v) => v,
                 Fmi3Ref::Time => {
                     return Err(Refusal::error(format!(
-                        "{function}: value reference {r} is time, the independent variable; it cannot be set (fmi3EnterInitializationMode and fmi3DoStep advance it)"
+                        "{function}: value reference {r} is time, the independent variable; it cannot be set (fmi3EnterInitializationMode, fmi3DoStep and fmi3SetTime advance it)"
                     )))
                 }
             };
@@ -996,12 +1036,16 @@ impl<M: Model> Component for Instance<M> {
         }
     }
 
+    fn is_model_exchange(&self) -> bool {
+        self.model_exchange
+    }
+
     fn number_of_states(&self) -> usize {
         Self::meta_of().states.len()
     }
 
     fn set_time(&mut self, t: f64) -> CallResult {
-        let f = "fmi2SetTime";
+        let f = self.n("fmi2SetTime");
         self.me_model(f)?;
         if !t.is_finite() {
             return Err(Refusal::error(format!("{f}: time = {t}; expected a finite number")));
@@ -1019,9 +1063,9 @@ impl<M: Model> Component for Instance<M> {
     }
 
     fn set_continuous_states(&mut self, x: &[f64]) -> CallResult {
-        let f = "fmi2SetContinuousStates";
+        let f = self.n("fmi2SetContinuousStates");
         self.me_model(f)?;
-        self.check_count(f, "nx", x.len())?;
+        self.check_count(f, x.len())?;
         let meta = Self::meta_of();
         for (&xi, &(state, _)) in x.iter().zip(meta.states) {
             if !xi.is_finite() {
@@ -1051,8 +1095,9 @@ impl<M: Model> Component for Instance<M> {
     }
 
     fn get_continuous_states(&mut self, x: &mut [f64]) -> CallResult {
-        let f = "fmi2GetContinuousStates";
-        self.check_count(f, "nx", x.len())?;
+        let f = self.n("fmi2GetContinuousStates");
+        self.check_model_exchange(f)?;
+        self.check_count(f, x.len())?;
         if self.s.fsm == FsmState::InitializationMode {
             self.refresh(f)?;
         }
@@ -1062,8 +1107,13 @@ impl<M: Model> Component for Instance<M> {
     }
 
     fn get_derivatives(&mut self, dx: &mut [f64]) -> CallResult {
-        let f = "fmi2GetDerivatives";
-        self.check_count(f, "nx", dx.len())?;
+        let f = self.n("fmi2GetDerivatives");
+        self.check_model_exchange(f)?;
+        self.check_count(f, dx.len())?;
+        // FMI 3.0 also asks for the derivatives in Initialization Mode.
+        if self.s.fsm == FsmState::InitializationMode {
+            self.refresh(f)?;
+        }
         let (model, vars) = self.me_model(f)?;
         let mut out = [0.0; MAX_STATES];
         let out = &mut out[..dx.len()];
@@ -1082,13 +1132,12 @@ impl<M: Model> Component for Instance<M> {
     }
 
     fn get_nominals(&mut self, nominals: &mut [f64]) -> CallResult {
-        let f = "fmi2GetNominalsOfContinuousStates";
-        if !self.model_exchange {
-            return Err(Refusal::error(format!(
-                "{f}: this instance was instantiated for Co-Simulation; Model Exchange functions need fmi2Instantiate with fmi2ModelExchange"
-            )));
+        let f = self.n("fmi2GetNominalsOfContinuousStates");
+        self.check_model_exchange(f)?;
+        if self.s.fsm == FsmState::InitializationMode {
+            self.refresh(f)?;
         }
-        self.check_count(f, "nx", nominals.len())?;
+        self.check_count(f, nominals.len())?;
         match &self.s.model {
             Some(m) => m.nominals(nominals),
             None => nominals.iter_mut().for_each(|n| *n = 1.0),
@@ -1097,15 +1146,15 @@ impl<M: Model> Component for Instance<M> {
     }
 
     fn get_event_indicators(&mut self, n: usize) -> CallResult {
-        let f = "fmi2GetEventIndicators";
-        if !self.model_exchange {
-            return Err(Refusal::error(format!(
-                "{f}: this instance was instantiated for Co-Simulation; Model Exchange functions need fmi2Instantiate with fmi2ModelExchange"
-            )));
-        }
+        let f = self.n("fmi2GetEventIndicators");
+        self.check_model_exchange(f)?;
         if n != 0 {
+            let (what, declared) = match self.version {
+                FmiVersion::V2 => ("ni", "numberOfEventIndicators=\"0\""),
+                FmiVersion::V3 => ("nEventIndicators", "no <EventIndicator> in the ModelStructure"),
+            };
             return Err(Refusal::error(format!(
-                "{f}: ni = {n}; {} has no event indicators (numberOfEventIndicators=\"0\": time events only)",
+                "{f}: {what} = {n}; {} has no event indicators ({declared}: time events only); expected 0",
                 Self::meta_of().model_identifier
             )));
         }
@@ -1113,13 +1162,13 @@ impl<M: Model> Component for Instance<M> {
     }
 
     fn enter_event_mode(&mut self) -> CallResult {
-        self.me_model("fmi2EnterEventMode")?;
+        self.me_model(self.n("fmi2EnterEventMode"))?;
         self.s.fsm = FsmState::EventMode;
         Ok(false)
     }
 
     fn new_discrete_states(&mut self) -> Result<Option<f64>, Refusal> {
-        let f = "fmi2NewDiscreteStates";
+        let f = self.n("fmi2NewDiscreteStates");
         let (model, vars) = self.me_model(f)?;
         let before = vars.clone();
         model.update_discrete(vars).map_err(|e| Refusal::error(format!("{f}: {e}")))?;
@@ -1136,13 +1185,13 @@ impl<M: Model> Component for Instance<M> {
     }
 
     fn enter_continuous_time_mode(&mut self) -> CallResult {
-        self.me_model("fmi2EnterContinuousTimeMode")?;
+        self.me_model(self.n("fmi2EnterContinuousTimeMode"))?;
         self.s.fsm = FsmState::ContinuousTimeMode;
         Ok(false)
     }
 
     fn completed_integrator_step(&mut self) -> CallResult {
-        self.me_model("fmi2CompletedIntegratorStep")?;
+        self.me_model(self.n("fmi2CompletedIntegratorStep"))?;
         Ok(false)
     }
 

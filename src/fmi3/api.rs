@@ -7,18 +7,21 @@
 //! the instance is in Terminated (FMI 3.0, section 2.3.1; fmi3Reset or fmi3SetFMUState
 //! recover it). Output arguments are written only when the call succeeds.
 //!
-//! Implemented: Co-Simulation without Event Mode, the Float64, Int32, Int64 (the
+//! Implemented here: Co-Simulation without Event Mode, the Float64, Int32, Int64 (the
 //! Enumerations), Boolean and String accessors, variable dependencies and FMU states.
-//! Refused with fmi3Error and a message: Model Exchange and Scheduled Execution, the
-//! types the models do not have, Event and Configuration Mode, clocks, derivatives.
+//! Model Exchange (for the models with continuous states) is in
+//! [`super::model_exchange`]. Refused with fmi3Error and a message: Scheduled Execution,
+//! the types the models do not have, Event Mode in Co-Simulation, Configuration Mode,
+//! clocks, directional, adjoint and output derivatives.
 
 #![allow(non_snake_case, clippy::missing_safety_doc, clippy::too_many_arguments)]
 
 use super::types::*;
 use crate::description::{FmiVersion, ModelMeta};
 use crate::fmi2::api::{
-    c_str, call_as, create_instance, fmu_state, null, register, slice, slice_mut, start_values, unregister,
+    c_str, call_as, create_instance_of, fmu_state, null, register, slice, slice_mut, start_values, unregister,
 };
+use crate::fmi2::resources::StartValues;
 use crate::fmi2::instance::{mask, CallResult, Component, Refusal};
 use crate::fmi2::logger::{Category, Logger};
 use crate::fmi2::types::fmi2Status;
@@ -41,7 +44,7 @@ fn status(s: fmi2Status) -> fmi3Status {
 }
 
 /// The boundary of every function that takes an instance.
-fn call(
+pub(super) fn call(
     c: fmi3Instance,
     function: &'static str,
     allowed: u8,
@@ -51,13 +54,11 @@ fn call(
 }
 
 /// A function that is never allowed for this FMU: refused with `why`.
-fn refuse(c: fmi3Instance, function: &'static str, why: &str) -> fmi3Status {
+pub(super) fn refuse(c: fmi3Instance, function: &'static str, why: &str) -> fmi3Status {
     call(c, function, mask::ANY, |_| Err(Refusal::error(format!("{function}: {why}"))))
 }
 
-const MODEL_EXCHANGE: &str =
-    "a Model Exchange function; this FMU provides Co-Simulation only (fmi3InstantiateCoSimulation)";
-const NO_EVENT_MODE: &str = "this FMU has no Event Mode (hasEventMode=\"false\"): fmi3ExitInitializationMode enters Step Mode and fmi3DoStep never needs event handling";
+pub(super) const NO_EVENT_MODE: &str = "this FMU has no Event Mode (hasEventMode=\"false\"): fmi3ExitInitializationMode enters Step Mode and fmi3DoStep never needs event handling";
 const NO_CLOCKS: &str = "this FMU has no clocks";
 
 /// The value array of a scalar accessor: `nValues` must equal `nValueReferences` (every
@@ -103,7 +104,7 @@ pub unsafe extern "C" fn fmi3SetDebugLogging(
 
 // ---------------------------------------------------------------- instantiation
 
-fn logger_for(
+pub(super) fn logger_for(
     name: fmi3String,
     env: fmi3InstanceEnvironment,
     log: fmi3LogMessageCallback,
@@ -125,29 +126,91 @@ struct CoSimulationArgs {
     log: fmi3LogMessageCallback,
 }
 
-fn instantiate(a: &CoSimulationArgs) -> Option<Box<dyn Component>> {
-    let logger = logger_for(a.name, a.env, a.log, a.logging_on);
-    let fail = |msg: String| {
-        logger.log(Category::Error, &format!("fmi3InstantiateCoSimulation: {msg}"));
-        None
-    };
-    let name = match unsafe { c_str(a.name, "instanceName") } {
+/// The instance name and the model named by the instantiation token, checked for
+/// `function` (one of the fmi3Instantiate functions).
+pub(super) fn model_of<'a>(
+    name: fmi3String,
+    token: fmi3String,
+) -> Result<(&'a str, &'static ModelMeta), String> {
+    let name = match unsafe { c_str(name, "instanceName") } {
         Ok(Some(n)) if !n.is_empty() => n,
-        Ok(_) => return fail("instanceName is NULL or empty; expected a non-empty name".into()),
-        Err(e) => return fail(e),
+        Ok(_) => return Err("instanceName is NULL or empty; expected a non-empty name".into()),
+        Err(e) => return Err(e),
     };
-    let token = match unsafe { c_str(a.token, "instantiationToken") } {
+    let token = match unsafe { c_str(token, "instantiationToken") } {
         Ok(Some(g)) => g,
-        Ok(None) => return fail("instantiationToken is NULL".into()),
-        Err(e) => return fail(e),
+        Ok(None) => return Err("instantiationToken is NULL".into()),
+        Err(e) => return Err(e),
     };
     let Some(meta) = ModelMeta::by_guid(token) else {
         let known: Vec<String> =
             ModelMeta::all().iter().map(|m| format!("{} {}", m.model_identifier, m.guid)).collect();
-        return fail(format!(
+        return Err(format!(
             "instantiationToken {token} is not one of this binary's models ({})",
             known.join("; ")
         ));
+    };
+    Ok((name, meta))
+}
+
+/// The start values of `meta` in the resource folder `resource_path` (an absolute path in
+/// FMI 3.0; NULL or empty: the compiled start values).
+pub(super) fn start_values_at(
+    meta: &ModelMeta,
+    resource_path: fmi3String,
+    logger: &Logger,
+) -> Result<StartValues, String> {
+    let dir = match unsafe { c_str(resource_path, "resourcePath") } {
+        Ok(None) | Ok(Some("")) => None,
+        Ok(Some(p)) => {
+            let dir = PathBuf::from(p);
+            if !dir.is_absolute() {
+                return Err(format!(
+                    "resourcePath {p:?} is not an absolute path; FMI 3.0 passes the absolute path of the resources folder (not a URI)"
+                ));
+            }
+            Some(dir)
+        }
+        Err(e) => return Err(e),
+    };
+    start_values(meta, dir.as_deref(), logger)
+}
+
+/// Creates the instance of `meta` for `function` (Model Exchange when `me`), logging a
+/// failure through a fresh logger (the instance's logger moved into the failed instance).
+pub(super) fn create(
+    function: &str,
+    meta: &'static ModelMeta,
+    logger: Logger,
+    start: &StartValues,
+    me: bool,
+    (name, env, log): (&str, fmi3InstanceEnvironment, fmi3LogMessageCallback),
+) -> Option<Box<dyn Component>> {
+    let id = meta.model_identifier;
+    match create_instance_of(meta, logger, start, V3, me) {
+        Ok(c) => {
+            let interface = if me { "Model Exchange" } else { "Co-Simulation" };
+            c.logger().log(Category::Events, &format!("instantiated {id} (FMI 3.0 {interface})"));
+            Some(c)
+        }
+        Err(e) => {
+            let l = Logger::new_fmi3(log, env, CString::new(name).unwrap_or_default(), true);
+            l.log(Category::Error, &format!("{function}: {e}"));
+            None
+        }
+    }
+}
+
+fn instantiate(a: &CoSimulationArgs) -> Option<Box<dyn Component>> {
+    let f = "fmi3InstantiateCoSimulation";
+    let logger = logger_for(a.name, a.env, a.log, a.logging_on);
+    let fail = |msg: String| {
+        logger.log(Category::Error, &format!("{f}: {msg}"));
+        None
+    };
+    let (name, meta) = match model_of(a.name, a.token) {
+        Ok(m) => m,
+        Err(e) => return fail(e),
     };
     if a.event_mode_used {
         return fail(
@@ -167,36 +230,11 @@ fn instantiate(a: &CoSimulationArgs) -> Option<Box<dyn Component>> {
             a.required_intermediate
         ));
     }
-    let dir = match unsafe { c_str(a.resource_path, "resourcePath") } {
-        Ok(None) | Ok(Some("")) => None,
-        Ok(Some(p)) => {
-            let dir = PathBuf::from(p);
-            if !dir.is_absolute() {
-                return fail(format!(
-                    "resourcePath {p:?} is not an absolute path; FMI 3.0 passes the absolute path of the resources folder (not a URI)"
-                ));
-            }
-            Some(dir)
-        }
-        Err(e) => return fail(e),
-    };
-    let start = match start_values(meta, dir.as_deref(), &logger) {
+    let start = match start_values_at(meta, a.resource_path, &logger) {
         Ok(s) => s,
         Err(e) => return fail(e),
     };
-    let id = meta.model_identifier;
-    match create_instance(meta, logger, &start, V3) {
-        Ok(c) => {
-            c.logger().log(Category::Events, &format!("instantiated {id} (FMI 3.0 Co-Simulation)"));
-            Some(c)
-        }
-        Err(e) => {
-            // The logger moved into the failed instance; report through a fresh one.
-            let l = Logger::new_fmi3(a.log, a.env, CString::new(name).unwrap_or_default(), true);
-            l.log(Category::Error, &format!("fmi3InstantiateCoSimulation: {e}"));
-            None
-        }
-    }
+    create(f, meta, logger, &start, false, (name, a.env, a.log))
 }
 
 #[no_mangle]
@@ -245,25 +283,6 @@ fn refuse_instantiation(
         );
     }));
     ptr::null_mut()
-}
-
-#[no_mangle]
-pub unsafe extern "C" fn fmi3InstantiateModelExchange(
-    instanceName: fmi3String,
-    _instantiationToken: fmi3String,
-    _resourcePath: fmi3String,
-    _visible: fmi3Boolean,
-    _loggingOn: fmi3Boolean,
-    instanceEnvironment: fmi3InstanceEnvironment,
-    logMessage: fmi3LogMessageCallback,
-) -> fmi3Instance {
-    refuse_instantiation(
-        "fmi3InstantiateModelExchange",
-        instanceName,
-        instanceEnvironment,
-        logMessage,
-        "ModelExchange",
-    )
 }
 
 #[no_mangle]
@@ -318,11 +337,6 @@ pub extern "C" fn fmi3EnterInitializationMode(
 #[no_mangle]
 pub extern "C" fn fmi3ExitInitializationMode(c: fmi3Instance) -> fmi3Status {
     call(c, "fmi3ExitInitializationMode", mask::EXIT_INIT, |i| i.exit_initialization_mode())
-}
-
-#[no_mangle]
-pub extern "C" fn fmi3EnterEventMode(c: fmi3Instance) -> fmi3Status {
-    refuse(c, "fmi3EnterEventMode", NO_EVENT_MODE)
 }
 
 #[no_mangle]
@@ -895,126 +909,29 @@ pub extern "C" fn fmi3EvaluateDiscreteStates(c: fmi3Instance) -> fmi3Status {
     refuse(
         c,
         "fmi3EvaluateDiscreteStates",
-        "not provided (providesEvaluateDiscreteStates=\"false\"); this FMU has no Event Mode",
+        "not provided (providesEvaluateDiscreteStates=\"false\")",
     )
-}
-
-#[no_mangle]
-pub unsafe extern "C" fn fmi3UpdateDiscreteStates(
-    c: fmi3Instance,
-    discreteStatesNeedUpdate: *mut fmi3Boolean,
-    terminateSimulation: *mut fmi3Boolean,
-    nominalsOfContinuousStatesChanged: *mut fmi3Boolean,
-    valuesOfContinuousStatesChanged: *mut fmi3Boolean,
-    nextEventTimeDefined: *mut fmi3Boolean,
-    nextEventTime: *mut fmi3Float64,
-) -> fmi3Status {
-    call(c, "fmi3UpdateDiscreteStates", mask::ANY, |_| {
-        let f = "fmi3UpdateDiscreteStates";
-        for (p, what) in [
-            (discreteStatesNeedUpdate as *const u8, "discreteStatesNeedUpdate"),
-            (terminateSimulation as *const u8, "terminateSimulation"),
-            (nominalsOfContinuousStatesChanged as *const u8, "nominalsOfContinuousStatesChanged"),
-            (valuesOfContinuousStatesChanged as *const u8, "valuesOfContinuousStatesChanged"),
-            (nextEventTimeDefined as *const u8, "nextEventTimeDefined"),
-            (nextEventTime as *const u8, "nextEventTime"),
-        ] {
-            if p.is_null() {
-                return Err(null(f, what));
-            }
-        }
-        Err(Refusal::error(format!("{f}: {NO_EVENT_MODE}")))
-    })
-}
-
-// ---------------------------------------------------------------- Model Exchange (refused)
-
-#[no_mangle]
-pub extern "C" fn fmi3EnterContinuousTimeMode(c: fmi3Instance) -> fmi3Status {
-    refuse(c, "fmi3EnterContinuousTimeMode", MODEL_EXCHANGE)
-}
-
-#[no_mangle]
-pub unsafe extern "C" fn fmi3CompletedIntegratorStep(
-    c: fmi3Instance,
-    _noSetFMUStatePriorToCurrentPoint: fmi3Boolean,
-    _enterEventMode: *mut fmi3Boolean,
-    _terminateSimulation: *mut fmi3Boolean,
-) -> fmi3Status {
-    refuse(c, "fmi3CompletedIntegratorStep", MODEL_EXCHANGE)
-}
-
-#[no_mangle]
-pub extern "C" fn fmi3SetTime(c: fmi3Instance, _time: fmi3Float64) -> fmi3Status {
-    refuse(c, "fmi3SetTime", MODEL_EXCHANGE)
-}
-
-#[no_mangle]
-pub unsafe extern "C" fn fmi3SetContinuousStates(
-    c: fmi3Instance,
-    _continuousStates: *const fmi3Float64,
-    _nContinuousStates: usize,
-) -> fmi3Status {
-    refuse(c, "fmi3SetContinuousStates", MODEL_EXCHANGE)
-}
-
-#[no_mangle]
-pub unsafe extern "C" fn fmi3GetContinuousStateDerivatives(
-    c: fmi3Instance,
-    _derivatives: *mut fmi3Float64,
-    _nContinuousStates: usize,
-) -> fmi3Status {
-    refuse(c, "fmi3GetContinuousStateDerivatives", MODEL_EXCHANGE)
-}
-
-#[no_mangle]
-pub unsafe extern "C" fn fmi3GetEventIndicators(
-    c: fmi3Instance,
-    _eventIndicators: *mut fmi3Float64,
-    _nEventIndicators: usize,
-) -> fmi3Status {
-    refuse(c, "fmi3GetEventIndicators", MODEL_EXCHANGE)
-}
-
-#[no_mangle]
-pub unsafe extern "C" fn fmi3GetContinuousStates(
-    c: fmi3Instance,
-    _continuousStates: *mut fmi3Float64,
-    _nContinuousStates: usize,
-) -> fmi3Status {
-    refuse(c, "fmi3GetContinuousStates", MODEL_EXCHANGE)
-}
-
-#[no_mangle]
-pub unsafe extern "C" fn fmi3GetNominalsOfContinuousStates(
-    c: fmi3Instance,
-    _nominals: *mut fmi3Float64,
-    _nContinuousStates: usize,
-) -> fmi3Status {
-    refuse(c, "fmi3GetNominalsOfContinuousStates", MODEL_EXCHANGE)
-}
-
-#[no_mangle]
-pub unsafe extern "C" fn fmi3GetNumberOfEventIndicators(
-    c: fmi3Instance,
-    _nEventIndicators: *mut usize,
-) -> fmi3Status {
-    refuse(c, "fmi3GetNumberOfEventIndicators", MODEL_EXCHANGE)
-}
-
-#[no_mangle]
-pub unsafe extern "C" fn fmi3GetNumberOfContinuousStates(
-    c: fmi3Instance,
-    _nContinuousStates: *mut usize,
-) -> fmi3Status {
-    refuse(c, "fmi3GetNumberOfContinuousStates", MODEL_EXCHANGE)
 }
 
 // ---------------------------------------------------------------- Co-Simulation
 
+/// Refuses a Co-Simulation function on a Model Exchange instance.
+fn co_simulation_only(i: &dyn Component, function: &str) -> Result<(), Refusal> {
+    if i.is_model_exchange() {
+        return Err(Refusal::error(format!(
+            "{function}: a Co-Simulation function; this instance was instantiated for Model Exchange (fmi3InstantiateModelExchange)"
+        )));
+    }
+    Ok(())
+}
+
 #[no_mangle]
 pub extern "C" fn fmi3EnterStepMode(c: fmi3Instance) -> fmi3Status {
-    refuse(c, "fmi3EnterStepMode", NO_EVENT_MODE)
+    call(c, "fmi3EnterStepMode", mask::ANY, |i| {
+        let f = "fmi3EnterStepMode";
+        co_simulation_only(i, f)?;
+        Err(Refusal::error(format!("{f}: {NO_EVENT_MODE}")))
+    })
 }
 
 #[no_mangle]
@@ -1028,8 +945,10 @@ pub unsafe extern "C" fn fmi3DoStep(
     earlyReturn: *mut fmi3Boolean,
     lastSuccessfulTime: *mut fmi3Float64,
 ) -> fmi3Status {
-    call(c, "fmi3DoStep", mask::DO_STEP, |i| {
+    call(c, "fmi3DoStep", mask::ANY, |i| {
         let f = "fmi3DoStep";
+        co_simulation_only(i, f)?;
+        i.check_state(f, mask::DO_STEP)?;
         for (p, what) in [
             (eventHandlingNeeded as *const u8, "eventHandlingNeeded"),
             (terminateSimulation as *const u8, "terminateSimulation"),

@@ -1,5 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <fmiModelDescription fmiVersion="3.0" modelName="WaferStagePlant" instantiationToken="{b8fee915-3550-52b4-90c8-54e8cdb774ac}" description="PMLSM wafer stage: M p&apos;&apos; = Ke sat(i) - Kv p&apos; - Fc tanh(p&apos;/v_c) - F_ripple - F_cable + M d_ext(t) + F_ext, with a quantised, seeded noisy position sensor; Dormand-Prince 5(4) with error control (or fixed-step RK4) inside each communication step, landing on it exactly" generationTool="wafer-fmu 0.1.0 (revision REVISION)" variableNamingConvention="flat">
+  <ModelExchange modelIdentifier="WaferStagePlant" needsExecutionTool="false" canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false" needsCompletedIntegratorStep="true" providesEvaluateDiscreteStates="false"/>
   <CoSimulation modelIdentifier="WaferStagePlant" needsExecutionTool="false" canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false" canHandleVariableCommunicationStepSize="true" maxOutputDerivativeOrder="0" providesIntermediateUpdate="false" mightReturnEarlyFromDoStep="false" canReturnEarlyAfterIntermediateUpdate="false" hasEventMode="false" providesEvaluateDiscreteStates="false"/>
   <UnitDefinitions>
     <Unit name="A"><BaseUnit A="1"/></Unit>
@@ -33,7 +34,7 @@
     <Float64 name="external_force" valueReference="1001" description="Additional external force F_ext on the stage" causality="input" variability="continuous" unit="N" start="0.0"/>
     <Float64 name="position_measured" valueReference="1002" description="Interferometer reading y = quantize(p + n, q), n ~ N(0, sensor_noise^2) drawn per sensor sample from noise_seed" causality="output" variability="discrete" initial="calculated" unit="m"/>
     <Float64 name="position" valueReference="1003" description="True stage position p" causality="output" variability="continuous" initial="calculated" unit="m"/>
-    <Float64 name="velocity" valueReference="1004" description="True stage velocity p&apos;" causality="output" variability="continuous" initial="calculated" unit="m/s"/>
+    <Float64 name="velocity" valueReference="1004" description="True stage velocity p&apos;" causality="output" variability="continuous" initial="calculated" unit="m/s" derivative="1003"/>
     <Float64 name="applied_current" valueReference="1005" description="Current after amplifier saturation, clamp(i, -current_limit, current_limit)" causality="output" variability="continuous" initial="calculated" unit="A"/>
     <Float64 name="mass" valueReference="1006" description="Moving mass M" causality="parameter" variability="fixed" unit="kg" min="0.001" max="10000.0" start="10.0"/>
     <Float64 name="force_constant" valueReference="1007" description="True force constant Ke (= B_bar (1 + delta_B) M with delta_B = -0.15)" causality="parameter" variability="fixed" unit="N/A" min="1e-6" max="1000000.0" start="33.2554"/>
@@ -57,16 +58,19 @@
     <Float64 name="integrator_tolerance" valueReference="1023" description="DOPRI5: a step is accepted when its embedded error estimate max(|dp|, |dv| * 1 s) is at most this (ignored by RK4)" causality="parameter" variability="fixed" unit="m" min="1e-18" max="1.0" start="1e-13"/>
     <Float64 name="initial_position" valueReference="1024" description="Position p at the start time" causality="parameter" variability="fixed" unit="m" min="-10.0" max="10.0" start="0.0"/>
     <Float64 name="initial_velocity" valueReference="1025" description="Velocity p&apos; at the start time" causality="parameter" variability="fixed" unit="m/s" min="-100.0" max="100.0" start="0.0"/>
-    <Float64 name="acceleration" valueReference="1026" description="Stage acceleration p&apos;&apos; with the current inputs: the derivative of velocity (Model Exchange)" causality="local" variability="continuous" initial="calculated" unit="m/s2"/>
+    <Float64 name="acceleration" valueReference="1026" description="Stage acceleration p&apos;&apos; with the current inputs: the derivative of velocity (Model Exchange)" causality="local" variability="continuous" initial="calculated" unit="m/s2" derivative="1004"/>
   </ModelVariables>
   <ModelStructure>
     <Output valueReference="1002" dependencies=""/>
     <Output valueReference="1003" dependencies=""/>
     <Output valueReference="1004" dependencies=""/>
     <Output valueReference="1005" dependencies=""/>
+    <ContinuousStateDerivative valueReference="1004"/>
+    <ContinuousStateDerivative valueReference="1026"/>
     <InitialUnknown valueReference="1002"/>
     <InitialUnknown valueReference="1003"/>
     <InitialUnknown valueReference="1004"/>
     <InitialUnknown valueReference="1005"/>
+    <InitialUnknown valueReference="1026"/>
   </ModelStructure>
 </fmiModelDescription>
