@@ -1,12 +1,16 @@
-"""WaferStagePlant through its FMI 2.0 Model Exchange interface: fmpy's CVode on the
-derivatives agrees with the co-simulation's own integrator, and the sensor's samples are
-time events."""
+"""WaferStagePlant through its Model Exchange interfaces, FMI 2.0 and FMI 3.0: fmpy's
+validator finds no problem, fmpy's CVode on the derivatives agrees with the co-simulation's
+own integrator, and the sensor's samples are time events."""
 
 import fmpy
 from fmpy.validation import validate_fmu
 import numpy as np
+import pytest
 
 START = {"sensor_noise": 0.0, "sensor_resolution": 0.0}
+# The largest deviation of CVode (relative tolerance 1e-10) from the co-simulation over
+# one second, in m.
+TOLERANCE = 1e-8
 
 
 def _input():
@@ -16,15 +20,28 @@ def _input():
     )
 
 
-def test_validate_model_exchange(fmus):
-    assert validate_fmu(str(fmus["WaferStagePlant"])) == []
-    md = fmpy.read_model_description(str(fmus["WaferStagePlant"]))
+@pytest.fixture(params=["2.0", "3.0"])
+def plant(request, fmus, fmus3):
+    return str((fmus if request.param == "2.0" else fmus3)["WaferStagePlant"]), request.param
+
+
+def test_validate_model_exchange(plant):
+    path, version = plant
+    assert validate_fmu(path) == []
+    md = fmpy.read_model_description(path)
+    assert md.fmiVersion == version
     assert md.modelExchange is not None and md.coSimulation is not None
+    assert md.modelExchange.modelIdentifier == md.coSimulation.modelIdentifier == "WaferStagePlant"
     assert [d.variable.name for d in md.derivatives] == ["velocity", "acceleration"]
+    assert [d.variable.derivative.name for d in md.derivatives] == ["position", "velocity"]
+    if version == "3.0":
+        # The states and their derivatives are InitialUnknowns (FMI 3.0, section 2.4.8).
+        initial = {u.variable.name for u in md.initialUnknowns}
+        assert {"position", "velocity", "acceleration"} <= initial
+        assert md.eventIndicators == []
 
 
-def test_cvode_matches_co_simulation(fmus):
-    path = str(fmus["WaferStagePlant"])
+def _cvode_against_co_simulation(path):
     common = dict(start_time=0.0, stop_time=1.0, output_interval=1e-3, start_values=START, input=_input())
     cs = fmpy.simulate_fmu(path, fmi_type="CoSimulation", step_size=1e-3, output=["position"], **common)
     me = fmpy.simulate_fmu(
@@ -36,7 +53,26 @@ def test_cvode_matches_co_simulation(fmus):
         **common,
     )
     position = np.interp(cs["time"], me["time"], me["position"])
-    assert np.max(np.abs(position - cs["position"])) < 1e-8
-    # Sample and hold: the reading is constant between the sensor instants k * 1 ms.
+    return cs, me, np.max(np.abs(position - cs["position"]))
+
+
+def test_cvode_matches_co_simulation(plant):
+    path, version = plant
+    cs, me, deviation = _cvode_against_co_simulation(path)
+    print(f"FMI {version}: CVode against the co-simulation: {deviation:.3e} m")
+    # The stage moves: the comparison is not of two zeros.
+    assert np.max(np.abs(cs["position"])) > 1e-2
+    assert deviation < TOLERANCE
+    # Sample and hold: the reading is constant between the sensor instants k * 1 ms, and
+    # follows the position at them.
     inside = (me["time"] > 0.5005) & (me["time"] < 0.5009)
     assert len(set(me["position_measured"][inside])) <= 1
+    assert np.max(np.abs(me["position_measured"] - me["position"])) < 1e-3
+
+
+def test_fmi2_and_fmi3_model_exchange_agree(fmus, fmus3):
+    """The two interfaces share one instance and one set of equations."""
+    _, me2, _ = _cvode_against_co_simulation(str(fmus["WaferStagePlant"]))
+    _, me3, _ = _cvode_against_co_simulation(str(fmus3["WaferStagePlant"]))
+    position3 = np.interp(me2["time"], me3["time"], me3["position"])
+    assert np.max(np.abs(position3 - me2["position"])) < 1e-10
