@@ -180,8 +180,8 @@ impl Description {
         let Some(id) = self.co_simulation.clone() else {
             return Err(match &self.model_exchange {
                 Some(_) => format!(
-                    "{} is Model Exchange only; expected FMI 2.0 Co-Simulation (wrap it first, e.g. with fmpy's \
-                     cswrapper: fmpy add-cswrapper FILE.fmu)",
+                    "{} is Model Exchange only; expected FMI 2.0 Co-Simulation (wrap it first with fmpy's \
+                     cswrapper, in fmpy 0.3.27 and older: python -m fmpy.cli add-cswrapper FILE.fmu)",
                     self.model_name
                 ),
                 None => format!("{} declares neither CoSimulation nor ModelExchange", self.model_name),
