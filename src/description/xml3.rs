@@ -138,14 +138,19 @@ pub fn render(
         let _ = writeln!(s, "    <Output valueReference=\"{}\" dependencies=\"\"/>", v.fmi3_vr());
     }
     for &(_, d) in model.states {
-        let _ = writeln!(s, "    <ContinuousStateDerivative valueReference=\"{}\"/>", model.variables[d].fmi3_vr());
+        let _ = writeln!(
+            s,
+            "    <ContinuousStateDerivative valueReference=\"{}\"/>",
+            model.variables[d].fmi3_vr()
+        );
     }
     // Model Exchange adds the continuous states and their derivatives computed in
     // Initialization Mode.
     let state_or_derivative = |i: usize| model.states.iter().any(|&(x, d)| x == i || d == i);
     for (_, v) in model.variables.iter().enumerate().filter(|&(i, v)| {
         is_initial_unknown(v)
-            || (state_or_derivative(i) && matches!(v.initial, Some(Initial::Calculated) | Some(Initial::Approx)))
+            || (state_or_derivative(i)
+                && matches!(v.initial, Some(Initial::Calculated) | Some(Initial::Approx)))
     }) {
         let _ = writeln!(s, "    <InitialUnknown valueReference=\"{}\"/>", v.fmi3_vr());
     }

@@ -21,9 +21,9 @@ use crate::description::{FmiVersion, ModelMeta};
 use crate::fmi2::api::{
     c_str, call_as, create_instance_of, fmu_state, null, register, slice, slice_mut, start_values, unregister,
 };
-use crate::fmi2::resources::StartValues;
 use crate::fmi2::instance::{mask, CallResult, Component, Refusal};
 use crate::fmi2::logger::{Category, Logger};
+use crate::fmi2::resources::StartValues;
 use crate::fmi2::types::fmi2Status;
 use std::ffi::CString;
 use std::os::raw::c_char;
@@ -906,11 +906,7 @@ pub unsafe extern "C" fn fmi3SetShiftFraction(
 
 #[no_mangle]
 pub extern "C" fn fmi3EvaluateDiscreteStates(c: fmi3Instance) -> fmi3Status {
-    refuse(
-        c,
-        "fmi3EvaluateDiscreteStates",
-        "not provided (providesEvaluateDiscreteStates=\"false\")",
-    )
+    refuse(c, "fmi3EvaluateDiscreteStates", "not provided (providesEvaluateDiscreteStates=\"false\")")
 }
 
 // ---------------------------------------------------------------- Co-Simulation

@@ -65,7 +65,12 @@ fn me_call(
 
 /// The array of `n` continuous-state values at `p` (NULL is refused even with n = 0: the
 /// count is checked against the model's states after it).
-unsafe fn states_in<'a>(p: *const fmi3Float64, n: usize, function: &str, what: &str) -> Result<&'a [f64], Refusal> {
+unsafe fn states_in<'a>(
+    p: *const fmi3Float64,
+    n: usize,
+    function: &str,
+    what: &str,
+) -> Result<&'a [f64], Refusal> {
     if p.is_null() {
         return Err(null(function, what));
     }
