@@ -1176,7 +1176,10 @@ impl<M: Model> Component for Instance<M> {
             self.s.vars = before;
             return Err(Refusal::error(format!("{f}: {name} = {x} is not finite")));
         }
-        let next = self.s.model.as_ref().and_then(|m| m.next_event_time());
+        // A time event must lie after the current time (at a time too large for the event
+        // spacing to be representable there is none).
+        let now = self.s.time;
+        let next = self.s.model.as_ref().and_then(|m| m.next_event_time()).filter(|&t| t > now);
         if self.logger.wants(Category::Calls) {
             self.logger
                 .log(Category::Calls, &format!("{f} at t = {}: next time event {next:?}", self.s.time));

@@ -159,11 +159,13 @@ impl Model for PlantModel {
         nominals.copy_from_slice(&[1e-3, 0.1]);
     }
 
-    /// The next sensor instant t_0 + k T_s after the current time.
+    /// The next sensor instant t_0 + k T_s after the current time; none where the sensor
+    /// period is below the resolution of the time (no later instant is representable).
     fn next_event_time(&self) -> Option<f64> {
         let (k, _) = self.sample_index();
         let p = self.plant.params();
-        Some(self.plant.start_time() + (k + 1.0) * p.sensor_period)
+        let next = self.plant.start_time() + (k + 1.0) * p.sensor_period;
+        (next > self.plant.time()).then_some(next)
     }
 
     /// At a sensor instant, the reading samples the position (with the noise of its
