@@ -126,17 +126,19 @@ struct CoSimulationArgs {
     log: fmi3LogMessageCallback,
 }
 
-/// The instance name and the model named by the instantiation token, checked for
-/// `function` (one of the fmi3Instantiate functions).
+/// The instance name and the model named by the instantiation token (the checks of every
+/// fmi3Instantiate function).
 pub(super) fn model_of<'a>(
     name: fmi3String,
     token: fmi3String,
 ) -> Result<(&'a str, &'static ModelMeta), String> {
+    // SAFETY: NULL or a NUL-terminated string, as the host promises.
     let name = match unsafe { c_str(name, "instanceName") } {
         Ok(Some(n)) if !n.is_empty() => n,
         Ok(_) => return Err("instanceName is NULL or empty; expected a non-empty name".into()),
         Err(e) => return Err(e),
     };
+    // SAFETY: as above.
     let token = match unsafe { c_str(token, "instantiationToken") } {
         Ok(Some(g)) => g,
         Ok(None) => return Err("instantiationToken is NULL".into()),
@@ -160,6 +162,7 @@ pub(super) fn start_values_at(
     resource_path: fmi3String,
     logger: &Logger,
 ) -> Result<StartValues, String> {
+    // SAFETY: NULL or a NUL-terminated string, as the host promises.
     let dir = match unsafe { c_str(resource_path, "resourcePath") } {
         Ok(None) | Ok(Some("")) => None,
         Ok(Some(p)) => {
