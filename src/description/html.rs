@@ -196,7 +196,9 @@ fn facts(s: &mut String, model: &ModelMeta, experiment: Option<DefaultExperiment
     let mut row = |k: &str, v: String| {
         let _ = writeln!(s, "<dt>{k}</dt><dd>{v}</dd>");
     };
-    row("FMI", format!("{}, Co-Simulation", version.text()));
+    let interfaces =
+        if model.states.is_empty() { "Co-Simulation" } else { "Co-Simulation and Model Exchange" };
+    row("FMI", format!("{}, {interfaces}", version.text()));
     row("modelIdentifier", format!("<code>{}</code>", esc(model.model_identifier)));
     row(
         if version == FmiVersion::V2 { "GUID" } else { "instantiationToken" },
