@@ -2,7 +2,8 @@
 //! it, then every misuse of the ME functions: calls in the wrong state (the standard's
 //! state machine), NULL for every pointer argument, wrong array sizes, NaN and infinite
 //! states and times, a Co-Simulation instance called with ME functions and an ME instance
-//! with Co-Simulation functions, ME instantiation of a model without states. Every misuse
+//! with Co-Simulation functions, an FMU state of one interface restored into the other, ME
+//! instantiation of a model without states. Every misuse
 //! returns fmi3Error (never crashes) with a logged error naming the problem, and leaves
 //! the instance in Terminated, from which fmi3Reset recovers it (FMI 3.0, section 2.3.1).
 
@@ -547,6 +548,47 @@ fn co_simulation_instances_refuse_every_model_exchange_function() {
         assert_eq!(i.step(0.0, 1e-3).0, fmi3OK);
     }
     assert!(cases >= 60, "{cases}");
+}
+
+#[test]
+fn fmu_states_do_not_cross_the_interfaces() {
+    let api = api3();
+    let cs = Inst3::new(meta("WaferStagePlant"), "cs");
+    cs.init(None);
+    assert_eq!(cs.step(0.0, 1e-3).0, fmi3OK);
+    let me = Me3::new();
+    unsafe {
+        // A Co-Simulation state (StepMode) serialized and restored into a Model Exchange
+        // instance, and a Model Exchange state (EventMode) into a Co-Simulation instance.
+        for (from, from_log, to, to_log) in [(cs.c, &cs.log, me.c, &me.log), (me.c, &me.log, cs.c, &cs.log)] {
+            if from == me.c {
+                at(&me, 2);
+            }
+            let mut st: fmi3FMUState = ptr::null_mut();
+            assert_eq!((api.GetFMUState)(from, &mut st), fmi3OK, "{}", from_log.text());
+            let mut size = 0;
+            assert_eq!((api.SerializedFMUStateSize)(from, st, &mut size), fmi3OK);
+            let mut bytes = vec![0u8; size];
+            assert_eq!((api.SerializeFMUState)(from, st, bytes.as_mut_ptr(), size), fmi3OK);
+            assert_eq!((api.FreeFMUState)(from, &mut st), fmi3OK);
+            let mut other: fmi3FMUState = ptr::null_mut();
+            assert_eq!(
+                (api.DeserializeFMUState)(to, bytes.as_ptr(), size, &mut other),
+                fmi3OK,
+                "{}",
+                to_log.text()
+            );
+            to_log.take();
+            assert_eq!((api.SetFMUState)(to, other), fmi3Error);
+            assert!(
+                to_log.text().contains("of the other interface (Co-Simulation or Model Exchange)"),
+                "{}",
+                to_log.text()
+            );
+            assert_eq!((api.FreeFMUState)(to, &mut other), fmi3OK);
+            assert_eq!((api.Reset)(to), fmi3OK);
+        }
+    }
 }
 
 #[test]
