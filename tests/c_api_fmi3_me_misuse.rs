@@ -3,9 +3,9 @@
 //! state machine), NULL for every pointer argument, wrong array sizes, NaN and infinite
 //! states and times, a Co-Simulation instance called with ME functions and an ME instance
 //! with Co-Simulation functions, an FMU state of one interface restored into the other, ME
-//! instantiation of a model without states. Every misuse
-//! returns fmi3Error (never crashes) with a logged error naming the problem, and leaves
-//! the instance in Terminated, from which fmi3Reset recovers it (FMI 3.0, section 2.3.1).
+//! instantiation of a model without states. Every misuse returns fmi3Error (never
+//! crashes) with a logged error naming the problem, and leaves the instance in Terminated,
+//! from which fmi3Reset recovers it (FMI 3.0, section 2.3.1).
 
 mod common3;
 
