@@ -121,6 +121,7 @@ pub(crate) fn call_as(
                 other.text(),
                 match other {
                     FmiVersion::V2 => "fmi2Instantiate",
+                    FmiVersion::V3 if component.is_model_exchange() => "fmi3InstantiateModelExchange",
                     FmiVersion::V3 => "fmi3InstantiateCoSimulation",
                 },
                 other.prefix()
@@ -251,18 +252,8 @@ pub(crate) fn start_values(
     }
 }
 
-/// A new instance of the model `meta` serving FMI `version`.
-pub(crate) fn create_instance(
-    meta: &ModelMeta,
-    logger: Logger,
-    start: &StartValues,
-    version: FmiVersion,
-) -> Result<Box<dyn Component>, String> {
-    create_instance_of(meta, logger, start, version, false)
-}
-
-/// A new instance of the model `meta`: FMI 2.0 Model Exchange when `me`.
-fn create_instance_of(
+/// A new instance of the model `meta` serving FMI `version`: Model Exchange when `me`.
+pub(crate) fn create_instance_of(
     meta: &ModelMeta,
     logger: Logger,
     start: &StartValues,

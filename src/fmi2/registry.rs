@@ -12,8 +12,8 @@ use super::model::Model;
 use super::resources::StartValues;
 use crate::description::{FmiVersion, ModelMeta, Start, VarStore};
 
-/// Creates an instance of one model: FMI 2.0 Model Exchange when the flag is set, else
-/// Co-Simulation for the FMI version given.
+/// Creates an instance of one model for the FMI version given: Model Exchange when the flag
+/// is set, else Co-Simulation.
 pub type Create = fn(Logger, &StartValues, FmiVersion, bool) -> Result<Box<dyn Component>, String>;
 
 /// One model of the library: its description and how to instantiate it.
@@ -47,7 +47,7 @@ fn create<M: Model>(
         vars.set_start(name, *value)?;
     }
     if model_exchange {
-        return Ok(Box::new(Instance::<M>::model_exchange(logger, vars)?));
+        return Ok(Box::new(Instance::<M>::model_exchange(logger, vars, version)?));
     }
     Ok(Box::new(Instance::<M>::for_version(logger, vars, version)))
 }
