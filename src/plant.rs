@@ -275,6 +275,7 @@ struct Forces {
     /// Fc / M and 1 / v_c (coulomb = 0: no Coulomb term).
     coulomb: f64,
     inv_vc: f64,
+    neg_2_inv_vc: f64,
     /// 2 pi / tau; F_cog / M; k_r Ke i_sat / M times cos 0.7 and sin 0.7.
     wavenumber: f64,
     cogging: f64,
@@ -298,6 +299,7 @@ impl Forces {
             stiffness: p.cable_stiffness * inv_m,
             coulomb: p.coulomb_friction * inv_m,
             inv_vc: 1.0 / p.coulomb_velocity,
+            neg_2_inv_vc: -2.0 / p.coulomb_velocity,
             wavenumber: 2.0 * PI / p.magnet_pitch,
             cogging: p.cogging_force * inv_m,
             ripple_cos: r * c07,
@@ -308,19 +310,47 @@ impl Forces {
         }
     }
 
-    /// The ripple's phase at `pos`, the base of a step's stages (none without ripple).
+    /// The disturbance acceleration a_d sin(2 pi f_d t) (no sin when a_d = 0).
     #[inline(always)]
-    fn base(&self, pos: f64) -> Base {
-        if self.ripple {
-            let (s, c) = (self.wavenumber * pos).sin_cos();
-            Base { pos, sin: s, cos: c }
+    fn disturbance(&self, t: f64) -> f64 {
+        if self.dist_amplitude == 0.0 {
+            0.0
         } else {
-            Base { pos, sin: 0.0, cos: 1.0 }
+            self.dist_amplitude * (self.dist_omega * t).sin()
         }
     }
 
+    /// The ripple at `pos`, the base of a step's stages, as a polynomial in the phase
+    /// offset (none without ripple).
+    #[inline(always)]
+    fn base(&self, pos: f64) -> Base {
+        if !self.ripple {
+            return Base { pos, r: [0.0; 8] };
+        }
+        let (s, c) = (self.wavenumber * pos).sin_cos();
+        // F(x0 + d) / M = A cos d + B sin d + C cos 2d + D sin 2d, with
+        // sin(2x + 0.7) = sin 2x cos 0.7 + cos 2x sin 0.7 expanded by angle addition.
+        let (s2, c2) = (2.0 * s * c, 1.0 - 2.0 * s * s);
+        let a = self.cogging * s;
+        let b = self.cogging * c;
+        let cc = self.ripple_cos * s2 + self.ripple_sin * c2;
+        let dd = self.ripple_cos * c2 - self.ripple_sin * s2;
+        // The Taylor coefficients of cos d, sin d, cos 2d, sin 2d to d^7.
+        let r = [
+            a + cc,
+            b + 2.0 * dd,
+            -(a + 4.0 * cc) * (1.0 / 2.0),
+            -(b + 8.0 * dd) * (1.0 / 6.0),
+            (a + 16.0 * cc) * (1.0 / 24.0),
+            (b + 32.0 * dd) * (1.0 / 120.0),
+            -(a + 64.0 * cc) * (1.0 / 720.0),
+            -(b + 128.0 * dd) * (1.0 / 5040.0),
+        ];
+        Base { pos, r }
+    }
+
     /// p'' at position `pos`, velocity `vel`, with the disturbance acceleration `d`; the
-    /// ripple's phase from the step's `base` (a stage's position is near it).
+    /// ripple from the step's `base` (a stage's position is near it).
     #[inline(always)]
     fn accel(&self, pos: f64, vel: f64, d: f64, base: &Base) -> f64 {
         let mut a = self.drive - self.viscous * vel - self.stiffness * pos + d;
@@ -331,38 +361,63 @@ impl Forces {
             let th = if z.abs() > 20.0 {
                 z.signum()
             } else {
-                let e = (-2.0 * z.abs()).exp();
+                // -2 |z| = |v| (-2 / v_c) exactly: one multiplication less before the exp.
+                let e = (vel.abs() * self.neg_2_inv_vc).exp();
                 ((1.0 - e) / (1.0 + e)).copysign(z)
             };
             a -= self.coulomb * th;
         }
         if self.ripple {
-            // x = x_0 + delta: sin x, cos x by angle addition from the base's sin_cos and
-            // the Taylor polynomials of sin delta (to delta^7) and cos delta (to delta^8),
-            // whose remainders are below 6e-18 for |delta| <= 0.05 (a stage 0.2 mm from the
-            // step's start at the default pitch); further away, sin_cos itself.
-            let delta = self.wavenumber * (pos - base.pos);
-            let (s, c) = if delta.abs() <= 0.05 {
-                let d2 = delta * delta;
-                let sd = delta * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0)));
-                let cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0)));
-                (base.sin * cd + base.cos * sd, base.cos * cd - base.sin * sd)
+            // The base's polynomial in the phase offset x - x0 (Estrin's scheme); its
+            // remainder is below 1e-18 m/s^2 for |x - x0| <= RIPPLE_OFFSET; further away,
+            // sin_cos itself.
+            let x = self.wavenumber * (pos - base.pos);
+            if x.abs() <= RIPPLE_OFFSET {
+                let r = &base.r;
+                let x2 = x * x;
+                let x4 = x2 * x2;
+                a -= ((r[0] + r[1] * x) + x2 * (r[2] + r[3] * x))
+                    + x4 * ((r[4] + r[5] * x) + x2 * (r[6] + r[7] * x));
             } else {
-                (self.wavenumber * pos).sin_cos()
-            };
-            // sin(2x + 0.7) = sin 2x cos 0.7 + cos 2x sin 0.7.
-            a -= self.cogging * s + self.ripple_cos * (2.0 * s * c) + self.ripple_sin * (1.0 - 2.0 * s * s);
+                let (s, c) = (self.wavenumber * pos).sin_cos();
+                a -= self.cogging * s + self.ripple_cos * (2.0 * s * c) + self.ripple_sin * (1.0 - 2.0 * s * s);
+            }
         }
         a
     }
 }
 
-/// sin and cos of the ripple's phase `2 pi pos / tau` at a step's start.
+/// The largest phase offset [rad] from a step's base at which the ripple is the base's
+/// polynomial: its remainder is below `(|A| + 2^8 |C|) x^8 / 8! + (|B| + 2^9 |D|) x^9 / 9!`,
+/// 4e-18 (|A| + |C| + |B| + |D|) at x = 1/80 (a stage 0.05 mm from the step's start at the
+/// default pitch; the scan's stages are within 0.035 mm).
+const RIPPLE_OFFSET: f64 = 0.0125;
+
+/// The ripple acceleration about a step's start: `pos` and the coefficients of its
+/// polynomial in the phase offset `2 pi (p - pos) / tau`.
 #[derive(Debug, Clone, Copy)]
 struct Base {
     pos: f64,
-    sin: f64,
-    cos: f64,
+    r: [f64; 8],
+}
+
+/// `x^(-1/5)` for the step-size factor, relative error below 3e-6 for positive normal `x`
+/// (0 for +inf): a first guess from the bits (`bits(y) = 6/5 bits(1) - bits(x) / 5`, within
+/// 8 %) and three Newton steps `y <- y (6 - x y^5) / 5` (the relative error e becomes about
+/// 3 e^2). Cheaper than `powf`; the factor is a heuristic, so it only needs to be
+/// deterministic and far more precise than its safety factor 0.9.
+#[inline]
+fn inv_fifth_root(x: f64) -> f64 {
+    if !(x < f64::INFINITY) {
+        return 0.0;
+    }
+    const ONE: u64 = 0x3ff0_0000_0000_0000;
+    let mut y = f64::from_bits(ONE + ONE / 5 - x.to_bits() / 5);
+    for _ in 0..3 {
+        let y2 = y * y;
+        y *= (6.0 - x * (y2 * y2 * y)) * 0.2;
+    }
+    y
 }
 
 /// sin/cos of `omega c_i h` for the stages of one step length (recomputed when h or omega
@@ -517,8 +572,7 @@ impl Plant {
     /// Acceleration p'' at time `t` and state `x` with the held inputs.
     pub fn acceleration(&self, t: f64, x: &Vector2<f64>) -> f64 {
         let f = self.forces();
-        let d = f.dist_amplitude * (f.dist_omega * t).sin();
-        f.accel(x[0], x[1], d, &f.base(x[0]))
+        f.accel(x[0], x[1], f.disturbance(t), &f.base(x[0]))
     }
 
     /// Grid point `j` of the grid, `t_0 + j h_s`.
@@ -547,6 +601,18 @@ impl Plant {
             }
         }
         self.time = t_end.max(self.time);
+    }
+
+    /// [`Plant::advance_to`], undone when the state becomes non-finite: then the plant keeps
+    /// its time and state, and the result is false. Copies only what a step changes.
+    pub fn advance_to_finite(&mut self, t_end: f64) -> bool {
+        let saved = (self.x, self.time, self.step_hint, self.work, self.phases);
+        self.advance_to(t_end);
+        if self.x[0].is_finite() && self.x[1].is_finite() {
+            return true;
+        }
+        (self.x, self.time, self.step_hint, self.work, self.phases) = saved;
+        false
     }
 
     /// Fixed RK4 substeps on the grid `t_0 + j h_s` (j counted as an integer): full
@@ -602,7 +668,7 @@ impl Plant {
         let mut ka = [0.0; 7];
         kv[0] = v;
         let mut base = f.base(p);
-        ka[0] = f.accel(p, v, f.dist_amplitude * (f.dist_omega * t).sin(), &base);
+        ka[0] = f.accel(p, v, f.disturbance(t), &base);
         self.work.evaluations += 1;
         loop {
             let rem = t_end - t;
@@ -619,12 +685,15 @@ impl Plant {
             stage_disturbance(&f, &mut self.phases, t, h, &C, &mut d);
             macro_rules! stage {
                 ($i:expr, $a:expr) => {{
+                    // The last stage enters last: the sum of the others does not wait for it.
+                    let n = $a.len() - 1;
                     let (mut sp, mut sv) = (0.0, 0.0);
-                    for (j, aij) in $a.iter().enumerate() {
-                        sp += aij * kv[j];
-                        sv += aij * ka[j];
+                    for j in 0..n {
+                        sp += $a[j] * kv[j];
+                        sv += $a[j] * ka[j];
                     }
-                    let (ps, vs) = (p + h * sp, v + h * sv);
+                    let hl = h * $a[n];
+                    let (ps, vs) = ((p + h * sp) + hl * kv[n], (v + h * sv) + hl * ka[n]);
                     kv[$i] = vs;
                     ka[$i] = f.accel(ps, vs, d[$i], &base);
                     (ps, vs)
@@ -646,8 +715,8 @@ impl Plant {
             // A NaN error is accepted: the caller sees the non-finite state.
             // (`trial`: a minimal step stretched by up to 1 % to land is still minimal.)
             if !(err > 1.0) || h.min(trial) <= h_min || stalled {
-                // Below err = (0.9 / 5)^5 the factor is 5: no pow.
-                let fac = if err > 1.8896e-4 { 0.9 * err.powf(-0.2) } else { 5.0 };
+                // Below err = (0.9 / 5)^5 the factor is 5.
+                let fac = if err > 1.8896e-4 { 0.9 * inv_fifth_root(err) } else { 5.0 };
                 let proposal = (h * fac).max(h_min);
                 self.work.steps += 1;
                 p = p5;
@@ -665,7 +734,7 @@ impl Plant {
                 ka[0] = ka[6];
             } else {
                 self.work.rejected += 1;
-                h = (h * (0.9 * err.powf(-0.2)).max(0.2)).max(h_min);
+                h = (h * (0.9 * inv_fifth_root(err)).max(0.2)).max(h_min);
             }
         }
         self.x = Vector2::new(p, v);
@@ -823,6 +892,42 @@ mod tests {
             let s: f64 = B.iter().zip(C).map(|(b, c)| b * c.powi(q)).sum();
             assert!((s - 1.0 / f64::from(q + 1)).abs() < 1e-15, "q = {q}");
         }
+    }
+
+    #[test]
+    fn inv_fifth_root_is_accurate_over_the_range_of_errors() {
+        let mut x: f64 = 1.8e-4;
+        while x < 1e300 {
+            for m in [1.0, 1.1, 1.37, 1.5, 1.81, 1.99] {
+                let y = x * m;
+                let want = y.powf(-0.2);
+                assert!((inv_fifth_root(y) - want).abs() <= 3e-6 * want, "x = {y:e}");
+            }
+            x *= 2.0;
+        }
+        assert_eq!(inv_fifth_root(f64::INFINITY), 0.0);
+        assert!((inv_fifth_root(32.0) - 0.5).abs() < 1e-6);
+    }
+
+    /// The ripple's polynomial about a base against sin itself, at offsets up to the bound.
+    #[test]
+    fn the_ripple_polynomial_is_the_ripple_near_its_base() {
+        let p = PlantParams { viscous_friction: 0.0, coulomb_friction: 0.0, cable_force: 0.0, cable_stiffness: 0.0, ..Default::default() };
+        let f = Forces::new(&p, 2.5, 0.0);
+        let k = 2.0 * PI / p.magnet_pitch;
+        let mut rng = SampleRng::new(3, 4);
+        let mut worst: f64 = 0.0;
+        for _ in 0..20000 {
+            let u = |r: &mut SampleRng| (r.next_u64() >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+            let x0 = u(&mut rng) * 0.2;
+            let x = x0 + 2.0 * u(&mut rng) * RIPPLE_OFFSET / k;
+            let base = f.base(x0);
+            let written = f.drive
+                - (p.cogging_force * (k * x).sin() + p.ripple_factor * p.force_constant * 2.5 * (2.0 * k * x + 0.7).sin())
+                    / p.mass;
+            worst = worst.max((f.accel(x, 0.0, 0.0, &base) - written).abs());
+        }
+        assert!(worst < 2e-15, "{worst:e}");
     }
 
     #[test]

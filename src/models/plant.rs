@@ -121,10 +121,7 @@ impl Model for PlantModel {
                 t + h
             ));
         }
-        let before = self.plant.clone();
-        self.plant.advance_to(t + h);
-        if !(self.plant.position().is_finite() && self.plant.velocity().is_finite()) {
-            self.plant = before;
+        if !self.plant.advance_to_finite(t + h) {
             return Err(format!("the plant state became non-finite between t = {t} and {}", t + h));
         }
         self.write(vars);
