@@ -327,7 +327,12 @@ impl Forces {
         if !self.ripple {
             return Base { pos, r: [0.0; 8] };
         }
-        let (s, c) = (self.wavenumber * pos).sin_cos();
+        self.base_at_phase(pos, (self.wavenumber * pos).sin_cos())
+    }
+
+    /// [`Forces::base`] from `(sin, cos)` of the phase `2 pi pos / tau`.
+    #[inline(always)]
+    fn base_at_phase(&self, pos: f64, (s, c): (f64, f64)) -> Base {
         // F(x0 + d) / M = A cos d + B sin d + C cos 2d + D sin 2d, with
         // sin(2x + 0.7) = sin 2x cos 0.7 + cos 2x sin 0.7 expanded by angle addition.
         let (s2, c2) = (2.0 * s * c, 1.0 - 2.0 * s * s);
@@ -353,20 +358,9 @@ impl Forces {
     /// ripple from the step's `base` (a stage's position is near it).
     #[inline(always)]
     fn accel(&self, pos: f64, vel: f64, d: f64, base: &Base) -> f64 {
-        let mut a = self.drive - self.viscous * vel - self.stiffness * pos + d;
-        if self.coulomb != 0.0 {
-            let z = vel * self.inv_vc;
-            // tanh z = sign(z) (1 - e) / (1 + e), e = exp(-2 |z|): one exp (absolute error
-            // a few 1e-16); it rounds to +-1 beyond |z| = 19.1.
-            let th = if z.abs() > 20.0 {
-                z.signum()
-            } else {
-                // -2 |z| = |v| (-2 / v_c) exactly: one multiplication less before the exp.
-                let e = (vel.abs() * self.neg_2_inv_vc).exp();
-                ((1.0 - e) / (1.0 + e)).copysign(z)
-            };
-            a -= self.coulomb * th;
-        }
+        // The terms of the position first: within a step a stage's position is known before
+        // its velocity, so the velocity's terms come last, on the shortest path.
+        let mut a = (self.drive + d) - self.stiffness * pos;
         if self.ripple {
             // The base's polynomial in the phase offset x - x0 (Estrin's scheme); its
             // remainder is below 1e-18 m/s^2 for |x - x0| <= RIPPLE_OFFSET; further away,
@@ -381,6 +375,18 @@ impl Forces {
             } else {
                 let (s, c) = (self.wavenumber * pos).sin_cos();
                 a -= self.cogging * s + self.ripple_cos * (2.0 * s * c) + self.ripple_sin * (1.0 - 2.0 * s * s);
+            }
+        }
+        a -= self.viscous * vel;
+        if self.coulomb != 0.0 {
+            // Fc tanh(v / v_c) / M: tanh z = sign(z) (1 - e) / (1 + e), e = exp(-2 |z|), one
+            // exp (absolute error a few 1e-16); tanh rounds to +-1 beyond |z| = 19.1.
+            if vel.abs() * self.inv_vc > 20.0 {
+                a -= self.coulomb.copysign(vel);
+            } else {
+                // -2 |z| = |v| (-2 / v_c) exactly.
+                let e = (vel.abs() * self.neg_2_inv_vc).exp();
+                a -= (self.coulomb * ((1.0 - e) / (1.0 + e))).copysign(vel);
             }
         }
         a
@@ -401,9 +407,9 @@ struct Base {
     r: [f64; 8],
 }
 
-/// `x^(-1/5)` for the step-size factor, relative error below 3e-6 for positive normal `x`
+/// `x^(-1/5)` for the step-size factor, relative error below 1e-3 for positive normal `x`
 /// (0 for +inf): a first guess from the bits (`bits(y) = 6/5 bits(1) - bits(x) / 5`, within
-/// 8 %) and three Newton steps `y <- y (6 - x y^5) / 5` (the relative error e becomes about
+/// 8 %) and two Newton steps `y <- y (6 - x y^5) / 5` (the relative error e becomes about
 /// 3 e^2). Cheaper than `powf`; the factor is a heuristic, so it only needs to be
 /// deterministic and far more precise than its safety factor 0.9.
 #[inline]
@@ -413,7 +419,7 @@ fn inv_fifth_root(x: f64) -> f64 {
     }
     const ONE: u64 = 0x3ff0_0000_0000_0000;
     let mut y = f64::from_bits(ONE + ONE / 5 - x.to_bits() / 5);
-    for _ in 0..3 {
+    for _ in 0..2 {
         let y2 = y * y;
         y *= (6.0 - x * (y2 * y2 * y)) * 0.2;
     }
@@ -458,6 +464,24 @@ fn stage_disturbance(f: &Forces, cache: &mut PhaseCache, t: f64, h: f64, nodes: 
     }
 }
 
+/// sin and cos of the ripple's phase at the last position they were computed for: the
+/// acceleration output at a communication point and the next call's first step share them.
+/// Not part of the state (a function of the position; it only saves work), so it never
+/// makes two plants unequal.
+#[derive(Debug, Clone, Copy, Default)]
+struct PhaseMemo {
+    valid: bool,
+    pos: f64,
+    sin: f64,
+    cos: f64,
+}
+
+impl PartialEq for PhaseMemo {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
 /// Counts of the integrator's work since the start.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Work {
@@ -488,6 +512,8 @@ pub struct Plant {
     work: Work,
     #[serde(skip)]
     phases: PhaseCache,
+    #[serde(skip)]
+    phase: PhaseMemo,
 }
 
 impl Plant {
@@ -504,6 +530,7 @@ impl Plant {
             step_hint: 0.0,
             work: Work::default(),
             phases: PhaseCache::default(),
+            phase: PhaseMemo::default(),
         })
     }
 
@@ -564,9 +591,25 @@ impl Plant {
         self.time = t;
     }
 
-    /// Acceleration p'' at the current time and state with the held inputs.
-    pub fn current_acceleration(&self) -> f64 {
-        self.acceleration(self.time, &self.x)
+    /// Acceleration p'' at the current time and state with the held inputs (the same value
+    /// as [`Plant::acceleration`] there).
+    pub fn current_acceleration(&mut self) -> f64 {
+        let f = self.forces();
+        let base = self.base(&f, self.x[0]);
+        f.accel(self.x[0], self.x[1], f.disturbance(self.time), &base)
+    }
+
+    /// [`Forces::base`] at `pos`, the phase's sin and cos remembered.
+    fn base(&mut self, f: &Forces, pos: f64) -> Base {
+        if !f.ripple {
+            return f.base(pos);
+        }
+        let m = &mut self.phase;
+        if !(m.valid && m.pos.to_bits() == pos.to_bits()) {
+            let (s, c) = (f.wavenumber * pos).sin_cos();
+            *m = PhaseMemo { valid: true, pos, sin: s, cos: c };
+        }
+        f.base_at_phase(pos, (m.sin, m.cos))
     }
 
     /// Acceleration p'' at time `t` and state `x` with the held inputs.
@@ -667,9 +710,12 @@ impl Plant {
         let mut kv = [0.0; 7];
         let mut ka = [0.0; 7];
         kv[0] = v;
-        let mut base = f.base(p);
+        let mut base = self.base(&f, p);
         ka[0] = f.accel(p, v, f.disturbance(t), &base);
         self.work.evaluations += 1;
+        // The last accepted step within this call and its error (0: none yet); whether the
+        // last trial was rejected.
+        let (mut h_acc, mut err_acc, mut rejected) = (0.0, 0.0, false);
         loop {
             let rem = t_end - t;
             let trial = h;
@@ -716,7 +762,18 @@ impl Plant {
             // (`trial`: a minimal step stretched by up to 1 % to land is still minimal.)
             if !(err > 1.0) || h.min(trial) <= h_min || stalled {
                 // Below err = (0.9 / 5)^5 the factor is 5.
-                let fac = if err > 1.8896e-4 { 0.9 * inv_fifth_root(err) } else { 5.0 };
+                let mut fac = if err > 1.8896e-4 { 0.9 * inv_fifth_root(err) } else { 5.0 };
+                if h_acc > 0.0 && err > 0.0 {
+                    // Gustafsson's predictive control: the errors grow towards a velocity
+                    // reversal, so the trend of the last two steps bounds the factor.
+                    let trend = (h / h_acc) * inv_fifth_root(err / err_acc);
+                    fac = fac.min((fac * trend).max(0.2));
+                }
+                if rejected {
+                    // No growth right after a rejection.
+                    fac = fac.min(1.0);
+                    rejected = false;
+                }
                 let proposal = (h * fac).max(h_min);
                 self.work.steps += 1;
                 p = p5;
@@ -726,6 +783,8 @@ impl Plant {
                     self.step_hint = proposal.max(trial);
                     break;
                 }
+                h_acc = h;
+                err_acc = err.max(1e-2);
                 t += h;
                 h = proposal;
                 base = f.base(p);
@@ -734,6 +793,7 @@ impl Plant {
                 ka[0] = ka[6];
             } else {
                 self.work.rejected += 1;
+                rejected = true;
                 h = (h * (0.9 * inv_fifth_root(err)).max(0.2)).max(h_min);
             }
         }
@@ -901,12 +961,12 @@ mod tests {
             for m in [1.0, 1.1, 1.37, 1.5, 1.81, 1.99] {
                 let y = x * m;
                 let want = y.powf(-0.2);
-                assert!((inv_fifth_root(y) - want).abs() <= 3e-6 * want, "x = {y:e}");
+                assert!((inv_fifth_root(y) - want).abs() <= 1e-3 * want, "x = {y:e}");
             }
             x *= 2.0;
         }
         assert_eq!(inv_fifth_root(f64::INFINITY), 0.0);
-        assert!((inv_fifth_root(32.0) - 0.5).abs() < 1e-6);
+        assert!((inv_fifth_root(32.0) - 0.5).abs() < 1e-4);
     }
 
     /// The ripple's polynomial about a base against sin itself, at offsets up to the bound.

@@ -45,13 +45,13 @@ impl PlantModel {
         })
     }
 
-    fn write(&self, vars: &mut Vars) {
+    fn write(&mut self, vars: &mut Vars) {
         self.write_continuous(vars);
         vars.position_measured = self.plant.measured_position();
     }
 
     /// The outputs and locals that follow from the state and the inputs.
-    fn write_continuous(&self, vars: &mut Vars) {
+    fn write_continuous(&mut self, vars: &mut Vars) {
         vars.position = self.plant.position();
         vars.velocity = self.plant.velocity();
         vars.applied_current = self.plant.applied_current();
@@ -74,7 +74,7 @@ impl Model for PlantModel {
     fn initialize(vars: &mut Vars, start_time: f64, _warnings: &mut Vec<String>) -> Result<Self, String> {
         let mut plant = Plant::new(Self::params(vars)?, start_time).map_err(|e| e.to_string())?;
         plant.set_inputs(vars.current, vars.external_force);
-        let m = PlantModel { plant };
+        let mut m = PlantModel { plant };
         m.write(vars);
         Ok(m)
     }
