@@ -399,6 +399,11 @@ impl Forces {
 /// default pitch; the scan's stages are within 0.035 mm).
 const RIPPLE_OFFSET: f64 = 0.0125;
 
+/// A DOPRI5 step keeps the base of the step before while its start is within this phase
+/// offset of it [rad]: with steps of at most 1 ms at the scan's speed (0.035 m/s, offsets
+/// up to 0.0092 rad) its stages stay within [`RIPPLE_OFFSET`].
+const REBASE_OFFSET: f64 = 0.003;
+
 /// The ripple acceleration about a step's start: `pos` and the coefficients of its
 /// polynomial in the phase offset `2 pi (p - pos) / tau`.
 #[derive(Debug, Clone, Copy)]
@@ -787,7 +792,9 @@ impl Plant {
                 err_acc = err.max(1e-2);
                 t += h;
                 h = proposal;
-                base = f.base(p);
+                if f.ripple && (f.wavenumber * (p - base.pos)).abs() > REBASE_OFFSET {
+                    base = f.base(p);
+                }
                 // FSAL: the last stage is the next step's first (the input is held).
                 kv[0] = kv[6];
                 ka[0] = ka[6];
