@@ -25,54 +25,85 @@
 //!   integrates from its start to its end exactly (the last step is cut to land on it).
 //!   The step is accepted when the embedded error estimate `max(|dp|, |dv| * 1 s)` is at
 //!   most `integrator_tolerance` (a velocity error is weighted by 1 s, the order of the
-//!   time it takes to become a position error: `M / Kv` = 0.7 s); the next step is
-//!   `h * clamp(0.9 err^(-1/5), 0.2, 5)`. The first trial step of a call is the last
-//!   proposal (part of the state, so a restored state continues alike), at most the call's
-//!   span. Steps are at least `max(h_s / 100, span * 1e-4)` (such a step is accepted
-//!   whatever its error: this bounds the work of one call to about 10^4 steps, as with
-//!   parameters at the ends of their ranges, where no step meets the tolerance; it never
-//!   binds on the scan's 1 ms steps, but a single call spanning a velocity reversal and
-//!   longer than 10 ms may be less accurate than the tolerance). The
+//!   time it takes to become a position error: `M / Kv` = 0.7 s). Step-size control:
+//!   after an accepted step the next is `h * fac`, `fac = min(0.9 err^(-1/5), 5)`
+//!   (`err` the estimate over the tolerance; `err^(-1/5)` by two Newton steps, to 0.1 %),
+//!   within a call bounded by Gustafsson's predictive factor `fac * (h / h_prev) *
+//!   (err_prev / err)^(1/5)` (`h_prev`, `err_prev >= 0.01` the step before; not below
+//!   0.2) and at most 1 right after a rejection (K. Gustafsson, "Control-theoretic
+//!   techniques for stepsize selection in implicit Runge-Kutta methods", ACM TOMS 20 (1994)
+//!   496-517; Hairer, Wanner, *Solving ODEs II*, IV.8): towards a velocity reversal the
+//!   error grows faster than `h^5`, and the plain controller would be rejected every other
+//!   step; a rejected step is retried with `h * max(0.9 err^(-1/5), 0.2)`. The first trial
+//!   step of a call is the last proposal (part of the state, so a restored state continues
+//!   alike), at most the call's span. Steps are at least `max(h_s / 100, span * 1e-4)`
+//!   (such a step is accepted whatever its error: this bounds the work of one call to about
+//!   10^4 steps, as with parameters at the ends of their ranges, where no step meets the
+//!   tolerance; it never binds on the scan's 1 ms steps, but a single call spanning a
+//!   velocity reversal and longer than 10 ms may be less accurate than the tolerance). The
 //!   step sequence is thus a function of the state and of the grid points only. Away from
 //!   the velocity reversals one step covers a 1 ms communication step (7 evaluations: the
 //!   input changes at each communication point, so the FSAL stage is not reused across
 //!   them); the Coulomb friction's tanh (a transition over `v_c / |p''|` = 0.2 ms at
-//!   0.5 m/s^2) takes 10-30 steps per reversal.
+//!   0.5 m/s^2) takes 10-30 steps per reversal, and the reversals of a stage held at a
+//!   standstill by the controller (ANN-FSA, FOSTA) take 70 % of the evaluations of a scan.
+//!   Higher-order pairs do not pay here: at the same tolerance, DOP853 (Hairer, Norsett,
+//!   Wanner I, II.10) and Verner's efficient 6(5) and 7(6) pairs take 12.3, 9.6 and 10.3
+//!   evaluations per 1 ms on PID's current (DOPRI5: 8.4) and 21.9, 21.6 and 18.8 on
+//!   ANN-FSA's (DOPRI5: 17.5): the tanh's transitions bound every pair's step, and a call of
+//!   one step costs the higher-order pairs more stages. Hand-written rather than a crate:
+//!   ODE crates (`ode_solvers`, `differential-equations`) allocate their output and own
+//!   the time loop, while here a call must allocate nothing, land exactly on the
+//!   communication point and keep its step proposal in the FMU state.
 //! * **RK4**: the classical Runge-Kutta method with fixed substeps `h_s` between grid
 //!   points (a shortened one from or to a point off the grid): the plant's first
 //!   integrator, kept for comparison.
 //!
-//! **Accuracy** (`tests/plant_accuracy.rs`): fed the current trace that each controller
+//! **Accuracy** (`tests/plant_integrator.rs`): fed the current trace that each controller
 //! produces in the closed loop over the whole scan (6.796 s), with and without the Case 2
 //! disturbance, the true position with DOPRI5 at the default tolerance (1e-13) stays within
 //! 1e-11 m of a reference solution (RK4 at 1e-6 s with compensated summation; its own
 //! error, by Richardson against 2e-6 s, is below 1e-18 m) at every communication point:
-//! at most 1.3e-13 m (FOSTA, Case 2), 9.1e-14 m for ANN-FSA, 3.3e-14 m for PID and SMC.
-//! It takes 1.2-2.3 accepted steps per 1 ms (PID 8,131 per scan, ANN-FSA 15,877) and
-//! 0.03-0.43 rejected ones. The first integrator, RK4 at 1e-4 s (67,960 substeps), is
-//! 5e-13 to 2.6e-11 m off: outside the budget for ANN-FSA. The tolerance has a margin: at
-//! 1e-12 the scan's errors stay below 1.8e-12 m, but a smoother input (the current held
-//! 6 ms) drifts to 1.7e-11 m, as the local errors of 6796 steps add up.
+//! at most 1.3e-13 m (FOSTA, Case 2), 9.7e-14 m for ANN-FSA, 3.1e-14 m for PID and SMC.
+//! It takes 1.2-2.4 accepted steps per 1 ms (PID 8,141 per scan, ANN-FSA 16,146) and
+//! 0.02-0.24 rejected ones. The first integrator, RK4 at 1e-4 s (67,960 substeps), is
+//! 5e-13 to 2.6e-11 m off: outside the budget for ANN-FSA. The tolerance has a margin, but
+//! not a factor 10: at 1e-12 the scan's errors stay below 1.6e-12 m, but a smoother input
+//! (the current held 6 ms) drifts to 1.7e-11 m, as the local errors of 6796 steps add up.
 //!
 //! **Independence of the communication step**: the position at a communication point does
 //! not depend on how a master cut time into steps (1 ms, 1.5 ms, 0.4 ms, a random mix of
 //! multiples of 0.1 ms) by more than 2e-11 m over the scan (twice the error budget: each
-//! cut is within the budget of the same reference); measured: at most 2.7e-13 m. Bit-identical for one cut whatever the
-//! master's float representation of t.
+//! cut is within the budget of the same reference); measured: at most 2.7e-13 m.
+//! Bit-identical for one cut whatever the master's float representation of t.
 //!
 //! # Evaluation
 //!
-//! The input is held over a call, so the constant part of the force (`Ke i_sat - F_0 +
-//! F_ext`, divided by M) and the ripple coefficients are computed once per call. One
-//! `sin_cos(2 pi p / tau)` gives both ripple harmonics: `sin(2x + 0.7) = 2 sin x cos x
-//! cos 0.7 + (1 - 2 sin^2 x) sin 0.7`. The disturbance's phase at the stages `t + c_i h` of
-//! a step comes from one `sin_cos(2 pi f_d t)` per step and the cached `sin_cos(2 pi f_d c_i
-//! h)` (angle addition; recomputed only when h changes). Terms that are zero (no ripple, no
-//! Coulomb friction, no disturbance) are skipped; `tanh` is one `exp` (absolute error a few
-//! 1e-16, far below the integrator's); the ripple's phase at the stages of a
-//! step comes from one `sin_cos` at the step's start by angle addition with Taylor
-//! polynomials of the (small) offset (remainder below 6e-18); `tanh(v / v_c)` is +-1
-//! exactly beyond |v / v_c| = 20, where the call is skipped.
+//! The stages of a step are evaluated one after the other (each needs the last), so an
+//! evaluation's cost is its latency. The input is held over a call, so the constant part
+//! of the force (`Ke i_sat - F_0 + F_ext`, divided by M) and the ripple's coefficients are
+//! computed once per call. The ripple at a stage comes from a base near it: with `x0` the
+//! base's phase `2 pi p_0 / tau` and `x` the stage's offset from it,
+//!
+//! ```text
+//! F_ripple / M = A cos x + B sin x + C cos 2x + D sin 2x
+//! A, B = F_cog (sin x0, cos x0) / M
+//! C, D = (k_r Ke i_sat / M) (sin(2 x0 + 0.7), cos(2 x0 + 0.7))
+//! ```
+//!
+//! (angle addition), a polynomial in `x` of degree 7 (Taylor; evaluated by Estrin's scheme;
+//! remainder below 1e-18 m/s^2 for `|x| <= 1/80`) whose coefficients come
+//! from one `sin_cos(x0)` per base; a stage further away takes `sin_cos` itself. A step
+//! keeps the base of the step before while its start is within 0.003 rad of it (a stage
+//! at rest or slow, as at a standstill, needs no new one), and the `sin_cos` of the
+//! position at a communication point is shared by the acceleration output and the next
+//! call's first step. In the force, the terms of the position come first and those of the
+//! velocity last: a stage's position is known before its velocity. The disturbance's phase
+//! at the stages `t + c_i h` of a step comes from one `sin_cos(2 pi f_d t)` per step and
+//! the cached `sin_cos(2 pi f_d c_i h)` (angle addition; recomputed only when h changes).
+//! Terms that are zero (no ripple, no Coulomb friction, no disturbance) are skipped;
+//! `tanh` is one `exp` (absolute error a few 1e-16, far below the integrator's);
+//! `tanh(v / v_c)` is +-1 exactly beyond |v / v_c| = 20, where the call is skipped.
 //!
 //! # Sensor noise
 //!
@@ -940,7 +971,7 @@ mod tests {
         let reversal = run(&mut plant, -0.5, 200);
         assert!(plant.velocity() < 0.0);
         assert_eq!(smooth, 100, "{:?}", plant.work());
-        // Measured: 111 and 125 steps.
+        // Measured: 118 and 134 steps.
         assert!(start > 105 && reversal > 105, "no refinement: {start}, {reversal}");
         assert!(start < 150 && reversal < 150, "{start}, {reversal}");
     }
