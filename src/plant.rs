@@ -735,7 +735,8 @@ impl Plant {
     /// Dormand-Prince 5(4) steps with error control from `t` to exactly `t_end`.
     fn advance_dopri5(&mut self, mut t: f64, t_end: f64) {
         use dopri5::{A2, A3, A4, A5, A6, B, C, E};
-        let tol = self.params.integrator_tolerance;
+        // The error over the tolerance by a multiplication (no division on the step's path).
+        let inv_tol = 1.0 / self.params.integrator_tolerance;
         let span = t_end - t;
         let h_min = (self.params.integrator_step * 1e-2).max(span * 1e-4);
         let f = self.forces();
@@ -793,7 +794,7 @@ impl Plant {
                 ep += E[j] * kv[j];
                 ev += E[j] * ka[j];
             }
-            let err = (h * ep).abs().max((h * ev).abs()) / tol;
+            let err = (h * ep).abs().max((h * ev).abs()) * inv_tol;
             // A NaN error is accepted: the caller sees the non-finite state.
             // (`trial`: a minimal step stretched by up to 1 % to land is still minimal.)
             if !(err > 1.0) || h.min(trial) <= h_min || stalled {
@@ -974,6 +975,22 @@ mod tests {
         // Measured: 118 and 134 steps.
         assert!(start > 105 && reversal > 105, "no refinement: {start}, {reversal}");
         assert!(start < 150 && reversal < 150, "{start}, {reversal}");
+    }
+
+    /// The acceleration output (its phase shared with the next call) is the acceleration
+    /// at the plant's state, bit for bit, before and after a step.
+    #[test]
+    fn the_acceleration_output_is_the_acceleration_at_the_state() {
+        let p = PlantParams { disturbance_amplitude: 0.03, ..Default::default() };
+        let mut plant = Plant::new(p, 0.0).unwrap();
+        for k in 1..=300 {
+            plant.set_inputs(if k % 7 < 3 { 0.4 } else { -0.3 }, 0.0);
+            let x = Vector2::new(plant.position(), plant.velocity());
+            assert_eq!(plant.current_acceleration(), plant.acceleration(plant.time(), &x));
+            plant.advance_to(f64::from(k) * 1e-3);
+            let x = Vector2::new(plant.position(), plant.velocity());
+            assert_eq!(plant.current_acceleration(), plant.acceleration(plant.time(), &x), "k = {k}");
+        }
     }
 
     #[test]

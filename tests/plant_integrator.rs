@@ -135,6 +135,9 @@ fn the_position_stays_within_the_budget_of_the_reference_over_the_scan() {
             let e_rk4 = max_diff(&rk4, &reference);
             println!("| {name} | {case} | {e:.2e} | {} | {} | {e_rk4:.2e} |", w.steps, w.rejected);
             assert!(e <= BUDGET, "{name} {case}: DOPRI5 is {e:e} m from the reference (budget {BUDGET:e} m)");
+            // The predictive step control: at most one rejection per 8 accepted steps
+            // (measured: 2-10 %; the plain controller was rejected at 18 % with ANN-FSA).
+            assert!(8 * w.rejected <= w.steps, "{name} {case}: {} rejected of {} steps", w.rejected, w.steps);
             worst = worst.max(e);
             if alg == 4 && a_d != 0.0 {
                 // The reference's own error: RK4 at 2e-6 s is about 16 times further off.
