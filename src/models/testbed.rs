@@ -43,7 +43,7 @@ pub struct TestbedModel {
 
 impl TestbedModel {
     /// Reads the outputs at the current point, updates the metrics and the testbed's
-    /// outputs; returns the tracking error.
+    /// outputs (the RMS values: [`TestbedModel::write_rms`]); returns the tracking error.
     fn observe(&mut self, vars: &mut Vars) -> f64 {
         let (tv, cv, pv) = (&self.trajectory.1, &self.controller.1, &self.plant.1);
         let e = pv.position_measured - tv.position;
@@ -51,16 +51,22 @@ impl TestbedModel {
         self.sum_e2 += e * e;
         self.sum_u2 += u * u;
         self.count += 1;
-        let n = self.count as f64;
         vars.reference_position = tv.position;
         vars.position_measured = pv.position_measured;
         vars.position = pv.position;
         vars.tracking_error = e;
         vars.current = u;
-        vars.rms_error = (self.sum_e2 / n).sqrt();
         vars.peak_error = vars.peak_error.max(e.abs());
-        vars.current_rms = (self.sum_u2 / n).sqrt();
         e
+    }
+
+    /// `rms_error` and `current_rms` over the points observed so far: written once when a
+    /// doStep returns (the same values as at every point, without two square roots per
+    /// internal step).
+    fn write_rms(&self, vars: &mut Vars) {
+        let n = self.count as f64;
+        vars.rms_error = (self.sum_e2 / n).sqrt();
+        vars.current_rms = (self.sum_u2 / n).sqrt();
     }
 
     /// One exchange and step of the three components from internal point `self.point`.
@@ -115,6 +121,7 @@ impl Model for TestbedModel {
             count: 0,
         };
         m.observe(vars);
+        m.write_rms(vars);
         Ok(m)
     }
 
@@ -158,11 +165,13 @@ impl Model for TestbedModel {
                 Ok(()) => self.observe(vars),
                 Err(msg) => {
                     vars.diverged = true;
+                    self.write_rms(vars);
                     return Ok(Some(format!("the loop stopped at t = {}: {msg}", t)));
                 }
             };
             if !(e.abs() <= vars.divergence_limit) {
                 vars.diverged = true;
+                self.write_rms(vars);
                 let at = self.start_time + self.point as f64 * self.step;
                 return Ok(Some(format!(
                     "the loop diverged at t = {at}: |tracking_error| = {} m exceeds divergence_limit = {} m",
@@ -171,6 +180,7 @@ impl Model for TestbedModel {
                 )));
             }
         }
+        self.write_rms(vars);
         Ok(None)
     }
 }
