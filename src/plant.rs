@@ -27,7 +27,7 @@
 //!   most `integrator_tolerance` (a velocity error is weighted by 1 s, the order of the
 //!   time it takes to become a position error: `M / Kv` = 0.7 s). Step-size control:
 //!   after an accepted step the next is `h * fac`, `fac = min(0.9 err^(-1/5), 5)`
-//!   (`err` the estimate over the tolerance; `err^(-1/5)` by two Newton steps, to 0.1 %),
+//!   (`err` the estimate over the tolerance; `err^(-1/5)` by one Newton step, to 2 %),
 //!   within a call bounded by Gustafsson's predictive factor `fac * (h / h_prev) *
 //!   (err_prev / err)^(1/5)` (`h_prev`, `err_prev >= 0.01` the step before; not below
 //!   0.2) and at most 1 right after a rejection (K. Gustafsson, "Control-theoretic
@@ -64,17 +64,17 @@
 //! disturbance, the true position with DOPRI5 at the default tolerance (1e-13) stays within
 //! 1e-11 m of a reference solution (RK4 at 1e-6 s with compensated summation; its own
 //! error, by Richardson against 2e-6 s, is below 1e-18 m) at every communication point:
-//! at most 1.3e-13 m (FOSTA, Case 2), 9.7e-14 m for ANN-FSA, 3.1e-14 m for PID and SMC.
-//! It takes 1.2-2.4 accepted steps per 1 ms (PID 8,141 per scan, ANN-FSA 16,146) and
-//! 0.02-0.24 rejected ones. The first integrator, RK4 at 1e-4 s (67,960 substeps), is
+//! at most 1.3e-13 m (FOSTA, Case 2), 8.6e-14 m for ANN-FSA, 4.2e-14 m for PID and SMC.
+//! It takes 1.2-2.4 accepted steps per 1 ms (PID 8,145 per scan, ANN-FSA 16,244) and
+//! 0.02-0.23 rejected ones. The first integrator, RK4 at 1e-4 s (67,960 substeps), is
 //! 5e-13 to 2.6e-11 m off: outside the budget for ANN-FSA. The tolerance has a margin, but
-//! not a factor 10: at 1e-12 the scan's errors stay below 1.6e-12 m, but a smoother input
+//! not a factor 10: at 1e-12 the scan's errors stay below about 2e-12 m, but a smoother input
 //! (the current held 6 ms) drifts to 1.7e-11 m, as the local errors of 6796 steps add up.
 //!
 //! **Independence of the communication step**: the position at a communication point does
 //! not depend on how a master cut time into steps (1 ms, 1.5 ms, 0.4 ms, a random mix of
 //! multiples of 0.1 ms) by more than 2e-11 m over the scan (twice the error budget: each
-//! cut is within the budget of the same reference); measured: at most 2.7e-13 m.
+//! cut is within the budget of the same reference); measured: at most 2.9e-13 m.
 //! Bit-identical for one cut whatever the master's float representation of t.
 //!
 //! # Evaluation
@@ -443,23 +443,21 @@ struct Base {
     r: [f64; 8],
 }
 
-/// `x^(-1/5)` for the step-size factor, relative error below 1e-3 for positive normal `x`
+/// `x^(-1/5)` for the step-size factor, relative error below 2 % for positive normal `x`
 /// (0 for +inf): a first guess from the bits (`bits(y) = 6/5 bits(1) - bits(x) / 5`, within
-/// 8 %) and two Newton steps `y <- y (6 - x y^5) / 5` (the relative error e becomes about
-/// 3 e^2). Cheaper than `powf`; the factor is a heuristic, so it only needs to be
-/// deterministic and far more precise than its safety factor 0.9.
+/// 8 %) and one Newton step `y <- y (6 - x y^5) / 5` (the relative error e becomes about
+/// 3 e^2). It is on the path from one step to the next, so its latency counts: a quarter
+/// of `powf`'s. The factor is a heuristic, so it only needs to be deterministic and well
+/// within its safety factor 0.9.
 #[inline]
 fn inv_fifth_root(x: f64) -> f64 {
     if !(x < f64::INFINITY) {
         return 0.0;
     }
     const ONE: u64 = 0x3ff0_0000_0000_0000;
-    let mut y = f64::from_bits(ONE + ONE / 5 - x.to_bits() / 5);
-    for _ in 0..2 {
-        let y2 = y * y;
-        y *= (6.0 - x * (y2 * y2 * y)) * 0.2;
-    }
-    y
+    let y = f64::from_bits(ONE + ONE / 5 - x.to_bits() / 5);
+    let y2 = y * y;
+    y * ((6.0 - x * (y2 * y2 * y)) * 0.2)
 }
 
 /// sin/cos of `omega c_i h` for the stages of one step length (recomputed when h or omega
@@ -1016,12 +1014,12 @@ mod tests {
             for m in [1.0, 1.1, 1.37, 1.5, 1.81, 1.99] {
                 let y = x * m;
                 let want = y.powf(-0.2);
-                assert!((inv_fifth_root(y) - want).abs() <= 1e-3 * want, "x = {y:e}");
+                assert!((inv_fifth_root(y) - want).abs() <= 2e-2 * want, "x = {y:e}");
             }
             x *= 2.0;
         }
         assert_eq!(inv_fifth_root(f64::INFINITY), 0.0);
-        assert!((inv_fifth_root(32.0) - 0.5).abs() < 1e-4);
+        assert!((inv_fifth_root(32.0) - 0.5).abs() < 1e-2);
     }
 
     /// The ripple's polynomial about a base against sin itself, at offsets up to the bound.
