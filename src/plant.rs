@@ -47,11 +47,13 @@
 //!   them); the Coulomb friction's tanh (a transition over `v_c / |p''|` = 0.2 ms at
 //!   0.5 m/s^2) takes 10-30 steps per reversal, and the reversals of a stage held at a
 //!   standstill by the controller (ANN-FSA, FOSTA) take 70 % of the evaluations of a scan.
-//!   Higher-order pairs do not pay here: at the same tolerance, DOP853 (Hairer, Norsett,
-//!   Wanner I, II.10) and Verner's efficient 6(5) and 7(6) pairs take 12.3, 9.6 and 10.3
-//!   evaluations per 1 ms on PID's current (DOPRI5: 8.4) and 21.9, 21.6 and 18.8 on
-//!   ANN-FSA's (DOPRI5: 17.5): the tanh's transitions bound every pair's step, and a call of
-//!   one step costs the higher-order pairs more stages. Hand-written rather than a crate:
+//!   Higher-order pairs do not pay here: at the same tolerance and with the plain
+//!   controller, DOP853 (Hairer, Norsett, Wanner I, II.10) and Verner's efficient 6(5) and
+//!   7(6) pairs take 12.3, 9.6 and 10.3 evaluations per 1 ms on PID's current (DOPRI5:
+//!   8.4) and 21.9, 21.6 and 18.8 on ANN-FSA's (DOPRI5: 17.5): the tanh's transitions bound
+//!   every pair's step, and a call of one step costs the higher-order pairs more stages.
+//!   The predictive control takes DOPRI5 to 16.7 on ANN-FSA's. Hand-written rather than a
+//!   crate:
 //!   ODE crates (`ode_solvers`, `differential-equations`) allocate their output and own
 //!   the time loop, while here a call must allocate nothing, land exactly on the
 //!   communication point and keep its step proposal in the FMU state.
@@ -64,7 +66,7 @@
 //! disturbance, the true position with DOPRI5 at the default tolerance (1e-13) stays within
 //! 1e-11 m of a reference solution (RK4 at 1e-6 s with compensated summation; its own
 //! error, by Richardson against 2e-6 s, is below 1e-18 m) at every communication point:
-//! at most 1.3e-13 m (FOSTA, Case 2), 8.6e-14 m for ANN-FSA, 4.2e-14 m for PID and SMC.
+//! at most 1.2e-13 m (FOSTA, Case 2), 8.6e-14 m for ANN-FSA, 4.1e-14 m for PID and SMC.
 //! It takes 1.2-2.4 accepted steps per 1 ms (PID 8,145 per scan, ANN-FSA 16,244) and
 //! 0.02-0.23 rejected ones. The first integrator, RK4 at 1e-4 s (67,960 substeps), is
 //! 5e-13 to 2.6e-11 m off: outside the budget for ANN-FSA. The tolerance has a margin, but
