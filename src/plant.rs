@@ -407,7 +407,9 @@ impl Forces {
                     + x4 * ((r[4] + r[5] * x) + x2 * (r[6] + r[7] * x));
             } else {
                 let (s, c) = (self.wavenumber * pos).sin_cos();
-                a -= self.cogging * s + self.ripple_cos * (2.0 * s * c) + self.ripple_sin * (1.0 - 2.0 * s * s);
+                a -= self.cogging * s
+                    + self.ripple_cos * (2.0 * s * c)
+                    + self.ripple_sin * (1.0 - 2.0 * s * s);
             }
         }
         a -= self.viscous * vel;
@@ -1027,7 +1029,13 @@ mod tests {
     /// The ripple's polynomial about a base against sin itself, at offsets up to the bound.
     #[test]
     fn the_ripple_polynomial_is_the_ripple_near_its_base() {
-        let p = PlantParams { viscous_friction: 0.0, coulomb_friction: 0.0, cable_force: 0.0, cable_stiffness: 0.0, ..Default::default() };
+        let p = PlantParams {
+            viscous_friction: 0.0,
+            coulomb_friction: 0.0,
+            cable_force: 0.0,
+            cable_stiffness: 0.0,
+            ..Default::default()
+        };
         let f = Forces::new(&p, 2.5, 0.0);
         let k = 2.0 * PI / p.magnet_pitch;
         let mut rng = SampleRng::new(3, 4);
@@ -1038,7 +1046,8 @@ mod tests {
             let x = x0 + 2.0 * u(&mut rng) * RIPPLE_OFFSET / k;
             let base = f.base(x0);
             let written = f.drive
-                - (p.cogging_force * (k * x).sin() + p.ripple_factor * p.force_constant * 2.5 * (2.0 * k * x + 0.7).sin())
+                - (p.cogging_force * (k * x).sin()
+                    + p.ripple_factor * p.force_constant * 2.5 * (2.0 * k * x + 0.7).sin())
                     / p.mass;
             worst = worst.max((f.accel(x, 0.0, 0.0, &base) - written).abs());
         }
