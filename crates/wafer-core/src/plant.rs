@@ -25,54 +25,87 @@
 //!   integrates from its start to its end exactly (the last step is cut to land on it).
 //!   The step is accepted when the embedded error estimate `max(|dp|, |dv| * 1 s)` is at
 //!   most `integrator_tolerance` (a velocity error is weighted by 1 s, the order of the
-//!   time it takes to become a position error: `M / Kv` = 0.7 s); the next step is
-//!   `h * clamp(0.9 err^(-1/5), 0.2, 5)`. The first trial step of a call is the last
-//!   proposal (part of the state, so a restored state continues alike), at most the call's
-//!   span. Steps are at least `max(h_s / 100, span * 1e-4)` (such a step is accepted
-//!   whatever its error: this bounds the work of one call to about 10^4 steps, as with
-//!   parameters at the ends of their ranges, where no step meets the tolerance; it never
-//!   binds on the scan's 1 ms steps, but a single call spanning a velocity reversal and
-//!   longer than 10 ms may be less accurate than the tolerance). The
+//!   time it takes to become a position error: `M / Kv` = 0.7 s). Step-size control:
+//!   after an accepted step the next is `h * fac`, `fac = min(0.9 err^(-1/5), 5)`
+//!   (`err` the estimate over the tolerance; `err^(-1/5)` by one Newton step, to 2 %),
+//!   within a call bounded by Gustafsson's predictive factor `fac * (h / h_prev) *
+//!   (err_prev / err)^(1/5)` (`h_prev`, `err_prev >= 0.01` the step before; not below
+//!   0.2) and at most 1 right after a rejection (K. Gustafsson, "Control-theoretic
+//!   techniques for stepsize selection in implicit Runge-Kutta methods", ACM TOMS 20 (1994)
+//!   496-517; Hairer, Wanner, *Solving ODEs II*, IV.8): towards a velocity reversal the
+//!   error grows faster than `h^5`, and the plain controller would be rejected every other
+//!   step; a rejected step is retried with `h * max(0.9 err^(-1/5), 0.2)`. The first trial
+//!   step of a call is the last proposal (part of the state, so a restored state continues
+//!   alike), at most the call's span. Steps are at least `max(h_s / 100, span * 1e-4)`
+//!   (such a step is accepted whatever its error: this bounds the work of one call to about
+//!   10^4 steps, as with parameters at the ends of their ranges, where no step meets the
+//!   tolerance; it never binds on the scan's 1 ms steps, but a single call spanning a
+//!   velocity reversal and longer than 10 ms may be less accurate than the tolerance). The
 //!   step sequence is thus a function of the state and of the grid points only. Away from
 //!   the velocity reversals one step covers a 1 ms communication step (7 evaluations: the
 //!   input changes at each communication point, so the FSAL stage is not reused across
 //!   them); the Coulomb friction's tanh (a transition over `v_c / |p''|` = 0.2 ms at
-//!   0.5 m/s^2) takes 10-30 steps per reversal.
+//!   0.5 m/s^2) takes 10-30 steps per reversal, and the reversals of a stage held at a
+//!   standstill by the controller (ANN-FSA, FOSTA) take 70 % of the evaluations of a scan.
+//!   Higher-order pairs do not pay here: at the same tolerance and with the plain
+//!   controller, DOP853 (Hairer, Norsett, Wanner I, II.10) and Verner's efficient 6(5) and
+//!   7(6) pairs take 12.3, 9.6 and 10.3 evaluations per 1 ms on PID's current (DOPRI5:
+//!   8.4) and 21.9, 21.6 and 18.8 on ANN-FSA's (DOPRI5: 17.5): the tanh's transitions bound
+//!   every pair's step, and a call of one step costs the higher-order pairs more stages.
+//!   The predictive control takes DOPRI5 to 16.7 on ANN-FSA's. Hand-written rather than a
+//!   crate:
+//!   ODE crates (`ode_solvers`, `differential-equations`) allocate their output and own
+//!   the time loop, while here a call must allocate nothing, land exactly on the
+//!   communication point and keep its step proposal in the FMU state.
 //! * **RK4**: the classical Runge-Kutta method with fixed substeps `h_s` between grid
 //!   points (a shortened one from or to a point off the grid): the plant's first
 //!   integrator, kept for comparison.
 //!
-//! **Accuracy** (`tests/plant_accuracy.rs`): fed the current trace that each controller
+//! **Accuracy** (`tests/plant_integrator.rs`): fed the current trace that each controller
 //! produces in the closed loop over the whole scan (6.796 s), with and without the Case 2
 //! disturbance, the true position with DOPRI5 at the default tolerance (1e-13) stays within
 //! 1e-11 m of a reference solution (RK4 at 1e-6 s with compensated summation; its own
 //! error, by Richardson against 2e-6 s, is below 1e-18 m) at every communication point:
-//! at most 1.3e-13 m (FOSTA, Case 2), 9.1e-14 m for ANN-FSA, 3.3e-14 m for PID and SMC.
-//! It takes 1.2-2.3 accepted steps per 1 ms (PID 8,131 per scan, ANN-FSA 15,877) and
-//! 0.03-0.43 rejected ones. The first integrator, RK4 at 1e-4 s (67,960 substeps), is
-//! 5e-13 to 2.6e-11 m off: outside the budget for ANN-FSA. The tolerance has a margin: at
-//! 1e-12 the scan's errors stay below 1.8e-12 m, but a smoother input (the current held
-//! 6 ms) drifts to 1.7e-11 m, as the local errors of 6796 steps add up.
+//! at most 1.2e-13 m (FOSTA, Case 2), 8.6e-14 m for ANN-FSA, 4.1e-14 m for PID and SMC.
+//! It takes 1.2-2.4 accepted steps per 1 ms (PID 8,145 per scan, ANN-FSA 16,244) and
+//! 0.02-0.23 rejected ones. The first integrator, RK4 at 1e-4 s (67,960 substeps), is
+//! 5e-13 to 2.6e-11 m off: outside the budget for ANN-FSA. The tolerance has a margin, but
+//! not a factor 10: at 1e-12 the scan's errors stay below about 2e-12 m, but a smoother input
+//! (the current held 6 ms) drifts to 1.7e-11 m, as the local errors of 6796 steps add up.
 //!
 //! **Independence of the communication step**: the position at a communication point does
 //! not depend on how a master cut time into steps (1 ms, 1.5 ms, 0.4 ms, a random mix of
 //! multiples of 0.1 ms) by more than 2e-11 m over the scan (twice the error budget: each
-//! cut is within the budget of the same reference); measured: at most 2.7e-13 m. Bit-identical for one cut whatever the
-//! master's float representation of t.
+//! cut is within the budget of the same reference); measured: at most 2.9e-13 m.
+//! Bit-identical for one cut whatever the master's float representation of t.
 //!
 //! # Evaluation
 //!
-//! The input is held over a call, so the constant part of the force (`Ke i_sat - F_0 +
-//! F_ext`, divided by M) and the ripple coefficients are computed once per call. One
-//! `sin_cos(2 pi p / tau)` gives both ripple harmonics: `sin(2x + 0.7) = 2 sin x cos x
-//! cos 0.7 + (1 - 2 sin^2 x) sin 0.7`. The disturbance's phase at the stages `t + c_i h` of
-//! a step comes from one `sin_cos(2 pi f_d t)` per step and the cached `sin_cos(2 pi f_d c_i
-//! h)` (angle addition; recomputed only when h changes). Terms that are zero (no ripple, no
-//! Coulomb friction, no disturbance) are skipped; `tanh` is one `exp` (absolute error a few
-//! 1e-16, far below the integrator's); the ripple's phase at the stages of a
-//! step comes from one `sin_cos` at the step's start by angle addition with Taylor
-//! polynomials of the (small) offset (remainder below 6e-18); `tanh(v / v_c)` is +-1
-//! exactly beyond |v / v_c| = 20, where the call is skipped.
+//! The stages of a step are evaluated one after the other (each needs the last), so an
+//! evaluation's cost is its latency. The input is held over a call, so the constant part
+//! of the force (`Ke i_sat - F_0 + F_ext`, divided by M) and the ripple's coefficients are
+//! computed once per call. The ripple at a stage comes from a base near it: with `x0` the
+//! base's phase `2 pi p_0 / tau` and `x` the stage's offset from it,
+//!
+//! ```text
+//! F_ripple / M = A cos x + B sin x + C cos 2x + D sin 2x
+//! A, B = F_cog (sin x0, cos x0) / M
+//! C, D = (k_r Ke i_sat / M) (sin(2 x0 + 0.7), cos(2 x0 + 0.7))
+//! ```
+//!
+//! (angle addition), a polynomial in `x` of degree 7 (Taylor; evaluated by Estrin's scheme;
+//! remainder below 1e-18 m/s^2 for `|x| <= 1/80`) whose coefficients come
+//! from one `sin_cos(x0)` per base; a stage further away takes `sin_cos` itself. A step
+//! keeps the base of the step before while its start is within 0.003 rad of it (a stage
+//! at rest or slow, as at a standstill, needs no new one), and the `sin_cos` of the
+//! position at a communication point is shared by the acceleration output and the next
+//! call's first step. In the force, the terms of the position come first and those of the
+//! velocity last: a stage's position is known before its velocity. The disturbance's phase
+//! at the stages `t + c_i h` of a step comes from one `sin_cos(2 pi f_d t)` per step and
+//! the cached `sin_cos(2 pi f_d c_i h)` (angle addition; recomputed only when h changes).
+//! Terms that are zero (no ripple, no Coulomb friction, no disturbance) are skipped;
+//! `tanh` is one `exp` (absolute error a few 1e-16, far below the integrator's);
+//! `tanh(v / v_c)` is +-1 exactly beyond |v / v_c| = 20, where the call is skipped.
 //!
 //! # Sensor noise
 //!
@@ -278,6 +311,7 @@ struct Forces {
     /// Fc / M and 1 / v_c (coulomb = 0: no Coulomb term).
     coulomb: f64,
     inv_vc: f64,
+    neg_2_inv_vc: f64,
     /// 2 pi / tau; F_cog / M; k_r Ke i_sat / M times cos 0.7 and sin 0.7.
     wavenumber: f64,
     cogging: f64,
@@ -301,6 +335,7 @@ impl Forces {
             stiffness: p.cable_stiffness * inv_m,
             coulomb: p.coulomb_friction * inv_m,
             inv_vc: 1.0 / p.coulomb_velocity,
+            neg_2_inv_vc: -2.0 / p.coulomb_velocity,
             wavenumber: 2.0 * PI / p.magnet_pitch,
             cogging: p.cogging_force * inv_m,
             ripple_cos: r * c07,
@@ -311,61 +346,125 @@ impl Forces {
         }
     }
 
-    /// The ripple's phase at `pos`, the base of a step's stages (none without ripple).
+    /// The disturbance acceleration a_d sin(2 pi f_d t) (no sin when a_d = 0).
     #[inline(always)]
-    fn base(&self, pos: f64) -> Base {
-        if self.ripple {
-            let (s, c) = (self.wavenumber * pos).sin_cos();
-            Base { pos, sin: s, cos: c }
+    fn disturbance(&self, t: f64) -> f64 {
+        if self.dist_amplitude == 0.0 {
+            0.0
         } else {
-            Base { pos, sin: 0.0, cos: 1.0 }
+            self.dist_amplitude * (self.dist_omega * t).sin()
         }
     }
 
+    /// The ripple at `pos`, the base of a step's stages, as a polynomial in the phase
+    /// offset (none without ripple).
+    #[inline(always)]
+    fn base(&self, pos: f64) -> Base {
+        if !self.ripple {
+            return Base { pos, r: [0.0; 8] };
+        }
+        self.base_at_phase(pos, (self.wavenumber * pos).sin_cos())
+    }
+
+    /// [`Forces::base`] from `(sin, cos)` of the phase `2 pi pos / tau`.
+    #[inline(always)]
+    fn base_at_phase(&self, pos: f64, (s, c): (f64, f64)) -> Base {
+        // F(x0 + d) / M = A cos d + B sin d + C cos 2d + D sin 2d, with
+        // sin(2x + 0.7) = sin 2x cos 0.7 + cos 2x sin 0.7 expanded by angle addition.
+        let (s2, c2) = (2.0 * s * c, 1.0 - 2.0 * s * s);
+        let a = self.cogging * s;
+        let b = self.cogging * c;
+        let cc = self.ripple_cos * s2 + self.ripple_sin * c2;
+        let dd = self.ripple_cos * c2 - self.ripple_sin * s2;
+        // The Taylor coefficients of cos d, sin d, cos 2d, sin 2d to d^7.
+        let r = [
+            a + cc,
+            b + 2.0 * dd,
+            -(a + 4.0 * cc) * (1.0 / 2.0),
+            -(b + 8.0 * dd) * (1.0 / 6.0),
+            (a + 16.0 * cc) * (1.0 / 24.0),
+            (b + 32.0 * dd) * (1.0 / 120.0),
+            -(a + 64.0 * cc) * (1.0 / 720.0),
+            -(b + 128.0 * dd) * (1.0 / 5040.0),
+        ];
+        Base { pos, r }
+    }
+
     /// p'' at position `pos`, velocity `vel`, with the disturbance acceleration `d`; the
-    /// ripple's phase from the step's `base` (a stage's position is near it).
+    /// ripple from the step's `base` (a stage's position is near it).
     #[inline(always)]
     fn accel(&self, pos: f64, vel: f64, d: f64, base: &Base) -> f64 {
-        let mut a = self.drive - self.viscous * vel - self.stiffness * pos + d;
-        if self.coulomb != 0.0 {
-            let z = vel * self.inv_vc;
-            // tanh z = sign(z) (1 - e) / (1 + e), e = exp(-2 |z|): one exp (absolute error
-            // a few 1e-16); it rounds to +-1 beyond |z| = 19.1.
-            let th = if z.abs() > 20.0 {
-                z.signum()
-            } else {
-                let e = (-2.0 * z.abs()).exp();
-                ((1.0 - e) / (1.0 + e)).copysign(z)
-            };
-            a -= self.coulomb * th;
-        }
+        // The terms of the position first: within a step a stage's position is known before
+        // its velocity, so the velocity's terms come last, on the shortest path.
+        let mut a = (self.drive + d) - self.stiffness * pos;
         if self.ripple {
-            // x = x_0 + delta: sin x, cos x by angle addition from the base's sin_cos and
-            // the Taylor polynomials of sin delta (to delta^7) and cos delta (to delta^8),
-            // whose remainders are below 6e-18 for |delta| <= 0.05 (a stage 0.2 mm from the
-            // step's start at the default pitch); further away, sin_cos itself.
-            let delta = self.wavenumber * (pos - base.pos);
-            let (s, c) = if delta.abs() <= 0.05 {
-                let d2 = delta * delta;
-                let sd = delta * (1.0 - d2 / 6.0 * (1.0 - d2 / 20.0 * (1.0 - d2 / 42.0)));
-                let cd = 1.0 - d2 / 2.0 * (1.0 - d2 / 12.0 * (1.0 - d2 / 30.0 * (1.0 - d2 / 56.0)));
-                (base.sin * cd + base.cos * sd, base.cos * cd - base.sin * sd)
+            // The base's polynomial in the phase offset x - x0 (Estrin's scheme); its
+            // remainder is below 1e-18 m/s^2 for |x - x0| <= RIPPLE_OFFSET; further away,
+            // sin_cos itself.
+            let x = self.wavenumber * (pos - base.pos);
+            if x.abs() <= RIPPLE_OFFSET {
+                let r = &base.r;
+                let x2 = x * x;
+                let x4 = x2 * x2;
+                a -= ((r[0] + r[1] * x) + x2 * (r[2] + r[3] * x))
+                    + x4 * ((r[4] + r[5] * x) + x2 * (r[6] + r[7] * x));
             } else {
-                (self.wavenumber * pos).sin_cos()
-            };
-            // sin(2x + 0.7) = sin 2x cos 0.7 + cos 2x sin 0.7.
-            a -= self.cogging * s + self.ripple_cos * (2.0 * s * c) + self.ripple_sin * (1.0 - 2.0 * s * s);
+                let (s, c) = (self.wavenumber * pos).sin_cos();
+                a -= self.cogging * s
+                    + self.ripple_cos * (2.0 * s * c)
+                    + self.ripple_sin * (1.0 - 2.0 * s * s);
+            }
+        }
+        a -= self.viscous * vel;
+        if self.coulomb != 0.0 {
+            // Fc tanh(v / v_c) / M: tanh z = sign(z) (1 - e) / (1 + e), e = exp(-2 |z|), one
+            // exp (absolute error a few 1e-16); tanh rounds to +-1 beyond |z| = 19.1.
+            if vel.abs() * self.inv_vc > 20.0 {
+                a -= self.coulomb.copysign(vel);
+            } else {
+                // -2 |z| = |v| (-2 / v_c) exactly.
+                let e = (vel.abs() * self.neg_2_inv_vc).exp();
+                a -= (self.coulomb * ((1.0 - e) / (1.0 + e))).copysign(vel);
+            }
         }
         a
     }
 }
 
-/// sin and cos of the ripple's phase `2 pi pos / tau` at a step's start.
+/// The largest phase offset [rad] from a step's base at which the ripple is the base's
+/// polynomial: its remainder is below `(|A| + 2^8 |C|) x^8 / 8! + (|B| + 2^9 |D|) x^9 / 9!`,
+/// 4e-18 (|A| + |C| + |B| + |D|) at x = 1/80 (a stage 0.05 mm from the step's start at the
+/// default pitch; the scan's stages are within 0.035 mm).
+const RIPPLE_OFFSET: f64 = 0.0125;
+
+/// A DOPRI5 step keeps the base of the step before while its start is within this phase
+/// offset of it [rad]: with steps of at most 1 ms at the scan's speed (0.035 m/s, offsets
+/// up to 0.0092 rad) its stages stay within [`RIPPLE_OFFSET`].
+const REBASE_OFFSET: f64 = 0.003;
+
+/// The ripple acceleration about a step's start: `pos` and the coefficients of its
+/// polynomial in the phase offset `2 pi (p - pos) / tau`.
 #[derive(Debug, Clone, Copy)]
 struct Base {
     pos: f64,
-    sin: f64,
-    cos: f64,
+    r: [f64; 8],
+}
+
+/// `x^(-1/5)` for the step-size factor, relative error below 2 % for positive normal `x`
+/// (0 for +inf): a first guess from the bits (`bits(y) = 6/5 bits(1) - bits(x) / 5`, within
+/// 8 %) and one Newton step `y <- y (6 - x y^5) / 5` (the relative error e becomes about
+/// 3 e^2). It is on the path from one step to the next, so its latency counts: a quarter
+/// of `powf`'s. The factor is a heuristic, so it only needs to be deterministic and well
+/// within its safety factor 0.9.
+#[inline]
+fn inv_fifth_root(x: f64) -> f64 {
+    if !(x < f64::INFINITY) {
+        return 0.0;
+    }
+    const ONE: u64 = 0x3ff0_0000_0000_0000;
+    let y = f64::from_bits(ONE + ONE / 5 - x.to_bits() / 5);
+    let y2 = y * y;
+    y * ((6.0 - x * (y2 * y2 * y)) * 0.2)
 }
 
 /// sin/cos of `omega c_i h` for the stages of one step length (recomputed when h or omega
@@ -406,6 +505,24 @@ fn stage_disturbance(f: &Forces, cache: &mut PhaseCache, t: f64, h: f64, nodes: 
     }
 }
 
+/// sin and cos of the ripple's phase at the last position they were computed for: the
+/// acceleration output at a communication point and the next call's first step share them.
+/// Not part of the state (a function of the position; it only saves work), so it never
+/// makes two plants unequal.
+#[derive(Debug, Clone, Copy, Default)]
+struct PhaseMemo {
+    valid: bool,
+    pos: f64,
+    sin: f64,
+    cos: f64,
+}
+
+impl PartialEq for PhaseMemo {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
 /// Counts of the integrator's work since the start.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Work {
@@ -436,6 +553,8 @@ pub struct Plant {
     work: Work,
     #[serde(skip)]
     phases: PhaseCache,
+    #[serde(skip)]
+    phase: PhaseMemo,
 }
 
 impl Plant {
@@ -452,6 +571,7 @@ impl Plant {
             step_hint: 0.0,
             work: Work::default(),
             phases: PhaseCache::default(),
+            phase: PhaseMemo::default(),
         })
     }
 
@@ -512,16 +632,31 @@ impl Plant {
         self.time = t;
     }
 
-    /// Acceleration p'' at the current time and state with the held inputs.
-    pub fn current_acceleration(&self) -> f64 {
-        self.acceleration(self.time, &self.x)
+    /// Acceleration p'' at the current time and state with the held inputs (the same value
+    /// as [`Plant::acceleration`] there).
+    pub fn current_acceleration(&mut self) -> f64 {
+        let f = self.forces();
+        let base = self.base(&f, self.x[0]);
+        f.accel(self.x[0], self.x[1], f.disturbance(self.time), &base)
+    }
+
+    /// [`Forces::base`] at `pos`, the phase's sin and cos remembered.
+    fn base(&mut self, f: &Forces, pos: f64) -> Base {
+        if !f.ripple {
+            return f.base(pos);
+        }
+        let m = &mut self.phase;
+        if !(m.valid && m.pos.to_bits() == pos.to_bits()) {
+            let (s, c) = (f.wavenumber * pos).sin_cos();
+            *m = PhaseMemo { valid: true, pos, sin: s, cos: c };
+        }
+        f.base_at_phase(pos, (m.sin, m.cos))
     }
 
     /// Acceleration p'' at time `t` and state `x` with the held inputs.
     pub fn acceleration(&self, t: f64, x: &Vector2<f64>) -> f64 {
         let f = self.forces();
-        let d = f.dist_amplitude * (f.dist_omega * t).sin();
-        f.accel(x[0], x[1], d, &f.base(x[0]))
+        f.accel(x[0], x[1], f.disturbance(t), &f.base(x[0]))
     }
 
     /// Grid point `j` of the grid, `t_0 + j h_s`.
@@ -550,6 +685,18 @@ impl Plant {
             }
         }
         self.time = t_end.max(self.time);
+    }
+
+    /// [`Plant::advance_to`], undone when the state becomes non-finite: then the plant keeps
+    /// its time and state, and the result is false. Copies only what a step changes.
+    pub fn advance_to_finite(&mut self, t_end: f64) -> bool {
+        let saved = (self.x, self.time, self.step_hint, self.work, self.phases);
+        self.advance_to(t_end);
+        if self.x[0].is_finite() && self.x[1].is_finite() {
+            return true;
+        }
+        (self.x, self.time, self.step_hint, self.work, self.phases) = saved;
+        false
     }
 
     /// Fixed RK4 substeps on the grid `t_0 + j h_s` (j counted as an integer): full
@@ -593,7 +740,8 @@ impl Plant {
     /// Dormand-Prince 5(4) steps with error control from `t` to exactly `t_end`.
     fn advance_dopri5(&mut self, mut t: f64, t_end: f64) {
         use dopri5::{A2, A3, A4, A5, A6, B, C, E};
-        let tol = self.params.integrator_tolerance;
+        // The error over the tolerance by a multiplication (no division on the step's path).
+        let inv_tol = 1.0 / self.params.integrator_tolerance;
         let span = t_end - t;
         let h_min = (self.params.integrator_step * 1e-2).max(span * 1e-4);
         let f = self.forces();
@@ -604,9 +752,12 @@ impl Plant {
         let mut kv = [0.0; 7];
         let mut ka = [0.0; 7];
         kv[0] = v;
-        let mut base = f.base(p);
-        ka[0] = f.accel(p, v, f.dist_amplitude * (f.dist_omega * t).sin(), &base);
+        let mut base = self.base(&f, p);
+        ka[0] = f.accel(p, v, f.disturbance(t), &base);
         self.work.evaluations += 1;
+        // The last accepted step within this call and its error (0: none yet); whether the
+        // last trial was rejected.
+        let (mut h_acc, mut err_acc, mut rejected) = (0.0, 0.0, false);
         loop {
             let rem = t_end - t;
             let trial = h;
@@ -622,12 +773,15 @@ impl Plant {
             stage_disturbance(&f, &mut self.phases, t, h, &C, &mut d);
             macro_rules! stage {
                 ($i:expr, $a:expr) => {{
+                    // The last stage enters last: the sum of the others does not wait for it.
+                    let n = $a.len() - 1;
                     let (mut sp, mut sv) = (0.0, 0.0);
-                    for (j, aij) in $a.iter().enumerate() {
-                        sp += aij * kv[j];
-                        sv += aij * ka[j];
+                    for j in 0..n {
+                        sp += $a[j] * kv[j];
+                        sv += $a[j] * ka[j];
                     }
-                    let (ps, vs) = (p + h * sp, v + h * sv);
+                    let hl = h * $a[n];
+                    let (ps, vs) = ((p + h * sp) + hl * kv[n], (v + h * sv) + hl * ka[n]);
                     kv[$i] = vs;
                     ka[$i] = f.accel(ps, vs, d[$i], &base);
                     (ps, vs)
@@ -645,12 +799,23 @@ impl Plant {
                 ep += E[j] * kv[j];
                 ev += E[j] * ka[j];
             }
-            let err = (h * ep).abs().max((h * ev).abs()) / tol;
+            let err = (h * ep).abs().max((h * ev).abs()) * inv_tol;
             // A NaN error is accepted: the caller sees the non-finite state.
             // (`trial`: a minimal step stretched by up to 1 % to land is still minimal.)
             if !(err > 1.0) || h.min(trial) <= h_min || stalled {
-                // Below err = (0.9 / 5)^5 the factor is 5: no pow.
-                let fac = if err > 1.8896e-4 { 0.9 * err.powf(-0.2) } else { 5.0 };
+                // Below err = (0.9 / 5)^5 the factor is 5.
+                let mut fac = if err > 1.8896e-4 { 0.9 * inv_fifth_root(err) } else { 5.0 };
+                if h_acc > 0.0 && err > 0.0 {
+                    // Gustafsson's predictive control: the errors grow towards a velocity
+                    // reversal, so the trend of the last two steps bounds the factor.
+                    let trend = (h / h_acc) * inv_fifth_root(err / err_acc);
+                    fac = fac.min((fac * trend).max(0.2));
+                }
+                if rejected {
+                    // No growth right after a rejection.
+                    fac = fac.min(1.0);
+                    rejected = false;
+                }
                 let proposal = (h * fac).max(h_min);
                 self.work.steps += 1;
                 p = p5;
@@ -660,15 +825,20 @@ impl Plant {
                     self.step_hint = proposal.max(trial);
                     break;
                 }
+                h_acc = h;
+                err_acc = err.max(1e-2);
                 t += h;
                 h = proposal;
-                base = f.base(p);
+                if f.ripple && (f.wavenumber * (p - base.pos)).abs() > REBASE_OFFSET {
+                    base = f.base(p);
+                }
                 // FSAL: the last stage is the next step's first (the input is held).
                 kv[0] = kv[6];
                 ka[0] = ka[6];
             } else {
                 self.work.rejected += 1;
-                h = (h * (0.9 * err.powf(-0.2)).max(0.2)).max(h_min);
+                rejected = true;
+                h = (h * (0.9 * inv_fifth_root(err)).max(0.2)).max(h_min);
             }
         }
         self.x = Vector2::new(p, v);
@@ -807,9 +977,25 @@ mod tests {
         let reversal = run(&mut plant, -0.5, 200);
         assert!(plant.velocity() < 0.0);
         assert_eq!(smooth, 100, "{:?}", plant.work());
-        // Measured: 111 and 125 steps.
+        // Measured: 118 and 134 steps.
         assert!(start > 105 && reversal > 105, "no refinement: {start}, {reversal}");
         assert!(start < 150 && reversal < 150, "{start}, {reversal}");
+    }
+
+    /// The acceleration output (its phase shared with the next call) is the acceleration
+    /// at the plant's state, bit for bit, before and after a step.
+    #[test]
+    fn the_acceleration_output_is_the_acceleration_at_the_state() {
+        let p = PlantParams { disturbance_amplitude: 0.03, ..Default::default() };
+        let mut plant = Plant::new(p, 0.0).unwrap();
+        for k in 1..=300 {
+            plant.set_inputs(if k % 7 < 3 { 0.4 } else { -0.3 }, 0.0);
+            let x = Vector2::new(plant.position(), plant.velocity());
+            assert_eq!(plant.current_acceleration(), plant.acceleration(plant.time(), &x));
+            plant.advance_to(f64::from(k) * 1e-3);
+            let x = Vector2::new(plant.position(), plant.velocity());
+            assert_eq!(plant.current_acceleration(), plant.acceleration(plant.time(), &x), "k = {k}");
+        }
     }
 
     #[test]
@@ -826,6 +1012,49 @@ mod tests {
             let s: f64 = B.iter().zip(C).map(|(b, c)| b * c.powi(q)).sum();
             assert!((s - 1.0 / f64::from(q + 1)).abs() < 1e-15, "q = {q}");
         }
+    }
+
+    #[test]
+    fn inv_fifth_root_is_accurate_over_the_range_of_errors() {
+        let mut x: f64 = 1.8e-4;
+        while x < 1e300 {
+            for m in [1.0, 1.1, 1.37, 1.5, 1.81, 1.99] {
+                let y = x * m;
+                let want = y.powf(-0.2);
+                assert!((inv_fifth_root(y) - want).abs() <= 2e-2 * want, "x = {y:e}");
+            }
+            x *= 2.0;
+        }
+        assert_eq!(inv_fifth_root(f64::INFINITY), 0.0);
+        assert!((inv_fifth_root(32.0) - 0.5).abs() < 1e-2);
+    }
+
+    /// The ripple's polynomial about a base against sin itself, at offsets up to the bound.
+    #[test]
+    fn the_ripple_polynomial_is_the_ripple_near_its_base() {
+        let p = PlantParams {
+            viscous_friction: 0.0,
+            coulomb_friction: 0.0,
+            cable_force: 0.0,
+            cable_stiffness: 0.0,
+            ..Default::default()
+        };
+        let f = Forces::new(&p, 2.5, 0.0);
+        let k = 2.0 * PI / p.magnet_pitch;
+        let mut rng = SampleRng::new(3, 4);
+        let mut worst: f64 = 0.0;
+        for _ in 0..20000 {
+            let u = |r: &mut SampleRng| (r.next_u64() >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+            let x0 = u(&mut rng) * 0.2;
+            let x = x0 + 2.0 * u(&mut rng) * RIPPLE_OFFSET / k;
+            let base = f.base(x0);
+            let written = f.drive
+                - (p.cogging_force * (k * x).sin()
+                    + p.ripple_factor * p.force_constant * 2.5 * (2.0 * k * x + 0.7).sin())
+                    / p.mass;
+            worst = worst.max((f.accel(x, 0.0, 0.0, &base) - written).abs());
+        }
+        assert!(worst < 2e-15, "{worst:e}");
     }
 
     #[test]
