@@ -211,10 +211,12 @@ pub unsafe extern "C" fn fmi2SetDebugLogging(
 ) -> fmi2Status {
     call(c, "fmi2SetDebugLogging", mask::ANY, |inst| {
         let f = "fmi2SetDebugLogging";
+        // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
         let cats = unsafe { slice(categories, nCategories, f, "categories[]")? };
         let mut names = Vec::with_capacity(cats.len());
         for (i, &p) in cats.iter().enumerate() {
             let what = format!("categories[{i}]");
+            // SAFETY: the standard makes the caller pass NULL or a NUL-terminated string that outlives the call; `c_str` checks NULL.
             let name = unsafe { c_str(p, &what) }.map_err(|e| Refusal::error(format!("{f}: {e}")))?;
             names.push(name.ok_or_else(|| null(f, &what))?);
         }
@@ -299,6 +301,7 @@ fn instantiate(
     functions: &fmi2CallbackFunctions,
     logging_on: bool,
 ) -> Option<Box<dyn Component>> {
+    // SAFETY: the standard makes the caller pass NULL or a NUL-terminated string that outlives the call; `c_str` checks NULL.
     let name_arg = unsafe { c_str(instance_name, "instanceName") };
     let name = name_arg.clone().ok().flatten().unwrap_or("");
     let logger = Logger::new(
@@ -322,6 +325,7 @@ fn instantiate(
             "fmuType = {fmu_type}; expected fmi2ModelExchange ({FMI2_MODEL_EXCHANGE}) or fmi2CoSimulation ({FMI2_CO_SIMULATION})"
         ));
     }
+    // SAFETY: the standard makes the caller pass NULL or a NUL-terminated string that outlives the call; `c_str` checks NULL.
     let guid = match unsafe { c_str(guid, "fmuGUID") } {
         Ok(Some(g)) => g,
         Ok(None) => return fail("fmuGUID is NULL".into()),
@@ -332,6 +336,7 @@ fn instantiate(
             ModelMeta::all().iter().map(|m| format!("{} {}", m.model_identifier, m.guid)).collect();
         return fail(format!("fmuGUID {guid} is not one of this binary's models ({})", known.join("; ")));
     };
+    // SAFETY: the standard makes the caller pass NULL or a NUL-terminated string that outlives the call; `c_str` checks NULL.
     let location = match unsafe { c_str(resources, "fmuResourceLocation") } {
         Ok(l) => l,
         Err(e) => return fail(e),
@@ -454,6 +459,7 @@ macro_rules! getter {
         ) -> fmi2Status {
             call(c, stringify!($name), mask::GET, |i| {
                 let f = stringify!($name);
+                // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
                 let vr = unsafe { slice(vr, nvr, f, "vr[]")? };
                 let out = unsafe { slice_mut(value, nvr, f, "value[]")? };
                 i.$method(vr, out)
@@ -473,6 +479,7 @@ macro_rules! setter {
         ) -> fmi2Status {
             call(c, stringify!($name), $mask, |i| {
                 let f = stringify!($name);
+                // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
                 let vr = unsafe { slice(vr, nvr, f, "vr[]")? };
                 let values = unsafe { slice(value, nvr, f, "value[]")? };
                 i.$method(vr, values)
@@ -497,6 +504,7 @@ pub unsafe extern "C" fn fmi2GetString(
 ) -> fmi2Status {
     call(c, "fmi2GetString", mask::GET, |i| {
         let f = "fmi2GetString";
+        // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
         let vr = unsafe { slice(vr, nvr, f, "vr[]")? };
         unsafe { slice_mut(value, nvr, f, "value[]")? };
         i.check_string_refs(f, vr)
@@ -512,6 +520,7 @@ pub unsafe extern "C" fn fmi2SetString(
 ) -> fmi2Status {
     call(c, "fmi2SetString", mask::SET_OTHER, |i| {
         let f = "fmi2SetString";
+        // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
         let vr = unsafe { slice(vr, nvr, f, "vr[]")? };
         unsafe { slice(value, nvr, f, "value[]")? };
         i.check_string_refs(f, vr)
@@ -568,6 +577,7 @@ pub(crate) unsafe fn put_state_as(
     if current.is_null() {
         let h = Box::into_raw(Box::new(StateHandle { magic: STATE_LIVE, guid, snapshot }));
         registry(&STATES).insert(h as usize);
+        // SAFETY: `out` was checked non-NULL above; the standard makes it point to writable storage of its type.
         unsafe { *out = h as fmi2FMUstate };
     } else {
         let h = unsafe { state_handle_as(current, version, function, guid)? };
@@ -595,11 +605,13 @@ pub(crate) mod fmu_state {
             return Err(null(name, if version == FmiVersion::V2 { "FMUstate" } else { "FMUState" }));
         }
         let snap = i.snapshot();
+        // SAFETY: the output pointer was checked non-NULL; `put_state_as` writes only a handle it created or found in the registry.
         unsafe { put_state_as(out, version, i.meta().guid, snap, name) }
     }
 
     pub(crate) unsafe fn set(i: &mut dyn Component, version: FmiVersion, state: fmi2FMUstate) -> CallResult {
         let name = f(version, "fmi2SetFMUstate");
+        // SAFETY: `state_handle_as` looks the pointer up in the registry of live states before it reads the handle.
         let h = unsafe { state_handle_as(state, version, name, i.meta().guid)? };
         i.restore(&*h.snapshot)
     }
@@ -614,10 +626,12 @@ pub(crate) mod fmu_state {
         if state.is_null() {
             return Err(null(name, what));
         }
+        // SAFETY: `state` was checked non-NULL above and points to the caller's value.
         let s = unsafe { *state };
         if s.is_null() {
             return Ok(false);
         }
+        // SAFETY: `state_handle_as` looks the pointer up in the registry of live states before it reads the handle.
         let h = unsafe { state_handle_as(s, version, name, i.meta().guid)? };
         if !registry(&STATES).remove(&(s as usize)) {
             return Err(Refusal::error(format!("{name}: {what} was freed already")));
@@ -639,6 +653,7 @@ pub(crate) mod fmu_state {
         if size.is_null() {
             return Err(null(name, "size"));
         }
+        // SAFETY: `state_handle_as` looks the pointer up in the registry of live states before it reads the handle.
         let h = unsafe { state_handle_as(state, version, name, i.meta().guid)? };
         let bytes = i.serialize(&*h.snapshot)?;
         unsafe { *size = bytes.len() };
@@ -657,6 +672,7 @@ pub(crate) mod fmu_state {
         if out.is_null() {
             return Err(null(name, "serializedState"));
         }
+        // SAFETY: `state_handle_as` looks the pointer up in the registry of live states before it reads the handle.
         let h = unsafe { state_handle_as(state, version, name, i.meta().guid)? };
         let bytes = i.serialize(&*h.snapshot)?;
         if size < bytes.len() {
@@ -665,6 +681,7 @@ pub(crate) mod fmu_state {
                 bytes.len()
             )));
         }
+        // SAFETY: the FMI standard makes the caller pass a writable array of at least this length, not aliased by the other arguments; NULL is refused by `slice_mut`.
         let out = unsafe { slice_mut(out, bytes.len(), name, "serializedState")? };
         out.copy_from_slice(&bytes);
         Ok(false)
@@ -684,6 +701,7 @@ pub(crate) mod fmu_state {
         if state.is_null() {
             return Err(null(name, if version == FmiVersion::V2 { "FMUstate" } else { "FMUState" }));
         }
+        // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
         let bytes = unsafe { slice(bytes, size, name, "serializedState")? };
         let snap = i.deserialize(bytes)?;
         unsafe { put_state_as(state, version, i.meta().guid, snap, name) }
@@ -692,16 +710,19 @@ pub(crate) mod fmu_state {
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi2GetFMUstate(c: fmi2Component, FMUstate: *mut fmi2FMUstate) -> fmi2Status {
+    // SAFETY: the FMU-state functions check every pointer (NULL, and the handle against the registry of live states) before they read or write through it.
     call(c, "fmi2GetFMUstate", mask::FMU_STATE, |i| unsafe { fmu_state::get(i, FmiVersion::V2, FMUstate) })
 }
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi2SetFMUstate(c: fmi2Component, FMUstate: fmi2FMUstate) -> fmi2Status {
+    // SAFETY: the FMU-state functions check every pointer (NULL, and the handle against the registry of live states) before they read or write through it.
     call(c, "fmi2SetFMUstate", mask::FMU_STATE, |i| unsafe { fmu_state::set(i, FmiVersion::V2, FMUstate) })
 }
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi2FreeFMUstate(c: fmi2Component, FMUstate: *mut fmi2FMUstate) -> fmi2Status {
+    // SAFETY: the FMU-state functions check every pointer (NULL, and the handle against the registry of live states) before they read or write through it.
     call(c, "fmi2FreeFMUstate", mask::FMU_STATE, |i| unsafe {
         fmu_state::free(i, FmiVersion::V2, "fmi2FreeFMUstate", FMUstate)
     })
@@ -713,6 +734,7 @@ pub unsafe extern "C" fn fmi2SerializedFMUstateSize(
     FMUstate: fmi2FMUstate,
     size: *mut usize,
 ) -> fmi2Status {
+    // SAFETY: the FMU-state functions check every pointer (NULL, and the handle against the registry of live states) before they read or write through it.
     call(c, "fmi2SerializedFMUstateSize", mask::FMU_STATE, |i| unsafe {
         fmu_state::size(i, FmiVersion::V2, "fmi2SerializedFMUstateSize", FMUstate, size)
     })
@@ -725,6 +747,7 @@ pub unsafe extern "C" fn fmi2SerializeFMUstate(
     serializedState: *mut fmi2Byte,
     size: usize,
 ) -> fmi2Status {
+    // SAFETY: the FMU-state functions check every pointer (NULL, and the handle against the registry of live states) before they read or write through it.
     call(c, "fmi2SerializeFMUstate", mask::FMU_STATE, |i| unsafe {
         fmu_state::serialize(
             i,
@@ -745,6 +768,7 @@ pub unsafe extern "C" fn fmi2DeSerializeFMUstate(
     size: usize,
     FMUstate: *mut fmi2FMUstate,
 ) -> fmi2Status {
+    // SAFETY: the FMU-state functions check every pointer (NULL, and the handle against the registry of live states) before they read or write through it.
     call(c, "fmi2DeSerializeFMUstate", mask::FMU_STATE, |i| unsafe {
         fmu_state::deserialize(i, FmiVersion::V2, serializedState as *const u8, size, FMUstate)
     })
@@ -764,6 +788,7 @@ pub unsafe extern "C" fn fmi2GetDirectionalDerivative(
 ) -> fmi2Status {
     call(c, "fmi2GetDirectionalDerivative", mask::DIRECTIONAL_DERIVATIVE, |_| {
         let f = "fmi2GetDirectionalDerivative";
+        // SAFETY: `slice` and `slice_mut` only check and borrow the caller's arrays of the stated lengths (the standard's contract); NULL with a non-zero length is refused.
         unsafe {
             slice(vUnknown_ref, nUnknown, f, "vUnknown_ref[]")?;
             slice(vKnown_ref, nKnown, f, "vKnown_ref[]")?;
@@ -786,6 +811,7 @@ pub unsafe extern "C" fn fmi2SetRealInputDerivatives(
 ) -> fmi2Status {
     call(c, "fmi2SetRealInputDerivatives", mask::INPUT_DERIVATIVES, |_| {
         let f = "fmi2SetRealInputDerivatives";
+        // SAFETY: `slice` and `slice_mut` only check and borrow the caller's arrays of the stated lengths (the standard's contract); NULL with a non-zero length is refused.
         unsafe {
             slice(vr, nvr, f, "vr[]")?;
             slice(order, nvr, f, "order[]")?;
@@ -807,6 +833,7 @@ pub unsafe extern "C" fn fmi2GetRealOutputDerivatives(
 ) -> fmi2Status {
     call(c, "fmi2GetRealOutputDerivatives", mask::OUTPUT_DERIVATIVES, |_| {
         let f = "fmi2GetRealOutputDerivatives";
+        // SAFETY: `slice` and `slice_mut` only check and borrow the caller's arrays of the stated lengths (the standard's contract); NULL with a non-zero length is refused.
         unsafe {
             slice(vr, nvr, f, "vr[]")?;
             slice(order, nvr, f, "order[]")?;
@@ -868,6 +895,7 @@ pub unsafe extern "C" fn fmi2GetRealStatus(c: fmi2Component, s: c_int, value: *m
                 "fmi2GetRealStatus: status kind {s} has no Real value; expected fmi2LastSuccessfulTime ({FMI2_LAST_SUCCESSFUL_TIME})"
             )));
         }
+        // SAFETY: `value` was checked non-NULL above; the standard makes it point to writable storage of its type.
         unsafe { *value = i.time() };
         Ok(false)
     })
@@ -905,6 +933,7 @@ pub unsafe extern "C" fn fmi2GetBooleanStatus(
             )));
         }
         // The slave never asks the master to end the simulation.
+        // SAFETY: `value` was checked non-NULL above; the standard makes it point to writable storage of its type.
         unsafe { *value = FMI2_FALSE };
         Ok(false)
     })
@@ -944,6 +973,7 @@ pub unsafe extern "C" fn fmi2SetContinuousStates(
         if x.is_null() {
             return Err(null(f, "x[]"));
         }
+        // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
         let x = unsafe { slice(x, nx, f, "x[]")? };
         i.set_continuous_states(x)
     })
@@ -959,6 +989,7 @@ unsafe fn states_out<'a>(
     if p.is_null() {
         return Err(null(function, what));
     }
+    // SAFETY: the FMI standard makes the caller pass a writable array of at least this length, not aliased by the other arguments; NULL is refused by `slice_mut`.
     unsafe { slice_mut(p, n, function, what) }
 }
 
@@ -969,6 +1000,7 @@ pub unsafe extern "C" fn fmi2GetContinuousStates(
     nx: usize,
 ) -> fmi2Status {
     call(c, "fmi2GetContinuousStates", mask::GET_CONTINUOUS_STATES, |i| {
+        // SAFETY: the standard makes the caller pass an array of nx writable values; NULL is refused by `states_out`.
         let out = unsafe { states_out(x, nx, "fmi2GetContinuousStates", "x[]")? };
         i.get_continuous_states(out)
     })
@@ -981,6 +1013,7 @@ pub unsafe extern "C" fn fmi2GetDerivatives(
     nx: usize,
 ) -> fmi2Status {
     call(c, "fmi2GetDerivatives", mask::GET_DERIVATIVES, |i| {
+        // SAFETY: the standard makes the caller pass an array of nx writable values; NULL is refused by `states_out`.
         let out = unsafe { states_out(derivatives, nx, "fmi2GetDerivatives", "derivatives[]")? };
         i.get_derivatives(out)
     })
@@ -993,6 +1026,7 @@ pub unsafe extern "C" fn fmi2GetNominalsOfContinuousStates(
     nx: usize,
 ) -> fmi2Status {
     call(c, "fmi2GetNominalsOfContinuousStates", mask::GET_NOMINALS, |i| {
+        // SAFETY: the standard makes the caller pass an array of nx writable values; NULL is refused by `states_out`.
         let out = unsafe { states_out(x_nominal, nx, "fmi2GetNominalsOfContinuousStates", "x_nominal[]")? };
         i.get_nominals(out)
     })
@@ -1005,6 +1039,7 @@ pub unsafe extern "C" fn fmi2GetEventIndicators(
     ni: usize,
 ) -> fmi2Status {
     call(c, "fmi2GetEventIndicators", mask::GET_EVENT_INDICATORS, |i| {
+        // SAFETY: the FMI standard makes the caller pass a writable array of at least this length, not aliased by the other arguments; NULL is refused by `slice_mut`.
         unsafe { slice_mut(eventIndicators, ni, "fmi2GetEventIndicators", "eventIndicators[]")? };
         i.get_event_indicators(ni)
     })
@@ -1063,6 +1098,7 @@ pub unsafe extern "C" fn fmi2CompletedIntegratorStep(
         }
         i.completed_integrator_step()?;
         // No step events: the only events are the sensor's time events.
+        // SAFETY: both output pointers were checked non-NULL above; the standard makes them point to writable fmi2Booleans.
         unsafe {
             *enterEventMode = FMI2_FALSE;
             *terminateSimulation = FMI2_FALSE;

@@ -88,10 +88,12 @@ pub unsafe extern "C" fn fmi3SetDebugLogging(
 ) -> fmi3Status {
     call(c, "fmi3SetDebugLogging", mask::ANY, |inst| {
         let f = "fmi3SetDebugLogging";
+        // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
         let cats = unsafe { slice(categories, nCategories, f, "categories[]")? };
         let mut names = Vec::with_capacity(cats.len());
         for (i, &p) in cats.iter().enumerate() {
             let what = format!("categories[{i}]");
+            // SAFETY: the standard makes the caller pass NULL or a NUL-terminated string that outlives the call; `c_str` checks NULL.
             let name = unsafe { c_str(p, &what) }.map_err(|e| Refusal::error(format!("{f}: {e}")))?;
             names.push(name.ok_or_else(|| null(f, &what))?);
         }
@@ -110,6 +112,7 @@ pub(super) fn logger_for(
     log: fmi3LogMessageCallback,
     on: bool,
 ) -> Logger {
+    // SAFETY: the standard makes the caller pass NULL or a NUL-terminated string that outlives the call; `c_str` checks NULL.
     let n = unsafe { c_str(name, "instanceName") }.ok().flatten().filter(|n| !n.is_empty()).unwrap_or("?");
     Logger::new_fmi3(log, env, CString::new(n).unwrap_or_default(), on)
 }
@@ -366,6 +369,7 @@ macro_rules! getter {
         ) -> fmi3Status {
             call(c, stringify!($name), mask::GET3, |i| {
                 let f = stringify!($name);
+                // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
                 let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
                 let out = unsafe { slice_mut(values, nValues, f, "values[]")? };
                 check_counts(f, nValueReferences, nValues)?;
@@ -387,6 +391,7 @@ macro_rules! setter {
         ) -> fmi3Status {
             call(c, stringify!($name), $mask, |i| {
                 let f = stringify!($name);
+                // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
                 let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
                 let v = unsafe { slice(values, nValues, f, "values[]")? };
                 check_counts(f, nValueReferences, nValues)?;
@@ -419,6 +424,7 @@ macro_rules! absent_getter {
         ) -> fmi3Status {
             call(c, stringify!($name), mask::GET3, |i| {
                 let f = stringify!($name);
+                // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
                 let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
                 unsafe { slice_mut(values, nValues, f, "values[]")? };
                 check_counts(f, nValueReferences, nValues)?;
@@ -440,6 +446,7 @@ macro_rules! absent_setter {
         ) -> fmi3Status {
             call(c, stringify!($name), mask::SET_OTHER, |i| {
                 let f = stringify!($name);
+                // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
                 let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
                 unsafe { slice(values, nValues, f, "values[]")? };
                 check_counts(f, nValueReferences, nValues)?;
@@ -477,6 +484,7 @@ pub unsafe extern "C" fn fmi3GetBinary(
 ) -> fmi3Status {
     call(c, "fmi3GetBinary", mask::GET3, |i| {
         let f = "fmi3GetBinary";
+        // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
         let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
         unsafe { slice_mut(valueSizes, nValues, f, "valueSizes[]")? };
         unsafe { slice_mut(values, nValues, f, "values[]")? };
@@ -496,6 +504,7 @@ pub unsafe extern "C" fn fmi3SetBinary(
 ) -> fmi3Status {
     call(c, "fmi3SetBinary", mask::SET_OTHER, |i| {
         let f = "fmi3SetBinary";
+        // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
         let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
         unsafe { slice(valueSizes, nValues, f, "valueSizes[]")? };
         unsafe { slice(values, nValues, f, "values[]")? };
@@ -513,6 +522,7 @@ pub unsafe extern "C" fn fmi3GetClock(
 ) -> fmi3Status {
     call(c, "fmi3GetClock", mask::ANY, |i| {
         let f = "fmi3GetClock";
+        // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
         let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
         unsafe { slice_mut(values, nValueReferences, f, "values[]")? };
         i.check_fmi3_refs(f, "Clock", vr)
@@ -528,6 +538,7 @@ pub unsafe extern "C" fn fmi3SetClock(
 ) -> fmi3Status {
     call(c, "fmi3SetClock", mask::ANY, |i| {
         let f = "fmi3SetClock";
+        // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
         let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
         unsafe { slice(values, nValueReferences, f, "values[]")? };
         i.check_fmi3_refs(f, "Clock", vr)
@@ -548,6 +559,7 @@ pub unsafe extern "C" fn fmi3GetNumberOfVariableDependencies(
             return Err(null(f, "nDependencies"));
         }
         let n = i.dependencies(f, valueReference)?;
+        // SAFETY: `nDependencies` was checked non-NULL above; the standard makes it point to writable storage of its type.
         unsafe { *nDependencies = n };
         Ok(false)
     })
@@ -565,6 +577,7 @@ pub unsafe extern "C" fn fmi3GetVariableDependencies(
 ) -> fmi3Status {
     call(c, "fmi3GetVariableDependencies", mask::ANY, |i| {
         let f = "fmi3GetVariableDependencies";
+        // SAFETY: `slice` and `slice_mut` only check and borrow the caller's arrays of the stated lengths (the standard's contract); NULL with a non-zero length is refused.
         unsafe {
             slice_mut(elementIndicesOfDependent, nDependencies, f, "elementIndicesOfDependent[]")?;
             slice_mut(independents, nDependencies, f, "independents[]")?;
@@ -585,16 +598,19 @@ pub unsafe extern "C" fn fmi3GetVariableDependencies(
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi3GetFMUState(c: fmi3Instance, FMUState: *mut fmi3FMUState) -> fmi3Status {
+    // SAFETY: the FMU-state functions check every pointer (NULL, and the handle against the registry of live states) before they read or write through it.
     call(c, "fmi3GetFMUState", mask::FMU_STATE, |i| unsafe { fmu_state::get(i, V3, FMUState) })
 }
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi3SetFMUState(c: fmi3Instance, FMUState: fmi3FMUState) -> fmi3Status {
+    // SAFETY: the FMU-state functions check every pointer (NULL, and the handle against the registry of live states) before they read or write through it.
     call(c, "fmi3SetFMUState", mask::FMU_STATE, |i| unsafe { fmu_state::set(i, V3, FMUState) })
 }
 
 #[no_mangle]
 pub unsafe extern "C" fn fmi3FreeFMUState(c: fmi3Instance, FMUState: *mut fmi3FMUState) -> fmi3Status {
+    // SAFETY: the FMU-state functions check every pointer (NULL, and the handle against the registry of live states) before they read or write through it.
     call(c, "fmi3FreeFMUState", mask::FMU_STATE, |i| unsafe {
         fmu_state::free(i, V3, "fmi3FreeFMUState", FMUState)
     })
@@ -606,6 +622,7 @@ pub unsafe extern "C" fn fmi3SerializedFMUStateSize(
     FMUState: fmi3FMUState,
     size: *mut usize,
 ) -> fmi3Status {
+    // SAFETY: the FMU-state functions check every pointer (NULL, and the handle against the registry of live states) before they read or write through it.
     call(c, "fmi3SerializedFMUStateSize", mask::FMU_STATE, |i| unsafe {
         fmu_state::size(i, V3, "fmi3SerializedFMUStateSize", FMUState, size)
     })
@@ -618,6 +635,7 @@ pub unsafe extern "C" fn fmi3SerializeFMUState(
     serializedState: *mut fmi3Byte,
     size: usize,
 ) -> fmi3Status {
+    // SAFETY: the FMU-state functions check every pointer (NULL, and the handle against the registry of live states) before they read or write through it.
     call(c, "fmi3SerializeFMUState", mask::FMU_STATE, |i| unsafe {
         fmu_state::serialize(
             i,
@@ -638,6 +656,7 @@ pub unsafe extern "C" fn fmi3DeserializeFMUState(
     size: usize,
     FMUState: *mut fmi3FMUState,
 ) -> fmi3Status {
+    // SAFETY: the FMU-state functions check every pointer (NULL, and the handle against the registry of live states) before they read or write through it.
     call(c, "fmi3DeserializeFMUState", mask::FMU_STATE, |i| unsafe {
         fmu_state::deserialize(i, V3, serializedState, size, FMUState)
     })
@@ -659,6 +678,7 @@ fn derivative(
     attribute: &str,
 ) -> fmi3Status {
     call(c, f, mask::DIRECTIONAL_DERIVATIVE, |_| {
+        // SAFETY: `slice` and `slice_mut` only check and borrow the caller's arrays of the stated lengths (the standard's contract); NULL with a non-zero length is refused.
         unsafe {
             slice(unknowns, nUnknowns, f, "unknowns[]")?;
             slice(knowns, nKnowns, f, "knowns[]")?;
@@ -734,6 +754,7 @@ pub unsafe extern "C" fn fmi3GetOutputDerivatives(
 ) -> fmi3Status {
     call(c, "fmi3GetOutputDerivatives", mask::OUTPUT_DERIVATIVES, |_| {
         let f = "fmi3GetOutputDerivatives";
+        // SAFETY: `slice` and `slice_mut` only check and borrow the caller's arrays of the stated lengths (the standard's contract); NULL with a non-zero length is refused.
         unsafe {
             slice(valueReferences, nValueReferences, f, "valueReferences[]")?;
             slice(orders, nValueReferences, f, "orders[]")?;
@@ -776,6 +797,7 @@ fn clock_call(
     check: impl FnOnce() -> Result<(), Refusal>,
 ) -> fmi3Status {
     call(c, f, mask::ANY, |i| {
+        // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
         let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
         check()?;
         i.check_fmi3_refs(f, "Clock", vr)?;
@@ -792,6 +814,7 @@ pub unsafe extern "C" fn fmi3GetIntervalDecimal(
     qualifiers: *mut fmi3IntervalQualifier,
 ) -> fmi3Status {
     let f = "fmi3GetIntervalDecimal";
+    // SAFETY: `slice` and `slice_mut` only check and borrow the caller's arrays of the stated lengths (the standard's contract); NULL with a non-zero length is refused.
     clock_call(c, f, valueReferences, nValueReferences, || unsafe {
         slice_mut(intervals, nValueReferences, f, "intervals[]")?;
         slice_mut(qualifiers, nValueReferences, f, "qualifiers[]")?;
@@ -809,6 +832,7 @@ pub unsafe extern "C" fn fmi3GetIntervalFraction(
     qualifiers: *mut fmi3IntervalQualifier,
 ) -> fmi3Status {
     let f = "fmi3GetIntervalFraction";
+    // SAFETY: `slice` and `slice_mut` only check and borrow the caller's arrays of the stated lengths (the standard's contract); NULL with a non-zero length is refused.
     clock_call(c, f, valueReferences, nValueReferences, || unsafe {
         slice_mut(counters, nValueReferences, f, "counters[]")?;
         slice_mut(resolutions, nValueReferences, f, "resolutions[]")?;
@@ -825,6 +849,7 @@ pub unsafe extern "C" fn fmi3GetShiftDecimal(
     shifts: *mut fmi3Float64,
 ) -> fmi3Status {
     let f = "fmi3GetShiftDecimal";
+    // SAFETY: `slice` and `slice_mut` only check and borrow the caller's arrays of the stated lengths (the standard's contract); NULL with a non-zero length is refused.
     clock_call(c, f, valueReferences, nValueReferences, || unsafe {
         slice_mut(shifts, nValueReferences, f, "shifts[]")?;
         Ok(())
@@ -840,6 +865,7 @@ pub unsafe extern "C" fn fmi3GetShiftFraction(
     resolutions: *mut fmi3UInt64,
 ) -> fmi3Status {
     let f = "fmi3GetShiftFraction";
+    // SAFETY: `slice` and `slice_mut` only check and borrow the caller's arrays of the stated lengths (the standard's contract); NULL with a non-zero length is refused.
     clock_call(c, f, valueReferences, nValueReferences, || unsafe {
         slice_mut(counters, nValueReferences, f, "counters[]")?;
         slice_mut(resolutions, nValueReferences, f, "resolutions[]")?;
@@ -855,6 +881,7 @@ pub unsafe extern "C" fn fmi3SetIntervalDecimal(
     intervals: *const fmi3Float64,
 ) -> fmi3Status {
     let f = "fmi3SetIntervalDecimal";
+    // SAFETY: `slice` and `slice_mut` only check and borrow the caller's arrays of the stated lengths (the standard's contract); NULL with a non-zero length is refused.
     clock_call(c, f, valueReferences, nValueReferences, || unsafe {
         slice(intervals, nValueReferences, f, "intervals[]")?;
         Ok(())
@@ -870,6 +897,7 @@ pub unsafe extern "C" fn fmi3SetIntervalFraction(
     resolutions: *const fmi3UInt64,
 ) -> fmi3Status {
     let f = "fmi3SetIntervalFraction";
+    // SAFETY: `slice` and `slice_mut` only check and borrow the caller's arrays of the stated lengths (the standard's contract); NULL with a non-zero length is refused.
     clock_call(c, f, valueReferences, nValueReferences, || unsafe {
         slice(counters, nValueReferences, f, "counters[]")?;
         slice(resolutions, nValueReferences, f, "resolutions[]")?;
@@ -885,6 +913,7 @@ pub unsafe extern "C" fn fmi3SetShiftDecimal(
     shifts: *const fmi3Float64,
 ) -> fmi3Status {
     let f = "fmi3SetShiftDecimal";
+    // SAFETY: `slice` and `slice_mut` only check and borrow the caller's arrays of the stated lengths (the standard's contract); NULL with a non-zero length is refused.
     clock_call(c, f, valueReferences, nValueReferences, || unsafe {
         slice(shifts, nValueReferences, f, "shifts[]")?;
         Ok(())
@@ -900,6 +929,7 @@ pub unsafe extern "C" fn fmi3SetShiftFraction(
     resolutions: *const fmi3UInt64,
 ) -> fmi3Status {
     let f = "fmi3SetShiftFraction";
+    // SAFETY: `slice` and `slice_mut` only check and borrow the caller's arrays of the stated lengths (the standard's contract); NULL with a non-zero length is refused.
     clock_call(c, f, valueReferences, nValueReferences, || unsafe {
         slice(counters, nValueReferences, f, "counters[]")?;
         slice(resolutions, nValueReferences, f, "resolutions[]")?;

@@ -229,6 +229,11 @@ pub fn render_for(
         FmiVersion::V2 => s,
         // The prose and the variable descriptions speak of the FMI 2.0 names.
         FmiVersion::V3 => [
+            (
+                "<code>fmi2Instantiate</code> selects the model by its GUID",
+                "<code>fmi3InstantiateCoSimulation</code> selects the model by its instantiation token",
+            ),
+            ("fmi2SetFMUstate", "fmi3SetFMUState"),
             ("fmi2ExitInitializationMode", "fmi3ExitInitializationMode"),
             ("fmi2Error", "fmi3Error"),
             ("fmi2Warning", "fmi3Warning"),
