@@ -43,6 +43,17 @@ for crate in clap plotters argmin argmin-math indicatif zip libloading tempfile 
 done
 echo "none of: clap plotters argmin indicatif zip libloading tempfile quick-xml dejavu"
 
+if cargo clippy --version >/dev/null 2>&1; then
+  echo "== Every unsafe block of the libraries and the tool states its SAFETY argument (clippy)"
+  cargo clippy --release -p wafer-fmu -p wafer-core -p wafer-fmu-tools --lib --bins -- \
+    -A clippy::all -D clippy::undocumented_unsafe_blocks
+elif [ "${CI:-}" = "true" ]; then
+  echo "error: CI installs clippy (.ci/run), but cargo clippy is missing" >&2
+  exit 1
+else
+  echo "== skipped: the SAFETY-comment check (no cargo clippy; .ci/run installs it)"
+fi
+
 if rustup target list --installed 2>/dev/null | grep -q thumbv7em-none-eabihf; then
   echo "== The no_std core for a real-time target (thumbv7em-none-eabihf)"
   cargo build --release -p wafer-core --no-default-features --target thumbv7em-none-eabihf

@@ -461,6 +461,7 @@ macro_rules! getter {
                 let f = stringify!($name);
                 // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
                 let vr = unsafe { slice(vr, nvr, f, "vr[]")? };
+                // SAFETY: the FMI standard makes the caller pass a writable array of at least this length, not aliased by the other arguments; NULL is refused by `slice_mut`.
                 let out = unsafe { slice_mut(value, nvr, f, "value[]")? };
                 i.$method(vr, out)
             })
@@ -481,6 +482,7 @@ macro_rules! setter {
                 let f = stringify!($name);
                 // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
                 let vr = unsafe { slice(vr, nvr, f, "vr[]")? };
+                // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
                 let values = unsafe { slice(value, nvr, f, "value[]")? };
                 i.$method(vr, values)
             })
@@ -506,6 +508,7 @@ pub unsafe extern "C" fn fmi2GetString(
         let f = "fmi2GetString";
         // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
         let vr = unsafe { slice(vr, nvr, f, "vr[]")? };
+        // SAFETY: the FMI standard makes the caller pass a writable array of at least this length, not aliased by the other arguments; NULL is refused by `slice_mut`.
         unsafe { slice_mut(value, nvr, f, "value[]")? };
         i.check_string_refs(f, vr)
     })
@@ -522,6 +525,7 @@ pub unsafe extern "C" fn fmi2SetString(
         let f = "fmi2SetString";
         // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
         let vr = unsafe { slice(vr, nvr, f, "vr[]")? };
+        // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
         unsafe { slice(value, nvr, f, "value[]")? };
         i.check_string_refs(f, vr)
     })
@@ -580,6 +584,7 @@ pub(crate) unsafe fn put_state_as(
         // SAFETY: `out` was checked non-NULL above; the standard makes it point to writable storage of its type.
         unsafe { *out = h as fmi2FMUstate };
     } else {
+        // SAFETY: `state_handle_as` looks the pointer up in the registry of live states before it reads the handle.
         let h = unsafe { state_handle_as(current, version, function, guid)? };
         h.snapshot = snapshot;
     }
@@ -639,6 +644,7 @@ pub(crate) mod fmu_state {
         h.magic = DEAD;
         // SAFETY: a live state created by Box::into_raw in put_state_as.
         drop(unsafe { Box::from_raw(h as *mut StateHandle) });
+        // SAFETY: `state` was checked non-NULL above and points to the caller's FMU-state pointer.
         unsafe { *state = ptr::null_mut() };
         Ok(false)
     }
@@ -656,6 +662,7 @@ pub(crate) mod fmu_state {
         // SAFETY: `state_handle_as` looks the pointer up in the registry of live states before it reads the handle.
         let h = unsafe { state_handle_as(state, version, name, i.meta().guid)? };
         let bytes = i.serialize(&*h.snapshot)?;
+        // SAFETY: `size` was checked non-NULL above; the standard makes it point to a writable size_t.
         unsafe { *size = bytes.len() };
         Ok(false)
     }
@@ -704,6 +711,7 @@ pub(crate) mod fmu_state {
         // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
         let bytes = unsafe { slice(bytes, size, name, "serializedState")? };
         let snap = i.deserialize(bytes)?;
+        // SAFETY: the output pointer was checked non-NULL; `put_state_as` writes only a handle it created or found in the registry.
         unsafe { put_state_as(state, version, i.meta().guid, snap, name) }
     }
 }

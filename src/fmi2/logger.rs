@@ -146,6 +146,8 @@ impl Logger {
                 // the message carries it.
                 let text = CString::new(format!("[{}] {}", self.instance_name(), text.to_string_lossy()))
                     .unwrap_or_default();
+                // SAFETY: the host's logMessage callback, called with its own environment and
+                // NUL-terminated strings that live until it returns.
                 unsafe { cb(self.environment, status as std::os::raw::c_int, cat.as_ptr(), text.as_ptr()) }
             }
             _ => {}

@@ -371,6 +371,7 @@ macro_rules! getter {
                 let f = stringify!($name);
                 // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
                 let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
+                // SAFETY: the FMI standard makes the caller pass a writable array of at least this length, not aliased by the other arguments; NULL is refused by `slice_mut`.
                 let out = unsafe { slice_mut(values, nValues, f, "values[]")? };
                 check_counts(f, nValueReferences, nValues)?;
                 i.$method(f, vr, out)
@@ -393,6 +394,7 @@ macro_rules! setter {
                 let f = stringify!($name);
                 // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
                 let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
+                // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
                 let v = unsafe { slice(values, nValues, f, "values[]")? };
                 check_counts(f, nValueReferences, nValues)?;
                 i.$method(f, vr, v)
@@ -426,6 +428,7 @@ macro_rules! absent_getter {
                 let f = stringify!($name);
                 // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
                 let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
+                // SAFETY: the FMI standard makes the caller pass a writable array of at least this length, not aliased by the other arguments; NULL is refused by `slice_mut`.
                 unsafe { slice_mut(values, nValues, f, "values[]")? };
                 check_counts(f, nValueReferences, nValues)?;
                 i.check_fmi3_refs(f, $type_name, vr)
@@ -448,6 +451,7 @@ macro_rules! absent_setter {
                 let f = stringify!($name);
                 // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
                 let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
+                // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
                 unsafe { slice(values, nValues, f, "values[]")? };
                 check_counts(f, nValueReferences, nValues)?;
                 i.check_fmi3_refs(f, $type_name, vr)
@@ -486,7 +490,9 @@ pub unsafe extern "C" fn fmi3GetBinary(
         let f = "fmi3GetBinary";
         // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
         let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
+        // SAFETY: the FMI standard makes the caller pass a writable array of at least this length, not aliased by the other arguments; NULL is refused by `slice_mut`.
         unsafe { slice_mut(valueSizes, nValues, f, "valueSizes[]")? };
+        // SAFETY: the FMI standard makes the caller pass a writable array of at least this length, not aliased by the other arguments; NULL is refused by `slice_mut`.
         unsafe { slice_mut(values, nValues, f, "values[]")? };
         check_counts(f, nValueReferences, nValues)?;
         i.check_fmi3_refs(f, "Binary", vr)
@@ -506,7 +512,9 @@ pub unsafe extern "C" fn fmi3SetBinary(
         let f = "fmi3SetBinary";
         // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
         let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
+        // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
         unsafe { slice(valueSizes, nValues, f, "valueSizes[]")? };
+        // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
         unsafe { slice(values, nValues, f, "values[]")? };
         check_counts(f, nValueReferences, nValues)?;
         i.check_fmi3_refs(f, "Binary", vr)
@@ -524,6 +532,7 @@ pub unsafe extern "C" fn fmi3GetClock(
         let f = "fmi3GetClock";
         // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
         let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
+        // SAFETY: the FMI standard makes the caller pass a writable array of at least this length, not aliased by the other arguments; NULL is refused by `slice_mut`.
         unsafe { slice_mut(values, nValueReferences, f, "values[]")? };
         i.check_fmi3_refs(f, "Clock", vr)
     })
@@ -540,6 +549,7 @@ pub unsafe extern "C" fn fmi3SetClock(
         let f = "fmi3SetClock";
         // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
         let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
+        // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
         unsafe { slice(values, nValueReferences, f, "values[]")? };
         i.check_fmi3_refs(f, "Clock", vr)
     })
