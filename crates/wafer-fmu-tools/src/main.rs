@@ -6,7 +6,8 @@
 //! * `export [--config FILE.toml] [--out DIR] [--library PATH] [--platforms linux64,win64]
 //!   [--win64-library PATH] [--fmi-version 2|3|2,3] [--ssp]`: write the archives (and the
 //!   SSP package);
-//! * `simulate`: one closed loop, its trace as CSV;
+//! * `simulate`: one closed loop through the archives of a folder (FMI 2.0 or FMI 3.0
+//!   Co-Simulation, each loaded as its description says), its trace as CSV;
 //! * `tune --controller NAME [--out preset.toml]`: optimise a controller's gains.
 
 use clap::{Args, Parser, Subcommand};
@@ -158,7 +159,8 @@ enum Command {
     },
     /// Run one closed loop through exported archives and write its trace as CSV.
     Simulate {
-        /// Folder with the three archives.
+        /// Folder with the three archives, each FMI 2.0 or FMI 3.0 Co-Simulation (e.g. the
+        /// output of export --fmi-version 3).
         #[arg(long, default_value = "dist")]
         fmus: PathBuf,
         /// Parameter or start value: MODEL.NAME=VALUE with MODEL one of trajectory,

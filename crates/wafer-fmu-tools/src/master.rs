@@ -14,8 +14,9 @@
 //! measured position when the plant has no true position). The trace is in SI units.
 
 use crate::description::{Kind, Start};
+use crate::import::any::{AnyFmu, AnySlave};
 use crate::import::description::Description;
-use crate::import::host::{Fmu, HostError, Slave};
+use crate::import::host::HostError;
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -151,9 +152,9 @@ impl PlantMap {
 
 /// The three archives of a loop, loaded, and the plant's mapping.
 pub struct LoopFmus {
-    pub trajectory: Fmu,
-    pub controller: Fmu,
-    pub plant: Fmu,
+    pub trajectory: AnyFmu,
+    pub controller: AnyFmu,
+    pub plant: AnyFmu,
     pub plant_map: PlantMap,
     /// The plant is this project's `WaferStagePlant` (not a `--plant` of the user's).
     pub plant_is_ours: bool,
@@ -161,12 +162,12 @@ pub struct LoopFmus {
 
 impl LoopFmus {
     /// Loads `ScanTrajectory.fmu`, `WaferStageController.fmu` and `WaferStagePlant.fmu`
-    /// from `dir`.
+    /// from `dir`, each FMI 2.0 or FMI 3.0 Co-Simulation.
     pub fn open(dir: &Path) -> Result<Self, String> {
         Ok(LoopFmus {
-            trajectory: Fmu::open(&dir.join("ScanTrajectory.fmu"))?,
-            controller: Fmu::open(&dir.join("WaferStageController.fmu"))?,
-            plant: Fmu::open(&dir.join("WaferStagePlant.fmu"))?,
+            trajectory: AnyFmu::open(&dir.join("ScanTrajectory.fmu"))?,
+            controller: AnyFmu::open(&dir.join("WaferStageController.fmu"))?,
+            plant: AnyFmu::open(&dir.join("WaferStagePlant.fmu"))?,
             plant_map: PlantMap::ours(),
             plant_is_ours: true,
         })
@@ -174,7 +175,8 @@ impl LoopFmus {
 
     /// Checks a foreign plant and its mapping without loading its binary: FMI 2.0
     /// Co-Simulation, a binary for this platform, every mapped name an input or output of
-    /// type Real as its role needs.
+    /// type Real as its role needs. An FMI 3.0 plant is refused (the loop's own FMI 3.0
+    /// archives run from `dir`).
     pub fn check_plant(plant: &Path, map: &PlantMap) -> Result<Description, String> {
         let (d, entries) = Description::read_archive(plant)?;
         d.check_co_simulation(
@@ -182,7 +184,15 @@ impl LoopFmus {
             crate::import::host::platform_folder(),
             crate::import::host::library_extension(),
         )
-        .map_err(|e| format!("--plant {}: {e}", plant.display()))?;
+        .map_err(|e| {
+            let hint = if d.is_fmi3() {
+                "; --plant takes an FMI 2.0 Co-Simulation FMU only (the FMI 3.0 archives of this \
+                 project's loop, WaferStagePlant.fmu included, run from the --fmus folder)"
+            } else {
+                ""
+            };
+            format!("--plant {}: {e}{hint}", plant.display())
+        })?;
         map.check(&d).map_err(|e| format!("--plant {}: {e}", plant.display()))?;
         Ok(d)
     }
@@ -191,9 +201,9 @@ impl LoopFmus {
     pub fn with_plant(dir: &Path, plant: &Path, map: PlantMap) -> Result<Self, String> {
         Self::check_plant(plant, &map)?;
         Ok(LoopFmus {
-            trajectory: Fmu::open(&dir.join("ScanTrajectory.fmu"))?,
-            controller: Fmu::open(&dir.join("WaferStageController.fmu"))?,
-            plant: Fmu::open(plant)?,
+            trajectory: AnyFmu::open(&dir.join("ScanTrajectory.fmu"))?,
+            controller: AnyFmu::open(&dir.join("WaferStageController.fmu"))?,
+            plant: AnyFmu::open(plant)?,
             plant_map: map,
             plant_is_ours: false,
         })
@@ -280,11 +290,11 @@ impl Trace {
 }
 
 fn start<'a>(
-    fmu: &'a Fmu,
+    fmu: &'a AnyFmu,
     name: &str,
     params: &BTreeMap<String, Start>,
     logging: bool,
-) -> Result<Slave<'a>, HostError> {
+) -> Result<AnySlave<'a>, HostError> {
     let mut s = fmu.instantiate(name, logging)?;
     for (k, v) in params {
         s.set_by_name(k, *v)?;
@@ -310,8 +320,7 @@ pub fn simulate(fmus: &LoopFmus, setup: &LoopSetup) -> Result<Trace, HostError> 
     let stop = match setup.stop {
         Some(s) => s,
         None => {
-            traj.setup_experiment(0.0, None)?;
-            traj.enter_initialization_mode()?;
+            traj.enter_initialization_mode(0.0, None)?;
             let mut d = [0.0];
             traj.get_real(&[tr.real("duration")?], &mut d)?;
             traj.reset()?;
@@ -323,8 +332,7 @@ pub fn simulate(fmus: &LoopFmus, setup: &LoopSetup) -> Result<Trace, HostError> 
     };
     let steps = (stop / h).round() as u64;
     for s in [&mut traj, &mut ctrl, &mut plant] {
-        s.setup_experiment(0.0, Some(steps as f64 * h))?;
-        s.enter_initialization_mode()?;
+        s.enter_initialization_mode(0.0, Some(steps as f64 * h))?;
         s.exit_initialization_mode()?;
     }
     let traj_out = [tr.real("position")?, tr.real("velocity")?, tr.real("acceleration")?];

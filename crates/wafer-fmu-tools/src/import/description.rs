@@ -1,6 +1,11 @@
 //! The importer's reading of an archive's `modelDescription.xml`: what a host needs to
 //! check and drive an FMU made by any tool (its FMI version, interfaces, variables with
 //! causality, type and unit, its binaries), read without loading the binary.
+//!
+//! Both FMI 2.0 descriptions (`<ScalarVariable>` with a `<Real>`, `<Integer>`,
+//! `<Enumeration>`, `<Boolean>` or `<String>` child) and FMI 3.0 descriptions (one element
+//! per variable under `<ModelVariables>`, named by its type: `<Float64>`, `<Int32>`,
+//! `<Enumeration>`, `<Boolean>`, ...) are read into the same [`Variable`]s.
 
 use crate::description::Kind;
 use quick_xml::events::Event;
@@ -11,9 +16,12 @@ use std::path::Path;
 #[derive(Debug, Clone, PartialEq)]
 pub struct Variable {
     pub name: String,
-    /// `None`: a String variable (this host neither reads nor writes those).
+    /// `None`: a type the hosts neither read nor write (String; in FMI 3.0 also Float32,
+    /// the 8-, 16- and unsigned integers, Binary and Clock). FMI 3.0's Float64 is
+    /// [`Kind::Real`]; its Int32, Int64 and Enumeration are [`Kind::Integer`].
     pub kind: Option<Kind>,
-    /// Real, Integer, Enumeration, Boolean or String, as declared.
+    /// The type element as declared: Real, Integer, Enumeration, Boolean or String in FMI
+    /// 2.0; Float64, Int32, Int64, Enumeration, Boolean, ... in FMI 3.0.
     pub type_name: String,
     pub value_reference: u32,
     pub causality: String,
@@ -48,6 +56,7 @@ impl Description {
         let mut d = Description::default();
         let mut current: Option<Variable> = None;
         let mut root_seen = false;
+        let mut in_variables = false;
         loop {
             let event =
                 reader.read_event().map_err(|e| format!("modelDescription.xml is not valid XML: {e}"))?;
@@ -68,6 +77,41 @@ impl Description {
                                 attr(b"guid").or_else(|| attr(b"instantiationToken")).unwrap_or_default();
                             d.description = attr(b"description");
                             d.generation_tool = attr(b"generationTool");
+                        }
+                        b"ModelVariables" => in_variables = matches!(event, Event::Start(_)),
+                        t if in_variables && d.is_fmi3() && current.is_none() => {
+                            let type_name = String::from_utf8_lossy(t).into_owned();
+                            let kind = match t {
+                                b"Float64" => Some(Kind::Real),
+                                b"Int32" | b"Int64" | b"Enumeration" => Some(Kind::Integer),
+                                b"Boolean" => Some(Kind::Boolean),
+                                _ => None,
+                            };
+                            let name =
+                                attr(b"name").ok_or_else(|| format!("a {type_name} variable has no name"))?;
+                            let vr = attr(b"valueReference")
+                                .and_then(|v| v.parse().ok())
+                                .ok_or_else(|| format!("variable {name}: no valid valueReference"))?;
+                            let discrete = !matches!(t, b"Float32" | b"Float64");
+                            let v = Variable {
+                                name,
+                                kind,
+                                type_name,
+                                value_reference: vr,
+                                causality: attr(b"causality").unwrap_or_else(|| "local".into()),
+                                variability: attr(b"variability").unwrap_or_else(|| {
+                                    if discrete { "discrete" } else { "continuous" }.into()
+                                }),
+                                unit: attr(b"unit"),
+                                description: attr(b"description"),
+                            };
+                            if matches!(event, Event::Start(_)) {
+                                // Its children (Dimension, Start, Alias) follow; it ends with
+                                // the element.
+                                current = Some(v);
+                            } else {
+                                d.variables.push(v);
+                            }
                         }
                         b"CoSimulation" => d.co_simulation = attr(b"modelIdentifier"),
                         b"ModelExchange" => d.model_exchange = attr(b"modelIdentifier"),
@@ -113,6 +157,12 @@ impl Description {
                             }
                         }
                         _ => {}
+                    }
+                }
+                Event::End(ref e) if e.name().as_ref() == b"ModelVariables" => in_variables = false,
+                Event::End(ref e) if d.is_fmi3() && in_variables => {
+                    if let Some(v) = current.take_if(|v| v.type_name.as_bytes() == e.name().as_ref()) {
+                        d.variables.push(v);
                     }
                 }
                 Event::End(ref e) if e.name().as_ref() == b"ScalarVariable" => {
@@ -163,6 +213,11 @@ impl Description {
         Ok((d, names))
     }
 
+    /// Whether the description is FMI 3.0 (`fmiVersion="3.0"`, or a later 3.x).
+    pub fn is_fmi3(&self) -> bool {
+        self.fmi_version.starts_with("3.")
+    }
+
     /// Checks that a host on this platform can run the archive as FMI 2.0 Co-Simulation;
     /// returns its model identifier. `entries` are the archive's file names.
     pub fn check_co_simulation(
@@ -171,17 +226,44 @@ impl Description {
         platform: &str,
         extension: &str,
     ) -> Result<String, String> {
-        if self.fmi_version != "2.0" {
+        self.check_interface("2.0", entries, platform, extension)
+    }
+
+    /// Checks that a host on this platform can run the archive as FMI 3.0 Co-Simulation
+    /// (`platform` is an FMI 3.0 platform tuple such as `x86_64-linux`); returns its model
+    /// identifier. `entries` are the archive's file names.
+    pub fn check_co_simulation3(
+        &self,
+        entries: &[String],
+        platform: &str,
+        extension: &str,
+    ) -> Result<String, String> {
+        self.check_interface("3.0", entries, platform, extension)
+    }
+
+    fn check_interface(
+        &self,
+        version: &str,
+        entries: &[String],
+        platform: &str,
+        extension: &str,
+    ) -> Result<String, String> {
+        let fits = if version == "2.0" { self.fmi_version == "2.0" } else { self.is_fmi3() };
+        if !fits {
             return Err(format!(
-                "{} is an FMI {} FMU; expected FMI 2.0 (fmiVersion=\"2.0\")",
+                "{} is an FMI {} FMU; expected FMI {version} (fmiVersion=\"{version}\")",
                 self.model_name, self.fmi_version
             ));
         }
         let Some(id) = self.co_simulation.clone() else {
             return Err(match &self.model_exchange {
-                Some(_) => format!(
+                Some(_) if version == "2.0" => format!(
                     "{} is Model Exchange only; expected FMI 2.0 Co-Simulation (wrap it first with fmpy's \
                      cswrapper, in fmpy 0.3.27 and older: python -m fmpy.cli add-cswrapper FILE.fmu)",
+                    self.model_name
+                ),
+                Some(_) => format!(
+                    "{} is Model Exchange only; expected FMI {version} Co-Simulation (a <CoSimulation> element)",
                     self.model_name
                 ),
                 None => format!("{} declares neither CoSimulation nor ModelExchange", self.model_name),
@@ -282,5 +364,66 @@ mod tests {
             .contains("Model Exchange only"));
         let v3 = Description { fmi_version: "3.0".into(), ..d };
         assert!(v3.check_co_simulation(&entries, "linux64", "so").unwrap_err().contains("expected FMI 2.0"));
+    }
+
+    const XML3: &str = r#"<?xml version="1.0"?>
+<fmiModelDescription fmiVersion="3.0" modelName="Stage3" instantiationToken="{def}">
+  <CoSimulation modelIdentifier="Stage3"/>
+  <TypeDefinitions>
+    <Float64Type name="Force" unit="N"/>
+    <EnumerationType name="Mode"><Item name="A" value="1"/></EnumerationType>
+  </TypeDefinitions>
+  <ModelVariables>
+    <Float64 name="time" valueReference="0" causality="independent" variability="continuous"/>
+    <Float64 name="F" valueReference="1000" causality="input" unit="N" start="0"/>
+    <Float64 name="v" valueReference="1001" causality="output">
+      <Dimension start="3"/>
+    </Float64>
+    <Int32 name="n" valueReference="2000" causality="parameter" variability="fixed" start="2"/>
+    <Enumeration name="mode" valueReference="2001" declaredType="Mode" causality="parameter" variability="fixed" start="1"/>
+    <Boolean name="on" valueReference="3000" causality="input" start="false"/>
+    <String name="tag" valueReference="4000" causality="parameter" variability="fixed"><Start value="a"/></String>
+    <Float32 name="x32" valueReference="4001" causality="output"/>
+  </ModelVariables>
+  <ModelStructure><Output valueReference="1001"/></ModelStructure>
+</fmiModelDescription>"#;
+
+    #[test]
+    fn reads_fmi3_variables_and_checks_the_fmi3_binary() {
+        let d = Description::parse(XML3).unwrap();
+        assert!(d.is_fmi3());
+        assert_eq!((d.guid.as_str(), d.co_simulation.as_deref()), ("{def}", Some("Stage3")));
+        let names: Vec<&str> = d.variables.iter().map(|v| v.name.as_str()).collect();
+        assert_eq!(names, ["time", "F", "v", "n", "mode", "on", "tag", "x32"]);
+        let get = |n: &str| d.variable(n).unwrap();
+        let summary = |n: &str| {
+            let v = get(n);
+            (v.kind, v.type_name.as_str(), v.value_reference, v.causality.as_str(), v.variability.as_str())
+        };
+        assert_eq!(summary("time"), (Some(Kind::Real), "Float64", 0, "independent", "continuous"));
+        assert_eq!(summary("F"), (Some(Kind::Real), "Float64", 1000, "input", "continuous"));
+        assert_eq!(get("F").unit.as_deref(), Some("N"));
+        assert_eq!(summary("v"), (Some(Kind::Real), "Float64", 1001, "output", "continuous"));
+        assert_eq!(summary("n"), (Some(Kind::Integer), "Int32", 2000, "parameter", "fixed"));
+        assert_eq!(summary("mode"), (Some(Kind::Integer), "Enumeration", 2001, "parameter", "fixed"));
+        assert_eq!(summary("on"), (Some(Kind::Boolean), "Boolean", 3000, "input", "discrete"));
+        assert_eq!(summary("tag"), (None, "String", 4000, "parameter", "fixed"));
+        assert_eq!(summary("x32"), (None, "Float32", 4001, "output", "continuous"));
+        let entries = vec!["binaries/x86_64-linux/Stage3.so".to_string()];
+        assert_eq!(d.check_co_simulation3(&entries, "x86_64-linux", "so").unwrap(), "Stage3");
+        let e = d.check_co_simulation(&entries, "linux64", "so").unwrap_err();
+        assert!(e.contains("is an FMI 3.0 FMU; expected FMI 2.0"), "{e}");
+        let e =
+            d.check_co_simulation3(&["binaries/linux64/Stage3.so".into()], "x86_64-linux", "so").unwrap_err();
+        assert!(e.contains("expected binaries/x86_64-linux/Stage3.so") && e.contains("for: linux64"), "{e}");
+        let me = Description { co_simulation: None, model_exchange: Some("Stage3".into()), ..d };
+        let e = me.check_co_simulation3(&entries, "x86_64-linux", "so").unwrap_err();
+        assert!(
+            e.contains("Model Exchange only; expected FMI 3.0 Co-Simulation") && !e.contains("cswrapper"),
+            "{e}"
+        );
+        let v2 = Description::parse(XML).unwrap();
+        let e = v2.check_co_simulation3(&entries, "x86_64-linux", "so").unwrap_err();
+        assert!(e.contains("is an FMI 2.0 FMU; expected FMI 3.0"), "{e}");
     }
 }

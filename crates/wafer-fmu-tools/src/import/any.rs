@@ -1,0 +1,150 @@
+//! An FMU of either FMI version behind one interface: [`AnyFmu::open`] reads the archive's
+//! `modelDescription.xml` and loads it with the FMI 2.0 host ([`super::host`]) or the FMI
+//! 3.0 host ([`super::host3`]), as its `fmiVersion` says. The masters drive the loop
+//! through it, so a folder may hold archives of both versions.
+
+use super::description::Description;
+use super::host::{self, HostError};
+use super::host3;
+use crate::description::{Kind, Start};
+use std::path::Path;
+
+/// A loaded Co-Simulation FMU of FMI 2.0 or 3.0.
+pub enum AnyFmu {
+    V2(host::Fmu),
+    V3(host3::Fmu),
+}
+
+/// One instance of an [`AnyFmu`].
+pub enum AnySlave<'a> {
+    V2(host::Slave<'a>),
+    V3(host3::Slave<'a>),
+}
+
+impl AnyFmu {
+    /// Loads `archive` with the host of its FMI version: FMI 3.0 (`fmiVersion="3.0"`) or
+    /// FMI 2.0 (any other version is refused by the FMI 2.0 host's check, which names it).
+    pub fn open(archive: &Path) -> Result<Self, String> {
+        let (description, _) = Description::read_archive(archive)?;
+        if description.is_fmi3() {
+            host3::Fmu::open(archive).map(AnyFmu::V3)
+        } else {
+            host::Fmu::open(archive).map(AnyFmu::V2)
+        }
+    }
+
+    /// What the archive's modelDescription.xml declares.
+    pub fn description(&self) -> &Description {
+        match self {
+            AnyFmu::V2(f) => f.description(),
+            AnyFmu::V3(f) => f.description(),
+        }
+    }
+
+    /// The model identifier.
+    pub fn model_identifier(&self) -> &str {
+        match self {
+            AnyFmu::V2(f) => f.model_identifier(),
+            AnyFmu::V3(f) => f.model_identifier(),
+        }
+    }
+
+    /// The value reference and kind of variable `name`.
+    pub fn variable(&self, name: &str) -> Result<(Kind, u32), HostError> {
+        match self {
+            AnyFmu::V2(f) => f.variable(name),
+            AnyFmu::V3(f) => f.variable(name),
+        }
+    }
+
+    /// The value reference of the Real (FMI 2.0) or Float64 (FMI 3.0) variable `name`.
+    pub fn real(&self, name: &str) -> Result<u32, HostError> {
+        match self {
+            AnyFmu::V2(f) => f.real(name),
+            AnyFmu::V3(f) => f.real(name),
+        }
+    }
+
+    /// Instantiates a Co-Simulation instance.
+    pub fn instantiate(&self, instance_name: &str, logging_on: bool) -> Result<AnySlave<'_>, HostError> {
+        Ok(match self {
+            AnyFmu::V2(f) => AnySlave::V2(f.instantiate(instance_name, logging_on)?),
+            AnyFmu::V3(f) => AnySlave::V3(f.instantiate(instance_name, logging_on)?),
+        })
+    }
+}
+
+impl AnySlave<'_> {
+    /// Enters Initialization Mode for an experiment from `start` (to `stop` if given): FMI
+    /// 2.0's fmi2SetupExperiment and fmi2EnterInitializationMode, FMI 3.0's
+    /// fmi3EnterInitializationMode.
+    pub fn enter_initialization_mode(&mut self, start: f64, stop: Option<f64>) -> Result<(), HostError> {
+        match self {
+            AnySlave::V2(s) => {
+                s.setup_experiment(start, stop)?;
+                s.enter_initialization_mode()
+            }
+            AnySlave::V3(s) => s.enter_initialization_mode(start, stop),
+        }
+    }
+
+    pub fn exit_initialization_mode(&mut self) -> Result<(), HostError> {
+        match self {
+            AnySlave::V2(s) => s.exit_initialization_mode().map(|_| ()),
+            AnySlave::V3(s) => s.exit_initialization_mode(),
+        }
+    }
+
+    pub fn terminate(&mut self) -> Result<(), HostError> {
+        match self {
+            AnySlave::V2(s) => s.terminate(),
+            AnySlave::V3(s) => s.terminate(),
+        }
+    }
+
+    pub fn reset(&mut self) -> Result<(), HostError> {
+        match self {
+            AnySlave::V2(s) => s.reset(),
+            AnySlave::V3(s) => s.reset(),
+        }
+    }
+
+    /// Reals (fmi2GetReal) or Float64s (fmi3GetFloat64).
+    pub fn get_real(&mut self, vr: &[u32], out: &mut [f64]) -> Result<(), HostError> {
+        match self {
+            AnySlave::V2(s) => s.get_real(vr, out),
+            AnySlave::V3(s) => s.get_float64(vr, out),
+        }
+    }
+
+    /// Reals (fmi2SetReal) or Float64s (fmi3SetFloat64).
+    pub fn set_real(&mut self, vr: &[u32], values: &[f64]) -> Result<(), HostError> {
+        match self {
+            AnySlave::V2(s) => s.set_real(vr, values),
+            AnySlave::V3(s) => s.set_float64(vr, values),
+        }
+    }
+
+    /// Sets a start value or input by name, with the function its declared type needs.
+    pub fn set_by_name(&mut self, name: &str, value: Start) -> Result<(), HostError> {
+        match self {
+            AnySlave::V2(s) => s.set_by_name(name, value),
+            AnySlave::V3(s) => s.set_by_name(name, value),
+        }
+    }
+
+    pub fn do_step(&mut self, t: f64, h: f64) -> Result<(), HostError> {
+        match self {
+            AnySlave::V2(s) => s.do_step(t, h),
+            AnySlave::V3(s) => s.do_step(t, h),
+        }
+    }
+
+    /// Messages the FMU logged so far.
+    pub fn messages(&self) -> Vec<String> {
+        match self {
+            AnySlave::V2(s) => s.messages(),
+            AnySlave::V3(s) => s.messages(),
+        }
+    }
+}

@@ -1,0 +1,500 @@
+//! The FMI 3.0 Co-Simulation host: loads an `.fmu` archive of FMI 3.0 (unzipped to a
+//! temporary folder, `binaries/x86_64-linux/<modelIdentifier>.so`, or
+//! `binaries/x86_64-windows/<modelIdentifier>.dll` on Windows, opened with dlopen) and
+//! drives it through the `fmi3*` functions the native master needs: instantiation for
+//! Co-Simulation, initialization, Float64, Int32, Int64 (Enumeration) and Boolean values,
+//! doStep, terminate, reset and free. The FMI 2.0 counterpart is [`super::host`]; both
+//! report a failing call the same way ([`HostError`]: the model, the function, its status
+//! and the messages the FMU logged).
+//!
+//! FMI 3.0's log callback has a fixed argument list (`instanceEnvironment, status,
+//! category, message`), so unlike FMI 2.0's variadic logger it is declared exactly.
+//!
+//! Value references and types come from the archive's own `modelDescription.xml`
+//! ([`Description`]): Float64 variables are [`Kind::Real`]; Int32, Int64 and Enumeration
+//! variables are [`Kind::Integer`], set and read with fmi3SetInt32/fmi3GetInt32 (Int32) or
+//! fmi3SetInt64/fmi3GetInt64 (Int64 and Enumeration, as FMI 3.0 prescribes for
+//! enumerations).
+
+#![allow(unsafe_code)] // loads and calls a foreign binary: every unsafe block states its SAFETY argument
+
+use super::description::Description;
+use super::host::{library_extension, HostError};
+use crate::description::{Kind, Start};
+use std::cell::RefCell;
+use std::collections::HashMap;
+use std::ffi::{CStr, CString};
+use std::os::raw::c_int;
+use std::path::{Path, PathBuf};
+use std::ptr;
+use wafer_fmu::fmi3::types::*;
+
+type Instantiate = unsafe extern "C" fn(
+    fmi3String,
+    fmi3String,
+    fmi3String,
+    fmi3Boolean,
+    fmi3Boolean,
+    fmi3Boolean,
+    fmi3Boolean,
+    *const fmi3ValueReference,
+    usize,
+    fmi3InstanceEnvironment,
+    fmi3LogMessageCallback,
+    fmi3IntermediateUpdateCallback,
+) -> fmi3Instance;
+// Statuses are taken as `c_int` and checked: a foreign binary may return any integer.
+type NoArg = unsafe extern "C" fn(fmi3Instance) -> c_int;
+type Free = unsafe extern "C" fn(fmi3Instance);
+type EnterInit = unsafe extern "C" fn(fmi3Instance, fmi3Boolean, f64, f64, fmi3Boolean, f64) -> c_int;
+type Get<T> = unsafe extern "C" fn(fmi3Instance, *const fmi3ValueReference, usize, *mut T, usize) -> c_int;
+type Set<T> = unsafe extern "C" fn(fmi3Instance, *const fmi3ValueReference, usize, *const T, usize) -> c_int;
+type DoStep = unsafe extern "C" fn(
+    fmi3Instance,
+    f64,
+    f64,
+    fmi3Boolean,
+    *mut fmi3Boolean,
+    *mut fmi3Boolean,
+    *mut fmi3Boolean,
+    *mut f64,
+) -> c_int;
+
+struct Functions {
+    instantiate: Instantiate,
+    free: Free,
+    enter_init: EnterInit,
+    exit_init: NoArg,
+    terminate: NoArg,
+    reset: NoArg,
+    get_float64: Get<f64>,
+    set_float64: Set<f64>,
+    get_int32: Get<i32>,
+    set_int32: Set<i32>,
+    get_int64: Get<i64>,
+    set_int64: Set<i64>,
+    get_boolean: Get<fmi3Boolean>,
+    set_boolean: Set<fmi3Boolean>,
+    do_step: DoStep,
+}
+
+/// How a variable is read and written.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Access {
+    kind: Kind,
+    vr: u32,
+    /// Int64 or Enumeration: fmi3GetInt64/fmi3SetInt64 (else Int32 for [`Kind::Integer`]).
+    wide: bool,
+}
+
+/// An unpacked FMI 3.0 Co-Simulation FMU with its binary loaded.
+pub struct Fmu {
+    resources: CString,
+    token: CString,
+    model_identifier: String,
+    variables: HashMap<String, Access>,
+    description: Description,
+    // Declared after everything that may hold its function pointers' results.
+    functions: Functions,
+    _library: libloading::Library,
+    // Last: the folder is removed after the library is unloaded (Windows cannot delete a
+    // loaded DLL).
+    _dir: tempfile::TempDir,
+}
+
+fn unzip(archive: &Path, dir: &Path) -> Result<(), String> {
+    let file = std::fs::File::open(archive).map_err(|e| format!("cannot open {}: {e}", archive.display()))?;
+    let mut zip =
+        zip::ZipArchive::new(file).map_err(|e| format!("{} is not a zip archive: {e}", archive.display()))?;
+    zip.extract(dir).map_err(|e| format!("cannot unpack {}: {e}", archive.display()))
+}
+
+unsafe fn sym<T: Copy>(lib: &libloading::Library, name: &str) -> Result<T, String> {
+    let cname = format!("{name}\0");
+    // SAFETY: the caller names the symbol with its FMI 3.0 signature T.
+    unsafe { lib.get::<T>(cname.as_bytes()) }
+        .map(|s| *s)
+        .map_err(|e| format!("the binary does not export {name}: {e}"))
+}
+
+/// The FMI 3.0 platform folder of this build (`binaries/<folder>/`).
+pub fn platform_folder() -> &'static str {
+    if cfg!(windows) {
+        "x86_64-windows"
+    } else {
+        "x86_64-linux"
+    }
+}
+
+/// An `fmi3Status` as returned, or the integer when it is none of the five.
+fn status_text(status: c_int) -> String {
+    match status {
+        0 => "fmi3OK".into(),
+        1 => "fmi3Warning".into(),
+        2 => "fmi3Discard".into(),
+        3 => "fmi3Error".into(),
+        4 => "fmi3Fatal".into(),
+        n => format!("{n} (not an fmi3Status; expected 0 to 4)"),
+    }
+}
+
+impl Fmu {
+    /// Checks that `archive` is an FMI 3.0 Co-Simulation FMU with a binary for this
+    /// platform, unpacks it and loads `binaries/<platform_folder()>/<modelIdentifier>.<so|dll>`.
+    pub fn open(archive: &Path) -> Result<Self, String> {
+        let (description, entries) = Description::read_archive(archive)?;
+        let id = description
+            .check_co_simulation3(&entries, platform_folder(), library_extension())
+            .map_err(|e| format!("{}: {e}", archive.display()))?;
+        let dir = tempfile::Builder::new().prefix("wafer-fmu-").tempdir().map_err(|e| e.to_string())?;
+        unzip(archive, dir.path())?;
+        let variables = description
+            .variables
+            .iter()
+            .filter_map(|v| {
+                let wide = matches!(v.type_name.as_str(), "Int64" | "Enumeration");
+                v.kind.map(|kind| (v.name.clone(), Access { kind, vr: v.value_reference, wide }))
+            })
+            .collect();
+        let token = description.guid.clone();
+        let lib_path: PathBuf =
+            dir.path().join("binaries").join(platform_folder()).join(format!("{id}.{}", library_extension()));
+        // SAFETY: loading the FMU's binary runs its initialisers, as in any FMI host.
+        let library = unsafe { libloading::Library::new(&lib_path) }
+            .map_err(|e| format!("cannot load {}: {e}", lib_path.display()))?;
+        // SAFETY: each symbol is looked up with the signature of fmi3FunctionTypes.h.
+        let functions = unsafe {
+            Functions {
+                instantiate: sym(&library, "fmi3InstantiateCoSimulation")?,
+                free: sym(&library, "fmi3FreeInstance")?,
+                enter_init: sym(&library, "fmi3EnterInitializationMode")?,
+                exit_init: sym(&library, "fmi3ExitInitializationMode")?,
+                terminate: sym(&library, "fmi3Terminate")?,
+                reset: sym(&library, "fmi3Reset")?,
+                get_float64: sym(&library, "fmi3GetFloat64")?,
+                set_float64: sym(&library, "fmi3SetFloat64")?,
+                get_int32: sym(&library, "fmi3GetInt32")?,
+                set_int32: sym(&library, "fmi3SetInt32")?,
+                get_int64: sym(&library, "fmi3GetInt64")?,
+                set_int64: sym(&library, "fmi3SetInt64")?,
+                get_boolean: sym(&library, "fmi3GetBoolean")?,
+                set_boolean: sym(&library, "fmi3SetBoolean")?,
+                do_step: sym(&library, "fmi3DoStep")?,
+            }
+        };
+        // FMI 3.0 passes the absolute path of the resources folder, with a trailing
+        // separator (not a URI).
+        let mut resources = dir.path().join("resources").into_os_string().into_string().map_err(|p| {
+            format!("the temporary folder {} is not a UTF-8 path", PathBuf::from(p).display())
+        })?;
+        resources.push(std::path::MAIN_SEPARATOR);
+        Ok(Fmu {
+            resources: CString::new(resources).map_err(|e| e.to_string())?,
+            token: CString::new(token).map_err(|e| e.to_string())?,
+            model_identifier: id,
+            variables,
+            description,
+            functions,
+            _library: library,
+            _dir: dir,
+        })
+    }
+
+    /// What the archive's modelDescription.xml declares.
+    pub fn description(&self) -> &Description {
+        &self.description
+    }
+
+    /// The model identifier.
+    pub fn model_identifier(&self) -> &str {
+        &self.model_identifier
+    }
+
+    fn access(&self, name: &str) -> Result<Access, HostError> {
+        self.variables.get(name).copied().ok_or_else(|| {
+            HostError(format!(
+                "{} has no variable {name} of type Float64, Int32, Int64, Enumeration or Boolean",
+                self.model_identifier
+            ))
+        })
+    }
+
+    /// The value reference and kind of variable `name`.
+    pub fn variable(&self, name: &str) -> Result<(Kind, u32), HostError> {
+        self.access(name).map(|a| (a.kind, a.vr))
+    }
+
+    /// The value reference of Float64 variable `name`.
+    pub fn real(&self, name: &str) -> Result<u32, HostError> {
+        match self.access(name)? {
+            Access { kind: Kind::Real, vr, .. } => Ok(vr),
+            _ => Err(HostError(format!("{}.{name} is not a Float64", self.model_identifier))),
+        }
+    }
+
+    /// Instantiates a co-simulation instance (fmi3InstantiateCoSimulation, without event
+    /// mode, early return or intermediate variables).
+    pub fn instantiate(&self, instance_name: &str, logging_on: bool) -> Result<Slave<'_>, HostError> {
+        let messages = Box::new(RefCell::new(Vec::new()));
+        let name = CString::new(instance_name).map_err(|e| HostError(e.to_string()))?;
+        // SAFETY: every pointer is valid for the call; `messages`, the instance
+        // environment, outlives the instance (it is freed after fmi3FreeInstance).
+        let c = unsafe {
+            (self.functions.instantiate)(
+                name.as_ptr(),
+                self.token.as_ptr(),
+                self.resources.as_ptr(),
+                FMI3_FALSE,
+                fmi3Boolean::from(logging_on),
+                FMI3_FALSE,
+                FMI3_FALSE,
+                ptr::null(),
+                0,
+                &*messages as *const RefCell<Vec<String>> as *mut _,
+                Some(collect_log),
+                None,
+            )
+        };
+        if c.is_null() {
+            return Err(HostError(format!(
+                "fmi3InstantiateCoSimulation of {} returned NULL: {}",
+                self.model_identifier,
+                messages.borrow().join("; ")
+            )));
+        }
+        Ok(Slave { fmu: self, c, messages })
+    }
+}
+
+unsafe extern "C" fn collect_log(
+    env: fmi3InstanceEnvironment,
+    status: c_int,
+    category: fmi3String,
+    message: fmi3String,
+) {
+    let read = |p: fmi3String| {
+        if p.is_null() {
+            String::new()
+        } else {
+            // SAFETY: the FMU passes NUL-terminated strings valid during the call.
+            unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
+        }
+    };
+    if env.is_null() {
+        return;
+    }
+    // SAFETY: env is the RefCell we passed as instanceEnvironment.
+    let sink = unsafe { &*(env as *const RefCell<Vec<String>>) };
+    if let Ok(mut v) = sink.try_borrow_mut() {
+        v.push(format!("[{}:{}] {}", status, read(category), read(message)));
+    }
+}
+
+/// One instance of an FMI 3.0 [`Fmu`].
+pub struct Slave<'a> {
+    fmu: &'a Fmu,
+    c: fmi3Instance,
+    messages: Box<RefCell<Vec<String>>>,
+}
+
+impl Slave<'_> {
+    /// Ok for fmi3OK and fmi3Warning; otherwise the model, the call, its status and what
+    /// the FMU logged.
+    fn check(&self, call: &str, status: c_int) -> Result<(), HostError> {
+        if status == fmi3Status::fmi3OK as c_int || status == fmi3Status::fmi3Warning as c_int {
+            Ok(())
+        } else {
+            Err(HostError(format!(
+                "{}: {call} returned {}: {}",
+                self.fmu.model_identifier,
+                status_text(status),
+                self.messages.borrow().join("; ")
+            )))
+        }
+    }
+
+    /// Messages the FMU logged so far.
+    pub fn messages(&self) -> Vec<String> {
+        self.messages.borrow().clone()
+    }
+
+    /// The FMU this instance belongs to.
+    pub fn fmu(&self) -> &Fmu {
+        self.fmu
+    }
+
+    /// fmi3EnterInitializationMode with no tolerance, the start time and the stop time if
+    /// given.
+    pub fn enter_initialization_mode(&mut self, start: f64, stop: Option<f64>) -> Result<(), HostError> {
+        // SAFETY: a live instance of this FMU.
+        let s = unsafe {
+            (self.fmu.functions.enter_init)(
+                self.c,
+                FMI3_FALSE,
+                0.0,
+                start,
+                fmi3Boolean::from(stop.is_some()),
+                stop.unwrap_or(0.0),
+            )
+        };
+        self.check("fmi3EnterInitializationMode", s)
+    }
+
+    pub fn exit_initialization_mode(&mut self) -> Result<(), HostError> {
+        // SAFETY: a live instance.
+        let s = unsafe { (self.fmu.functions.exit_init)(self.c) };
+        self.check("fmi3ExitInitializationMode", s)
+    }
+
+    pub fn terminate(&mut self) -> Result<(), HostError> {
+        // SAFETY: a live instance.
+        let s = unsafe { (self.fmu.functions.terminate)(self.c) };
+        self.check("fmi3Terminate", s)
+    }
+
+    pub fn reset(&mut self) -> Result<(), HostError> {
+        // SAFETY: a live instance.
+        let s = unsafe { (self.fmu.functions.reset)(self.c) };
+        self.check("fmi3Reset", s)
+    }
+
+    pub fn set_float64(&mut self, vr: &[u32], values: &[f64]) -> Result<(), HostError> {
+        assert_eq!(vr.len(), values.len());
+        // SAFETY: both slices hold vr.len() elements.
+        let s = unsafe {
+            (self.fmu.functions.set_float64)(self.c, vr.as_ptr(), vr.len(), values.as_ptr(), values.len())
+        };
+        self.check("fmi3SetFloat64", s)
+    }
+
+    pub fn get_float64(&mut self, vr: &[u32], out: &mut [f64]) -> Result<(), HostError> {
+        assert_eq!(vr.len(), out.len());
+        // SAFETY: both slices hold vr.len() elements.
+        let s = unsafe {
+            (self.fmu.functions.get_float64)(self.c, vr.as_ptr(), vr.len(), out.as_mut_ptr(), out.len())
+        };
+        self.check("fmi3GetFloat64", s)
+    }
+
+    pub fn set_int32(&mut self, vr: &[u32], values: &[i32]) -> Result<(), HostError> {
+        assert_eq!(vr.len(), values.len());
+        // SAFETY: both slices hold vr.len() elements.
+        let s = unsafe {
+            (self.fmu.functions.set_int32)(self.c, vr.as_ptr(), vr.len(), values.as_ptr(), values.len())
+        };
+        self.check("fmi3SetInt32", s)
+    }
+
+    pub fn get_int32(&mut self, vr: &[u32], out: &mut [i32]) -> Result<(), HostError> {
+        assert_eq!(vr.len(), out.len());
+        // SAFETY: both slices hold vr.len() elements.
+        let s = unsafe {
+            (self.fmu.functions.get_int32)(self.c, vr.as_ptr(), vr.len(), out.as_mut_ptr(), out.len())
+        };
+        self.check("fmi3GetInt32", s)
+    }
+
+    /// fmi3SetInt64: Int64 and Enumeration variables.
+    pub fn set_int64(&mut self, vr: &[u32], values: &[i64]) -> Result<(), HostError> {
+        assert_eq!(vr.len(), values.len());
+        // SAFETY: both slices hold vr.len() elements.
+        let s = unsafe {
+            (self.fmu.functions.set_int64)(self.c, vr.as_ptr(), vr.len(), values.as_ptr(), values.len())
+        };
+        self.check("fmi3SetInt64", s)
+    }
+
+    /// fmi3GetInt64: Int64 and Enumeration variables.
+    pub fn get_int64(&mut self, vr: &[u32], out: &mut [i64]) -> Result<(), HostError> {
+        assert_eq!(vr.len(), out.len());
+        // SAFETY: both slices hold vr.len() elements.
+        let s = unsafe {
+            (self.fmu.functions.get_int64)(self.c, vr.as_ptr(), vr.len(), out.as_mut_ptr(), out.len())
+        };
+        self.check("fmi3GetInt64", s)
+    }
+
+    pub fn set_boolean(&mut self, vr: &[u32], values: &[bool]) -> Result<(), HostError> {
+        assert_eq!(vr.len(), values.len());
+        let bytes: Vec<fmi3Boolean> = values.iter().map(|&b| fmi3Boolean::from(b)).collect();
+        // SAFETY: both buffers hold vr.len() elements.
+        let s = unsafe {
+            (self.fmu.functions.set_boolean)(self.c, vr.as_ptr(), vr.len(), bytes.as_ptr(), bytes.len())
+        };
+        self.check("fmi3SetBoolean", s)
+    }
+
+    pub fn get_boolean(&mut self, vr: &[u32], out: &mut [bool]) -> Result<(), HostError> {
+        assert_eq!(vr.len(), out.len());
+        let mut bytes = vec![FMI3_FALSE; vr.len()];
+        // SAFETY: both buffers hold vr.len() elements.
+        let s = unsafe {
+            (self.fmu.functions.get_boolean)(self.c, vr.as_ptr(), vr.len(), bytes.as_mut_ptr(), bytes.len())
+        };
+        self.check("fmi3GetBoolean", s)?;
+        for (o, b) in out.iter_mut().zip(bytes) {
+            *o = b != FMI3_FALSE;
+        }
+        Ok(())
+    }
+
+    /// Sets a start value or input by name: Float64, Int32, Int64/Enumeration or Boolean.
+    pub fn set_by_name(&mut self, name: &str, value: Start) -> Result<(), HostError> {
+        let a = self.fmu.access(name)?;
+        let type_name = match (a.kind, a.wide) {
+            (Kind::Real, _) => "a Float64",
+            (Kind::Integer, true) => "an Int64 or Enumeration",
+            (Kind::Integer, false) => "an Int32",
+            (Kind::Boolean, _) => "a Boolean",
+        };
+        match (a.kind, value) {
+            (Kind::Real, Start::Real(x)) => self.set_float64(&[a.vr], &[x]),
+            (Kind::Real, Start::Integer(i)) => self.set_float64(&[a.vr], &[f64::from(i)]),
+            (Kind::Integer, Start::Integer(i)) if a.wide => self.set_int64(&[a.vr], &[i64::from(i)]),
+            (Kind::Integer, Start::Integer(i)) => self.set_int32(&[a.vr], &[i]),
+            (Kind::Boolean, Start::Boolean(b)) => self.set_boolean(&[a.vr], &[b]),
+            (_, v) => Err(HostError(format!("{name} is {type_name} variable; {v:?} does not fit"))),
+        }
+    }
+
+    /// fmi3DoStep from `t` over `h`. An FMU that asks to terminate, or returns early
+    /// (which it may not, as this host does not allow it), is an error.
+    pub fn do_step(&mut self, t: f64, h: f64) -> Result<(), HostError> {
+        let (mut event, mut terminate, mut early, mut last) = (FMI3_FALSE, FMI3_FALSE, FMI3_FALSE, t);
+        // SAFETY: a live instance; the four out-pointers are valid for the call.
+        let s = unsafe {
+            (self.fmu.functions.do_step)(
+                self.c,
+                t,
+                h,
+                FMI3_TRUE,
+                &mut event,
+                &mut terminate,
+                &mut early,
+                &mut last,
+            )
+        };
+        self.check("fmi3DoStep", s)?;
+        if terminate != FMI3_FALSE {
+            return Err(HostError(format!(
+                "{}: fmi3DoStep(t = {t}, h = {h}) set terminateSimulation: {}",
+                self.fmu.model_identifier,
+                self.messages.borrow().join("; ")
+            )));
+        }
+        if early != FMI3_FALSE {
+            return Err(HostError(format!(
+                "{}: fmi3DoStep(t = {t}, h = {h}) returned early at t = {last}; expected the full step (earlyReturnAllowed is false)",
+                self.fmu.model_identifier
+            )));
+        }
+        Ok(())
+    }
+}
+
+impl Drop for Slave<'_> {
+    fn drop(&mut self) {
+        // SAFETY: the instance is live and freed exactly once.
+        unsafe { (self.fmu.functions.free)(self.c) };
+    }
+}
