@@ -186,8 +186,8 @@ impl LoopFmus {
         )
         .map_err(|e| {
             let hint = if d.is_fmi3() {
-                "; --plant takes an FMI 2.0 Co-Simulation FMU only (the FMI 3.0 archives of this \
-                 project's loop, WaferStagePlant.fmu included, run from the --fmus folder)"
+                "; a --plant must be FMI 2.0 Co-Simulation (this project's own FMI 3.0 archives, \
+                 WaferStagePlant.fmu included, run as a folder: simulate --fmus DIR)"
             } else {
                 ""
             };

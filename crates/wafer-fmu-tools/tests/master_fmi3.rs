@@ -215,6 +215,42 @@ fn a_refused_fmi3_call_names_the_function_the_status_and_the_fmu_message() {
     }
 }
 
+/// A copy of `archive` with `fmiVersion="from"` of its description replaced by `to`.
+fn with_version(archive: &Path, out: &Path, from: &str, to: &str) {
+    use std::io::{Read, Write};
+    let mut src = zip::ZipArchive::new(std::fs::File::open(archive).unwrap()).unwrap();
+    let mut dst = zip::ZipWriter::new(std::fs::File::create(out).unwrap());
+    for i in 0..src.len() {
+        let mut f = src.by_index(i).unwrap();
+        let name = f.name().unwrap().into_owned();
+        let mut data = Vec::new();
+        f.read_to_end(&mut data).unwrap();
+        if name == "modelDescription.xml" {
+            let xml = String::from_utf8(data).unwrap();
+            let edited = xml.replace(&format!("fmiVersion=\"{from}\""), &format!("fmiVersion=\"{to}\""));
+            assert_ne!(edited, xml);
+            data = edited.into_bytes();
+        }
+        dst.start_file(name, zip::write::SimpleFileOptions::default()).unwrap();
+        dst.write_all(&data).unwrap();
+    }
+    dst.finish().unwrap();
+}
+
+#[test]
+fn an_archive_of_another_fmi_version_is_refused_with_the_versions_expected() {
+    let d3 = export(FmiVersion::V3);
+    let dir = tempfile::tempdir().unwrap();
+    for name in LOOP {
+        std::fs::copy(d3.path().join(name), dir.path().join(name)).unwrap();
+    }
+    with_version(&d3.path().join(LOOP[1]), &dir.path().join(LOOP[1]), "3.0", "1.0");
+    let e = LoopFmus::open(dir.path()).err().unwrap();
+    for part in ["WaferStageController is an FMI \"1.0\" FMU", "expected FMI 2.0 or 3.0 Co-Simulation"] {
+        assert!(e.contains(part), "{part:?} not in {e}");
+    }
+}
+
 #[test]
 fn an_fmi3_plant_is_refused_with_a_message_that_says_so() {
     let (d2, d3) = (export(FmiVersion::V2), export(FmiVersion::V3));
@@ -222,8 +258,8 @@ fn an_fmi3_plant_is_refused_with_a_message_that_says_so() {
     let e = LoopFmus::with_plant(d2.path(), &plant, PlantMap::ours()).err().unwrap();
     for part in [
         "is an FMI 3.0 FMU; expected FMI 2.0",
-        "--plant takes an FMI 2.0 Co-Simulation FMU only",
-        "run from the --fmus folder",
+        "a --plant must be FMI 2.0 Co-Simulation",
+        "simulate --fmus DIR",
     ] {
         assert!(e.contains(part), "{part:?} not in {e}");
     }

@@ -22,14 +22,21 @@ pub enum AnySlave<'a> {
 }
 
 impl AnyFmu {
-    /// Loads `archive` with the host of its FMI version: FMI 3.0 (`fmiVersion="3.0"`) or
-    /// FMI 2.0 (any other version is refused by the FMI 2.0 host's check, which names it).
+    /// Loads `archive` with the host of its FMI version: FMI 2.0 (`fmiVersion="2.0"`) or
+    /// FMI 3.0 (`fmiVersion="3.0"`); any other version is refused with the one it declares.
     pub fn open(archive: &Path) -> Result<Self, String> {
         let (description, _) = Description::read_archive(archive)?;
         if description.is_fmi3() {
             host3::Fmu::open(archive).map(AnyFmu::V3)
-        } else {
+        } else if description.fmi_version == "2.0" {
             host::Fmu::open(archive).map(AnyFmu::V2)
+        } else {
+            Err(format!(
+                "{}: {} is an FMI {:?} FMU; expected FMI 2.0 or 3.0 Co-Simulation (fmiVersion=\"2.0\" or \"3.0\")",
+                archive.display(),
+                description.model_name,
+                description.fmi_version
+            ))
         }
     }
 
