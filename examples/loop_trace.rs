@@ -1,7 +1,8 @@
-//! A small native FMI host: loads the three archives of a folder (unzipped, each binary of
-//! this platform opened from the archive: `binaries/linux64/<id>.so`, or
-//! `binaries/win64/<id>.dll` in a Windows build), runs the closed loop with the native
-//! master and writes its trace as CSV with every digit (shortest round-trip form).
+//! A small native FMI host: loads the three archives of a folder, FMI 2.0 or FMI 3.0
+//! (unzipped, each binary of this platform opened from the archive: `binaries/linux64/<id>.so`
+//! or `binaries/x86_64-linux/<id>.so`, and `binaries/win64/<id>.dll` or
+//! `binaries/x86_64-windows/<id>.dll` in a Windows build), runs the closed loop with the
+//! native master and writes its trace as CSV with every digit (shortest round-trip form).
 //!
 //! ```text
 //! cargo run --release --example loop_trace -- DIR OUT.csv [--algorithm PID] [--seed 3] [--stop 6.796]

@@ -215,3 +215,42 @@ def test_closed_loop_under_wine_equals_linux64(algorithm, win_archives, wine_hos
     for col, (dev, scale) in devs.items():
         assert dev <= 1e-12 * scale, f"{algorithm} {col}: win64 deviates by {dev:.3e} (scale {scale:.3e})"
     assert abs(rms(win["error"]) / rms(lin["error"]) - 1) <= 1e-12
+
+
+@pytest.fixture(scope="module")
+def win_archives3(windows_build, wafer_bin, tmp_path_factory):
+    out = tmp_path_factory.mktemp("win64_fmus3")
+    p = run([wafer_bin, "export", "--fmi-version", "3", "--platforms", "linux64,win64", "--win64-library", windows_build, "--out", out])
+    assert p.returncode == 0, p.stdout + p.stderr
+    return out
+
+
+def test_fmi3_archives_carry_the_dll_and_validate(win_archives3, windows_build):
+    from fmpy.validation import validate_fmu
+
+    dll = windows_build.read_bytes()
+    for model in ("ScanTrajectory", "WaferStagePlant", "WaferStageController"):
+        archive = win_archives3 / f"{model}.fmu"
+        with zipfile.ZipFile(archive) as z:
+            assert z.read(f"binaries/x86_64-windows/{model}.dll") == dll, model
+            assert f"binaries/x86_64-linux/{model}.so" in z.namelist(), model
+        assert validate_fmu(str(archive)) == [], model
+
+
+@pytest.mark.parametrize("algorithm", ["PID", "ANN_FSA"])
+def test_fmi3_closed_loop_under_wine_equals_the_fmi2_linux64_loop(algorithm, win_archives, win_archives3, wine_host, linux_host, tmp_path):
+    """The win64 FMI 3.0 entry points, driven by the native master's FMI 3.0 host under wine."""
+    wine, env, d = wine_host
+    args = ["--algorithm", algorithm, "--seed", str(SEED)]
+    lin_csv, win_csv = tmp_path / "linux64_fmi2.csv", tmp_path / "win64_fmi3.csv"
+    p = run([linux_host, win_archives, lin_csv, *args])
+    assert p.returncode == 0, p.stdout + p.stderr
+    w = run([wine, d / WIN_HOST.name, to_windows_path(win_archives3), to_windows_path(win_csv), *args], env=env, timeout=300)
+    assert w.returncode == 0, f"under wine ({w.returncode}):\n{w.stdout}\n{w.stderr[-3000:]}"
+    lin, win = load_csv(lin_csv), load_csv(win_csv)
+    assert len(lin["time"]) == len(win["time"]) == 6797
+    assert np.array_equal(lin["time"], win["time"])
+    for col in COLUMNS[1:]:
+        scale = np.max(np.abs(lin[col]))
+        dev = np.max(np.abs(win[col] - lin[col]))
+        assert dev <= 1e-12 * scale, f"{algorithm} {col}: win64 FMI 3.0 deviates by {dev:.3e} (scale {scale:.3e})"
