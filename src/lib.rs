@@ -4,7 +4,7 @@
 //! * [`description`], [`fmi2`], [`fmi3`]: the FMI framework. It names no model: the
 //!   exported C functions find the models in [`models::REGISTRY`]. All `extern "C"`, raw
 //!   pointers and `unsafe` live in `fmi2/api.rs`, `fmi2/logger.rs`, `fmi2/types.rs`,
-//!   `fmi3/api.rs` and `fmi3/types.rs`.
+//!   `fmi3/api.rs`, `fmi3/model_exchange.rs` and `fmi3/types.rs`.
 //! * [`models`]: the FMUs, binding the variables generated from `modelDescription/` to the
 //!   components of [`wafer_core`] (re-exported here as [`control`], [`plant`],
 //!   [`trajectory`]).

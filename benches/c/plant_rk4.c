@@ -1,5 +1,5 @@
-/* The wafer-stage plant as it was first written (src/plant.rs before the DOPRI5
- * integrator), in plain C: the baseline of the plant's cost in benches/run.sh.
+/* The wafer-stage plant as it was first written (the plant of crates/wafer-core/src/plant.rs
+ * before the DOPRI5 integrator), in plain C: the baseline of the plant's cost in benches/run.sh.
  *
  *   M p'' = Ke i_sat - Kv p' - Fc tanh(p'/v_c) - F_ripple(p, i_sat) - F_cable(p) + M d_ext(t) + F_ext
  *   F_ripple = F_cog sin(2 pi p / tau) + k_r Ke i_sat sin(4 pi p / tau + 0.7)

@@ -1,5 +1,5 @@
-//! The exported FMI 2.0 Co-Simulation functions: the only place with `extern "C"`,
-//! raw pointers and `unsafe`.
+//! The exported FMI 2.0 functions (Co-Simulation, and Model Exchange for the models with
+//! continuous states) and the boundary helpers the FMI 3.0 functions share.
 //!
 //! Every function goes through [`call`]: it catches panics (none may cross the boundary),
 //! checks the instance pointer, checks the state against the function's mask, turns the
@@ -398,7 +398,15 @@ pub unsafe extern "C" fn fmi2Instantiate(
     }));
     match r {
         Ok(Some(component)) => register(component),
-        _ => ptr::null_mut(),
+        Ok(None) => ptr::null_mut(),
+        Err(p) => {
+            let text = format!("fmi2Instantiate: internal error ({}); please report it", panic_text(&*p));
+            let _ = catch_unwind(AssertUnwindSafe(|| {
+                let logger = Logger::new(functions.logger, functions.componentEnvironment, c"?".into(), true);
+                logger.log(Category::Error, &text);
+            }));
+            ptr::null_mut()
+        }
     }
 }
 

@@ -271,8 +271,32 @@ pub unsafe extern "C" fn fmi3InstantiateCoSimulation(
     };
     match catch_unwind(AssertUnwindSafe(|| instantiate(&args))) {
         Ok(Some(component)) => register(component),
-        _ => ptr::null_mut(),
+        Ok(None) => ptr::null_mut(),
+        Err(p) => {
+            log_instantiation_panic(
+                "fmi3InstantiateCoSimulation",
+                &*p,
+                instanceName,
+                instanceEnvironment,
+                logMessage,
+            );
+            ptr::null_mut()
+        }
     }
+}
+
+/// Logs a panic caught in an instantiation function (none is expected) through the host's
+/// callback, itself guarded, so that the host learns why it got NULL.
+pub(super) fn log_instantiation_panic(
+    function: &str,
+    p: &(dyn std::any::Any + Send),
+    name: fmi3String,
+    env: fmi3InstanceEnvironment,
+    log: fmi3LogMessageCallback,
+) {
+    let text =
+        format!("{function}: internal error ({}); please report it", super::super::fmi2::api::panic_text(p));
+    let _ = catch_unwind(AssertUnwindSafe(|| logger_for(name, env, log, true).log(Category::Error, &text)));
 }
 
 fn refuse_instantiation(
@@ -1027,6 +1051,6 @@ pub extern "C" fn fmi3ActivateModelPartition(
     refuse(
         c,
         "fmi3ActivateModelPartition",
-        "a Scheduled Execution function; this FMU provides Co-Simulation only",
+        "a Scheduled Execution function; this FMU provides no Scheduled Execution",
     )
 }

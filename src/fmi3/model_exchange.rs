@@ -148,7 +148,17 @@ pub unsafe extern "C" fn fmi3InstantiateModelExchange(
     }));
     match r {
         Ok(Some(component)) => register(component),
-        _ => ptr::null_mut(),
+        Ok(None) => ptr::null_mut(),
+        Err(p) => {
+            super::api::log_instantiation_panic(
+                "fmi3InstantiateModelExchange",
+                &*p,
+                instanceName,
+                instanceEnvironment,
+                logMessage,
+            );
+            ptr::null_mut()
+        }
     }
 }
 

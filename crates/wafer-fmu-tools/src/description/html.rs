@@ -8,9 +8,9 @@
 //! the log categories; the model's equations and the deviations from the paper; and a
 //! usage snippet for fmpy generated from the model's inputs and outputs.
 //!
-//! The prose (equations, deviations) has one copy: `modelDescription/doc/<model>.md`,
-//! included here with `include_str!` and rendered by a small Markdown subset (see
-//! `modelDescription/doc/README.md`). All text is escaped.
+//! The prose (equations, deviations) has one copy: the model's sections of `docs/model.md`
+//! ([`MODEL_REFERENCE`], [`SECTIONS`]), included here with `include_str!` and rendered by
+//! the Markdown subset of [`markdown`]. All text is escaped.
 //!
 //! The page is self-contained and static: inline CSS, no scripts, no external resources,
 //! links only to anchors within the page. It is well-formed XML as well as HTML5 (void

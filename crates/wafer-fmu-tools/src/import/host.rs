@@ -30,19 +30,19 @@ type Instantiate = unsafe extern "C" fn(
     fmi2Boolean,
     fmi2Boolean,
 ) -> fmi2Component;
-type NoArg = unsafe extern "C" fn(fmi2Component) -> fmi2Status;
+type NoArg = unsafe extern "C" fn(fmi2Component) -> c_int;
 type Free = unsafe extern "C" fn(fmi2Component);
-type Setup = unsafe extern "C" fn(fmi2Component, fmi2Boolean, f64, f64, fmi2Boolean, f64) -> fmi2Status;
-type GetR = unsafe extern "C" fn(fmi2Component, *const u32, usize, *mut f64) -> fmi2Status;
-type SetR = unsafe extern "C" fn(fmi2Component, *const u32, usize, *const f64) -> fmi2Status;
-type GetI = unsafe extern "C" fn(fmi2Component, *const u32, usize, *mut c_int) -> fmi2Status;
-type SetI = unsafe extern "C" fn(fmi2Component, *const u32, usize, *const c_int) -> fmi2Status;
-type DoStep = unsafe extern "C" fn(fmi2Component, f64, f64, fmi2Boolean) -> fmi2Status;
-type GetState = unsafe extern "C" fn(fmi2Component, *mut fmi2FMUstate) -> fmi2Status;
-type SetState = unsafe extern "C" fn(fmi2Component, fmi2FMUstate) -> fmi2Status;
-type StateSize = unsafe extern "C" fn(fmi2Component, fmi2FMUstate, *mut usize) -> fmi2Status;
-type Serialize = unsafe extern "C" fn(fmi2Component, fmi2FMUstate, *mut c_char, usize) -> fmi2Status;
-type Deserialize = unsafe extern "C" fn(fmi2Component, *const c_char, usize, *mut fmi2FMUstate) -> fmi2Status;
+type Setup = unsafe extern "C" fn(fmi2Component, fmi2Boolean, f64, f64, fmi2Boolean, f64) -> c_int;
+type GetR = unsafe extern "C" fn(fmi2Component, *const u32, usize, *mut f64) -> c_int;
+type SetR = unsafe extern "C" fn(fmi2Component, *const u32, usize, *const f64) -> c_int;
+type GetI = unsafe extern "C" fn(fmi2Component, *const u32, usize, *mut c_int) -> c_int;
+type SetI = unsafe extern "C" fn(fmi2Component, *const u32, usize, *const c_int) -> c_int;
+type DoStep = unsafe extern "C" fn(fmi2Component, f64, f64, fmi2Boolean) -> c_int;
+type GetState = unsafe extern "C" fn(fmi2Component, *mut fmi2FMUstate) -> c_int;
+type SetState = unsafe extern "C" fn(fmi2Component, fmi2FMUstate) -> c_int;
+type StateSize = unsafe extern "C" fn(fmi2Component, fmi2FMUstate, *mut usize) -> c_int;
+type Serialize = unsafe extern "C" fn(fmi2Component, fmi2FMUstate, *mut c_char, usize) -> c_int;
+type Deserialize = unsafe extern "C" fn(fmi2Component, *const c_char, usize, *mut fmi2FMUstate) -> c_int;
 
 struct Functions {
     instantiate: Instantiate,
@@ -326,15 +326,31 @@ pub struct Slave<'a> {
 }
 
 impl Slave<'_> {
-    fn check(&self, call: &str, status: fmi2Status) -> Result<fmi2Status, HostError> {
-        if status <= fmi2Status::fmi2Warning {
-            Ok(status)
-        } else {
-            Err(HostError(format!(
-                "{}: {call} returned {status:?}: {}",
+    /// The status a call returned, read as a plain integer (a foreign binary may return a
+    /// value that is no `fmi2Status`): `Ok` for fmi2OK and fmi2Warning, else an error with
+    /// the FMU's messages.
+    fn check(&self, call: &str, status: c_int) -> Result<fmi2Status, HostError> {
+        let known = match status {
+            0 => Some(fmi2Status::fmi2OK),
+            1 => Some(fmi2Status::fmi2Warning),
+            2 => Some(fmi2Status::fmi2Discard),
+            3 => Some(fmi2Status::fmi2Error),
+            4 => Some(fmi2Status::fmi2Fatal),
+            5 => Some(fmi2Status::fmi2Pending),
+            _ => None,
+        };
+        match known {
+            Some(s @ (fmi2Status::fmi2OK | fmi2Status::fmi2Warning)) => Ok(s),
+            Some(s) => Err(HostError(format!(
+                "{}: {call} returned {s:?}: {}",
                 self.fmu.model_identifier,
                 self.messages.borrow().join("; ")
-            )))
+            ))),
+            None => Err(HostError(format!(
+                "{}: {call} returned {status}, which is no fmi2Status (expected 0 to 5): {}",
+                self.fmu.model_identifier,
+                self.messages.borrow().join("; ")
+            ))),
         }
     }
 
