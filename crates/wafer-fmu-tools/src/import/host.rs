@@ -326,32 +326,19 @@ pub struct Slave<'a> {
 }
 
 impl Slave<'_> {
-    /// The status a call returned, read as a plain integer (a foreign binary may return a
-    /// value that is no `fmi2Status`): `Ok` for fmi2OK and fmi2Warning, else an error with
-    /// the FMU's messages.
+    /// Ok for fmi2OK and fmi2Warning (which it returns); otherwise the model, the call, its
+    /// status and what the FMU logged ([`super::check_status`]).
     fn check(&self, call: &str, status: c_int) -> Result<fmi2Status, HostError> {
-        let known = match status {
-            0 => Some(fmi2Status::fmi2OK),
-            1 => Some(fmi2Status::fmi2Warning),
-            2 => Some(fmi2Status::fmi2Discard),
-            3 => Some(fmi2Status::fmi2Error),
-            4 => Some(fmi2Status::fmi2Fatal),
-            5 => Some(fmi2Status::fmi2Pending),
-            _ => None,
-        };
-        match known {
-            Some(s @ (fmi2Status::fmi2OK | fmi2Status::fmi2Warning)) => Ok(s),
-            Some(s) => Err(HostError(format!(
-                "{}: {call} returned {s:?}: {}",
-                self.fmu.model_identifier,
-                self.messages.borrow().join("; ")
-            ))),
-            None => Err(HostError(format!(
-                "{}: {call} returned {status}, which is no fmi2Status (expected 0 to 5): {}",
-                self.fmu.model_identifier,
-                self.messages.borrow().join("; ")
-            ))),
-        }
+        const NAMES: [&str; 6] =
+            ["fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending"];
+        let s = super::check_status(
+            self.fmu.model_identifier.as_str(),
+            call,
+            status,
+            &NAMES,
+            &self.messages.borrow(),
+        )?;
+        Ok(if s == 0 { fmi2Status::fmi2OK } else { fmi2Status::fmi2Warning })
     }
 
     /// Messages the FMU logged so far.

@@ -126,18 +126,6 @@ pub fn platform_folder() -> &'static str {
     }
 }
 
-/// An `fmi3Status` as returned, or the integer when it is none of the five.
-fn status_text(status: c_int) -> String {
-    match status {
-        0 => "fmi3OK".into(),
-        1 => "fmi3Warning".into(),
-        2 => "fmi3Discard".into(),
-        3 => "fmi3Error".into(),
-        4 => "fmi3Fatal".into(),
-        n => format!("{n} (not an fmi3Status; expected 0 to 4)"),
-    }
-}
-
 impl Fmu {
     /// Checks that `archive` is an FMI 3.0 Co-Simulation FMU with a binary for this
     /// platform, unpacks it and loads `binaries/<platform_folder()>/<modelIdentifier>.<so|dll>`.
@@ -299,18 +287,11 @@ pub struct Slave<'a> {
 
 impl Slave<'_> {
     /// Ok for fmi3OK and fmi3Warning; otherwise the model, the call, its status and what
-    /// the FMU logged.
+    /// the FMU logged ([`super::check_status`]).
     fn check(&self, call: &str, status: c_int) -> Result<(), HostError> {
-        if status == fmi3Status::fmi3OK as c_int || status == fmi3Status::fmi3Warning as c_int {
-            Ok(())
-        } else {
-            Err(HostError(format!(
-                "{}: {call} returned {}: {}",
-                self.fmu.model_identifier,
-                status_text(status),
-                self.messages.borrow().join("; ")
-            )))
-        }
+        const NAMES: [&str; 5] = ["fmi3OK", "fmi3Warning", "fmi3Discard", "fmi3Error", "fmi3Fatal"];
+        super::check_status(&self.fmu.model_identifier, call, status, &NAMES, &self.messages.borrow())
+            .map(|_| ())
     }
 
     /// Messages the FMU logged so far.
