@@ -101,7 +101,37 @@ fn unzip(archive: &Path, dir: &Path) -> Result<(), String> {
     zip.extract(dir).map_err(|e| format!("cannot unpack {}: {e}", archive.display()))
 }
 
-unsafe fn sym<T: Copy>(lib: &libloading::Library, name: &str) -> Result<T, String> {
+/// Unpacks `archive` into a new temporary folder and loads its binary
+/// `binaries/<folder>/<id>.<so|dll>` (shared by the FMI 2.0 and FMI 3.0 hosts). The folder
+/// must outlive the library: keep both, and drop the library first.
+pub(super) fn unpack_and_load(
+    archive: &Path,
+    folder: &str,
+    id: &str,
+) -> Result<(tempfile::TempDir, libloading::Library), String> {
+    let dir = tempfile::Builder::new().prefix("wafer-fmu-").tempdir().map_err(|e| e.to_string())?;
+    unzip(archive, dir.path())?;
+    let lib_path: PathBuf =
+        dir.path().join("binaries").join(folder).join(format!("{id}.{}", library_extension()));
+    // SAFETY: loading the FMU's binary runs its initialisers, as in any FMI host.
+    let library = unsafe { libloading::Library::new(&lib_path) }.map_err(|e| {
+        let text = e.to_string();
+        let hint = if text.contains("undefined symbol: Py") || text.contains("undefined symbol: _Py") {
+            " (the FMU calls into the Python interpreter, as pythonfmu's FMUs do: run the host with \
+             LD_PRELOAD=<path of libpython3.x.so> and PYTHONPATH=<the site-packages that hold pythonfmu>)"
+        } else {
+            ""
+        };
+        format!("cannot load {}: {text}{hint}", lib_path.display())
+    })?;
+    Ok((dir, library))
+}
+
+/// The function `name` of a loaded binary, typed `T`.
+///
+/// # Safety
+/// `T` must be the function's signature in the FMI headers of the binary's version.
+pub(super) unsafe fn sym<T: Copy>(lib: &libloading::Library, name: &str) -> Result<T, String> {
     let cname = format!("{name}\0");
     // SAFETY: the caller names the symbol with its FMI signature T.
     unsafe { lib.get::<T>(cname.as_bytes()) }
@@ -117,27 +147,13 @@ impl Fmu {
         let id = description
             .check_co_simulation(&entries, platform_folder(), library_extension())
             .map_err(|e| format!("{}: {e}", archive.display()))?;
-        let dir = tempfile::Builder::new().prefix("wafer-fmu-").tempdir().map_err(|e| e.to_string())?;
-        unzip(archive, dir.path())?;
+        let (dir, library) = unpack_and_load(archive, platform_folder(), &id)?;
         let variables = description
             .variables
             .iter()
             .filter_map(|v| v.kind.map(|k| (v.name.clone(), (k, v.value_reference))))
             .collect();
         let guid = description.guid.clone();
-        let lib_path: PathBuf =
-            dir.path().join("binaries").join(platform_folder()).join(format!("{id}.{}", library_extension()));
-        // SAFETY: loading the FMU's binary runs its initialisers, as in any FMI host.
-        let library = unsafe { libloading::Library::new(&lib_path) }.map_err(|e| {
-            let text = e.to_string();
-            let hint = if text.contains("undefined symbol: Py") || text.contains("undefined symbol: _Py") {
-                " (the FMU calls into the Python interpreter, as pythonfmu's FMUs do: run the host with \
-                 LD_PRELOAD=<path of libpython3.x.so> and PYTHONPATH=<the site-packages that hold pythonfmu>)"
-            } else {
-                ""
-            };
-            format!("cannot load {}: {text}{hint}", lib_path.display())
-        })?;
         // SAFETY: each symbol is looked up with the signature of fmi2Functions.h.
         let functions = unsafe {
             Functions {

@@ -19,7 +19,7 @@
 #![allow(unsafe_code)] // loads and calls a foreign binary: every unsafe block states its SAFETY argument
 
 use super::description::Description;
-use super::host::{library_extension, HostError};
+use super::host::{library_extension, sym, unpack_and_load, HostError};
 use crate::description::{Kind, Start};
 use std::cell::RefCell;
 use std::collections::HashMap;
@@ -102,21 +102,6 @@ pub struct Fmu {
     _dir: tempfile::TempDir,
 }
 
-fn unzip(archive: &Path, dir: &Path) -> Result<(), String> {
-    let file = std::fs::File::open(archive).map_err(|e| format!("cannot open {}: {e}", archive.display()))?;
-    let mut zip =
-        zip::ZipArchive::new(file).map_err(|e| format!("{} is not a zip archive: {e}", archive.display()))?;
-    zip.extract(dir).map_err(|e| format!("cannot unpack {}: {e}", archive.display()))
-}
-
-unsafe fn sym<T: Copy>(lib: &libloading::Library, name: &str) -> Result<T, String> {
-    let cname = format!("{name}\0");
-    // SAFETY: the caller names the symbol with its FMI 3.0 signature T.
-    unsafe { lib.get::<T>(cname.as_bytes()) }
-        .map(|s| *s)
-        .map_err(|e| format!("the binary does not export {name}: {e}"))
-}
-
 /// The FMI 3.0 platform folder of this build (`binaries/<folder>/`).
 pub fn platform_folder() -> &'static str {
     if cfg!(windows) {
@@ -134,8 +119,7 @@ impl Fmu {
         let id = description
             .check_co_simulation3(&entries, platform_folder(), library_extension())
             .map_err(|e| format!("{}: {e}", archive.display()))?;
-        let dir = tempfile::Builder::new().prefix("wafer-fmu-").tempdir().map_err(|e| e.to_string())?;
-        unzip(archive, dir.path())?;
+        let (dir, library) = unpack_and_load(archive, platform_folder(), &id)?;
         let variables = description
             .variables
             .iter()
@@ -145,11 +129,6 @@ impl Fmu {
             })
             .collect();
         let token = description.guid.clone();
-        let lib_path: PathBuf =
-            dir.path().join("binaries").join(platform_folder()).join(format!("{id}.{}", library_extension()));
-        // SAFETY: loading the FMU's binary runs its initialisers, as in any FMI host.
-        let library = unsafe { libloading::Library::new(&lib_path) }
-            .map_err(|e| format!("cannot load {}: {e}", lib_path.display()))?;
         // SAFETY: each symbol is looked up with the signature of fmi3FunctionTypes.h.
         let functions = unsafe {
             Functions {
