@@ -333,13 +333,9 @@ def jacobi_loop(
 
 
 @dataclass
-class Slave3:
-    """An instantiated FMU3Slave with name-based access."""
-
-    fmu: FMU3Slave
-    md: object
-    vrs: dict = field(default_factory=dict)
-    running: bool = False
+class Slave3(Slave):
+    """An instantiated FMU3Slave with name-based access (the FMI 3.0 calls; `vr`,
+    `set_all` and `close` are Slave's)."""
 
     @classmethod
     def open(cls, path: Path, instance_name: str) -> "Slave3":
@@ -353,10 +349,6 @@ class Slave3:
         )
         fmu.instantiate()
         return cls(fmu, md, {v.name: v for v in md.modelVariables})
-
-    def vr(self, name: str) -> int:
-        assert name in self.vrs, f"{self.md.modelName} has no variable {name!r}"
-        return self.vrs[name].valueReference
 
     def set(self, name: str, value) -> None:
         """Sets a Float64, Int32, Enumeration (value or item name, through setInt64) or Boolean."""
@@ -379,10 +371,6 @@ class Slave3:
         else:
             raise AssertionError(f"{name}: type {v.type} not handled")
 
-    def set_all(self, values: dict) -> None:
-        for k, val in values.items():
-            self.set(k, val)
-
     def get(self, name: str) -> float:
         return self.fmu.getFloat64([self.vr(name)])[0]
 
@@ -404,14 +392,6 @@ class Slave3:
 
     def probe_initialization(self) -> None:
         self.fmu.enterInitializationMode(startTime=0.0)
-
-    def close(self) -> None:
-        try:
-            if self.running:
-                self.fmu.terminate()
-        except Exception:
-            pass
-        self.fmu.freeInstance()
 
 
 def jacobi_loop3(
