@@ -19,10 +19,10 @@
 //! except under CI (`CI=true`), where it fails.
 
 mod common3;
+mod memcheck;
 
 use common3::*;
 use std::ffi::{c_void, CString};
-use std::process::Command;
 use std::ptr;
 use std::time::Instant;
 
@@ -204,67 +204,7 @@ fn fmi3_host_cycles() {
     assert_eq!(steps, cycles * (MODELS.len() * (STEPS + 5) + STEPS + 5));
 }
 
-fn under_ci() -> bool {
-    std::env::var("CI").is_ok_and(|v| v == "true" || v == "1")
-}
-
 #[test]
 fn the_fmi3_host_runs_clean_under_valgrind() {
-    if !Command::new("valgrind").arg("--version").output().is_ok_and(|o| o.status.success()) {
-        assert!(!under_ci(), "valgrind is not installed: .ci/run must `apt-get install -y valgrind`");
-        eprintln!("SKIPPED: valgrind is not installed (under CI=true this test fails)");
-        return;
-    }
-    let me = std::env::current_exe().expect("current_exe");
-    let started = Instant::now();
-    let out = Command::new("valgrind")
-        .args([
-            "--tool=memcheck",
-            "--leak-check=full",
-            "--errors-for-leak-kinds=definite",
-            "--error-exitcode=1",
-            "--show-leak-kinds=definite,indirect",
-        ])
-        .arg(&me)
-        .args(["--exact", "fmi3_host_cycles", "--nocapture", "--test-threads=1"])
-        .env("WAFER_FMU_HOST3_CYCLES", CYCLES.to_string())
-        .output()
-        .expect("run valgrind");
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    let keys = [
-        "ERROR SUMMARY",
-        "definitely lost",
-        "indirectly lost",
-        "possibly lost",
-        "still reachable",
-        "All heap blocks",
-    ];
-    let summary: Vec<&str> = stderr.lines().filter(|l| keys.iter().any(|k| l.contains(k))).collect();
-    let host: Vec<&str> = stdout.lines().filter_map(|l| l.find("fmi3_host:").map(|at| &l[at..])).collect();
-    println!("valgrind ({:.0} s): {}", started.elapsed().as_secs_f64(), host.join(" "));
-    println!("{}", summary.join("\n"));
-    let tail = || {
-        let lines: Vec<&str> = stderr.lines().collect();
-        lines[lines.len().saturating_sub(80)..].join("\n")
-    };
-    assert!(out.status.success(), "valgrind exited with {:?}:\n{stdout}\n{}", out.status, tail());
-    assert!(
-        stdout.contains(&format!("fmi3_host: {CYCLES} cycles")) && stdout.contains("1 passed"),
-        "the host did not finish its {CYCLES} cycles:\n{stdout}\n{}",
-        tail()
-    );
-    assert!(
-        stderr.contains("ERROR SUMMARY: 0 errors from 0 contexts"),
-        "memcheck reported errors:\n{}",
-        tail()
-    );
-    let no_leak = stderr.contains("All heap blocks were freed");
-    for kind in ["definitely lost", "indirectly lost"] {
-        assert!(
-            no_leak || stderr.contains(&format!("{kind}: 0 bytes in 0 blocks")),
-            "memcheck: {kind} is not zero:\n{}",
-            tail()
-        );
-    }
+    memcheck::run_clean("fmi3_host_cycles", "WAFER_FMU_HOST3_CYCLES", "fmi3_host", CYCLES);
 }
