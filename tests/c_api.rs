@@ -504,3 +504,48 @@ fn status_values_after_steps() {
         assert_eq!(b, FMI2_FALSE);
     }
 }
+
+/// The default archives run in masters that stop at any status but OK: with the start
+/// values (ANN_FSA, the paper's h2 = 30, outside Theorem 1) fmi2ExitInitializationMode of
+/// the controller and of the testbed returns fmi2OK, and the notice reaches the logger
+/// with the warning status and category, with logging off as well; a host that turns the
+/// warning category off does not get it.
+#[test]
+fn the_theorem_notice_is_logged_while_exit_initialization_returns_ok() {
+    for model in [Model::Controller, Model::Testbed] {
+        for logging_on in [false, true] {
+            let i = Inst::with(model, &Args { logging_on, ..Args::new(model) });
+            i.ok(i.setup(0.0, None), "setup");
+            i.ok(i.enter(), "enter");
+            i.log.clear();
+            let got = i.exit();
+            let log = i.log.take();
+            assert_eq!(
+                got,
+                fmi2OK,
+                "{}: exit with the default start values; log: {}",
+                model.id(),
+                describe(&log)
+            );
+            let notice: Vec<&Message> = log.iter().filter(|m| m.text.contains("Theorem 1")).collect();
+            assert_eq!(
+                notice.len(),
+                1,
+                "{}: one notice (logging {logging_on}); log: {}",
+                model.id(),
+                describe(&log)
+            );
+            assert_eq!(notice[0].status, fmi2Warning as c_int, "{}", notice[0]);
+            assert_eq!(notice[0].category, "logStatusWarning", "{}", notice[0]);
+            assert_eq!(notice[0].format, "%s");
+            assert_eq!(i.do_step(0.0, 1e-3), fmi2OK, "{}: the first step", model.id());
+        }
+        let i = Inst::new(model);
+        i.ok(set_debug_logging(&i, true, &["logEvents"]), "warnings off");
+        i.ok(i.setup(0.0, None), "setup");
+        i.ok(i.enter(), "enter");
+        i.log.clear();
+        assert_eq!(i.exit(), fmi2OK);
+        assert!(i.log.take().iter().all(|m| !m.text.contains("Theorem 1")), "the warning category is off");
+    }
+}

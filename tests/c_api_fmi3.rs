@@ -190,3 +190,26 @@ fn fmu_states_round_trip_and_serialize_like_fmi2() {
     let bytes2 = s.serialize_state(&saved).unwrap();
     assert_eq!(bytes2, bytes, "FMI 2.0 and FMI 3.0 serialize the same state differently");
 }
+
+/// FMI 3.0 as FMI 2.0: with the default start values (ANN_FSA, h2 = 30 outside Theorem 1)
+/// fmi3ExitInitializationMode returns fmi3OK and logMessage gets the notice with the
+/// warning status and category.
+#[test]
+fn the_theorem_notice_is_logged_while_fmi3_exit_initialization_returns_ok() {
+    for id in ["WaferStageController", "WaferStageTestbed"] {
+        let i = Inst3::new(meta(id), "notice");
+        let api = api3();
+        // SAFETY: a live instance.
+        unsafe {
+            assert_eq!((api.EnterInitializationMode)(i.c, 0, 0.0, 0.0, 0, 0.0), fmi3OK, "{}", i.log.text());
+            i.log.take();
+            assert_eq!((api.ExitInitializationMode)(i.c), fmi3OK, "{id}: {}", i.log.text());
+        }
+        let log = i.log.take();
+        let notice: Vec<&Message3> = log.iter().filter(|m| m.text.contains("Theorem 1")).collect();
+        assert_eq!(notice.len(), 1, "{id}: {log:?}");
+        assert_eq!(notice[0].status, fmi3Warning as i32, "{id}");
+        assert_eq!(notice[0].category, "logStatusWarning", "{id}");
+        assert_eq!(i.step(0.0, 1e-3).0, fmi3OK, "{id}: the first step");
+    }
+}

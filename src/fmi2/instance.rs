@@ -631,11 +631,14 @@ impl<M: Model> Instance<M> {
         self.after_set(function)
     }
 
-    fn log_warnings(&self, warnings: &[String]) -> bool {
-        for w in warnings {
-            self.logger.log(Category::Warning, w);
+    /// The model's notices about its parameters (ANN_FSA with gains outside Theorem 1),
+    /// each passed to the host's logger with the warning status and category. The call
+    /// that gives them still returns OK: the parameters are legal, and masters that stop
+    /// at any status but OK (container runtimes, fmusim) must run the default archives.
+    fn log_notices(&self, notices: &[String]) {
+        for w in notices {
+            self.logger.notice(w);
         }
-        !warnings.is_empty()
     }
 }
 
@@ -734,9 +737,9 @@ impl<M: Model> Component for Instance<M> {
         } else {
             FsmState::StepComplete
         };
-        let warned = self.log_warnings(&warnings);
+        self.log_notices(&warnings);
         self.logger.log(Category::Events, "initialized");
-        Ok(warned)
+        Ok(false)
     }
 
     fn terminate(&mut self) -> CallResult {

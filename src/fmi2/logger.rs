@@ -117,11 +117,24 @@ impl Logger {
         self.log_status(category, category.status(), message)
     }
 
+    /// A notice the user must see although the call returns OK (parameters outside a
+    /// theorem's conditions): passed with the warning status and category whether or not
+    /// logging is on, unless the host turned the warning category off with
+    /// `fmi2SetDebugLogging` (`fmi3SetDebugLogging`).
+    pub fn notice(&self, message: &str) {
+        if self.has_callback() && self.enabled & (1 << Category::Warning as u8) != 0 {
+            self.emit(Category::Warning, fmi2Status::fmi2Warning, message);
+        }
+    }
+
     /// As [`Logger::log`], with the status passed to the host given explicitly.
     pub fn log_status(&self, category: Category, status: fmi2Status, message: &str) {
-        if !self.wants(category) {
-            return;
+        if self.wants(category) {
+            self.emit(category, status, message);
         }
+    }
+
+    fn emit(&self, category: Category, status: fmi2Status, message: &str) {
         let text = CString::new(message.replace('\0', " ")).unwrap_or_default();
         let cat = CString::new(category.name()).unwrap_or_default();
         match self.callback {

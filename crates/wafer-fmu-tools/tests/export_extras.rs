@@ -266,3 +266,36 @@ fn archives_are_readable_by_everyone_and_name_the_source_revision() {
         &xml[..400]
     );
 }
+
+/// The notice that the paper's gains lie outside Theorem 1 is written into the pages of
+/// the archives it concerns (the controller and the testbed), printed by the exporter, and
+/// gone with `preset = "theorem"`.
+#[test]
+fn the_theorem_notice_is_on_the_documentation_page_and_printed_by_the_exporter() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("default");
+    let r = export(&[], &out);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let stderr = String::from_utf8_lossy(&r.stderr);
+    assert!(stderr.contains("warning: [controller] ANN_FSA") && stderr.contains("Theorem 1"), "{stderr}");
+    for (id, has) in [
+        ("WaferStageController", true),
+        ("WaferStageTestbed", true),
+        ("WaferStagePlant", false),
+        ("ScanTrajectory", false),
+    ] {
+        let page = String::from_utf8(entry(&out.join(format!("{id}.fmu")), DOCUMENTATION_FILE)).unwrap();
+        assert_eq!(page.contains("<h2 id=\"notices\">Notices</h2>"), has, "{id}");
+        assert_eq!(page.contains("the stability proof does not cover these gains"), has, "{id}");
+    }
+    let cfg_path = tmp.path().join("theorem.toml");
+    std::fs::write(&cfg_path, "[controller]\npreset = \"theorem\"\n").unwrap();
+    let out = tmp.path().join("theorem");
+    let r = export(&["--config", cfg_path.to_str().unwrap()], &out);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(!String::from_utf8_lossy(&r.stderr).contains("Theorem 1"));
+    for id in ["WaferStageController", "WaferStageTestbed"] {
+        let page = String::from_utf8(entry(&out.join(format!("{id}.fmu")), DOCUMENTATION_FILE)).unwrap();
+        assert!(!page.contains("id=\"notices\""), "{id}");
+    }
+}

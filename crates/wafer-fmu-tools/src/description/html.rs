@@ -141,16 +141,18 @@ pub fn render(
     overrides: &BTreeMap<String, Start>,
     experiment: Option<DefaultExperiment>,
 ) -> String {
-    render_for(model, overrides, experiment, FmiVersion::V2)
+    render_for(model, overrides, experiment, FmiVersion::V2, &[])
 }
 
 /// Renders the page of an archive of FMI `version` (its value references, binaries and
-/// function names).
+/// function names). `notices` are the model's warnings about its start values (gains
+/// outside a theorem's conditions), shown in a section of their own after the summary.
 pub fn render_for(
     model: &ModelMeta,
     overrides: &BTreeMap<String, Start>,
     experiment: Option<DefaultExperiment>,
     version: FmiVersion,
+    notices: &[String],
 ) -> String {
     let id = model.model_identifier;
     let mut s = String::with_capacity(64 * 1024);
@@ -166,6 +168,9 @@ pub fn render_for(
     let has_inputs = model.variables.iter().any(|v| v.causality == Causality::Input);
     let has_outputs = model.variables.iter().any(|v| v.causality == Causality::Output);
     let mut toc: Vec<(String, String)> = vec![("facts".into(), "Summary".into())];
+    if !notices.is_empty() {
+        toc.push(("notices".into(), "Notices".into()));
+    }
     if has_inputs || has_outputs {
         toc.push(("interface".into(), "Inputs and outputs".into()));
     }
@@ -184,6 +189,23 @@ pub fn render_for(
     s.push_str("</ul>\n</nav>\n");
 
     facts(&mut s, model, experiment, version);
+    if !notices.is_empty() {
+        let exit = match version {
+            FmiVersion::V2 => "fmi2ExitInitializationMode",
+            FmiVersion::V3 => "fmi3ExitInitializationMode",
+        };
+        let _ = writeln!(
+            s,
+            "<h2 id=\"notices\">Notices</h2>\n<p>The start values of this archive are legal, but the \
+             model notes the following. Each notice is also passed to the host's logger, with the \
+             warning status and the category <code>logStatusWarning</code>, when <code>{exit}</code> \
+             runs; the call itself returns OK.</p>\n<ul class=\"notices\">"
+        );
+        for n in notices {
+            let _ = writeln!(s, "<li>{}</li>", esc(n));
+        }
+        s.push_str("</ul>\n");
+    }
     if has_inputs || has_outputs {
         interface(&mut s, model);
     }

@@ -372,6 +372,17 @@ pub fn export(cfg: &Config, library: &Path, out: &Path) -> Result<Vec<PathBuf>, 
     export_with(cfg, &opts, out).map(|(paths, _)| paths)
 }
 
+/// What model `id` notes about the start values `overrides` (its registry check's
+/// warnings), for its documentation page.
+fn model_notices(
+    id: &str,
+    overrides: &std::collections::BTreeMap<String, Start>,
+) -> Result<Vec<String>, String> {
+    let r = wafer_fmu::fmi2::registry::by_identifier(id).ok_or_else(|| format!("{id} is not registered"))?;
+    let values: Vec<(String, Start)> = overrides.iter().map(|(k, v)| (k.clone(), *v)).collect();
+    (r.check)(&values).map_err(|e| format!("{id}: {e}"))
+}
+
 /// Writes one archive per model into `out` (and the SSP package when asked for) and
 /// returns their paths and the warnings. Everything is built in memory and checked first
 /// (the user's plant and its mapping included), so a failure writes no file; each file is
@@ -415,7 +426,8 @@ pub fn export_with(
             .collect();
         for model in ModelMeta::all() {
             let overrides = cfg.of(model.model_identifier);
-            let doc = html::render_for(model, &overrides, Some(experiment), version);
+            let notices = model_notices(model.model_identifier, &overrides)?;
+            let doc = html::render_for(model, &overrides, Some(experiment), version, &notices);
             let spec = ArchiveSpec {
                 model,
                 version,
