@@ -7,6 +7,6 @@ Use it from the repository root with ``PYTHONPATH=python`` (see the README's sec
 "Your own plant in the loop").
 """
 
-from .loop import COLUMNS, ROLES, closed_loop, parse_map
+from .loop import COLUMNS, PLANT_KINDS, ROLES, choose_interface, closed_loop, parse_map
 
-__all__ = ["COLUMNS", "ROLES", "closed_loop", "parse_map"]
+__all__ = ["COLUMNS", "PLANT_KINDS", "ROLES", "choose_interface", "closed_loop", "parse_map"]

@@ -19,7 +19,9 @@ naming the thing and what was expected.
 from __future__ import annotations
 
 import math
+import os
 import shutil
+import subprocess
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -96,12 +98,40 @@ def _listing(md, causality: str) -> str:
     return ", ".join(names) or "none"
 
 
+#: The plant kinds the loop takes: (FMI version, interface).
+PLANT_KINDS = (("2.0", "cs"), ("2.0", "me"), ("3.0", "cs"), ("3.0", "me"))
+
+#: The types a role may be bound to, per FMI version.
+REAL_TYPES = {"2.0": ("Real",), "3.0": ("Float64", "Float32")}
+
+
+def choose_interface(md, interface: str | None = None) -> str:
+    """The interface of the plant the loop uses: ``interface`` ("cs" or "me") when the archive
+    offers it; by default Co-Simulation when it has one, else Model Exchange."""
+    offered = [k for k, x in (("cs", md.coSimulation), ("me", md.modelExchange)) if x is not None]
+    names = {"cs": "Co-Simulation", "me": "Model Exchange"}
+    if md.fmiVersion not in REAL_TYPES:
+        raise ValueError(f"plant {md.modelName}: FMI {md.fmiVersion}; expected FMI 2.0 or 3.0")
+    if not offered:
+        raise ValueError(f"plant {md.modelName}: neither a CoSimulation nor a ModelExchange interface")
+    if interface is None:
+        return offered[0]
+    if interface not in names:
+        raise ValueError(f"plant_interface = {interface!r}; expected 'cs' or 'me'")
+    if interface not in offered:
+        raise ValueError(
+            f"plant_interface = {interface!r}: the plant {md.modelName} has no {names[interface]} interface; "
+            f"it offers {' and '.join(names[k] for k in offered)}")
+    return interface
+
+
 def check_plant(md, ports: dict[str, Port]) -> None:
-    """Every mapped name present, a Real, with the causality its role needs."""
-    if md.fmiVersion != "2.0":
-        raise ValueError(f"plant {md.modelName}: FMI {md.fmiVersion}; expected FMI 2.0")
-    if md.coSimulation is None:
-        raise ValueError(f"plant {md.modelName}: no CoSimulation interface; expected FMI 2.0 Co-Simulation")
+    """Every mapped name present, a Real (FMI 3.0: Float64 or Float32), with the causality its
+    role needs."""
+    if md.fmiVersion not in REAL_TYPES:
+        raise ValueError(f"plant {md.modelName}: FMI {md.fmiVersion}; expected FMI 2.0 or 3.0")
+    types = REAL_TYPES[md.fmiVersion]
+    kind = " or ".join(types)
     by_name = {v.name: v for v in md.modelVariables}
     lists = f"the plant's inputs: {_listing(md, 'input')}; its outputs: {_listing(md, 'output')}"
     for role, port in ports.items():
@@ -110,14 +140,59 @@ def check_plant(md, ports: dict[str, Port]) -> None:
         if v is None:
             raise ValueError(
                 f"map {role}={port.name}: the plant {md.modelName} has no variable {port.name!r}; "
-                f"role {role} needs a Real {want}; {lists}")
+                f"role {role} needs a {kind} {want}; {lists}")
         if v.causality != want:
             raise ValueError(
                 f"map {role}={port.name}: {port.name} is a {v.causality} of the plant; "
-                f"role {role} needs a Real {want}; {lists}")
-        if v.type != "Real":
+                f"role {role} needs a {kind} {want}; {lists}")
+        if v.type not in types:
             raise ValueError(
-                f"map {role}={port.name}: {port.name} is of type {v.type}; role {role} needs a Real {want}; {lists}")
+                f"map {role}={port.name}: {port.name} is of type {v.type}; role {role} needs a {kind} {want}; {lists}")
+
+
+def _wafer_fmu_binary(given) -> str:
+    """The ``wafer-fmu`` command: ``given``, else ``$WAFER_FMU_BIN``, else on ``PATH``."""
+    for cand in (given, os.environ.get("WAFER_FMU_BIN"), shutil.which("wafer-fmu")):
+        if cand and Path(cand).is_file() and os.access(cand, os.X_OK):
+            return str(cand)
+    raise ValueError(
+        "this plant runs in the native master, but no wafer-fmu binary was found: pass wafer_fmu=PATH, "
+        "set WAFER_FMU_BIN or put wafer-fmu on PATH (cargo build --release: target/release/wafer-fmu)")
+
+
+def _native_loop(binary: str, controller: Path, trajectory: Path, plant: Path, ports: dict[str, Port],
+                 values: dict[str, dict], interface: str, rtol, atol, step: float,
+                 stop: float | None) -> dict[str, np.ndarray]:
+    """The loop in the native master (``wafer-fmu simulate --plant``), its CSV read back."""
+    root = Path(tempfile.mkdtemp(prefix="wafer-fmu-loop-"))
+    try:
+        fmus = root / "fmus"
+        fmus.mkdir()
+        shutil.copy(controller, fmus / "WaferStageController.fmu")
+        shutil.copy(trajectory, fmus / "ScanTrajectory.fmu")
+        csv = root / "trace.csv"
+        cmd = [binary, "simulate", "--fmus", str(fmus), "--plant", str(plant), "--plant-interface", interface,
+               "--step", repr(float(step)), "--csv", str(csv)]
+        if stop is not None:
+            cmd += ["--stop", repr(float(stop))]
+        for role, port in ports.items():
+            cmd += ["--map", f"{role}={port.name}*{port.factor!r}"]
+        for model in ("trajectory", "controller"):
+            for k, v in values[model].items():
+                cmd += ["--set", f"{model}.{k}={v}"]
+        for k, v in values["plant"].items():
+            cmd += ["--plant-set", f"{k}={v}"]
+        if rtol is not None:
+            cmd += ["--plant-rtol", repr(float(rtol))]
+        if atol is not None:
+            cmd += ["--plant-atol", repr(float(atol))]
+        p = subprocess.run(cmd, capture_output=True, text=True)
+        if p.returncode != 0:
+            raise RuntimeError(f"the native master failed (exit {p.returncode}): {p.stderr.strip()}")
+        data = np.loadtxt(csv, delimiter=",", skiprows=1, ndmin=2)
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+    return {name: data[:, i] for i, name in enumerate(COLUMNS)}
 
 
 class _Slave:
@@ -184,14 +259,18 @@ def _split_start_values(start_values: dict | None) -> dict[str, dict]:
 
 def closed_loop(controller="dist/WaferStageController.fmu", plant="dist/WaferStagePlant.fmu",
                 trajectory=None, map: dict | None = None, start_values: dict | None = None,
-                step: float = 1e-3, stop: float | None = None) -> dict[str, np.ndarray]:
+                step: float = 1e-3, stop: float | None = None, plant_interface: str | None = None,
+                plant_rtol: float | None = None, plant_atol: float | None = None,
+                wafer_fmu: str | None = None) -> dict[str, np.ndarray]:
     """Runs the closed loop and returns its traces as numpy arrays.
 
     Parameters
     ----------
     controller, plant, trajectory : path of the archives (``trajectory`` defaults to
-        ``ScanTrajectory.fmu`` beside the controller). ``plant`` may be any FMI 2.0
-        Co-Simulation FMU.
+        ``ScanTrajectory.fmu`` beside the controller). ``plant`` may be an FMI 2.0 or 3.0
+        FMU, Co-Simulation or Model Exchange. An FMI 2.0 Co-Simulation plant runs in fmpy,
+        in this process; every other kind runs in the native master (``wafer-fmu simulate
+        --plant``, which integrates a Model Exchange plant itself), with the same scheme.
     map : the plant's variables for the roles ``current``, ``position_measured`` and
         ``position``: ``{"current": "F*33.2554", "position_measured": "x_mm*0.001"}``.
         Default: WaferStagePlant's names.
@@ -199,6 +278,13 @@ def closed_loop(controller="dist/WaferStageController.fmu", plant="dist/WaferSta
         ``{"controller": {...}, "plant": {...}, "trajectory": {...}}``.
     step : the communication step h [s].
     stop : the stop time [s]; default: the trajectory's ``duration``.
+    plant_interface : "cs" or "me" for an archive with both interfaces; default:
+        Co-Simulation when the archive has it, else Model Exchange.
+    plant_rtol, plant_atol : the relative and absolute tolerances of the native master's
+        integrator for a Model Exchange plant (default: the master's, see ``wafer-fmu
+        simulate --help``).
+    wafer_fmu : the ``wafer-fmu`` binary for the native master (default: ``$WAFER_FMU_BIN``,
+        then ``wafer-fmu`` on ``PATH``).
 
     Returns
     -------
@@ -224,8 +310,19 @@ def closed_loop(controller="dist/WaferStageController.fmu", plant="dist/WaferSta
         if not p.is_file():
             raise ValueError(f"no FMU at {p}")
     ports = parse_map(map)
-    check_plant(read_model_description(str(plant)), ports)
+    md = read_model_description(str(plant))
+    check_plant(md, ports)
+    interface = choose_interface(md, plant_interface)
     values = _split_start_values(start_values)
+    for name, tol in (("plant_rtol", plant_rtol), ("plant_atol", plant_atol)):
+        if tol is not None and not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
+            raise ValueError(f"{name} = {tol!r}; expected a finite number > 0")
+    if (md.fmiVersion, interface) != ("2.0", "cs"):
+        return _native_loop(_wafer_fmu_binary(wafer_fmu), controller, trajectory, plant, ports, values,
+                            interface, plant_rtol, plant_atol, step, stop)
+    if plant_rtol is not None or plant_atol is not None:
+        raise ValueError("plant_rtol and plant_atol apply to a Model Exchange plant; this plant runs as "
+                         "Co-Simulation")
 
     root = Path(tempfile.mkdtemp(prefix="wafer-fmu-loop-"))
     slaves = []
