@@ -134,7 +134,8 @@ def check_against_description(archive):
         assert (lo or None, hi or None) == (t.get("min"), t.get("max")), what
         assert row["start"] == (t.get("start") or ""), f"{what}: page start {row['start']!r}, XML {t.get('start')!r}"
         assert start.split(" ")[0] == (t.get("start") or ""), what
-        assert desc == (v.get("description") or ""), what
+        # The page renders the description's `code` spans as <code>: the same text without backticks.
+        assert desc == (v.get("description") or "").replace("`", ""), what
     return text, page
 
 

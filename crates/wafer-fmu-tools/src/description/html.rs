@@ -95,12 +95,14 @@ table { border-collapse: collapse; margin: 0.8em 0; font-size: 0.9em; }
 th, td { border: 1px solid #ccc; padding: 0.25em 0.5em; text-align: left; vertical-align: top; }
 th { background: #f0f0f0; }
 td.num { font-family: ui-monospace, Consolas, monospace; white-space: nowrap; }
-td.desc { min-width: 24em; }
+td.desc { min-width: 12em; }
 div.wide { overflow-x: auto; }
-#variable-table { font-size: 0.82em; }
+#variable-table { font-size: 0.82em; width: 100%; }
+#variable-table code { overflow-wrap: anywhere; }
+#variable-table td.start { white-space: normal; }
 tr.override td.start { background: #fff4d6; }
 code, pre { font-family: ui-monospace, Consolas, 'DejaVu Sans Mono', monospace; font-size: 0.92em; }
-pre { background: #f6f6f6; border: 1px solid #ddd; padding: 0.7em; overflow-x: auto; }
+pre { background: #f6f6f6; border: 1px solid #ddd; padding: 0.7em; white-space: pre-wrap; overflow-wrap: anywhere; }
 nav ul { columns: 3; list-style: none; padding-left: 0; }
 dl.facts { display: grid; grid-template-columns: max-content auto; gap: 0.2em 1em; }
 dl.facts dt { font-weight: 600; }
@@ -160,13 +162,14 @@ pub fn render_for(
     s.push_str("<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\" />\n");
     let _ = writeln!(s, "<title>{id}: FMU documentation</title>");
     let _ = writeln!(s, "<style>\n{STYLE}</style>\n</head>\n<body>");
-    let _ = writeln!(s, "<h1>{id}</h1>\n<p>{}</p>", esc(model.description));
+    let _ = writeln!(s, "<h1>{id}</h1>\n<p>{}</p>", inline(model.description));
 
     let text = prose(id);
     let mut headings: Vec<Heading> = Vec::new();
     let prose_html = text.map(|t| markdown(&t, &mut headings)).unwrap_or_default();
     let has_inputs = model.variables.iter().any(|v| v.causality == Causality::Input);
     let has_outputs = model.variables.iter().any(|v| v.causality == Causality::Output);
+    // (anchor, title as HTML): the prose's headings keep their inline code and bold.
     let mut toc: Vec<(String, String)> = vec![("facts".into(), "Summary".into())];
     if !notices.is_empty() {
         toc.push(("notices".into(), "Notices".into()));
@@ -179,12 +182,12 @@ pub fn render_for(
         toc.push(("types".into(), "Types".into()));
     }
     toc.push(("units".into(), "Units".into()));
-    toc.extend(headings.iter().filter(|h| h.level == 2).map(|h| (h.id.clone(), h.title.clone())));
+    toc.extend(headings.iter().filter(|h| h.level == 2).map(|h| (h.id.clone(), inline(&h.title))));
     toc.push(("usage".into(), "Usage with fmpy".into()));
     toc.push(("logging".into(), "Log categories".into()));
     s.push_str("<nav>\n<ul>\n");
     for (anchor, title) in &toc {
-        let _ = writeln!(s, "<li><a href=\"#{anchor}\">{}</a></li>", esc(title));
+        let _ = writeln!(s, "<li><a href=\"#{anchor}\">{title}</a></li>");
     }
     s.push_str("</ul>\n</nav>\n");
 
@@ -217,7 +220,7 @@ pub fn render_for(
                 s,
                 "<h3>Enumeration {}</h3>\n<p>{}</p>\n<table>\n<tr><th>item</th><th>value</th><th>description</th></tr>",
                 esc(en.name),
-                esc(en.description)
+                inline(en.description)
             );
             for (name, value, desc) in en.items {
                 let _ = writeln!(
@@ -323,7 +326,7 @@ fn interface(s: &mut String, model: &ModelMeta) {
                 s,
                 "<tr><td>{label}</td><td><a href=\"#v-{n}\"><code>{n}</code></a></td><td>{}</td><td>{}</td></tr>",
                 esc(v.unit.unwrap_or("")),
-                esc(v.description),
+                inline(v.description),
                 n = esc(v.name),
             );
         }
@@ -385,7 +388,7 @@ fn variables(s: &mut String, model: &ModelMeta, overrides: &BTreeMap<String, Sta
             variability = v.variability.name(),
             initial = v.initial.map(|x| x.name()).unwrap_or(""),
             unit = esc(v.unit.unwrap_or("")),
-            desc = esc(v.description),
+            desc = inline(v.description),
         );
     }
     s.push_str("</table>\n</div>\n");
