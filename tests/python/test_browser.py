@@ -11,6 +11,9 @@ distribution's package, driven through its ChromeDriver) in a 1280 x 900 window.
   page, a relative link a file of the unpacked archive, an image loads; nothing points
   outside.
 
+The same checks hold for the report of ``wafer-fmu analyze`` (its figures embedded as data
+URIs).
+
 ``.ci/run`` installs chromium and chromium-driver; elsewhere the test is skipped with its
 reason when they are missing.
 """
@@ -19,6 +22,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import subprocess
 import zipfile
 from pathlib import Path
 
@@ -118,34 +122,54 @@ def test_the_documentation_page_renders_inside_the_window_without_raw_markdown(b
     page = folder / "documentation" / "index.html"
     browser.get(page.as_uri())
     assert browser.title.startswith(model), browser.title
+    check_page(browser, page, folder, f"{version} {model}")
 
+
+def test_the_analysis_report_renders_inside_the_window(browser, wafer_bin, tmp_path):
+    """``wafer-fmu analyze``'s report.html: self-contained, its figures embedded and loaded."""
+    p = subprocess.run([str(wafer_bin), "analyze", "--out", str(tmp_path)], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    page = tmp_path / "report.html"
+    browser.get(page.as_uri())
+    check_page(browser, page, tmp_path, "analysis report", contents=False)
+    images = browser.execute_script("return Array.from(document.images).map(i => [i.alt, i.naturalWidth])")
+    assert sorted(alt for alt, _ in images) == ["Bode plot", "Nyquist plot"], images
+    assert all(width >= 800 for _, width in images), images
+
+
+def check_page(browser, page, folder, what, contents=True):
+    """The checks of the module doc on the page loaded in `browser`; `folder` is what the
+    page may link into (the unpacked archive)."""
     width, scroll_width, wide = browser.execute_script(OVERFLOW)
     assert width == WIDTH
-    assert not wide, f"{version} {model}: elements wider than the {WIDTH} px window: {wide}"
-    assert scroll_width <= width, f"{version} {model}: the page scrolls sideways ({scroll_width} px)"
+    assert not wide, f"{what}: elements wider than the {WIDTH} px window: {wide}"
+    assert scroll_width <= width, f"{what}: the page scrolls sideways ({scroll_width} px)"
 
     raw = browser.execute_script(RAW_MARKDOWN)
-    assert not raw, f"{version} {model}: raw Markdown in the rendered text: {raw}"
-    contents = [a.text for a in browser.find_elements("css selector", "nav a")]
-    assert contents and not any("`" in c or "**" in c for c in contents), contents
+    assert not raw, f"{what}: raw Markdown in the rendered text: {raw}"
+    if contents:
+        entries = [a.text for a in browser.find_elements("css selector", "nav a")]
+        assert entries and not any("`" in c or "**" in c for c in entries), entries
 
     blocks = browser.execute_script(EQUATIONS)
-    assert blocks, f"{version} {model}: no preformatted block (equations, the fmpy example)"
+    assert blocks, f"{what}: no preformatted block (equations, the fmpy example)"
     for family, white_space, _ in blocks:
         assert "mono" in family.lower(), family
         assert white_space == "pre-wrap", white_space
 
     ids = set(browser.execute_script("return Array.from(document.querySelectorAll('[id]')).map(e => e.id)"))
     for kind, target, *loaded in browser.execute_script(LINKS):
-        assert target, f"{version} {model}: a {kind} without a target"
-        assert "://" not in target and not target.startswith("//"), f"{version} {model}: {kind} points outside: {target}"
-        if target.startswith("#"):
-            assert target[1:] in ids, f"{version} {model}: link {target} names no element of the page"
+        assert target, f"{what}: a {kind} without a target"
+        assert "://" not in target and not target.startswith("//"), f"{what}: {kind} points outside: {target}"
+        if target.startswith("data:"):
+            assert kind == "img" and target.startswith("data:image/png;base64,"), f"{what}: {target[:40]}"
+        elif target.startswith("#"):
+            assert target[1:] in ids, f"{what}: link {target} names no element of the page"
         else:
             path = (page.parent / target.split("#")[0]).resolve()
-            assert path.is_relative_to(folder.resolve()) and path.is_file(), f"{version} {model}: {target} is not in the archive"
+            assert path.is_relative_to(folder.resolve()) and path.is_file(), f"{what}: {target} is not in the archive"
         if kind == "img":
-            assert loaded[0], f"{version} {model}: image {target} did not load"
+            assert loaded[0], f"{what}: image {target[:40]} did not load"
 
 
 def test_the_browser_sees_a_page_that_overflows(browser, tmp_path):

@@ -10,6 +10,7 @@
 
 #![deny(unsafe_code)]
 
+pub mod analyze;
 pub mod description;
 pub mod experiment;
 pub mod export;

@@ -106,6 +106,20 @@ impl PlantArgs {
 
 #[derive(Subcommand)]
 enum Command {
+    /// The PID loop in the frequency domain: margins, crossover, sensitivity peak and
+    /// bandwidth of the sampled loop on the nominal model; Bode and Nyquist plots, tables
+    /// (Markdown, CSV), the transfer functions (TOML) and an HTML report.
+    Analyze {
+        /// Start-value overrides ([controller] pid_crossover_frequency, A_nominal, ...).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// A start value of the controller: controller.NAME=VALUE (instead of --config).
+        #[arg(long = "set", value_name = "controller.NAME=VALUE")]
+        set: Vec<String>,
+        /// Output folder.
+        #[arg(long, default_value = "results/analysis")]
+        out: PathBuf,
+    },
     /// Write one archive per model (ScanTrajectory.fmu, WaferStagePlant.fmu,
     /// WaferStageController.fmu, ...), each with documentation/index.html.
     Export {
@@ -586,6 +600,21 @@ fn tune_cmd(
     Ok(())
 }
 
+fn analyze_cmd(config: Option<&PathBuf>, set: &[String], out: &Path) -> Result<(), String> {
+    if config.is_some() && !set.is_empty() {
+        return Err("analyze takes --config or --set, not both".into());
+    }
+    let cfg = if set.is_empty() { load_config(config)? } else { settings(set)? };
+    let params = wafer_fmu_tools::analyze::pid_params_of(&cfg.of("WaferStageController"))?;
+    let analysis = wafer_fmu_tools::analyze::report::Analysis::of_pid(params);
+    let written = analysis.write(out)?;
+    print!("{}", analysis.markdown());
+    let names: Vec<String> =
+        written.iter().filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned())).collect();
+    println!("\nwrote {}/{}", out.display(), names.join(", "));
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match &cli.command {
@@ -593,6 +622,7 @@ fn main() -> ExitCode {
         Some(Command::Run { config, out, results, seeds, presets }) => {
             run(config.as_ref(), out, results, *seeds, presets)
         }
+        Some(Command::Analyze { config, set, out }) => analyze_cmd(config.as_ref(), set, out),
         Some(Command::Simulate { fmus, set, step, stop, csv, plant }) => {
             simulate_cmd(fmus, set, *step, *stop, csv.as_ref(), plant)
         }

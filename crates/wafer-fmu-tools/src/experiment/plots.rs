@@ -9,11 +9,11 @@ use plotters::style::{register_font, FontStyle};
 use std::path::Path;
 use std::sync::Once;
 
-const FONT: &str = "sans-serif";
-const COLORS: [RGBColor; 4] =
+pub(crate) const FONT: &str = "sans-serif";
+pub(crate) const COLORS: [RGBColor; 4] =
     [RGBColor(31, 119, 180), RGBColor(255, 127, 14), RGBColor(44, 160, 44), RGBColor(214, 39, 40)];
 
-fn font() -> Result<(), String> {
+pub(crate) fn font() -> Result<(), String> {
     static ONCE: Once = Once::new();
     let mut result = Ok(());
     ONCE.call_once(|| {
@@ -23,7 +23,7 @@ fn font() -> Result<(), String> {
     result
 }
 
-fn err<E: std::fmt::Debug>(e: E) -> String {
+pub(crate) fn err<E: std::fmt::Debug>(e: E) -> String {
     format!("drawing failed: {e:?}")
 }
 
