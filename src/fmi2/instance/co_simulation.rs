@@ -1,0 +1,91 @@
+//! The Co-Simulation step of the instance (FMI 2.0 section 4.2.2, FMI 3.0 section 4.2.1):
+//! `doStep` from the instance's time t to t + h, with its checks of the communication
+//! point, the step size and the stop time; the model integrates, and a step that fails
+//! leaves the instance in Error (FMI 2.0) or Terminated (FMI 3.0).
+
+use super::{CallResult, FsmState, Instance, Refusal, TIME_TOLERANCE};
+use crate::description::FmiVersion;
+use crate::fmi2::logger::Category;
+use crate::fmi2::model::Model;
+
+/// The Co-Simulation step of an instance, used by `api.rs` and `crate::fmi3::api`.
+pub trait CoSimulation {
+    fn do_step(&mut self, t: f64, h: f64) -> CallResult;
+}
+
+impl<M: Model> CoSimulation for Instance<M> {
+    fn do_step(&mut self, t: f64, h: f64) -> CallResult {
+        let f = self.n("fmi2DoStep");
+        if !t.is_finite() {
+            return Err(Refusal::error(format!(
+                "{f}: currentCommunicationPoint = {t}; expected a finite number"
+            )));
+        }
+        if !(h.is_finite() && h > 0.0) {
+            return Err(Refusal::error(format!(
+                "{f}: communicationStepSize = {h}; expected a finite number > 0"
+            )));
+        }
+        let now = self.s.time;
+        if (t - now).abs() > TIME_TOLERANCE * now.abs().max(1.0) {
+            return Err(Refusal::error(format!(
+                "{f}: expected currentCommunicationPoint = {now:.16} but was {t:.16}"
+            )));
+        }
+        let end = t + h;
+        if !end.is_finite() {
+            return Err(Refusal::error(format!("{f}: t + h = {end} is not finite")));
+        }
+        if let Some(stop) = self.s.stop_time {
+            if end > stop + TIME_TOLERANCE * stop.abs().max(1.0) {
+                return Err(Refusal::error(format!(
+                    "{f}: the step from {t} to {end} goes past the stop time {stop} given in {}",
+                    self.n("fmi2SetupExperiment")
+                )));
+            }
+        }
+        let Some(model) = self.s.model.as_mut() else {
+            return Err(Refusal::error(format!("{f}: the model is not initialized")));
+        };
+        // The model advances from its own time to t + h: bound that span, not only h (at a
+        // large time a communication point within the tolerance can be far from it).
+        let span = (end - now).max(h);
+        model.check_step(span).map_err(|e| {
+            Refusal::error(if span > h {
+                format!("{f}: the step from the FMU's time {now} to t + h = {end} spans {span} s: {e}")
+            } else {
+                format!("{f}: communicationStepSize = {h}: {e}")
+            })
+        })?;
+        let result = model.do_step(&mut self.s.vars, t, h).and_then(|warning| {
+            match Self::non_finite(&self.s.vars) {
+                // A finite state can still overflow an output (a quantized reading of a huge
+                // position): never hand a host a NaN or an infinity with fmi2OK.
+                Some((name, x)) => Err(format!("{name} = {x} is not finite")),
+                None => Ok(warning),
+            }
+        });
+        match result {
+            Ok(None) => {
+                self.s.time = end;
+                Ok(false)
+            }
+            Ok(Some(warning)) => {
+                self.s.time = end;
+                self.logger.log(Category::Warning, &format!("{f} from t = {t}: {warning}"));
+                Ok(true)
+            }
+            Err(e) => {
+                let (state, reset, set) = match self.version {
+                    FmiVersion::V2 => (FsmState::Error, "fmi2Reset", "fmi2SetFMUstate"),
+                    FmiVersion::V3 => (FsmState::Terminated, "fmi3Reset", "fmi3SetFMUState"),
+                };
+                self.s.fsm = state;
+                Err(Refusal::error(format!(
+                    "{f} from t = {t}: {e}; the instance is now in the {} state ({reset} or {set} recover it)",
+                    state.name(self.version)
+                )))
+            }
+        }
+    }
+}

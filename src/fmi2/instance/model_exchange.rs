@@ -1,0 +1,264 @@
+//! The Model Exchange side of the instance (FMI 2.0 chapter 3, FMI 3.0 chapter 3): the
+//! calls of Event Mode and Continuous-Time Mode, the discrete-state update at the sensor's
+//! time events, and the continuous states, their derivatives and nominals. The state
+//! machine, the mask table ([`super::mask`]) and the variable access are shared with
+//! Co-Simulation ([`super`]).
+
+use super::{CallResult, FsmState, Instance, Refusal, MAX_STATES};
+use crate::description::FmiVersion;
+use crate::fmi2::logger::{Category, Logger};
+use crate::fmi2::model::Model;
+
+/// The Model Exchange calls of an instance, used by `api.rs` and `crate::fmi3::model_exchange`.
+pub trait ModelExchange {
+    /// Model Exchange: the number of continuous states.
+    fn number_of_states(&self) -> usize;
+    fn set_time(&mut self, t: f64) -> CallResult;
+    fn set_continuous_states(&mut self, x: &[f64]) -> CallResult;
+    fn get_continuous_states(&mut self, x: &mut [f64]) -> CallResult;
+    fn get_derivatives(&mut self, dx: &mut [f64]) -> CallResult;
+    fn get_nominals(&mut self, nominals: &mut [f64]) -> CallResult;
+    fn get_event_indicators(&mut self, n: usize) -> CallResult;
+    fn enter_event_mode(&mut self) -> CallResult;
+    /// The discrete-state update at an event; the next time event, if any.
+    fn new_discrete_states(&mut self) -> Result<Option<f64>, Refusal>;
+    fn enter_continuous_time_mode(&mut self) -> CallResult;
+    fn completed_integrator_step(&mut self) -> CallResult;
+}
+
+impl<M: Model> Instance<M> {
+    /// A Model Exchange instance serving the FMI `version` (the model's description
+    /// declares its states).
+    pub fn model_exchange(logger: Logger, start_vars: M::Vars, version: FmiVersion) -> Result<Self, String> {
+        let meta = Self::meta_of();
+        if meta.states.is_empty() {
+            return Err(format!(
+                "{} supports only Co-Simulation ({}), not Model Exchange: it has no continuous states",
+                meta.model_identifier,
+                match version {
+                    FmiVersion::V2 => "fmi2CoSimulation = 1",
+                    FmiVersion::V3 => "fmi3InstantiateCoSimulation",
+                }
+            ));
+        }
+        if meta.states.len() > MAX_STATES {
+            return Err(format!("{} has more than {MAX_STATES} continuous states", meta.model_identifier));
+        }
+        let mut i = Self::for_version(logger, start_vars, version);
+        i.model_exchange = true;
+        Ok(i)
+    }
+
+    /// Refuses a Model Exchange function on a Co-Simulation instance.
+    fn check_model_exchange(&self, function: &str) -> Result<(), Refusal> {
+        if self.model_exchange {
+            return Ok(());
+        }
+        Err(Refusal::error(format!(
+            "{function}: this instance was instantiated for Co-Simulation; Model Exchange functions need {}",
+            match self.version {
+                FmiVersion::V2 => "fmi2Instantiate with fmi2ModelExchange",
+                FmiVersion::V3 => "fmi3InstantiateModelExchange",
+            }
+        )))
+    }
+
+    /// The model of a Model Exchange instance after initialization.
+    fn me_model(&mut self, function: &str) -> Result<(&mut M, &mut M::Vars), Refusal> {
+        self.check_model_exchange(function)?;
+        match self.s.model.as_mut() {
+            Some(m) => Ok((m, &mut self.s.vars)),
+            None => Err(Refusal::error(format!("{function}: the model is not initialized"))),
+        }
+    }
+
+    fn check_count(&self, function: &str, n: usize) -> Result<(), Refusal> {
+        let what = match self.version {
+            FmiVersion::V2 => "nx",
+            FmiVersion::V3 => "nContinuousStates",
+        };
+        let expected = Self::meta_of().states.len();
+        if n != expected {
+            return Err(Refusal::error(format!(
+                "{function}: {what} = {n}; {} has {expected} continuous states",
+                Self::meta_of().model_identifier
+            )));
+        }
+        Ok(())
+    }
+
+    /// Model Exchange: recomputes the continuous outputs and locals from the states at the
+    /// current time and the current inputs.
+    pub(super) fn me_refresh(&mut self, function: &str) -> CallResult {
+        let t = self.s.time;
+        let n = Self::meta_of().states.len();
+        let (model, vars) = self.me_model(function)?;
+        let mut x = [0.0; MAX_STATES];
+        model.states(&mut x[..n]).map_err(|e| Refusal::error(format!("{function}: {e}")))?;
+        model.set_states(vars, t, &x[..n]).map_err(|e| Refusal::error(format!("{function}: {e}")))?;
+        if let Some((name, x)) = Self::non_finite(&self.s.vars) {
+            return Err(Refusal::error(format!("{function}: {name} = {x} is not finite")));
+        }
+        Ok(false)
+    }
+}
+
+impl<M: Model> ModelExchange for Instance<M> {
+    fn number_of_states(&self) -> usize {
+        Self::meta_of().states.len()
+    }
+
+    fn set_time(&mut self, t: f64) -> CallResult {
+        let f = self.n("fmi2SetTime");
+        self.me_model(f)?;
+        if !t.is_finite() {
+            return Err(Refusal::error(format!("{f}: time = {t}; expected a finite number")));
+        }
+        // No stop-time check: a variable-step solver evaluates past the stop time and
+        // interpolates back.
+        let before = self.s.time;
+        self.s.time = t;
+        let r = self.me_refresh(f);
+        if r.is_err() {
+            self.s.time = before;
+            let _ = self.me_refresh(f);
+        }
+        r
+    }
+
+    fn set_continuous_states(&mut self, x: &[f64]) -> CallResult {
+        let f = self.n("fmi2SetContinuousStates");
+        self.me_model(f)?;
+        self.check_count(f, x.len())?;
+        let meta = Self::meta_of();
+        for (&xi, &(state, _)) in x.iter().zip(meta.states) {
+            if !xi.is_finite() {
+                return Err(Refusal::error(format!(
+                    "{f}: {} = {xi} is not finite; expected a finite number",
+                    meta.variables[state].name
+                )));
+            }
+        }
+        let t = self.s.time;
+        let (model, vars) = self.me_model(f)?;
+        let before = model.clone();
+        let r = model.set_states(vars, t, x);
+        match r.map_err(|e| e.to_string()).and_then(|()| match Self::non_finite(&self.s.vars) {
+            Some((name, v)) => Err(format!("{name} = {v} is not finite")),
+            None => Ok(()),
+        }) {
+            Ok(()) => Ok(false),
+            Err(e) => {
+                if let Some(m) = self.s.model.as_mut() {
+                    *m = before;
+                }
+                let _ = self.me_refresh(f);
+                Err(Refusal::error(format!("{f}: {e}; the states are unchanged")))
+            }
+        }
+    }
+
+    fn get_continuous_states(&mut self, x: &mut [f64]) -> CallResult {
+        let f = self.n("fmi2GetContinuousStates");
+        self.check_model_exchange(f)?;
+        self.check_count(f, x.len())?;
+        if self.s.fsm == FsmState::InitializationMode {
+            self.refresh(f)?;
+        }
+        let (model, _) = self.me_model(f)?;
+        model.states(x).map_err(|e| Refusal::error(format!("{f}: {e}")))?;
+        Ok(false)
+    }
+
+    fn get_derivatives(&mut self, dx: &mut [f64]) -> CallResult {
+        let f = self.n("fmi2GetDerivatives");
+        self.check_model_exchange(f)?;
+        self.check_count(f, dx.len())?;
+        // FMI 3.0 also asks for the derivatives in Initialization Mode.
+        if self.s.fsm == FsmState::InitializationMode {
+            self.refresh(f)?;
+        }
+        let (model, vars) = self.me_model(f)?;
+        let mut out = [0.0; MAX_STATES];
+        let out = &mut out[..dx.len()];
+        model.derivatives(vars, out).map_err(|e| Refusal::error(format!("{f}: {e}")))?;
+        let meta = Self::meta_of();
+        for (&d, &(_, der)) in out.iter().zip(meta.states) {
+            if !d.is_finite() {
+                return Err(Refusal::error(format!(
+                    "{f}: {} = {d} is not finite at t = {}",
+                    meta.variables[der].name, self.s.time
+                )));
+            }
+        }
+        dx.copy_from_slice(out);
+        Ok(false)
+    }
+
+    fn get_nominals(&mut self, nominals: &mut [f64]) -> CallResult {
+        let f = self.n("fmi2GetNominalsOfContinuousStates");
+        self.check_model_exchange(f)?;
+        if self.s.fsm == FsmState::InitializationMode {
+            self.refresh(f)?;
+        }
+        self.check_count(f, nominals.len())?;
+        match &self.s.model {
+            Some(m) => m.nominals(nominals),
+            None => nominals.iter_mut().for_each(|n| *n = 1.0),
+        }
+        Ok(false)
+    }
+
+    fn get_event_indicators(&mut self, n: usize) -> CallResult {
+        let f = self.n("fmi2GetEventIndicators");
+        self.check_model_exchange(f)?;
+        if n != 0 {
+            let (what, declared) = match self.version {
+                FmiVersion::V2 => ("ni", "numberOfEventIndicators=\"0\""),
+                FmiVersion::V3 => ("nEventIndicators", "no <EventIndicator> in the ModelStructure"),
+            };
+            return Err(Refusal::error(format!(
+                "{f}: {what} = {n}; {} has no event indicators ({declared}: time events only); expected 0",
+                Self::meta_of().model_identifier
+            )));
+        }
+        Ok(false)
+    }
+
+    fn enter_event_mode(&mut self) -> CallResult {
+        self.me_model(self.n("fmi2EnterEventMode"))?;
+        self.s.fsm = FsmState::EventMode;
+        Ok(false)
+    }
+
+    fn new_discrete_states(&mut self) -> Result<Option<f64>, Refusal> {
+        let f = self.n("fmi2NewDiscreteStates");
+        let (model, vars) = self.me_model(f)?;
+        let before = vars.clone();
+        model.update_discrete(vars).map_err(|e| Refusal::error(format!("{f}: {e}")))?;
+        if let Some((name, x)) = Self::non_finite(&self.s.vars) {
+            self.s.vars = before;
+            return Err(Refusal::error(format!("{f}: {name} = {x} is not finite")));
+        }
+        // A time event must lie after the current time (at a time too large for the event
+        // spacing to be representable there is none).
+        let now = self.s.time;
+        let next = self.s.model.as_ref().and_then(|m| m.next_event_time()).filter(|&t| t > now);
+        if self.logger.wants(Category::Calls) {
+            self.logger
+                .log(Category::Calls, &format!("{f} at t = {}: next time event {next:?}", self.s.time));
+        }
+        Ok(next)
+    }
+
+    fn enter_continuous_time_mode(&mut self) -> CallResult {
+        self.me_model(self.n("fmi2EnterContinuousTimeMode"))?;
+        self.s.fsm = FsmState::ContinuousTimeMode;
+        Ok(false)
+    }
+
+    fn completed_integrator_step(&mut self) -> CallResult {
+        self.me_model(self.n("fmi2CompletedIntegratorStep"))?;
+        Ok(false)
+    }
+}
