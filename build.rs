@@ -82,6 +82,17 @@ struct Variable {
     unit: Option<String>,
     declared_type: Option<String>,
     description: String,
+    /// The nominal magnitude of a Real (a continuous state's, for the solver's error
+    /// control).
+    nominal: Option<f64>,
+    /// ModelStructure: the knowns (variable names, or `time`) an output or a state
+    /// derivative depends on after initialization; none: `dependencies=""`.
+    #[serde(default)]
+    dependencies: Vec<String>,
+    /// How each of `dependencies` enters (`dependent`, `constant`, `fixed`, `tunable`,
+    /// `discrete`).
+    #[serde(default)]
+    dependencies_kind: Vec<String>,
 }
 
 #[derive(Deserialize)]
@@ -349,10 +360,38 @@ fn generate_model(
             Some(i) => format!("Some(Initial::{})", camel(i)),
             None => "None".into(),
         };
+        assert!(
+            v.nominal.map_or(true, |n| v.ty == "Real" && n.is_finite() && n > 0.0),
+            "{what}: nominal must be a finite number > 0 on a Real"
+        );
+        assert_eq!(
+            v.dependencies.len(),
+            v.dependencies_kind.len(),
+            "{what}: dependencies and dependencies_kind must have one entry each"
+        );
+        assert!(
+            v.dependencies.is_empty() || v.causality == "output" || v.causality == "local",
+            "{what}: dependencies are declared for outputs and state derivatives"
+        );
+        let mut dependencies = String::new();
+        for (known, kind) in v.dependencies.iter().zip(&v.dependencies_kind) {
+            let known = if known == "time" {
+                "Known::Time".to_string()
+            } else {
+                let i = file.variable.iter().position(|w| &w.name == known);
+                let i = i.unwrap_or_else(|| panic!("{what}: depends on {known}, which is not a variable"));
+                format!("Known::Var({i})")
+            };
+            assert!(
+                ["dependent", "constant", "fixed", "tunable", "discrete"].contains(&kind.as_str()),
+                "{what}: dependencies_kind {kind}; expected dependent, constant, fixed, tunable or discrete"
+            );
+            let _ = write!(dependencies, "({known}, DependencyKind::{}), ", camel(kind));
+        }
         let _ = writeln!(
             meta,
-            "    VarMeta {{ name: {:?}, vr: {vr}, ty: VarType::{ty_variant}, causality: Causality::{causality}, variability: Variability::{variability}, initial: {initial}, start: {}, min: {}, max: {}, unit: {}, declared_type: {}, description: {:?} }},",
-            v.name, start.0, opt_f64(min), opt_f64(max), opt_str(&v.unit), opt_str(&v.declared_type), v.description
+            "    VarMeta {{ name: {:?}, vr: {vr}, ty: VarType::{ty_variant}, causality: Causality::{causality}, variability: Variability::{variability}, initial: {initial}, start: {}, min: {}, max: {}, nominal: {}, unit: {}, declared_type: {}, description: {:?}, dependencies: &[{dependencies}] }},",
+            v.name, start.0, opt_f64(min), opt_f64(max), opt_f64(v.nominal), opt_str(&v.unit), opt_str(&v.declared_type), v.description
         );
         let f = field(&v.name);
         let unit = v.unit.as_ref().map(|u| format!(", {u}")).unwrap_or_default();

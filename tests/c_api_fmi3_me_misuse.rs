@@ -13,6 +13,7 @@ use common3::*;
 use std::cell::Cell;
 use std::ffi::{c_void, CString};
 use std::ptr;
+use wafer_fmu::description::Causality;
 
 fn meta(id: &str) -> &'static ModelMeta {
     ModelMeta::by_identifier(id).unwrap()
@@ -687,5 +688,155 @@ fn null_and_foreign_instances_are_refused_by_the_model_exchange_functions() {
         assert!(!c.is_null());
         (api.FreeInstance)(c);
         (api.FreeInstance)(c);
+    }
+}
+
+/// fmi3GetNumberOfVariableDependencies and fmi3GetVariableDependencies of `vr`, asserting
+/// OK: (independent value reference, fmi3DependencyKind) in their order.
+fn dependencies(c: fmi3Instance, log: &Log3, vr: u32) -> Vec<(u32, i32)> {
+    let api = api3();
+    let mut n = usize::MAX;
+    // SAFETY: a live instance; every array has n elements.
+    unsafe {
+        assert_eq!((api.GetNumberOfVariableDependencies)(c, vr, &mut n), fmi3OK, "{vr}: {}", log.text());
+        let (mut e, mut ind, mut ei, mut k) =
+            (vec![9usize; n], vec![9u32; n], vec![9usize; n], vec![9i32; n]);
+        assert_eq!(
+            (api.GetVariableDependencies)(
+                c,
+                vr,
+                e.as_mut_ptr(),
+                ind.as_mut_ptr(),
+                ei.as_mut_ptr(),
+                k.as_mut_ptr(),
+                n
+            ),
+            fmi3OK,
+            "{vr}: {}",
+            log.text()
+        );
+        assert!(e.iter().chain(&ei).all(|&x| x == 0), "scalars: element index 0");
+        ind.into_iter().zip(k).collect()
+    }
+}
+
+/// The `dependencies`/`dependenciesKind` of every ModelStructure element `tag` of the
+/// committed FMI 3.0 description of `id`, by value reference (kinds as fmi3DependencyKind).
+fn declared(id: &str, tag: &str) -> Vec<(u32, Vec<(u32, i32)>)> {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join(format!("modelDescription/golden/fmi3/{id}.xml"));
+    let xml = std::fs::read_to_string(path).unwrap();
+    let attr = |line: &str, name: &str| -> Option<String> {
+        let start = line.find(&format!(" {name}=\""))? + name.len() + 3;
+        Some(line[start..].split('"').next()?.to_string())
+    };
+    let kind = |k: &str| match k {
+        "constant" => 1,
+        "fixed" => 2,
+        "tunable" => 3,
+        "discrete" => 4,
+        "dependent" => 5,
+        other => panic!("dependenciesKind {other}"),
+    };
+    xml.lines()
+        .filter(|l| l.trim_start().starts_with(&format!("<{tag} ")))
+        .map(|l| {
+            let vr = attr(l, "valueReference").unwrap().parse().unwrap();
+            let deps = attr(l, "dependencies").expect("dependencies declared");
+            let kinds = attr(l, "dependenciesKind").unwrap_or_default();
+            let deps =
+                deps.split_whitespace().map(|d| d.parse().unwrap()).zip(kinds.split_whitespace().map(kind));
+            (vr, deps.collect())
+        })
+        .collect()
+}
+
+#[test]
+fn variable_dependencies_agree_with_the_model_structure() {
+    let api = api3();
+    let i = Me3::new();
+    let vr = |n: &str| i.vr(n);
+    // Every known of Initialization Mode, in ascending value references: time, the
+    // inputs, the parameters (an InitialUnknown declares no dependencies).
+    let knowns: Vec<(u32, i32)> = {
+        let mut k: Vec<u32> = vec![0];
+        k.extend(
+            i.meta
+                .variables
+                .iter()
+                .filter(|v| matches!(v.causality, Causality::Input | Causality::Parameter))
+                .map(|v| v.fmi3_vr()),
+        );
+        k.sort_unstable();
+        k.into_iter().map(|r| (r, 5)).collect()
+    };
+    assert_eq!(dependencies(i.c, &i.log, vr("position_measured")), knowns, "in Instantiated");
+    unsafe {
+        assert_eq!((api.EnterInitializationMode)(i.c, 0, 0.0, 0.0, 0, 0.0), fmi3OK);
+    }
+    for name in ["position_measured", "applied_current", "position", "acceleration"] {
+        assert_eq!(dependencies(i.c, &i.log, vr(name)), knowns, "{name} in InitializationMode");
+    }
+    unsafe { assert_eq!((api.ExitInitializationMode)(i.c), fmi3OK) };
+    // Event Mode, then Continuous-Time Mode: the description's outputs and derivatives.
+    for mode in ["EventMode", "ContinuousTimeMode"] {
+        for tag in ["Output", "ContinuousStateDerivative"] {
+            for (r, deps) in declared("WaferStagePlant", tag) {
+                assert_eq!(dependencies(i.c, &i.log, r), deps, "{tag} {r} in {mode}");
+            }
+        }
+        if mode == "EventMode" {
+            unsafe { assert_eq!((api.EnterContinuousTimeMode)(i.c), fmi3OK) };
+        }
+    }
+    assert_eq!(dependencies(i.c, &i.log, vr("applied_current")), [(vr("current"), 5)]);
+    assert_eq!(
+        dependencies(i.c, &i.log, vr("acceleration")),
+        [(0, 5), (vr("current"), 5), (vr("external_force"), 2), (vr("position"), 5), (vr("velocity"), 5)]
+    );
+    // The trajectory's outputs are functions of time (value reference 0).
+    let traj = Inst3::new(meta("ScanTrajectory"), "traj");
+    traj.init(None);
+    for (r, deps) in declared("ScanTrajectory", "Output") {
+        assert_eq!(deps, [(0, 5)]);
+        assert_eq!(dependencies(traj.c, &traj.log, r), deps, "ScanTrajectory output {r}");
+    }
+    // A calculated parameter: every known in Initialization Mode, none afterwards.
+    let ctl = Inst3::new(meta("WaferStageController"), "ctl");
+    let kp = ctl.vr("pid_kp");
+    assert!(dependencies(ctl.c, &ctl.log, kp).len() > 10, "pid_kp in Instantiated");
+    ctl.init(None);
+    assert_eq!(dependencies(ctl.c, &ctl.log, kp), []);
+}
+
+#[test]
+fn a_time_event_reached_late_takes_its_sample_and_a_restored_state_announces_it() {
+    let api = api3();
+    let i = Me3::new();
+    unsafe {
+        let off = [i.vr("sensor_noise"), i.vr("sensor_resolution")];
+        assert_eq!((api.SetFloat64)(i.c, off.as_ptr(), 2, [0.0, 0.0].as_ptr(), 2), fmi3OK);
+        assert_eq!((api.EnterInitializationMode)(i.c, 0, 0.0, 0.0, 0, 0.0), fmi3OK);
+        assert_eq!((api.ExitInitializationMode)(i.c), fmi3OK);
+        assert_eq!(i.update().2, 1e-3);
+        assert_eq!((api.EnterContinuousTimeMode)(i.c), fmi3OK);
+        // FMI 3.0 lets the importer enter Event Mode after nextEventTime.
+        assert_eq!((api.SetTime)(i.c, 1e-3 + 1e-8), fmi3OK);
+        let x = [2e-4, 0.01];
+        assert_eq!((api.SetContinuousStates)(i.c, x.as_ptr(), 2), fmi3OK);
+        let mut st: fmi3FMUState = ptr::null_mut();
+        assert_eq!((api.GetFMUState)(i.c, &mut st), fmi3OK);
+        for round in ["first", "after fmi3SetFMUState"] {
+            assert_eq!((api.EnterEventMode)(i.c), fmi3OK, "{round}");
+            let (s, flags, next) = i.update();
+            assert_eq!(s, fmi3OK, "{}", i.log.text());
+            assert_eq!((flags, next), ([0, 0, 0, 0, 1], 2e-3), "{round}");
+            assert_eq!(i.get_f64(&["position_measured"]), [2e-4], "{round}: the sample of t = 1 ms");
+            let (s, _, next) = i.update();
+            assert_eq!((s, next), (fmi3OK, 2e-3), "{round}: taken once, the next event unchanged");
+            assert_eq!((api.SetFMUState)(i.c, st), fmi3OK);
+            assert_eq!(i.get_f64(&["position_measured"]), [0.0], "{round}: the restored reading");
+        }
+        assert_eq!((api.FreeFMUState)(i.c, &mut st), fmi3OK);
     }
 }

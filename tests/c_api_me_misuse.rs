@@ -406,3 +406,230 @@ fn fmi2_and_fmi3_model_exchange_instances_are_not_crossed() {
         }
     }
 }
+
+/// An ME instance in Continuous-Time Mode at t = 0 with the sensor's noise and quantisation
+/// off (the reading is then the position of its sample).
+fn ct_without_noise(me: &Me2) -> Inst {
+    let i = me_instance();
+    let vr = |n: &str| Model::Plant.var(n).vr;
+    i.ok(i.set_real(&[vr("sensor_noise"), vr("sensor_resolution")], &[0.0, 0.0]), "fmi2SetReal");
+    i.ok(i.setup(0.0, None), "fmi2SetupExperiment");
+    i.ok(i.enter(), "fmi2EnterInitializationMode");
+    i.ok(i.exit(), "fmi2ExitInitializationMode");
+    let mut info = event_info();
+    // SAFETY: a live instance and a writable event info.
+    unsafe {
+        i.ok((me.NewDiscreteStates)(i.c, &mut info), "fmi2NewDiscreteStates");
+        i.ok((me.EnterContinuousTimeMode)(i.c), "fmi2EnterContinuousTimeMode");
+    }
+    i
+}
+
+#[test]
+fn applied_current_follows_the_input_current_directly() {
+    // Declared as such (dependencies on `current`, dependenciesKind="dependent").
+    let me = me2();
+    let i = ct_without_noise(&me);
+    let vr = |n: &str| Model::Plant.var(n).vr;
+    for (set, read) in [(2.0, 2.0), (5.0, 3.0), (-4.0, -3.0)] {
+        i.ok(i.set_real(&[vr("current")], &[set]), "fmi2SetReal(current)");
+        assert_eq!(i.real(vr("applied_current")), read, "current = {set} A");
+    }
+    let meta = Model::Plant.meta();
+    let current = meta.variables.iter().position(|v| v.name == "current").unwrap();
+    assert_eq!(
+        Model::Plant.var("applied_current").dependencies,
+        [(wafer_fmu::description::Known::Var(current), wafer_fmu::description::DependencyKind::Dependent)]
+    );
+}
+
+#[test]
+fn set_real_sets_a_continuous_state_in_continuous_time_mode() {
+    // FMI 2.0.1, section 3.2.3: fmi2SetReal of a continuous state in Continuous-Time Mode.
+    let me = me2();
+    let i = ct_without_noise(&me);
+    let vr = |n: &str| Model::Plant.var(n).vr;
+    // SAFETY: a live instance; the arrays have the stated lengths.
+    unsafe {
+        i.ok((me.SetTime)(i.c, 2.5e-4), "fmi2SetTime");
+        i.ok(i.set_real(&[vr("position"), vr("velocity")], &[2e-3, 0.05]), "fmi2SetReal(states)");
+        assert_eq!(states(&i, &me), [2e-3, 0.05]);
+        assert_eq!(i.real(vr("position")), 2e-3);
+        let mut dx = [f64::NAN; 2];
+        i.ok((me.GetDerivatives)(i.c, dx.as_mut_ptr(), 2), "fmi2GetDerivatives");
+        assert_eq!(dx[0], 0.05, "der(position) is the velocity just set");
+        // Only one state: the other keeps its value.
+        i.ok(i.set_real(&[vr("velocity")], &[0.07]), "fmi2SetReal(velocity)");
+        assert_eq!(states(&i, &me), [2e-3, 0.07]);
+        // Still an output elsewhere: refused in Event Mode, as before.
+        i.ok((me.EnterEventMode)(i.c), "fmi2EnterEventMode");
+        i.refused(
+            i.set_real(&[vr("position")], &[1.0]),
+            fmi2Error,
+            "position cannot be set in state EventMode",
+            "fmi2SetReal(position) in EventMode",
+        );
+    }
+}
+
+#[test]
+fn derivatives_and_nominals_are_served_in_initialization_mode() {
+    // FMI 2.0.1, section 3.2.3 table; the nominals are the description's in every state.
+    let me = me2();
+    let i = me_instance();
+    let vr = |n: &str| Model::Plant.var(n).vr;
+    let nominals = |i: &Inst| {
+        let mut n = [f64::NAN; 2];
+        // SAFETY: a live instance and an array of 2.
+        i.ok(unsafe { (me.GetNominalsOfContinuousStates)(i.c, n.as_mut_ptr(), 2) }, "nominals");
+        n
+    };
+    let declared =
+        [Model::Plant.var("position").nominal.unwrap(), Model::Plant.var("velocity").nominal.unwrap()];
+    assert_eq!(declared, [1e-3, 0.1]);
+    assert_eq!(nominals(&i), declared, "in Instantiated");
+    i.ok(i.set_real(&[vr("current")], &[1.0]), "fmi2SetReal(current)");
+    i.ok(i.setup(0.0, None), "fmi2SetupExperiment");
+    i.ok(i.enter(), "fmi2EnterInitializationMode");
+    let mut dx = [f64::NAN; 2];
+    // SAFETY: a live instance and an array of 2.
+    i.ok(unsafe { (me.GetDerivatives)(i.c, dx.as_mut_ptr(), 2) }, "fmi2GetDerivatives in InitializationMode");
+    assert_eq!(dx[0], 0.0);
+    assert!(dx[1] > 1.0, "a current of 1 A accelerates the stage: {dx:?}");
+    assert_eq!(nominals(&i), declared, "in InitializationMode");
+    i.ok(i.exit(), "fmi2ExitInitializationMode");
+    assert_eq!(nominals(&i), declared, "in EventMode");
+}
+
+/// Drives the ME instance to `t` with the states `x` and enters Event Mode there;
+/// returns the event info of fmi2NewDiscreteStates.
+fn event_at(i: &Inst, me: &Me2, t: f64, x: [f64; 2]) -> fmi2EventInfo {
+    let mut info = event_info();
+    // SAFETY: a live instance; the arrays have the stated lengths.
+    unsafe {
+        i.ok((me.SetTime)(i.c, t), "fmi2SetTime");
+        i.ok((me.SetContinuousStates)(i.c, x.as_ptr(), 2), "fmi2SetContinuousStates");
+        i.ok((me.EnterEventMode)(i.c), "fmi2EnterEventMode");
+        i.ok((me.NewDiscreteStates)(i.c, &mut info), "fmi2NewDiscreteStates");
+        i.ok((me.EnterContinuousTimeMode)(i.c), "fmi2EnterContinuousTimeMode");
+    }
+    info
+}
+
+#[test]
+fn a_time_event_reached_late_still_takes_its_sample() {
+    let me = me2();
+    let i = ct_without_noise(&me);
+    let measured = Model::Plant.var("position_measured").vr;
+    // Early (an event of the importer's own before the instant): no sample, the same event.
+    let info = event_at(&i, &me, 0.9e-3, [1e-4, 0.0]);
+    assert_eq!((info.nextEventTimeDefined, info.nextEventTime), (1, 1e-3));
+    assert_eq!(i.real(measured), 0.0);
+    // Late by 10 ns: the sample of t = 1 ms is taken from the state there.
+    let info = event_at(&i, &me, 1e-3 + 1e-8, [2e-4, 0.0]);
+    assert_eq!((info.nextEventTimeDefined, info.nextEventTime), (1, 2e-3));
+    assert_eq!(i.real(measured), 2e-4);
+    // Several instants passed without an event: the latest sample is taken, once.
+    let info = event_at(&i, &me, 4.5e-3, [3e-4, 0.0]);
+    assert_eq!((info.nextEventTimeDefined, info.nextEventTime), (1, 5e-3));
+    assert_eq!(i.real(measured), 3e-4);
+    let info = event_at(&i, &me, 4.6e-3, [4e-4, 0.0]);
+    assert_eq!((info.nextEventTimeDefined, info.nextEventTime), (1, 5e-3));
+    assert_eq!(i.real(measured), 3e-4, "held until the next instant");
+}
+
+#[test]
+fn a_restored_state_announces_its_pending_time_event() {
+    let me = me2();
+    let i = ct_without_noise(&me);
+    let measured = Model::Plant.var("position_measured").vr;
+    // Continuous-Time Mode past the instant of 1 ms, before the importer's Event Mode.
+    // SAFETY: a live instance; the arrays have the stated lengths.
+    unsafe {
+        i.ok((me.SetTime)(i.c, 1e-3 + 1e-8), "fmi2SetTime");
+        i.ok((me.SetContinuousStates)(i.c, [2e-4, 0.0].as_ptr(), 2), "fmi2SetContinuousStates");
+    }
+    let mut st: fmi2FMUstate = ptr::null_mut();
+    i.ok(i.get_state(&mut st), "fmi2GetFMUstate");
+    let bytes = i.serialize(st);
+    // Into another instance, through the serialized bytes.
+    let j = ct_without_noise(&me);
+    let mut st2: fmi2FMUstate = ptr::null_mut();
+    j.ok(j.deserialize(&bytes, &mut st2), "fmi2DeSerializeFMUstate");
+    j.ok(j.set_state(st2), "fmi2SetFMUstate");
+    let mut info = event_info();
+    // SAFETY: a live instance and a writable event info.
+    unsafe {
+        j.ok((me.EnterEventMode)(j.c), "fmi2EnterEventMode");
+        j.ok((me.NewDiscreteStates)(j.c, &mut info), "fmi2NewDiscreteStates");
+    }
+    assert_eq!((info.nextEventTimeDefined, info.nextEventTime), (1, 2e-3));
+    assert_eq!(j.real(measured), 2e-4, "the pending sample of 1 ms is taken after the restore");
+    i.ok(i.free_state(&mut st), "fmi2FreeFMUstate");
+    j.ok(j.free_state(&mut st2), "fmi2FreeFMUstate");
+}
+
+#[test]
+fn the_next_time_event_is_logged_as_a_sentence() {
+    let me = me2();
+    let i = ct_without_noise(&me);
+    i.log.clear();
+    event_at(&i, &me, 1e-3, [2e-4, 0.0]);
+    let text = describe(&i.log.all());
+    assert!(
+        text.contains("fmi2NewDiscreteStates at t = 0.001: the next time event is at t = 0.002"),
+        "{text}"
+    );
+    assert!(!text.contains("Some("), "{text}");
+}
+
+#[test]
+fn the_reading_is_the_held_sample_of_the_sensor_grid_in_both_interfaces() {
+    // At a 0.5 ms communication step the co-simulation holds the sample of the latest
+    // 1 ms instant, as Model Exchange does; with the noise of the default seed.
+    let me = me2();
+    let vr = |n: &str| Model::Plant.var(n).vr;
+    let cs = Inst::new(Model::Plant);
+    cs.ok(cs.set_real(&[vr("current")], &[3.0]), "fmi2SetReal(current)");
+    cs.init(0.0, None);
+    let mx = me_instance();
+    mx.ok(mx.set_real(&[vr("current")], &[3.0]), "fmi2SetReal(current)");
+    mx.ok(mx.setup(0.0, None), "fmi2SetupExperiment");
+    mx.ok(mx.enter(), "fmi2EnterInitializationMode");
+    mx.ok(mx.exit(), "fmi2ExitInitializationMode");
+    let mut info = event_info();
+    // SAFETY: a live instance and a writable event info.
+    unsafe {
+        mx.ok((me.NewDiscreteStates)(mx.c, &mut info), "fmi2NewDiscreteStates");
+        mx.ok((me.EnterContinuousTimeMode)(mx.c), "fmi2EnterContinuousTimeMode");
+    }
+    let first = cs.real(vr("position_measured"));
+    assert_eq!(first, mx.real(vr("position_measured")));
+    let mut held = first;
+    for n in 1..=8 {
+        let t = n as f64 * 5e-4;
+        cs.step(5e-4);
+        let x = [cs.real(vr("position")), cs.real(vr("velocity"))];
+        let on_instant = n % 2 == 0;
+        let info = if on_instant {
+            event_at(&mx, &me, t, x)
+        } else {
+            // SAFETY: a live instance; the array has the stated length.
+            unsafe {
+                mx.ok((me.SetTime)(mx.c, t), "fmi2SetTime");
+                mx.ok((me.SetContinuousStates)(mx.c, x.as_ptr(), 2), "fmi2SetContinuousStates");
+            }
+            event_info()
+        };
+        let (y_cs, y_me) = (cs.real(vr("position_measured")), mx.real(vr("position_measured")));
+        assert_eq!(y_cs.to_bits(), y_me.to_bits(), "t = {t}: co-simulation {y_cs}, Model Exchange {y_me}");
+        if on_instant {
+            assert_ne!(y_cs, held, "t = {t}: a fresh sample");
+            assert_eq!(info.nextEventTime, t + 1e-3);
+            held = y_cs;
+        } else {
+            assert_eq!(y_cs, held, "t = {t}: the sample of t = {} is held", t - 5e-4);
+            assert_ne!(y_cs, cs.real(vr("position")), "t = {t}: not the position now");
+        }
+    }
+}

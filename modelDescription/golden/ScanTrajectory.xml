@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="ScanTrajectory" guid="{f08c1228-625d-5c5a-968e-b28073cc0c35}" description="Back-and-forth scan 0 -&gt; L -&gt; 0 with a jerk-limited (third-order) profile, evaluated in closed form at any time" generationTool="wafer-fmu 0.1.0 (revision REVISION)" variableNamingConvention="flat" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="ScanTrajectory" guid="{9b301205-33d2-517b-b138-dd222d228a5e}" description="Back-and-forth scan 0 -&gt; L -&gt; 0 with a jerk-limited (third-order) profile, evaluated in closed form at any time" generationTool="wafer-fmu 0.1.0 (revision REVISION)" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="ScanTrajectory" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="m"><BaseUnit m="1"/></Unit>

@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="WaferStagePlant" guid="{b8fee915-3550-52b4-90c8-54e8cdb774ac}" description="PMLSM wafer stage: M p&apos;&apos; = Ke sat(i) - Kv p&apos; - Fc tanh(p&apos;/v_c) - F_ripple - F_cable + M d_ext(t) + F_ext, with a quantised, seeded noisy position sensor; Dormand-Prince 5(4) with error control (or fixed-step RK4) inside each communication step, landing on it exactly" generationTool="wafer-fmu 0.1.0 (revision REVISION)" variableNamingConvention="flat" numberOfEventIndicators="0">
-  <ModelExchange modelIdentifier="WaferStagePlant" needsExecutionTool="false" completedIntegratorStepNotNeeded="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
+<fmiModelDescription fmiVersion="2.0" modelName="WaferStagePlant" guid="{924f8dc8-e984-5f8c-9934-7438cc3beca7}" description="PMLSM wafer stage: M p&apos;&apos; = Ke sat(i) - Kv p&apos; - Fc tanh(p&apos;/v_c) - F_ripple - F_cable + M d_ext(t) + F_ext, with a quantised, seeded noisy position sensor; Dormand-Prince 5(4) with error control (or fixed-step RK4) inside each communication step, landing on it exactly" generationTool="wafer-fmu 0.1.0 (revision REVISION)" variableNamingConvention="flat" numberOfEventIndicators="0">
+  <ModelExchange modelIdentifier="WaferStagePlant" needsExecutionTool="false" completedIntegratorStepNotNeeded="true" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <CoSimulation modelIdentifier="WaferStagePlant" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="A"><BaseUnit A="1"/></Unit>
@@ -45,11 +45,11 @@
     </ScalarVariable>
     <!-- index 4 -->
     <ScalarVariable name="position" valueReference="3" description="True stage position p" causality="output" variability="continuous" initial="calculated">
-      <Real unit="m"/>
+      <Real unit="m" nominal="0.001"/>
     </ScalarVariable>
     <!-- index 5 -->
     <ScalarVariable name="velocity" valueReference="4" description="True stage velocity p&apos;" causality="output" variability="continuous" initial="calculated">
-      <Real unit="m/s" derivative="4"/>
+      <Real unit="m/s" derivative="4" nominal="0.1"/>
     </ScalarVariable>
     <!-- index 6 -->
     <ScalarVariable name="applied_current" valueReference="5" description="Current after amplifier saturation, clamp(i, -current_limit, current_limit)" causality="output" variability="continuous" initial="calculated">
@@ -150,14 +150,14 @@
   </ModelVariables>
   <ModelStructure>
     <Outputs>
-      <Unknown index="3" dependencies=""/>
-      <Unknown index="4" dependencies=""/>
-      <Unknown index="5" dependencies=""/>
-      <Unknown index="6" dependencies=""/>
+      <Unknown index="3" dependencies="4" dependenciesKind="dependent"/>
+      <Unknown index="4" dependencies="4" dependenciesKind="constant"/>
+      <Unknown index="5" dependencies="5" dependenciesKind="constant"/>
+      <Unknown index="6" dependencies="1" dependenciesKind="dependent"/>
     </Outputs>
     <Derivatives>
-      <Unknown index="5"/>
-      <Unknown index="29"/>
+      <Unknown index="5" dependencies="5" dependenciesKind="constant"/>
+      <Unknown index="29" dependencies="1 2 4 5" dependenciesKind="dependent fixed dependent dependent"/>
     </Derivatives>
     <InitialUnknowns>
       <Unknown index="3"/>

@@ -238,9 +238,63 @@ pub struct VarMeta {
     pub start: Option<Start>,
     pub min: Option<f64>,
     pub max: Option<f64>,
+    /// The nominal magnitude (a continuous state's: what the solver scales its error by).
+    pub nominal: Option<f64>,
     pub unit: Option<&'static str>,
     pub declared_type: Option<&'static str>,
     pub description: &'static str,
+    /// ModelStructure: the knowns an output or a state derivative depends on after
+    /// initialization (in Event and Continuous-Time Mode, and at communication points),
+    /// each with how it enters; empty: `dependencies=""`.
+    pub dependencies: &'static [(Known, DependencyKind)],
+}
+
+/// A known of the ModelStructure: the independent variable `time` or a variable by
+/// declaration index.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Known {
+    Time,
+    Var(usize),
+}
+
+/// How a known enters an unknown (`dependenciesKind`; FMI 3.0's `fmi3DependencyKind`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DependencyKind {
+    /// No particular structure: the unknown is a nonlinear function of the known.
+    Dependent,
+    /// Linear with a constant factor.
+    Constant,
+    /// Linear with a factor of fixed parameters.
+    Fixed,
+    /// Linear with a factor of tunable parameters.
+    Tunable,
+    /// Linear with a factor that changes at events only.
+    Discrete,
+}
+
+impl DependencyKind {
+    /// The name in `dependenciesKind`.
+    pub fn name(self) -> &'static str {
+        match self {
+            DependencyKind::Dependent => "dependent",
+            DependencyKind::Constant => "constant",
+            DependencyKind::Fixed => "fixed",
+            DependencyKind::Tunable => "tunable",
+            DependencyKind::Discrete => "discrete",
+        }
+    }
+
+    /// The `fmi3DependencyKind` value (fmi3Independent = 0 is the independent variable's
+    /// own, never a dependency's).
+    pub fn fmi3(self) -> i32 {
+        match self {
+            DependencyKind::Constant => 1,
+            DependencyKind::Fixed => 2,
+            DependencyKind::Tunable => 3,
+            DependencyKind::Discrete => 4,
+            DependencyKind::Dependent => 5,
+        }
+    }
 }
 
 impl VarMeta {
@@ -387,6 +441,52 @@ impl ModelMeta {
     /// The variable called `name`.
     pub fn by_name(&self, name: &str) -> Option<&'static VarMeta> {
         self.variables.iter().find(|v| v.name == name)
+    }
+
+    /// Whether the variable with declaration index `i` is a continuous state or a state
+    /// derivative (Model Exchange).
+    pub fn is_state_or_derivative(&self, i: usize) -> bool {
+        self.states.iter().any(|&(x, d)| x == i || d == i)
+    }
+
+    /// Whether the variable with declaration index `i` is a state derivative.
+    pub fn is_derivative(&self, i: usize) -> bool {
+        self.states.iter().any(|&(_, d)| d == i)
+    }
+
+    /// The InitialUnknowns of the ModelStructure, by declaration index: the outputs and
+    /// calculated parameters computed in Initialization Mode ([`is_initial_unknown`]) and,
+    /// for Model Exchange, the states and derivatives computed there. They carry no
+    /// `dependencies`: each depends on every known of Initialization Mode
+    /// ([`ModelMeta::initialization_knowns`]).
+    pub fn initial_unknowns(&self) -> Vec<usize> {
+        (0..self.variables.len())
+            .filter(|&i| {
+                let v = &self.variables[i];
+                is_initial_unknown(v)
+                    || (self.is_state_or_derivative(i)
+                        && matches!(v.initial, Some(Initial::Calculated) | Some(Initial::Approx)))
+            })
+            .collect()
+    }
+
+    /// The knowns of Initialization Mode: `time`, the inputs, the parameters (their
+    /// `initial` is exact) and the continuous states with an exact or approximate start.
+    pub fn initialization_knowns(&self) -> Vec<Known> {
+        let mut k = vec![Known::Time];
+        k.extend((0..self.variables.len()).filter_map(|i| {
+            let v = &self.variables[i];
+            let known = match v.causality {
+                Causality::Input => true,
+                Causality::Parameter => matches!(v.initial, None | Some(Initial::Exact)),
+                _ => {
+                    self.states.iter().any(|&(x, _)| x == i)
+                        && matches!(v.initial, Some(Initial::Exact) | Some(Initial::Approx))
+                }
+            };
+            known.then_some(Known::Var(i))
+        }));
+        k
     }
 
     /// The models of this library, in the order of their registration

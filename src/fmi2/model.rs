@@ -60,11 +60,6 @@ pub trait Model: Sized + Clone + Debug + PartialEq + Send + Serialize + Deserial
         Err("this model has no continuous states (Co-Simulation only)".into())
     }
 
-    /// Model Exchange: the nominal magnitudes of the states.
-    fn nominals(&self, nominals: &mut [f64]) {
-        nominals.iter_mut().for_each(|n| *n = 1.0);
-    }
-
     /// Model Exchange: the time of the next time event after the current time (None: no
     /// more time events).
     fn next_event_time(&self) -> Option<f64> {

@@ -21,8 +21,9 @@ use serde::{de::DeserializeOwned, Serialize};
 
 /// Magic bytes at the start of a serialized state.
 pub const MAGIC: &[u8; 8] = b"WSFMUST\0";
-/// Version of the byte format; bump on any change of a snapshot's layout.
-pub const FORMAT_VERSION: u32 = 1;
+/// Version of the byte format; bump on any change of a snapshot's layout. Version 2: the
+/// plant carries its next sensor sample (the pending time event of Model Exchange).
+pub const FORMAT_VERSION: u32 = 2;
 
 /// Encodes `snapshot` of the model with `guid`.
 pub fn serialize<T: Serialize>(guid: &str, snapshot: &T) -> Result<Vec<u8>, String> {

@@ -592,7 +592,7 @@ pub unsafe extern "C" fn fmi3GetNumberOfVariableDependencies(
         if nDependencies.is_null() {
             return Err(null(f, "nDependencies"));
         }
-        let n = i.dependencies(f, valueReference)?;
+        let n = i.dependencies(f, valueReference)?.len();
         // SAFETY: `nDependencies` was checked non-NULL above; the standard makes it point to writable storage of its type.
         unsafe { *nDependencies = n };
         Ok(false)
@@ -611,18 +611,28 @@ pub unsafe extern "C" fn fmi3GetVariableDependencies(
 ) -> fmi3Status {
     call(c, "fmi3GetVariableDependencies", mask::ANY, |i| {
         let f = "fmi3GetVariableDependencies";
-        // SAFETY: `slice` and `slice_mut` only check and borrow the caller's arrays of the stated lengths (the standard's contract); NULL with a non-zero length is refused.
-        unsafe {
-            slice_mut(elementIndicesOfDependent, nDependencies, f, "elementIndicesOfDependent[]")?;
-            slice_mut(independents, nDependencies, f, "independents[]")?;
-            slice_mut(elementIndicesOfIndependents, nDependencies, f, "elementIndicesOfIndependents[]")?;
-            slice_mut(dependencyKinds, nDependencies, f, "dependencyKinds[]")?;
-        }
-        let n = i.dependencies(f, dependent)?;
-        if n != nDependencies {
+        // SAFETY: `slice_mut` only checks and borrows the caller's arrays of the stated length (the standard's contract); NULL with a non-zero length is refused.
+        let (element, independent, element_of_independent, kinds) = unsafe {
+            (
+                slice_mut(elementIndicesOfDependent, nDependencies, f, "elementIndicesOfDependent[]")?,
+                slice_mut(independents, nDependencies, f, "independents[]")?,
+                slice_mut(elementIndicesOfIndependents, nDependencies, f, "elementIndicesOfIndependents[]")?,
+                slice_mut(dependencyKinds, nDependencies, f, "dependencyKinds[]")?,
+            )
+        };
+        let deps = i.dependencies(f, dependent)?;
+        if deps.len() != nDependencies {
             return Err(Refusal::error(format!(
-                "{f}: nDependencies = {nDependencies}, but value reference {dependent} has {n} dependencies (ask fmi3GetNumberOfVariableDependencies)"
+                "{f}: nDependencies = {nDependencies}, but value reference {dependent} has {} dependencies (ask fmi3GetNumberOfVariableDependencies)",
+                deps.len()
             )));
+        }
+        // Scalars only: element index 0 for the dependent and every independent.
+        for (k, &(r, kind)) in deps.iter().enumerate() {
+            element[k] = 0;
+            independent[k] = r;
+            element_of_independent[k] = 0;
+            kinds[k] = kind.fmi3();
         }
         Ok(false)
     })

@@ -1,9 +1,26 @@
 //! `WaferStagePlant`: [`crate::plant::Plant`] with the current and external force held
 //! over each communication step, integrated to exactly `t + h`.
+//!
+//! The sensor samples on its own grid `t_k = t_0 + k T_s` (`T_s` = `sensor_period`), the
+//! same in both interfaces: at time `t` the reading `position_measured` is the sample of
+//! the latest instant `t_k <= t`,
+//!
+//! ```text
+//! y(t) = quantize(p(t_k) + n_k, q),   k = floor((t - t_0) / T_s)   (instants within 1e-6 T_s read as such)
+//! ```
+//!
+//! held until `t_{k+1}` (`variability="discrete"`). Co-Simulation: a doStep from `t` to
+//! `t + h` that passes an instant not yet sampled integrates to the latest one in
+//! `(t, t + h]`, samples there and goes on to `t + h`; with communication points on the
+//! sensor grid (the 1 ms default) every point is an instant and the step is one
+//! integration, as without the sensor. Model Exchange: the instants are time events; in
+//! Event Mode at time `t` (an importer may reach an event slightly late) the latest due
+//! sample is taken from the state at `t`, and the next time event is the first instant not
+//! yet sampled. Which sample is next is part of the model, and so of the FMU state.
 
 use crate::fmi2::model::Model;
+use crate::models::on_grid;
 use crate::models::wafer_stage_plant::Vars;
-use crate::models::INSTANT_TOLERANCE;
 use crate::plant::{Integrator, Plant, PlantParams};
 use serde::{Deserialize, Serialize};
 
@@ -11,6 +28,8 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlantModel {
     plant: Plant,
+    /// The index k of the first sensor sample not yet taken (an integer).
+    next_sample: f64,
 }
 
 impl PlantModel {
@@ -45,11 +64,6 @@ impl PlantModel {
         })
     }
 
-    fn write(&mut self, vars: &mut Vars) {
-        self.write_continuous(vars);
-        vars.position_measured = self.plant.measured_position();
-    }
-
     /// The outputs and locals that follow from the state and the inputs.
     fn write_continuous(&mut self, vars: &mut Vars) {
         vars.position = self.plant.position();
@@ -58,13 +72,19 @@ impl PlantModel {
         vars.acceleration = self.plant.current_acceleration();
     }
 
-    /// Model Exchange: the index k of the last sensor instant t_0 + k T_s at or before the
-    /// plant's time (within the instants' tolerance).
-    fn sample_index(&self) -> (f64, bool) {
-        let ts = self.plant.params().sensor_period;
-        let u = (self.plant.time() - self.plant.start_time()) / ts;
-        let k = (u + INSTANT_TOLERANCE).floor();
-        (k, (u - u.round()).abs() <= INSTANT_TOLERANCE)
+    /// The latest sensor instant at or before `t`: (its index k, its time t_0 + k T_s,
+    /// whether `t` is that instant within the instants' tolerance).
+    fn latest_instant(&self, t: f64) -> (f64, f64, bool) {
+        let (t0, ts) = (self.plant.start_time(), self.plant.params().sensor_period);
+        let (at, k) = on_grid(t, t0, ts);
+        let instant = t0 + k * ts;
+        (k, instant, at == instant)
+    }
+
+    /// Takes sample k (at `instant`) from the current position.
+    fn sample(&mut self, vars: &mut Vars, k: f64, instant: f64) {
+        vars.position_measured = self.plant.reading(instant);
+        self.next_sample = k + 1.0;
     }
 }
 
@@ -74,8 +94,10 @@ impl Model for PlantModel {
     fn initialize(vars: &mut Vars, start_time: f64, _warnings: &mut Vec<String>) -> Result<Self, String> {
         let mut plant = Plant::new(Self::params(vars)?, start_time).map_err(|e| e.to_string())?;
         plant.set_inputs(vars.current, vars.external_force);
-        let mut m = PlantModel { plant };
-        m.write(vars);
+        let mut m = PlantModel { plant, next_sample: 0.0 };
+        m.write_continuous(vars);
+        // Sample 0 at the start time.
+        m.sample(vars, 0.0, start_time);
         Ok(m)
     }
 
@@ -106,7 +128,19 @@ impl Model for PlantModel {
                 ("velocity", self.plant.velocity()),
                 ("time", self.plant.time()),
             ],
-        )
+        )?;
+        // The next sample is one not yet taken at or before the next instant after the
+        // plant's time.
+        let (k, _, _) = self.latest_instant(self.plant.time());
+        let n = self.next_sample;
+        if !(n.fract() == 0.0 && (0.0..=k + 1.0).contains(&n)) {
+            return Err(format!(
+                "plant: its next sensor sample is number {n}; expected a whole number from 0 to {} (the sample after the plant's time {})",
+                k + 1.0,
+                self.plant.time()
+            ));
+        }
+        Ok(())
     }
 
     fn do_step(&mut self, vars: &mut Vars, t: f64, h: f64) -> Result<Option<String>, String> {
@@ -121,10 +155,27 @@ impl Model for PlantModel {
                 t + h
             ));
         }
-        if !self.plant.advance_to_finite(t + h) {
-            return Err(format!("the plant state became non-finite between t = {t} and {}", t + h));
+        let end = t + h;
+        let diverged = || format!("the plant state became non-finite between t = {t} and {end}");
+        let (k, instant, at_end) = self.latest_instant(end);
+        if k >= self.next_sample {
+            // A sample is due in (t, t + h]: the latest one, where it lies.
+            if !at_end {
+                if !self.plant.advance_to_finite(instant) {
+                    return Err(diverged());
+                }
+                self.sample(vars, k, instant);
+            }
+            if !self.plant.advance_to_finite(end) {
+                return Err(diverged());
+            }
+            if at_end {
+                self.sample(vars, k, instant);
+            }
+        } else if !self.plant.advance_to_finite(end) {
+            return Err(diverged());
         }
-        self.write(vars);
+        self.write_continuous(vars);
         Ok(None)
     }
 
@@ -151,25 +202,20 @@ impl Model for PlantModel {
         Ok(())
     }
 
-    /// 1 mm and 0.1 m/s: the stage's stroke and speed are of this order.
-    fn nominals(&self, nominals: &mut [f64]) {
-        nominals.copy_from_slice(&[1e-3, 0.1]);
-    }
-
-    /// The next sensor instant t_0 + k T_s after the current time; none where the sensor
-    /// period is below the resolution of the time (no later instant is representable).
+    /// The first sensor instant not yet sampled, t_0 + k T_s; none where the sensor period
+    /// is below the resolution of the time (no later instant is representable).
     fn next_event_time(&self) -> Option<f64> {
-        let (k, _) = self.sample_index();
         let p = self.plant.params();
-        let next = self.plant.start_time() + (k + 1.0) * p.sensor_period;
+        let next = self.plant.start_time() + self.next_sample * p.sensor_period;
         (next > self.plant.time()).then_some(next)
     }
 
-    /// At a sensor instant, the reading samples the position (with the noise of its
-    /// sample, quantised) and holds it until the next instant.
+    /// Takes the latest sample that is due at the current time, if not yet taken (an
+    /// importer may reach the instant late: the sample is from the state it brings).
     fn update_discrete(&mut self, vars: &mut Vars) -> Result<(), String> {
-        if self.sample_index().1 {
-            vars.position_measured = self.plant.measured_position();
+        let (k, instant, _) = self.latest_instant(self.plant.time());
+        if k >= self.next_sample {
+            self.sample(vars, k, instant);
         }
         Ok(())
     }

@@ -865,7 +865,13 @@ impl Plant {
 
     /// Sensor reading y = quantize(p + n_k, q) at the current time.
     pub fn measured_position(&self) -> f64 {
-        let y = self.x[0] + self.noise(self.sensor_index(self.time));
+        self.reading(self.time)
+    }
+
+    /// The reading of the sensor sample at `instant` (its noise `n_k`, k =
+    /// [`Plant::sensor_index`] of the instant) from the current position.
+    pub fn reading(&self, instant: f64) -> f64 {
+        let y = self.x[0] + self.noise(self.sensor_index(instant));
         let q = self.params.sensor_resolution;
         if q > 0.0 {
             // `+ 0.0` turns a rounded -0.0 into 0.0.

@@ -96,6 +96,56 @@ fn default_experiment_stop_time_is_the_scan_duration() {
     assert!((t.duration() - default_experiment().stop_time).abs() < 1e-12);
 }
 
+/// The plant's Model Exchange interface as a strict importer reads it: `applied_current`
+/// follows the input `current` (the limit is not linear), the states carry the nominals
+/// the solver gets from fmi2GetNominalsOfContinuousStates, and fmi2CompletedIntegratorStep
+/// (which does nothing) is not needed; in FMI 3.0 the trajectory's outputs depend on
+/// `time` (value reference 0).
+#[test]
+fn the_model_structure_says_what_each_unknown_depends_on() {
+    let plant = ModelMeta::by_identifier("WaferStagePlant").unwrap();
+    let index = |name: &str| plant.variables.iter().position(|v| v.name == name).unwrap() + 1;
+    let xml = render(plant, &BTreeMap::new(), None);
+    for (unknown, known, kind) in [
+        ("applied_current", "current", "dependent"),
+        ("position", "position", "constant"),
+        ("velocity", "velocity", "constant"),
+        ("position_measured", "position", "dependent"),
+    ] {
+        let line = format!(
+            "<Unknown index=\"{}\" dependencies=\"{}\" dependenciesKind=\"{kind}\"/>",
+            index(unknown),
+            index(known)
+        );
+        assert!(xml.contains(&line), "{unknown}: expected {line}");
+    }
+    assert!(xml.contains("completedIntegratorStepNotNeeded=\"true\""));
+    assert!(xml.contains("<Real unit=\"m\" nominal=\"0.001\"/>"));
+    assert!(xml.contains("<Real unit=\"m/s\" derivative=\"4\" nominal=\"0.1\"/>"));
+
+    let xml3 = wafer_fmu_tools::description::xml3::render(plant, &BTreeMap::new(), None);
+    let vr = |name: &str| plant.by_name(name).unwrap().fmi3_vr();
+    assert!(xml3.contains(&format!(
+        "<Output valueReference=\"{}\" dependencies=\"{}\" dependenciesKind=\"dependent\"/>",
+        vr("applied_current"),
+        vr("current")
+    )));
+    assert!(xml3.contains("needsCompletedIntegratorStep=\"false\""));
+    assert_eq!(xml3.matches(" nominal=\"").count(), 2);
+
+    let trajectory = ModelMeta::by_identifier("ScanTrajectory").unwrap();
+    let xml3 = wafer_fmu_tools::description::xml3::render(trajectory, &BTreeMap::new(), None);
+    let outputs =
+        trajectory.variables.iter().filter(|v| v.causality == wafer_fmu::description::Causality::Output);
+    for v in outputs {
+        let line = format!(
+            "<Output valueReference=\"{}\" dependencies=\"0\" dependenciesKind=\"dependent\"/>",
+            v.fmi3_vr()
+        );
+        assert!(xml3.contains(&line), "{}: expected {line}", v.name);
+    }
+}
+
 #[test]
 fn controller_outputs_have_no_direct_feedthrough() {
     let m = ModelMeta::by_identifier("WaferStageController").unwrap();

@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="3.0" modelName="ScanTrajectory" instantiationToken="{f08c1228-625d-5c5a-968e-b28073cc0c35}" description="Back-and-forth scan 0 -&gt; L -&gt; 0 with a jerk-limited (third-order) profile, evaluated in closed form at any time" generationTool="wafer-fmu 0.1.0 (revision REVISION)" variableNamingConvention="flat">
+<fmiModelDescription fmiVersion="3.0" modelName="ScanTrajectory" instantiationToken="{9b301205-33d2-517b-b138-dd222d228a5e}" description="Back-and-forth scan 0 -&gt; L -&gt; 0 with a jerk-limited (third-order) profile, evaluated in closed form at any time" generationTool="wafer-fmu 0.1.0 (revision REVISION)" variableNamingConvention="flat">
   <CoSimulation modelIdentifier="ScanTrajectory" needsExecutionTool="false" canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false" canHandleVariableCommunicationStepSize="true" maxOutputDerivativeOrder="0" providesIntermediateUpdate="false" mightReturnEarlyFromDoStep="false" canReturnEarlyAfterIntermediateUpdate="false" hasEventMode="false" providesEvaluateDiscreteStates="false"/>
   <UnitDefinitions>
     <Unit name="m"><BaseUnit m="1"/></Unit>
@@ -32,10 +32,10 @@
     <Float64 name="sample_period" valueReference="1011" description="Grid t_0 + k T of the reference&apos;s samples: a communication point within 1e-6 T of a grid instant is evaluated at exactly that instant, so a master&apos;s rounding of time changes no value; other points are evaluated where they are" causality="parameter" variability="fixed" unit="s" min="1e-9" max="1000.0" start="0.001"/>
   </ModelVariables>
   <ModelStructure>
-    <Output valueReference="1000" dependencies=""/>
-    <Output valueReference="1001" dependencies=""/>
-    <Output valueReference="1002" dependencies=""/>
-    <Output valueReference="1003" dependencies=""/>
+    <Output valueReference="1000" dependencies="0" dependenciesKind="dependent"/>
+    <Output valueReference="1001" dependencies="0" dependenciesKind="dependent"/>
+    <Output valueReference="1002" dependencies="0" dependenciesKind="dependent"/>
+    <Output valueReference="1003" dependencies="0" dependenciesKind="dependent"/>
     <InitialUnknown valueReference="1000"/>
     <InitialUnknown valueReference="1001"/>
     <InitialUnknown valueReference="1002"/>

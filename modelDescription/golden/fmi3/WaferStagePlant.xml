@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="3.0" modelName="WaferStagePlant" instantiationToken="{b8fee915-3550-52b4-90c8-54e8cdb774ac}" description="PMLSM wafer stage: M p&apos;&apos; = Ke sat(i) - Kv p&apos; - Fc tanh(p&apos;/v_c) - F_ripple - F_cable + M d_ext(t) + F_ext, with a quantised, seeded noisy position sensor; Dormand-Prince 5(4) with error control (or fixed-step RK4) inside each communication step, landing on it exactly" generationTool="wafer-fmu 0.1.0 (revision REVISION)" variableNamingConvention="flat">
-  <ModelExchange modelIdentifier="WaferStagePlant" needsExecutionTool="false" canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false" needsCompletedIntegratorStep="true" providesEvaluateDiscreteStates="false"/>
+<fmiModelDescription fmiVersion="3.0" modelName="WaferStagePlant" instantiationToken="{924f8dc8-e984-5f8c-9934-7438cc3beca7}" description="PMLSM wafer stage: M p&apos;&apos; = Ke sat(i) - Kv p&apos; - Fc tanh(p&apos;/v_c) - F_ripple - F_cable + M d_ext(t) + F_ext, with a quantised, seeded noisy position sensor; Dormand-Prince 5(4) with error control (or fixed-step RK4) inside each communication step, landing on it exactly" generationTool="wafer-fmu 0.1.0 (revision REVISION)" variableNamingConvention="flat">
+  <ModelExchange modelIdentifier="WaferStagePlant" needsExecutionTool="false" canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false" needsCompletedIntegratorStep="false" providesEvaluateDiscreteStates="false"/>
   <CoSimulation modelIdentifier="WaferStagePlant" needsExecutionTool="false" canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false" canHandleVariableCommunicationStepSize="true" maxOutputDerivativeOrder="0" providesIntermediateUpdate="false" mightReturnEarlyFromDoStep="false" canReturnEarlyAfterIntermediateUpdate="false" hasEventMode="false" providesEvaluateDiscreteStates="false"/>
   <UnitDefinitions>
     <Unit name="A"><BaseUnit A="1"/></Unit>
@@ -33,8 +33,8 @@
     <Float64 name="current" valueReference="1000" description="Coil current command i (saturated to +-current_limit)" causality="input" variability="continuous" unit="A" start="0.0"/>
     <Float64 name="external_force" valueReference="1001" description="Additional external force F_ext on the stage" causality="input" variability="continuous" unit="N" start="0.0"/>
     <Float64 name="position_measured" valueReference="1002" description="Interferometer reading y = quantize(p + n, q), n ~ N(0, sensor_noise^2) drawn per sensor sample from noise_seed" causality="output" variability="discrete" initial="calculated" unit="m"/>
-    <Float64 name="position" valueReference="1003" description="True stage position p" causality="output" variability="continuous" initial="calculated" unit="m"/>
-    <Float64 name="velocity" valueReference="1004" description="True stage velocity p&apos;" causality="output" variability="continuous" initial="calculated" unit="m/s" derivative="1003"/>
+    <Float64 name="position" valueReference="1003" description="True stage position p" causality="output" variability="continuous" initial="calculated" unit="m" nominal="0.001"/>
+    <Float64 name="velocity" valueReference="1004" description="True stage velocity p&apos;" causality="output" variability="continuous" initial="calculated" unit="m/s" derivative="1003" nominal="0.1"/>
     <Float64 name="applied_current" valueReference="1005" description="Current after amplifier saturation, clamp(i, -current_limit, current_limit)" causality="output" variability="continuous" initial="calculated" unit="A"/>
     <Float64 name="mass" valueReference="1006" description="Moving mass M" causality="parameter" variability="fixed" unit="kg" min="0.001" max="10000.0" start="10.0"/>
     <Float64 name="force_constant" valueReference="1007" description="True force constant Ke (= B_bar (1 + delta_B) M with delta_B = -0.15)" causality="parameter" variability="fixed" unit="N/A" min="1e-6" max="1000000.0" start="33.2554"/>
@@ -61,12 +61,12 @@
     <Float64 name="acceleration" valueReference="1026" description="Stage acceleration p&apos;&apos; with the current inputs: the derivative of velocity (Model Exchange)" causality="local" variability="continuous" initial="calculated" unit="m/s2" derivative="1004"/>
   </ModelVariables>
   <ModelStructure>
-    <Output valueReference="1002" dependencies=""/>
-    <Output valueReference="1003" dependencies=""/>
-    <Output valueReference="1004" dependencies=""/>
-    <Output valueReference="1005" dependencies=""/>
-    <ContinuousStateDerivative valueReference="1004"/>
-    <ContinuousStateDerivative valueReference="1026"/>
+    <Output valueReference="1002" dependencies="1003" dependenciesKind="dependent"/>
+    <Output valueReference="1003" dependencies="1003" dependenciesKind="constant"/>
+    <Output valueReference="1004" dependencies="1004" dependenciesKind="constant"/>
+    <Output valueReference="1005" dependencies="1000" dependenciesKind="dependent"/>
+    <ContinuousStateDerivative valueReference="1004" dependencies="1004" dependenciesKind="constant"/>
+    <ContinuousStateDerivative valueReference="1026" dependencies="0 1000 1001 1003 1004" dependenciesKind="dependent dependent fixed dependent dependent"/>
     <InitialUnknown valueReference="1002"/>
     <InitialUnknown valueReference="1003"/>
     <InitialUnknown valueReference="1004"/>

@@ -10,8 +10,8 @@ use super::logger::{Category, Logger};
 use super::model::Model;
 use super::state;
 use crate::description::{
-    fmi3_vr, Causality, Fmi3Ref, FmiVersion, Initial, Kind, ModelMeta, VarMeta, VarStore, VarType,
-    Variability,
+    fmi3_vr, Causality, DependencyKind, Fmi3Ref, FmiVersion, Initial, Kind, Known, ModelMeta, VarMeta,
+    VarStore, VarType, Variability,
 };
 use serde::{Deserialize, Serialize};
 use std::any::Any;
@@ -137,10 +137,10 @@ pub mod mask {
         | Terminated as u8
         | Error as u8;
     pub const GET_CONTINUOUS_STATES: u8 = GET_EVENT_INDICATORS;
-    pub const GET_DERIVATIVES: u8 =
-        EventMode as u8 | ContinuousTimeMode as u8 | Terminated as u8 | Error as u8;
-    pub const GET_NOMINALS: u8 =
-        Instantiated as u8 | EventMode as u8 | ContinuousTimeMode as u8 | Terminated as u8 | Error as u8;
+    /// FMI 2.0.1, section 3.2.3 table: the derivatives and nominals also in
+    /// Initialization Mode (as the continuous states).
+    pub const GET_DERIVATIVES: u8 = GET_CONTINUOUS_STATES;
+    pub const GET_NOMINALS: u8 = Instantiated as u8 | GET_CONTINUOUS_STATES;
 
     /// FMI 3.0 Model Exchange (section 3.2; the Reference FMUs' masks): fmi3EnterEventMode
     /// leaves Continuous-Time Mode only (Initialization Mode already ends in Event Mode);
@@ -235,9 +235,11 @@ pub trait Component: CoSimulation + ModelExchange {
     /// Refuses value references for an FMI 3.0 type none of the models has (`type_name`:
     /// Float32, Int8, ..., String, Binary, Clock); no references is a successful no-op.
     fn check_fmi3_refs(&self, function: &str, type_name: &str, vr: &[u32]) -> CallResult;
-    /// The number of variables the FMI 3.0 value reference `vr` depends on in the current
-    /// state (fmi3GetNumberOfVariableDependencies).
-    fn dependencies(&self, function: &str, vr: u32) -> Result<usize, Refusal>;
+    /// What the unknown with FMI 3.0 value reference `vr` depends on in the current state
+    /// (fmi3GetNumberOfVariableDependencies, fmi3GetVariableDependencies): the knowns' value
+    /// references in ascending order, each with how it enters, as the description's
+    /// ModelStructure declares them.
+    fn dependencies(&self, function: &str, vr: u32) -> Result<Vec<(u32, DependencyKind)>, Refusal>;
     /// Whether the instance was instantiated for Model Exchange.
     fn is_model_exchange(&self) -> bool;
     fn time(&self) -> f64;
@@ -345,6 +347,16 @@ impl<M: Model> Instance<M> {
     /// Whether `v` may be set in the current state (FMI 2.0, section 4.2.4 table).
     fn check_settable(&self, function: &str, v: &VarMeta) -> Result<(), Refusal> {
         let fsm = self.s.fsm;
+        // FMI 2.0.1 (section 3.2.3 table): in Continuous-Time Mode fmi2SetReal also sets a
+        // continuous state (FMI 3.0 has fmi3SetContinuousStates only).
+        let meta = Self::meta_of();
+        if self.model_exchange
+            && self.version == FmiVersion::V2
+            && fsm == FsmState::ContinuousTimeMode
+            && meta.states.iter().any(|&(x, _)| std::ptr::eq(&meta.variables[x], v))
+        {
+            return Ok(());
+        }
         let ok = match (v.causality, v.variability) {
             (_, Variability::Constant) => false,
             (Causality::Input, _) => true,
@@ -392,8 +404,9 @@ impl<M: Model> Instance<M> {
         if !self.running() {
             self.s.dirty = true;
         } else if self.model_exchange && self.s.fsm != FsmState::Terminated {
-            // The outputs that follow from the inputs (an input sets no discrete state).
-            self.me_refresh(function)?;
+            // The outputs that follow from the inputs (an input sets no discrete state) and
+            // from a continuous state set by value reference.
+            self.me_refresh_from_store(function)?;
         }
         Ok(false)
     }
@@ -837,7 +850,11 @@ impl<M: Model> Component for Instance<M> {
         }))
     }
 
-    fn dependencies(&self, function: &str, vr: u32) -> Result<usize, Refusal> {
+    /// In Instantiated and Initialization Mode an InitialUnknown depends on every known of
+    /// Initialization Mode (the description gives it no `dependencies`); afterwards an
+    /// output or a state derivative depends on the knowns its `dependencies` list, and a
+    /// calculated parameter, fixed from then on, on none.
+    fn dependencies(&self, function: &str, vr: u32) -> Result<Vec<(u32, DependencyKind)>, Refusal> {
         let meta = Self::meta_of();
         let v = match meta.lookup_fmi3(vr) {
             None => {
@@ -854,22 +871,31 @@ impl<M: Model> Component for Instance<M> {
             }
             Some(Fmi3Ref::Var(v)) => v,
         };
-        if v.causality != Causality::Output {
+        let i = meta.variables.iter().position(|w| std::ptr::eq(w, v)).unwrap_or_default();
+        let reference = |k: Known| match k {
+            Known::Time => fmi3_vr::TIME,
+            Known::Var(j) => meta.variables[j].fmi3_vr(),
+        };
+        let initializing = matches!(self.s.fsm, FsmState::Instantiated | FsmState::InitializationMode);
+        let mut deps: Vec<(u32, DependencyKind)> = if initializing && meta.initial_unknowns().contains(&i) {
+            meta.initialization_knowns()
+                .into_iter()
+                .map(|k| (reference(k), DependencyKind::Dependent))
+                .collect()
+        } else if v.causality == Causality::Output || meta.is_derivative(i) {
+            v.dependencies.iter().map(|&(k, kind)| (reference(k), kind)).collect()
+        } else if v.causality == Causality::CalculatedParameter {
+            Vec::new()
+        } else {
             return Err(Refusal::error(format!(
-                "{function}: {} (value reference {vr}) is a{} {} variable; dependencies are given for the outputs (ModelStructure/Output)",
+                "{function}: {} (value reference {vr}) is a{} {} variable, not an unknown; dependencies are given for the outputs and state derivatives (ModelStructure/Output, ContinuousStateDerivative), the calculated parameters and, in Instantiated and InitializationMode, the InitialUnknowns",
                 v.name,
                 if v.causality == Causality::Input { "n" } else { "" },
                 v.causality.name()
             )));
-        }
-        if self.s.fsm == FsmState::InitializationMode && crate::description::is_initial_unknown(v) {
-            return Err(Refusal::error(format!(
-                "{function}: in InitializationMode {} is an InitialUnknown, which may depend on every parameter; outside InitializationMode it depends on no input (dependencies=\"\")",
-                v.name
-            )));
-        }
-        // No direct feedthrough: every output is a function of the state alone.
-        Ok(0)
+        };
+        deps.sort_unstable_by_key(|&(r, _)| r);
+        Ok(deps)
     }
 
     fn check_string_refs(&self, function: &str, vr: &[u32]) -> CallResult {

@@ -5,7 +5,7 @@
 //! Co-Simulation ([`super`]).
 
 use super::{CallResult, FsmState, Instance, Refusal, MAX_STATES};
-use crate::description::FmiVersion;
+use crate::description::{FmiVersion, VarStore};
 use crate::fmi2::logger::{Category, Logger};
 use crate::fmi2::model::Model;
 
@@ -89,6 +89,25 @@ impl<M: Model> Instance<M> {
 
     /// Model Exchange: recomputes the continuous outputs and locals from the states at the
     /// current time and the current inputs.
+    /// Model Exchange: hands the model the continuous states held in the variable store
+    /// (there a set input leaves them as they were, and fmi2SetReal may have set one) and
+    /// recomputes the continuous outputs and locals.
+    pub(super) fn me_refresh_from_store(&mut self, function: &str) -> CallResult {
+        let t = self.s.time;
+        let meta = Self::meta_of();
+        let n = meta.states.len();
+        let mut x = [0.0; MAX_STATES];
+        for (xi, &(state, _)) in x.iter_mut().zip(meta.states) {
+            *xi = self.s.vars.get_real(meta.variables[state].vr).unwrap_or(f64::NAN);
+        }
+        let (model, vars) = self.me_model(function)?;
+        model.set_states(vars, t, &x[..n]).map_err(|e| Refusal::error(format!("{function}: {e}")))?;
+        if let Some((name, x)) = Self::non_finite(&self.s.vars) {
+            return Err(Refusal::error(format!("{function}: {name} = {x} is not finite")));
+        }
+        Ok(false)
+    }
+
     pub(super) fn me_refresh(&mut self, function: &str) -> CallResult {
         let t = self.s.time;
         let n = Self::meta_of().states.len();
@@ -195,16 +214,15 @@ impl<M: Model> ModelExchange for Instance<M> {
         Ok(false)
     }
 
+    /// The states' `nominal` of the description (1.0 where it declares none), in every
+    /// state: they do not change.
     fn get_nominals(&mut self, nominals: &mut [f64]) -> CallResult {
         let f = self.n("fmi2GetNominalsOfContinuousStates");
         self.check_model_exchange(f)?;
-        if self.s.fsm == FsmState::InitializationMode {
-            self.refresh(f)?;
-        }
         self.check_count(f, nominals.len())?;
-        match &self.s.model {
-            Some(m) => m.nominals(nominals),
-            None => nominals.iter_mut().for_each(|n| *n = 1.0),
+        let meta = Self::meta_of();
+        for (n, &(state, _)) in nominals.iter_mut().zip(meta.states) {
+            *n = meta.variables[state].nominal.unwrap_or(1.0);
         }
         Ok(false)
     }
@@ -245,8 +263,11 @@ impl<M: Model> ModelExchange for Instance<M> {
         let now = self.s.time;
         let next = self.s.model.as_ref().and_then(|m| m.next_event_time()).filter(|&t| t > now);
         if self.logger.wants(Category::Calls) {
-            self.logger
-                .log(Category::Calls, &format!("{f} at t = {}: next time event {next:?}", self.s.time));
+            let text = match next {
+                Some(t) => format!("{f} at t = {now}: the next time event is at t = {t}"),
+                None => format!("{f} at t = {now}: there is no further time event"),
+            };
+            self.logger.log(Category::Calls, &text);
         }
         Ok(next)
     }

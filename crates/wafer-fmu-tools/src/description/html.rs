@@ -19,7 +19,7 @@
 
 use super::xml::DefaultExperiment;
 use super::LOG_CATEGORIES;
-use super::{fmi3_vr, Causality, FmiVersion, ModelMeta, Start, VarMeta, VarType, UNITS};
+use super::{fmi3_vr, Causality, FmiVersion, Known, ModelMeta, Start, VarMeta, VarType, UNITS};
 use quick_xml::escape::escape;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -328,7 +328,25 @@ fn interface(s: &mut String, model: &ModelMeta) {
             );
         }
     }
-    s.push_str("</table>\n<p>Every output is declared without direct feedthrough (<code>dependencies=\"\"</code>): an output at a communication point does not depend on the inputs set at that point.</p>\n");
+    s.push_str("</table>\n");
+    let inputs: Vec<usize> =
+        (0..model.variables.len()).filter(|&i| model.variables[i].causality == Causality::Input).collect();
+    let feedthrough: Vec<String> = model
+        .variables
+        .iter()
+        .filter(|v| v.causality == Causality::Output)
+        .filter(|v| v.dependencies.iter().any(|&(k, _)| matches!(k, Known::Var(j) if inputs.contains(&j))))
+        .map(|v| format!("<code>{}</code>", esc(v.name)))
+        .collect();
+    if feedthrough.is_empty() {
+        s.push_str("<p>No output depends directly on an input: an output at a communication point does not depend on the inputs set at that point.</p>\n");
+    } else {
+        let _ = writeln!(
+            s,
+            "<p>Direct feedthrough (the ModelStructure's <code>dependencies</code>): {} follow the inputs set at the same point; the other outputs do not depend on them.</p>",
+            feedthrough.join(", ")
+        );
+    }
 }
 
 fn variables(s: &mut String, model: &ModelMeta, overrides: &BTreeMap<String, Start>, version: FmiVersion) {

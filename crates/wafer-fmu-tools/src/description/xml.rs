@@ -3,12 +3,18 @@
 //! The output is deterministic (no generation date), so archives rebuilt from the same
 //! inputs are byte-identical. Element order follows the FMI 2.0 schema: CoSimulation,
 //! UnitDefinitions, TypeDefinitions, LogCategories, DefaultExperiment, ModelVariables,
-//! ModelStructure (Outputs, InitialUnknowns). Every output is declared without direct
-//! feedthrough (`dependencies=""`): the controller has a one-sample delay, the plant's
-//! outputs are functions of its state, the trajectory has no inputs. InitialUnknowns are
-//! the outputs and calculated parameters with `initial="calculated"`.
+//! ModelStructure (Outputs, Derivatives, InitialUnknowns). Each output and state
+//! derivative lists the knowns it depends on as its description declares them
+//! (`VarMeta::dependencies`, [`dependency_attributes`]): none for the controller (a
+//! one-sample delay) and the trajectory (a function of time, which FMI 2.0 cannot name
+//! here: the models declare no independent variable); the plant's position and velocity
+//! are its states, its reading the sample of the state position, its `applied_current`
+//! the saturated input `current`. InitialUnknowns are the outputs and calculated
+//! parameters with `initial="calculated"` (and, for Model Exchange, the states and
+//! derivatives computed in Initialization Mode), without `dependencies`: each depends on
+//! every known of Initialization Mode.
 
-use super::{is_initial_unknown, Causality, Initial, ModelMeta, Start, VarType, LOG_CATEGORIES, UNITS};
+use super::{Causality, Known, ModelMeta, Start, VarMeta, VarType, LOG_CATEGORIES, UNITS};
 use quick_xml::escape::escape;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -43,7 +49,7 @@ pub fn render(
     if !model.states.is_empty() {
         let _ = writeln!(
             s,
-            "  <ModelExchange modelIdentifier=\"{}\" needsExecutionTool=\"false\" completedIntegratorStepNotNeeded=\"false\" \
+            "  <ModelExchange modelIdentifier=\"{}\" needsExecutionTool=\"false\" completedIntegratorStepNotNeeded=\"true\" \
              canBeInstantiatedOnlyOncePerProcess=\"false\" canNotUseMemoryManagementFunctions=\"true\" \
              canGetAndSetFMUstate=\"true\" canSerializeFMUstate=\"true\" providesDirectionalDerivative=\"false\"/>",
             model.model_identifier
@@ -103,6 +109,9 @@ pub fn render(
         if let Some(&(state, _)) = model.states.iter().find(|&&(_, d)| d == i) {
             let _ = write!(s, " derivative=\"{}\"", state + 1);
         }
+        if let Some(n) = v.nominal {
+            let _ = write!(s, " nominal=\"{n:?}\"");
+        }
         if v.ty != VarType::Boolean {
             let num = |x: f64| -> String {
                 if v.ty == VarType::Real {
@@ -125,39 +134,33 @@ pub fn render(
         s.push_str("/>\n    </ScalarVariable>\n");
     }
     s.push_str("  </ModelVariables>\n  <ModelStructure>\n");
+    // FMI 2.0 names a known by its index (declaration position + 1); time has none.
+    let index = |k: Known| match k {
+        Known::Time => None,
+        Known::Var(j) => Some(j as u32 + 1),
+    };
     let outputs: Vec<usize> = indices(model, |v| v.causality == Causality::Output);
     if !outputs.is_empty() {
         s.push_str("    <Outputs>\n");
-        for i in &outputs {
-            let _ = writeln!(s, "      <Unknown index=\"{i}\" dependencies=\"\"/>");
+        for &i in &outputs {
+            let deps = dependency_attributes(&model.variables[i - 1], index);
+            let _ = writeln!(s, "      <Unknown index=\"{i}\"{deps}/>");
         }
         s.push_str("    </Outputs>\n");
     }
     if !model.states.is_empty() {
         s.push_str("    <Derivatives>\n");
         for &(_, d) in model.states {
-            let _ = writeln!(s, "      <Unknown index=\"{}\"/>", d + 1);
+            let deps = dependency_attributes(&model.variables[d], index);
+            let _ = writeln!(s, "      <Unknown index=\"{}\"{deps}/>", d + 1);
         }
         s.push_str("    </Derivatives>\n");
     }
-    // Model Exchange adds the continuous states and their derivatives computed in
-    // initialization mode.
-    let state_or_derivative = |i: usize| model.states.iter().any(|&(x, d)| x == i || d == i);
-    let initial: Vec<usize> = model
-        .variables
-        .iter()
-        .enumerate()
-        .filter(|&(i, v)| {
-            is_initial_unknown(v)
-                || (state_or_derivative(i)
-                    && matches!(v.initial, Some(Initial::Calculated) | Some(Initial::Approx)))
-        })
-        .map(|(i, _)| i + 1)
-        .collect();
+    let initial = model.initial_unknowns();
     if !initial.is_empty() {
         s.push_str("    <InitialUnknowns>\n");
         for i in &initial {
-            let _ = writeln!(s, "      <Unknown index=\"{i}\"/>");
+            let _ = writeln!(s, "      <Unknown index=\"{}\"/>", i + 1);
         }
         s.push_str("    </InitialUnknowns>\n");
     }
@@ -208,8 +211,21 @@ pub(crate) fn log_categories_and_experiment(experiment: Option<DefaultExperiment
     s
 }
 
-/// Whether `v` is an InitialUnknown: an output or calculated parameter computed in
-/// initialization mode.
+/// The ` dependencies="..." dependenciesKind="..."` attributes of the unknown `v` (an
+/// output or a state derivative), with each known named by `reference` (in ascending
+/// order; a known without a reference is left out); ` dependencies=""` when it depends on
+/// none.
+pub(crate) fn dependency_attributes(v: &VarMeta, reference: impl Fn(Known) -> Option<u32>) -> String {
+    let mut deps: Vec<(u32, &str)> =
+        v.dependencies.iter().filter_map(|&(k, kind)| Some((reference(k)?, kind.name()))).collect();
+    deps.sort_unstable();
+    if deps.is_empty() {
+        return " dependencies=\"\"".into();
+    }
+    let refs: Vec<String> = deps.iter().map(|(r, _)| r.to_string()).collect();
+    let kinds: Vec<&str> = deps.iter().map(|&(_, k)| k).collect();
+    format!(" dependencies=\"{}\" dependenciesKind=\"{}\"", refs.join(" "), kinds.join(" "))
+}
 
 fn indices(model: &ModelMeta, keep: impl Fn(&super::VarMeta) -> bool) -> Vec<usize> {
     model.variables.iter().enumerate().filter(|(_, v)| keep(v)).map(|(i, _)| i + 1).collect()

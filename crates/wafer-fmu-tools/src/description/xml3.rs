@@ -10,12 +10,13 @@
 //! by value reference. A state derivative names its state by value reference
 //! (`derivative="..."`); the InitialUnknowns add the states and derivatives computed in
 //! Initialization Mode (FMI 3.0, section 2.4.8); there are no event indicators (time
-//! events only). Every output is declared without direct feedthrough (`dependencies=""`),
-//! as in FMI 2.0. The output is deterministic.
+//! events only). Outputs and state derivatives list their dependencies as in FMI 2.0
+//! ([`super::xml::dependency_attributes`]), and here the trajectory's outputs name the
+//! independent variable `time` (value reference 0) they are functions of. The output is
+//! deterministic.
 
-use super::is_initial_unknown;
-use super::xml::{log_categories_and_experiment, unit_definitions, DefaultExperiment};
-use super::{fmi3_vr, Causality, Initial, ModelMeta, Start, VarType};
+use super::xml::{dependency_attributes, log_categories_and_experiment, unit_definitions, DefaultExperiment};
+use super::{fmi3_vr, Causality, Known, ModelMeta, Start, VarType};
 use quick_xml::escape::escape;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -48,7 +49,7 @@ pub fn render(
             "  <ModelExchange modelIdentifier=\"{}\" needsExecutionTool=\"false\" canBeInstantiatedOnlyOncePerProcess=\"false\" \
              canGetAndSetFMUState=\"true\" canSerializeFMUState=\"true\" providesDirectionalDerivatives=\"false\" \
              providesAdjointDerivatives=\"false\" providesPerElementDependencies=\"false\" \
-             needsCompletedIntegratorStep=\"true\" providesEvaluateDiscreteStates=\"false\"/>",
+             needsCompletedIntegratorStep=\"false\" providesEvaluateDiscreteStates=\"false\"/>",
             model.model_identifier
         );
     }
@@ -114,6 +115,9 @@ pub fn render(
         if let Some(&(state, _)) = model.states.iter().find(|&&(_, d)| d == i) {
             let _ = write!(s, " derivative=\"{}\"", model.variables[state].fmi3_vr());
         }
+        if let Some(n) = v.nominal {
+            let _ = write!(s, " nominal=\"{n:?}\"");
+        }
         if v.ty != VarType::Boolean {
             let num = |x: f64| -> String {
                 if v.ty == VarType::Real {
@@ -135,25 +139,23 @@ pub fn render(
         s.push_str("/>\n");
     }
     s.push_str("  </ModelVariables>\n  <ModelStructure>\n");
+    let vr = |k: Known| {
+        Some(match k {
+            Known::Time => fmi3_vr::TIME,
+            Known::Var(j) => model.variables[j].fmi3_vr(),
+        })
+    };
     for v in model.variables.iter().filter(|v| v.causality == Causality::Output) {
-        let _ = writeln!(s, "    <Output valueReference=\"{}\" dependencies=\"\"/>", v.fmi3_vr());
+        let deps = dependency_attributes(v, vr);
+        let _ = writeln!(s, "    <Output valueReference=\"{}\"{deps}/>", v.fmi3_vr());
     }
     for &(_, d) in model.states {
-        let _ = writeln!(
-            s,
-            "    <ContinuousStateDerivative valueReference=\"{}\"/>",
-            model.variables[d].fmi3_vr()
-        );
+        let v = &model.variables[d];
+        let deps = dependency_attributes(v, vr);
+        let _ = writeln!(s, "    <ContinuousStateDerivative valueReference=\"{}\"{deps}/>", v.fmi3_vr());
     }
-    // Model Exchange adds the continuous states and their derivatives computed in
-    // Initialization Mode.
-    let state_or_derivative = |i: usize| model.states.iter().any(|&(x, d)| x == i || d == i);
-    for (_, v) in model.variables.iter().enumerate().filter(|&(i, v)| {
-        is_initial_unknown(v)
-            || (state_or_derivative(i)
-                && matches!(v.initial, Some(Initial::Calculated) | Some(Initial::Approx)))
-    }) {
-        let _ = writeln!(s, "    <InitialUnknown valueReference=\"{}\"/>", v.fmi3_vr());
+    for i in model.initial_unknowns() {
+        let _ = writeln!(s, "    <InitialUnknown valueReference=\"{}\"/>", model.variables[i].fmi3_vr());
     }
     s.push_str("  </ModelStructure>\n</fmiModelDescription>\n");
     s
