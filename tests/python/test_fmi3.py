@@ -42,7 +42,12 @@ def test_description_is_fmi3_and_follows_the_toml_source(fmus3, model):
     vrs = [v.valueReference for v in md.modelVariables]
     assert len(set(vrs)) == len(vrs), "FMI 3.0 value references must be unique across types"
     assert [u.variable.name for u in md.outputs] == [v.name for v in variables if v.causality == "output"]
-    assert all(u.dependencies == [] for u in md.outputs)
+    # Each output depends on the knowns its TOML declares (time: the independent variable).
+    by_name = {v.name: v for v in md.modelVariables}
+    declared = {e["name"]: e.get("dependencies", []) for e in expected}
+    for u in md.outputs:
+        assert sorted(d.name for d in (u.dependencies or [])) == sorted(declared[u.variable.name]), u.variable.name
+        assert all(by_name[d] is not None for d in declared[u.variable.name])
 
 
 @pytest.mark.parametrize("model", ALL)
