@@ -179,7 +179,9 @@ fn every_truncation_and_bit_flip_of_real_states_is_refused() {
                 fix_crc(&mut b);
                 check(&b, "belongs to the model", format!("GUID of {} (checksum fixed)", other.id()));
             }
-            for v in [0u32, 2, 9, u32::MAX] {
+            // The format before this one, and versions never written.
+            let current = wafer_fmu::fmi2::state::FORMAT_VERSION;
+            for v in [0u32, current - 1, current + 7, u32::MAX] {
                 let mut b = good.clone();
                 b[VERSION_AT..VERSION_AT + 4].copy_from_slice(&v.to_le_bytes());
                 check(&b, &format!("version {v}"), format!("version {v}"));

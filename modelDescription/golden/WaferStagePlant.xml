@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="WaferStagePlant" guid="{924f8dc8-e984-5f8c-9934-7438cc3beca7}" description="PMLSM wafer stage: M p&apos;&apos; = Ke sat(i) - Kv p&apos; - Fc tanh(p&apos;/v_c) - F_ripple - F_cable + M d_ext(t) + F_ext, with a quantised, seeded noisy position sensor; Dormand-Prince 5(4) with error control (or fixed-step RK4) inside each communication step, landing on it exactly" generationTool="wafer-fmu 0.1.0 (revision REVISION)" variableNamingConvention="flat" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="WaferStagePlant" guid="{ca6ac874-e792-56dd-a851-127987d3b7a1}" description="PMLSM wafer stage: M p&apos;&apos; = Ke sat(i) - Kv p&apos; - Fc tanh(p&apos;/v_c) - F_ripple - F_cable + M d_ext(t) + F_ext, with a quantised, seeded noisy position sensor; Dormand-Prince 5(4) with error control (or fixed-step RK4) inside each communication step, landing on it exactly" generationTool="wafer-fmu 0.1.0 (revision REVISION)" variableNamingConvention="flat" numberOfEventIndicators="0">
   <ModelExchange modelIdentifier="WaferStagePlant" needsExecutionTool="false" completedIntegratorStepNotNeeded="true" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <CoSimulation modelIdentifier="WaferStagePlant" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
@@ -40,7 +40,7 @@
       <Real unit="N" start="0.0"/>
     </ScalarVariable>
     <!-- index 3 -->
-    <ScalarVariable name="position_measured" valueReference="2" description="Interferometer reading y = quantize(p + n, q), n ~ N(0, sensor_noise^2) drawn per sensor sample from noise_seed" causality="output" variability="discrete" initial="calculated">
+    <ScalarVariable name="position_measured" valueReference="2" description="Interferometer reading y = quantize(p(t_k) + n_k, q) of the latest sensor sample t_k = t_0 + k sensor_period &lt;= t, held until the next; n_k ~ N(0, sensor_noise^2) drawn per sample from noise_seed" causality="output" variability="discrete" initial="calculated">
       <Real unit="m"/>
     </ScalarVariable>
     <!-- index 4 -->
@@ -120,7 +120,7 @@
       <Integer min="0" max="2147483647" start="1"/>
     </ScalarVariable>
     <!-- index 23 -->
-    <ScalarVariable name="sensor_period" valueReference="21" description="Sensor sample period: the reading at time t carries the noise of sample k = floor(t / sensor_period)" causality="parameter" variability="fixed">
+    <ScalarVariable name="sensor_period" valueReference="21" description="Sensor sample period T_s: the sensor samples the position at t_0 + k T_s (time events in Model Exchange) and holds it until the next sample; sample k carries the noise of k = floor(t_k / T_s)" causality="parameter" variability="fixed">
       <Real unit="s" min="1e-9" max="10.0" start="0.001"/>
     </ScalarVariable>
     <!-- index 24 -->

@@ -1,5 +1,5 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="WaferStageTestbed" guid="{12dc342a-dcf1-59e3-a868-1409bb0fa928}" description="Closed loop ScanTrajectory -&gt; WaferStageController &lt;-&gt; WaferStagePlant inside one FMU, exchanged every `step` seconds exactly as the native master does (Jacobi), with running tracking metrics; one doStep may span the whole scan" generationTool="wafer-fmu 0.1.0 (revision REVISION)" variableNamingConvention="flat" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="WaferStageTestbed" guid="{3884c75d-c749-507f-8dc5-646d886e7632}" description="Closed loop ScanTrajectory -&gt; WaferStageController &lt;-&gt; WaferStagePlant inside one FMU, exchanged every `step` seconds exactly as the native master does (Jacobi), with running tracking metrics; one doStep may span the whole scan" generationTool="wafer-fmu 0.1.0 (revision REVISION)" variableNamingConvention="flat" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="WaferStageTestbed" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="1/s"><BaseUnit s="-1"/></Unit>
@@ -187,7 +187,7 @@
       <Integer min="0" max="2147483647" start="1"/>
     </ScalarVariable>
     <!-- index 37 -->
-    <ScalarVariable name="plant.sensor_period" valueReference="33" description="WaferStagePlant: Sensor sample period: the reading at time t carries the noise of sample k = floor(t / sensor_period)" causality="parameter" variability="fixed">
+    <ScalarVariable name="plant.sensor_period" valueReference="33" description="WaferStagePlant: Sensor sample period T_s: the sensor samples the position at t_0 + k T_s (time events in Model Exchange) and holds it until the next sample; sample k carries the noise of k = floor(t_k / T_s)" causality="parameter" variability="fixed">
       <Real unit="s" min="1e-9" max="10.0" start="0.001"/>
     </ScalarVariable>
     <!-- index 38 -->

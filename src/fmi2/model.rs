@@ -60,14 +60,16 @@ pub trait Model: Sized + Clone + Debug + PartialEq + Send + Serialize + Deserial
         Err("this model has no continuous states (Co-Simulation only)".into())
     }
 
-    /// Model Exchange: the time of the next time event after the current time (None: no
-    /// more time events).
+    /// Model Exchange: the pending time event, the first one not yet handled by
+    /// [`Model::update_discrete`], if it lies after the current time (None: no more time
+    /// events). The model keeps which one is pending, so an FMU state carries it.
     fn next_event_time(&self) -> Option<f64> {
         None
     }
 
-    /// Model Exchange: the discrete-state update at an event at the current time; writes
-    /// the discrete variables into `vars`.
+    /// Model Exchange: the discrete-state update at an event at the current time, which
+    /// may lie after the pending time event (an importer may reach it late): handles every
+    /// time event that is due and writes the discrete variables into `vars`.
     fn update_discrete(&mut self, vars: &mut Self::Vars) -> Result<(), String> {
         let _ = vars;
         Ok(())
