@@ -85,10 +85,9 @@ def test_half_millisecond_step_gives_the_same_loop(algorithm, loop, run_native):
     sample instant and holds its output; the plant integrates on the same 0.1 ms substep
     grid; the noise depends on the sensor sample only. So at the common 1 ms points the
     loops agree to rounding (measured over 2 s, every algorithm: identical RMS, current and
-    sensor readings; tolerance 1e-12, rounding level). The RMS over all points at
-    h = 0.5 ms also counts the error between samples: measured over 2 s 3.3e-5 (PID),
-    5.7e-5 (SMC), 4.9e-5 (FOSTA), 7.3e-5 (ANN_FSA) relative; tolerance 9e-5 (about 25 %
-    above the largest)."""
+    sensor readings; tolerance 1e-12, rounding level). Between the points the sensor holds
+    the sample of the latest 1 ms instant (docs/model.md §2.3), so the error at
+    t = k T + T/2 is that reading against the reference there."""
     s = settings(algorithm)
     stop = 2.0
     coarse = loop(controller=s["controller"], plant=s["plant"], stop=stop)
@@ -96,9 +95,10 @@ def test_half_millisecond_step_gives_the_same_loop(algorithm, loop, run_native):
     assert len(fine["time"]) == 2 * len(coarse["time"]) - 1
     common = {k: v[::2] for k, v in fine.items()}
     assert np.allclose(common["time"], coarse["time"], rtol=0, atol=1e-12)
-    r_coarse, r_common, r_fine = rms(coarse["error"]), rms(common["error"]), rms(fine["error"])
+    r_coarse, r_common = rms(coarse["error"]), rms(common["error"])
     assert abs(r_common / r_coarse - 1) <= 1e-12, f"RMS at the common points: {r_common} vs {r_coarse}"
-    assert abs(r_fine / r_coarse - 1) <= 9e-5, f"RMS over all points: {r_fine} vs {r_coarse}"
+    assert np.array_equal(fine["measured"][1::2], fine["measured"][0:-1:2]), "the reading is held between samples"
+    assert np.array_equal(fine["error"][1::2], fine["measured"][1::2] - fine["reference"][1::2])
     scale = np.max(np.abs(coarse["current"]))
     assert np.max(np.abs(common["current"] - coarse["current"])) <= 1e-12 * scale
     assert np.array_equal(common["measured"], coarse["measured"]), "the same sensor readings at the common points"

@@ -140,8 +140,15 @@ def test_linear_plant_against_closed_form(fmus, h):
     assert np.max(np.abs(r["position"][nz] / p[nz] - 1)) < 1e-9
     assert np.max(np.abs(r["velocity"][nz] / v[nz] - 1)) < 1e-9
     assert r["position"][0] == 0.0 and r["velocity"][0] == 0.0
-    # No noise, no quantisation: the sensor reads the true position.
-    assert np.array_equal(r["position_measured"], r["position"])
+    # No noise, no quantisation: the reading is the true position of the latest sensor
+    # sample t_k = k 1 ms <= t, held until the next (docs/model.md §2.3).
+    tk = np.floor(t / 1e-3 + 1e-6) * 1e-3
+    on = np.abs(t - tk) <= 1e-9
+    assert np.array_equal(r["position_measured"][on], r["position"][on])
+    pk, _ = linear_response(i, tk)
+    nzk = tk > 0
+    assert np.max(np.abs(r["position_measured"][nzk] / pk[nzk] - 1)) < 1e-9
+    assert np.all(r["position_measured"][~nzk] == 0.0)
     assert np.all(r["applied_current"][1:] == i)
 
 
