@@ -76,3 +76,22 @@ def test_fmi2_and_fmi3_model_exchange_agree(fmus, fmus3):
     _, me3, _ = _cvode_against_co_simulation(str(fmus3["WaferStagePlant"]))
     position3 = np.interp(me2["time"], me3["time"], me3["position"])
     assert np.max(np.abs(position3 - me2["position"])) < 1e-10
+
+
+def test_the_reading_is_the_same_held_sample_in_both_interfaces(plant):
+    """At a 0.5 ms communication step the co-simulation holds the sample of the latest
+    1 ms sensor instant, as Model Exchange does between its time events (docs/model.md
+    §2.3): the two readings agree to CVode's error at every point, not only on the grid."""
+    path, _ = plant
+    common = dict(start_time=0.0, stop_time=0.2, output_interval=5e-4, start_values=START, input=_input())
+    out = ["position", "position_measured"]
+    cs = fmpy.simulate_fmu(path, fmi_type="CoSimulation", step_size=5e-4, output=out, **common)
+    me = fmpy.simulate_fmu(path, fmi_type="ModelExchange", solver="CVode", relative_tolerance=1e-10, output=out, **common)
+    # fmpy records an event's time twice (before and after it): the value after it.
+    after = [np.flatnonzero(np.abs(me["time"] - t) < 1e-12)[-1] for t in cs["time"]]
+    y_me = me["position_measured"][after]
+    y, p = cs["position_measured"], cs["position"]
+    assert np.array_equal(y[0::2], p[0::2]), "a fresh sample at every 1 ms instant"
+    assert np.array_equal(y[1::2], y[0:-1:2]), "held at k ms + 0.5 ms"
+    assert np.max(np.abs(p[1::2] - y[1::2])) > 1e-6, "the stage moves between the samples"
+    assert np.max(np.abs(y_me - y)) < TOLERANCE
