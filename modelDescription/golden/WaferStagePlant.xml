@@ -1,6 +1,6 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="2.0" modelName="WaferStagePlant" guid="{b8fee915-3550-52b4-90c8-54e8cdb774ac}" description="PMLSM wafer stage: M p&apos;&apos; = Ke sat(i) - Kv p&apos; - Fc tanh(p&apos;/v_c) - F_ripple - F_cable + M d_ext(t) + F_ext, with a quantised, seeded noisy position sensor; Dormand-Prince 5(4) with error control (or fixed-step RK4) inside each communication step, landing on it exactly" generationTool="wafer-fmu 0.1.0 (revision REVISION)" variableNamingConvention="flat" numberOfEventIndicators="0">
-  <ModelExchange modelIdentifier="WaferStagePlant" needsExecutionTool="false" completedIntegratorStepNotNeeded="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
+<fmiModelDescription fmiVersion="2.0" modelName="WaferStagePlant" guid="{ca6ac874-e792-56dd-a851-127987d3b7a1}" description="PMLSM wafer stage: M p&apos;&apos; = Ke sat(i) - Kv p&apos; - Fc tanh(p&apos;/v_c) - F_ripple - F_cable + M d_ext(t) + F_ext, with a quantised, seeded noisy position sensor; Dormand-Prince 5(4) with error control (or fixed-step RK4) inside each communication step, landing on it exactly" generationTool="wafer-fmu 0.1.0 (revision REVISION)" variableNamingConvention="flat" numberOfEventIndicators="0">
+  <ModelExchange modelIdentifier="WaferStagePlant" needsExecutionTool="false" completedIntegratorStepNotNeeded="true" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <CoSimulation modelIdentifier="WaferStagePlant" needsExecutionTool="false" canHandleVariableCommunicationStepSize="true" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false"/>
   <UnitDefinitions>
     <Unit name="A"><BaseUnit A="1"/></Unit>
@@ -40,16 +40,16 @@
       <Real unit="N" start="0.0"/>
     </ScalarVariable>
     <!-- index 3 -->
-    <ScalarVariable name="position_measured" valueReference="2" description="Interferometer reading y = quantize(p + n, q), n ~ N(0, sensor_noise^2) drawn per sensor sample from noise_seed" causality="output" variability="discrete" initial="calculated">
+    <ScalarVariable name="position_measured" valueReference="2" description="Interferometer reading y = quantize(p(t_k) + n_k, q) of the latest sensor sample t_k = t_0 + k sensor_period &lt;= t, held until the next; n_k ~ N(0, sensor_noise^2) drawn per sample from noise_seed" causality="output" variability="discrete" initial="calculated">
       <Real unit="m"/>
     </ScalarVariable>
     <!-- index 4 -->
     <ScalarVariable name="position" valueReference="3" description="True stage position p" causality="output" variability="continuous" initial="calculated">
-      <Real unit="m"/>
+      <Real unit="m" nominal="0.001"/>
     </ScalarVariable>
     <!-- index 5 -->
     <ScalarVariable name="velocity" valueReference="4" description="True stage velocity p&apos;" causality="output" variability="continuous" initial="calculated">
-      <Real unit="m/s" derivative="4"/>
+      <Real unit="m/s" derivative="4" nominal="0.1"/>
     </ScalarVariable>
     <!-- index 6 -->
     <ScalarVariable name="applied_current" valueReference="5" description="Current after amplifier saturation, clamp(i, -current_limit, current_limit)" causality="output" variability="continuous" initial="calculated">
@@ -120,7 +120,7 @@
       <Integer min="0" max="2147483647" start="1"/>
     </ScalarVariable>
     <!-- index 23 -->
-    <ScalarVariable name="sensor_period" valueReference="21" description="Sensor sample period: the reading at time t carries the noise of sample k = floor(t / sensor_period)" causality="parameter" variability="fixed">
+    <ScalarVariable name="sensor_period" valueReference="21" description="Sensor sample period T_s: the sensor samples the position at t_0 + k T_s (time events in Model Exchange) and holds it until the next sample; sample k carries the noise of k = floor(t_k / T_s)" causality="parameter" variability="fixed">
       <Real unit="s" min="1e-9" max="10.0" start="0.001"/>
     </ScalarVariable>
     <!-- index 24 -->
@@ -150,14 +150,14 @@
   </ModelVariables>
   <ModelStructure>
     <Outputs>
-      <Unknown index="3" dependencies=""/>
-      <Unknown index="4" dependencies=""/>
-      <Unknown index="5" dependencies=""/>
-      <Unknown index="6" dependencies=""/>
+      <Unknown index="3" dependencies="4" dependenciesKind="dependent"/>
+      <Unknown index="4" dependencies="4" dependenciesKind="constant"/>
+      <Unknown index="5" dependencies="5" dependenciesKind="constant"/>
+      <Unknown index="6" dependencies="1" dependenciesKind="dependent"/>
     </Outputs>
     <Derivatives>
-      <Unknown index="5"/>
-      <Unknown index="29"/>
+      <Unknown index="5" dependencies="5" dependenciesKind="constant"/>
+      <Unknown index="29" dependencies="1 2 4 5" dependenciesKind="dependent fixed dependent dependent"/>
     </Derivatives>
     <InitialUnknowns>
       <Unknown index="3"/>
