@@ -476,11 +476,13 @@ class StickSlipReference:
         return (lambda _t, y: A @ y + b), (lambda _t, y: A)
 
     def _events(self, s: int):
-        fs = self.p["F_static_N"]
+        """The mode's own events, then the two crash limits."""
+        fs, crash = self.p["F_static_N"], self.p["x_crash_mm"] * 1e-3
         if s:
             ev = [lambda _t, y: s * y[1]]
         else:
             ev = [lambda _t, y: fs - y[2], lambda _t, y: fs + y[2]]
+        ev += [lambda _t, y: crash - y[0], lambda _t, y: crash + y[0]]
         for e in ev:
             e.terminal, e.direction = True, -1
         return ev
@@ -497,6 +499,9 @@ class StickSlipReference:
             if sol.status == 1 and fired:
                 i = fired[0]
                 tc, y = float(sol.t_events[i][0]), sol.y_events[i][0].copy()
+                if i >= len(sol.t_events) - 2:
+                    self.y, self.t = y, tc
+                    raise PlantTerminated(tc, f"x = {1e3 * y[0]} mm: beyond the crash limit at t = {tc} s")
                 before = self.mode
                 if self.mode:  # the velocity reached zero
                     y[1] = 0.0
@@ -511,8 +516,6 @@ class StickSlipReference:
                     self.x_meas_mm = 1e3 * self.y[0]
                     self.k += 1
                     self.next_sample = self.p["t_phase_s"] + self.k * self.p["T_sample_s"]
-            if abs(self.y[0]) * 1e3 > self.p["x_crash_mm"]:
-                raise PlantTerminated(tc, f"beyond the crash limit at t = {tc}")
         self.t = t_end
 
     def read(self) -> dict[str, float]:
