@@ -560,7 +560,7 @@ def piecewise_input(name: str, breaks, values, stop: float) -> np.ndarray:
 COLUMNS = ("time", "reference", "measured", "position", "error", "current")
 
 
-def _port(target: str) -> tuple[str, float]:
+def port(target: str) -> tuple[str, float]:
     name, _, factor = target.partition("*")
     return name, float(factor) if factor else 1.0
 
@@ -573,7 +573,7 @@ def reference_loop(fmus: dict[str, Path], plant_id: str, algorithm: str, stop: f
     The mapping is MAPS[plant_id]; the result is in SI units, as ``simulate --csv``."""
     from conftest import Slave  # the test suite's FMU2Slave wrapper
 
-    ports = {role: _port(t) for role, t in MAPS[plant_id].items()}
+    ports = {role: port(t) for role, t in MAPS[plant_id].items()}
     ref = REFERENCES[plant_id](**(plant_params or {}))
     traj = Slave.open(fmus["ScanTrajectory"], "trajectory")
     ctrl = Slave.open(fmus["WaferStageController"], "controller")
