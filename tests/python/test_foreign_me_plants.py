@@ -366,3 +366,56 @@ def test_mapping_to_a_missing_variable_is_refused(wafer_bin, fmus, plants, tmp_p
     out = p.stdout + p.stderr
     assert p.returncode != 0 and not csv.exists(), out
     assert "x_um" in out and "x_mm" in out, out  # the missing name, and the outputs there are
+
+
+# --------------------------------------------------------------------------------------
+# The plants' own checks (their FMI glue)
+# --------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("kind", fp.ME_KINDS)
+def test_the_plant_refuses_misuse_with_a_message(plants, kind, capfd):
+    """A bad parameter at the end of initialization, a parameter set while running, a
+    calculated variable set, an unknown value reference: each call fails and the plant's
+    message (through the host's logger) names the variable."""
+    from fmpy import extract
+    from fmpy.fmi2 import FMU2Model
+    from fmpy.fmi3 import FMU3Model
+
+    path = plants["StickSlipStage", kind]
+    md = _md(path)
+    unzipped = extract(str(path))
+    vr = fp.STICK_SLIP.vr
+
+    def open_model():
+        if kind == "me2":
+            m = FMU2Model(guid=md.guid, unzipDirectory=unzipped, modelIdentifier="StickSlipStage", instanceName="p")
+            m.instantiate()
+            m.setupExperiment(startTime=0.0)
+            return m, m.setReal, m.getReal
+        m = FMU3Model(guid=md.guid, unzipDirectory=unzipped, modelIdentifier="StickSlipStage", instanceName="p")
+        m.instantiate()
+        return m, m.setFloat64, m.getFloat64
+
+    def fails(call, *want):
+        with pytest.raises(Exception):
+            call()
+        out = "".join(capfd.readouterr())
+        for w in want:
+            assert w in out, out
+
+    m, set_, get = open_model()
+    set_([vr("m_kg")], [-1.0])
+    m.enterInitializationMode()
+    fails(m.exitInitializationMode, "m_kg = -1", "expected > 0 kg")
+    m.freeInstance()
+
+    m, set_, get = open_model()
+    m.enterInitializationMode()
+    m.exitInitializationMode()
+    fails(lambda: set_([vr("m_kg")], [5.0]), "m_kg can only be set before the end of initialization")
+    fails(lambda: set_([vr("x_mm")], [5.0]), "x_mm is calculated by the plant")
+    fails(lambda: set_([vr("F_cmd_N")], [float("nan")]), "F_cmd_N = nan is not finite")
+    fails(lambda: get([999]), "value reference 999")
+    m.terminate()
+    m.freeInstance()
