@@ -12,8 +12,10 @@ as FMI 2.0 Model Exchange:
   over each 1 ms step), the archive extracted beforehand; the best of ``--repeat`` runs.
 
 The native time includes the process start, the unpacking of three archives and the
-controller and trajectory: the ratio understates the plant's integration speed-up.
-Prints one Markdown table row per plant (target: native at least 10x faster).
+controller and trajectory: ``ratio (loop)`` understates the plant's integration speed-up.
+``of which the plant`` subtracts the same run with the project's own WaferStagePlant
+(Co-Simulation), the loop's own cost; ``ratio (plant)`` compares that with fmpy. Prints
+one Markdown table row per plant (target: native at least 10x faster).
 
 When the binary has no ``--plant-interface`` option the FMI 2.0 Co-Simulation build of the
 same plant stands in for the native row (marked ``cs2``), against the same fmpy CVode run.
@@ -73,8 +75,12 @@ def main() -> int:
               "for the native Model Exchange row", file=sys.stderr)
 
     work = Path(tempfile.mkdtemp(prefix="me-plant-bench-"))
-    print("| plant | native plant | native loop [ms] | fmpy CVode, plant alone [ms] | ratio |")
-    print("| --- | --- | ---: | ---: | ---: |")
+    # The loop's own cost: the same run with the project's WaferStagePlant (Co-Simulation).
+    base_cmd = [args.bin, "simulate", "--fmus", args.fmus, "--set", f"controller.algorithm={args.algorithm}",
+                "--stop", repr(args.stop), "--csv", str(work / "baseline.csv")]
+    print("| plant | native plant | native loop [ms] | of which the plant [ms] | fmpy CVode, plant alone [ms] "
+          "| ratio (loop) | ratio (plant) |")
+    print("| --- | --- | ---: | ---: | ---: | ---: | ---: |")
     for plant_id in fp.PLANTS:
         kind = "me2" if has_me else "cs2"
         native_fmu = fp.build(plant_id, kind, work)
@@ -89,7 +95,11 @@ def main() -> int:
             p = subprocess.run(cmd, capture_output=True, text=True)
             assert p.returncode == 0, f"{' '.join(cmd)}:\n{p.stdout}{p.stderr}"
 
-        t_native, _ = best_of(args.repeat, native)
+        # Alternately, so that a change of the machine's load hits both alike.
+        t_native = t_base = float("inf")
+        for _ in range(args.repeat):
+            t_native = min(t_native, best_of(1, native)[0])
+            t_base = min(t_base, best_of(1, lambda: subprocess.run(base_cmd, capture_output=True, check=True))[0])
 
         # The recorded input: the controller's current through the mapping, held per step.
         trace = load_csv(csv)
@@ -108,9 +118,11 @@ def main() -> int:
         # The two runs are of the same plant under the same input.
         pos = np.interp(trace["time"], res["time"], res["x_mm"] * 1e-3)
         dev = np.max(np.abs(pos - trace["position"]))
-        ratio = t_fmpy / t_native
+        t_plant = t_native - t_base
         label = "ME" if has_me else "cs2 (stand-in)"
-        print(f"| {plant_id} | {label} | {1e3 * t_native:.1f} | {1e3 * t_fmpy:.1f} | {ratio:.1f}x |")
+        plant_cols = (f"{1e3 * t_plant:.1f}", f"{t_fmpy / t_plant:.1f}x") if t_plant > 0 else ("n/a", "n/a")
+        print(f"| {plant_id} | {label} | {1e3 * t_native:.1f} | {plant_cols[0]} | {1e3 * t_fmpy:.1f} "
+              f"| {t_fmpy / t_native:.1f}x | {plant_cols[1]} |")
         print(f"  (position of fmpy's run against the native trace: {dev:.2e} m)", file=sys.stderr)
     return 0
 
