@@ -256,10 +256,14 @@ int core_do_step(Core *c, double t, double h, int *terminate, double *last_time)
     const double t_end = t + h;
     m->time = t;
     while (m->time < t_end) {
+        if (m->time >= m->next_event - TIME_EVENT_EPS) {
+            model_event(m);  /* a time event at the start (an instant the last step ended on) */
+            continue;
+        }
         double target = t_end;
         int time_event = 0;
-        if (m->next_event < t_end - TIME_EVENT_EPS) {
-            target = m->next_event;
+        if (m->next_event <= t_end + TIME_EVENT_EPS) {
+            target = fmin(m->next_event, t_end);
             time_event = 1;
         }
         double step = target - m->time;
@@ -298,6 +302,7 @@ int core_do_step(Core *c, double t, double h, int *terminate, double *last_time)
         }
     }
     m->time = t_end;
+    if (m->time >= m->next_event - TIME_EVENT_EPS) model_event(m);  /* one at t_end: the outputs are after it */
     model_eval(m);
     c->dirty = 0;
     *last_time = t_end;

@@ -459,6 +459,13 @@ class StickSlipReference:
         self.x_meas_mm = 0.0
         self.next_sample = p["t_phase_s"]
         self.events: list[tuple[float, str]] = []  # (time, what) of every mode switch
+        if self.next_sample <= 1e-12:
+            self._sample()
+
+    def _sample(self) -> None:
+        self.x_meas_mm = 1e3 * self.y[0]
+        self.k += 1
+        self.next_sample = self.p["t_phase_s"] + self.k * self.p["T_sample_s"]
 
     def _from_rest(self, F: float) -> int:
         fs = self.p["F_static_N"]
@@ -491,8 +498,13 @@ class StickSlipReference:
         t_end = t + h
         tc = t
         while tc < t_end:
-            sample = self.next_sample < t_end - 1e-12
-            seg_end = self.next_sample if sample else t_end
+            # A sample on t_end (within 1e-12 s, as the C code's TIME_EVENT_EPS) is taken
+            # at t_end: the readings at t_end are after it.
+            sample = self.next_sample <= t_end + 1e-12
+            seg_end = min(self.next_sample, t_end) if sample else t_end
+            if seg_end <= tc:  # a sample due now (right after an event at its instant)
+                self._sample()
+                continue
             fun, jac = self._fun(self.mode, u)
             sol = _radau(fun, jac, tc, seg_end, self.y, self.atol, events=self._events(self.mode))
             fired = [i for i, te in enumerate(sol.t_events) if len(te)]
@@ -513,9 +525,7 @@ class StickSlipReference:
             else:
                 self.y, tc = sol.y[:, -1], seg_end
                 if sample:
-                    self.x_meas_mm = 1e3 * self.y[0]
-                    self.k += 1
-                    self.next_sample = self.p["t_phase_s"] + self.k * self.p["T_sample_s"]
+                    self._sample()
         self.t = t_end
 
     def read(self) -> dict[str, float]:

@@ -316,6 +316,27 @@ def test_simulate_matches_the_reference_loop(wafer_bin, fmus, plants, tmp_path, 
 
 
 @pytest.mark.parametrize("kind", ("me2", "me3", "cs3", "cs2"))
+def test_sensor_samples_on_the_communication_points(wafer_bin, fmus, plants, tmp_path, kind):
+    """StickSlipStage with t_phase_s = 0: a sample (time event) at every communication
+    point, where the reading the controller gets is the one after the event: the
+    reference loop takes the sample at the end of the step too."""
+    interface_args(wafer_bin, kind)
+    key = ("StickSlipStage", "PID", "t_phase_s=0")
+    if key not in _LOOPS:
+        _LOOPS[key] = fp.reference_loop(fmus, "StickSlipStage", "PID", STOP, plant_params={"t_phase_s": 0.0})
+    ref = _LOOPS[key]
+    _, csv = simulate(wafer_bin, fmus, plants["StickSlipStage", kind], "StickSlipStage", kind, "PID", tmp_path,
+                      extra=("--plant-set", "t_phase_s=0"))
+    got = load_csv(csv)
+    dev = np.max(np.abs(got["measured"] - ref["measured"]))
+    print(f"StickSlipStage {kind}, samples on the communication points: measured {dev:.3e} m")
+    # At a sample instant the reading is the position there (no 0.25 ms delay).
+    assert np.max(np.abs(ref["measured"] - ref["position"])) <= 1e-17  # mm -> m rounding
+    assert dev <= LOOP_POSITION
+    assert abs(rms(got["error"]) - rms(ref["error"])) <= LOOP_RMS_RELATIVE * rms(ref["error"])
+
+
+@pytest.mark.parametrize("kind", ("me2", "me3", "cs3", "cs2"))
 def test_simulate_reports_the_plants_termination(wafer_bin, fmus, plants, tmp_path, kind):
     """StickSlipStage beyond its crash limit (2 mm, reached at about 0.4 s) ends the run with
     the plant's message; a master may stop with an error or end the trace early."""
