@@ -21,7 +21,8 @@ use wafer_fmu_tools::export::{
     config::Config, export, export_with, find_library, find_windows_library, trajectory_of, ExportOptions,
     Platform,
 };
-use wafer_fmu_tools::master::{simulate, LoopFmus, LoopSetup, PlantMap};
+use wafer_fmu_tools::master::solver::Tolerances;
+use wafer_fmu_tools::master::{simulate, LoopFmus, LoopSetup, PlantMap, PlantOptions};
 
 #[derive(Parser)]
 #[command(
@@ -37,10 +38,23 @@ struct Cli {
 /// A plant of the user's in place of WaferStagePlant.
 #[derive(Args, Clone, Default)]
 struct PlantArgs {
-    /// Your own plant: an FMI 2.0 Co-Simulation FMU with a binary for this platform, used
-    /// in place of WaferStagePlant.
+    /// Your own plant: an FMU of FMI 2.0 or 3.0, Co-Simulation or Model Exchange, with a
+    /// binary for this platform, used in place of WaferStagePlant.
     #[arg(long)]
     plant: Option<PathBuf>,
+    /// The interface of --plant to run: cs (Co-Simulation: the FMU steps itself) or me
+    /// (Model Exchange: the master integrates it with CVODE BDF and handles its events).
+    /// Default: cs when the archive has a Co-Simulation interface, else me; the one taken
+    /// is printed to stderr.
+    #[arg(long, value_name = "cs|me")]
+    plant_interface: Option<String>,
+    /// Model Exchange plants: the integrator's relative tolerance (0 < RTOL < 1).
+    #[arg(long, value_name = "RTOL", default_value_t = 1e-11)]
+    plant_rtol: f64,
+    /// Model Exchange plants: the integrator's absolute tolerance (> 0), times each state's
+    /// nominal value.
+    #[arg(long, value_name = "ATOL", default_value_t = 1e-13)]
+    plant_atol: f64,
     /// Binds a role of the loop to a variable of --plant: current (the plant's input
     /// receives current x FACTOR, e.g. current=F*33.2554 for a force input),
     /// position_measured (the controller receives the output x FACTOR [m], e.g.
@@ -61,10 +75,14 @@ impl PlantArgs {
             if let Some(first) = self.map.first().or(self.plant_set.first()) {
                 return Err(format!("{first}: --map and --plant-set need --plant FILE.fmu"));
             }
+            if let Some(i) = &self.plant_interface {
+                return Err(format!("--plant-interface {i}: needs --plant FILE.fmu"));
+            }
             return Ok((LoopFmus::open(dir)?, BTreeMap::new()));
         };
         let map = PlantMap::parse(&self.map)?;
-        let d = LoopFmus::check_plant(plant, &map)?;
+        let options = self.options()?;
+        let (d, _) = LoopFmus::check_plant_as(plant, &map, options.interface)?;
         let mut values = BTreeMap::new();
         for entry in &self.plant_set {
             let (name, value) =
@@ -100,7 +118,19 @@ impl PlantArgs {
             })?;
             values.insert(name.to_string(), start);
         }
-        Ok((LoopFmus::with_plant(dir, plant, map)?, values))
+        let loaded = LoopFmus::with_plant_options(dir, plant, map, options)?;
+        eprintln!(
+            "plant: {}, {}",
+            plant.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default(),
+            loaded.plant_summary().split_once(", ").map(|(_, k)| k.to_string()).unwrap_or_default()
+        );
+        Ok((loaded, values))
+    }
+
+    /// The interface asked for and the tolerances, checked.
+    fn options(&self) -> Result<PlantOptions, String> {
+        let interface = self.plant_interface.as_deref().map(PlantOptions::parse_interface).transpose()?;
+        Ok(PlantOptions { interface, tolerances: Tolerances::new(self.plant_rtol, self.plant_atol)? })
     }
 }
 
@@ -257,6 +287,12 @@ fn export_cmd(
     if let Some(first) = plant.plant_set.first() {
         return Err(format!(
             "--plant-set {first}: export does not set the plant's parameters; export your plant with them"
+        ));
+    }
+    if let Some(i) = &plant.plant_interface {
+        return Err(format!(
+            "--plant-interface {i}: export --ssp takes FMI 2.0 Co-Simulation plants only; \
+             simulate --plant runs the other kinds"
         ));
     }
     let ssp_plant = match &plant.plant {

@@ -3,8 +3,7 @@
 //! descriptions, and gives the FMI 2.0 traces bit for bit for every algorithm (through the
 //! library and through `wafer-fmu simulate`, whose CSV is byte-identical); a folder mixing
 //! both versions does too; a refused FMI 3.0 call is reported with the function, its
-//! status and the FMU's message; an FMI 3.0 `--plant` is refused with a message that says
-//! so.
+//! status and the FMU's message. (FMI 3.0 plants given with `--plant`: `plant_kinds.rs`.)
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -13,7 +12,7 @@ use wafer_fmu_tools::export::config::Config;
 use wafer_fmu_tools::export::{export_with, find_library, ExportOptions, Platform};
 use wafer_fmu_tools::import::any::AnyFmu;
 use wafer_fmu_tools::import::description::Description;
-use wafer_fmu_tools::master::{simulate, LoopFmus, LoopSetup, PlantMap, Trace};
+use wafer_fmu_tools::master::{simulate, LoopFmus, LoopSetup, Trace};
 
 /// The repository root: the command runs where a user runs it.
 const REPO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../..");
@@ -249,19 +248,4 @@ fn an_archive_of_another_fmi_version_is_refused_with_the_versions_expected() {
     for part in ["WaferStageController is an FMI \"1.0\" FMU", "expected FMI 2.0 or 3.0 Co-Simulation"] {
         assert!(e.contains(part), "{part:?} not in {e}");
     }
-}
-
-#[test]
-fn an_fmi3_plant_is_refused_with_a_message_that_says_so() {
-    let (d2, d3) = (export(FmiVersion::V2), export(FmiVersion::V3));
-    let plant = d3.path().join(LOOP[2]);
-    let e = LoopFmus::with_plant(d2.path(), &plant, PlantMap::ours()).err().unwrap();
-    for part in [
-        "is an FMI 3.0 FMU; expected FMI 2.0",
-        "a --plant must be FMI 2.0 Co-Simulation",
-        "simulate --fmus DIR",
-    ] {
-        assert!(e.contains(part), "{part:?} not in {e}");
-    }
-    assert!(LoopFmus::check_plant(&d2.path().join(LOOP[2]), &PlantMap::ours()).is_ok());
 }

@@ -464,7 +464,7 @@ pub fn export_with(
                 PlantMap::ours()
             }
             Some((path, map)) => {
-                let d = LoopFmus::check_plant(path, map)?;
+                let d = ssp_plant(path, map)?;
                 let bytes =
                     std::fs::read(path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
                 let file = path
@@ -505,4 +505,23 @@ pub fn export_with(
         write_atomically(path, bytes)?;
     }
     Ok((archives.into_iter().map(|(p, _)| p).collect(), warnings))
+}
+
+/// Checks a `--plant` for the SSP package: an SSP 1.0 master runs FMI 2.0 Co-Simulation
+/// FMUs only (Model Exchange needs an integrator in the master, FMI 3.0 is not SSP 1.0's).
+fn ssp_plant(path: &Path, map: &PlantMap) -> Result<Description, String> {
+    let (d, _) = Description::read_archive(path)?;
+    if d.fmi_version != "2.0" || d.co_simulation.is_none() {
+        let version = if d.is_fmi3() { "3.0".to_string() } else { d.fmi_version.clone() };
+        return Err(format!(
+            "--plant {}: {} is FMI {version} {}; export --ssp takes an FMI 2.0 Co-Simulation plant \
+             (what an SSP 1.0 master runs); simulate --plant and tune --plant run FMI 2.0 and 3.0 \
+             Co-Simulation and Model Exchange plants",
+            path.display(),
+            d.model_name,
+            d.interfaces()
+        ));
+    }
+    LoopFmus::check_plant_as(path, map, Some(crate::import::description::Interface::CoSimulation))
+        .map(|(d, _)| d)
 }

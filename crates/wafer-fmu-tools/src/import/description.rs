@@ -12,6 +12,25 @@ use quick_xml::events::Event;
 use std::io::Read;
 use std::path::Path;
 
+/// The two interfaces of FMI 2.0 and 3.0 a host drives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Interface {
+    /// The FMU integrates itself (doStep).
+    CoSimulation,
+    /// The importer integrates the FMU's derivatives and handles its events.
+    ModelExchange,
+}
+
+impl Interface {
+    /// The interface's name as the standard writes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Interface::CoSimulation => "Co-Simulation",
+            Interface::ModelExchange => "Model Exchange",
+        }
+    }
+}
+
 /// One variable of a foreign or own FMU.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Variable {
@@ -42,6 +61,16 @@ pub struct Description {
     pub co_simulation: Option<String>,
     /// `modelIdentifier` of the `ModelExchange` element.
     pub model_exchange: Option<String>,
+    /// Model Exchange: whether the FMU needs completedIntegratorStep after every accepted
+    /// integrator step (FMI 2.0: `completedIntegratorStepNotNeeded="false"`, the default;
+    /// FMI 3.0: `needsCompletedIntegratorStep="true"`, default false).
+    pub needs_completed_integrator_step: bool,
+    /// Number of event indicators (FMI 2.0: `numberOfEventIndicators`; FMI 3.0: the
+    /// `<EventIndicator>` elements of `<ModelStructure>`).
+    pub number_of_event_indicators: usize,
+    /// Number of continuous states (the `<Derivatives>` unknowns of FMI 2.0, the
+    /// `<ContinuousStateDerivative>` elements of FMI 3.0).
+    pub number_of_continuous_states: usize,
     pub variables: Vec<Variable>,
     /// `DefaultExperiment stepSize`.
     pub default_step: Option<f64>,
@@ -57,6 +86,8 @@ impl Description {
         let mut current: Option<Variable> = None;
         let mut root_seen = false;
         let mut in_variables = false;
+        let mut in_derivatives = false;
+        let mut indicators_declared = false;
         loop {
             let event =
                 reader.read_event().map_err(|e| format!("modelDescription.xml is not valid XML: {e}"))?;
@@ -77,6 +108,10 @@ impl Description {
                                 attr(b"guid").or_else(|| attr(b"instantiationToken")).unwrap_or_default();
                             d.description = attr(b"description");
                             d.generation_tool = attr(b"generationTool");
+                            if let Some(n) = attr(b"numberOfEventIndicators").and_then(|n| n.parse().ok()) {
+                                d.number_of_event_indicators = n;
+                                indicators_declared = true;
+                            }
                         }
                         b"ModelVariables" => in_variables = matches!(event, Event::Start(_)),
                         t if in_variables && d.is_fmi3() && current.is_none() => {
@@ -114,7 +149,18 @@ impl Description {
                             }
                         }
                         b"CoSimulation" => d.co_simulation = attr(b"modelIdentifier"),
-                        b"ModelExchange" => d.model_exchange = attr(b"modelIdentifier"),
+                        b"ModelExchange" => {
+                            d.model_exchange = attr(b"modelIdentifier");
+                            d.needs_completed_integrator_step = if d.is_fmi3() {
+                                attr(b"needsCompletedIntegratorStep").as_deref() == Some("true")
+                            } else {
+                                attr(b"completedIntegratorStepNotNeeded").as_deref() != Some("true")
+                            };
+                        }
+                        b"Derivatives" => in_derivatives = matches!(event, Event::Start(_)),
+                        b"Unknown" if in_derivatives => d.number_of_continuous_states += 1,
+                        b"ContinuousStateDerivative" => d.number_of_continuous_states += 1,
+                        b"EventIndicator" if !indicators_declared => d.number_of_event_indicators += 1,
                         b"DefaultExperiment" => {
                             d.default_step = attr(b"stepSize").and_then(|s| s.parse().ok())
                         }
@@ -160,6 +206,7 @@ impl Description {
                     }
                 }
                 Event::End(ref e) if e.name().as_ref() == b"ModelVariables" => in_variables = false,
+                Event::End(ref e) if e.name().as_ref() == b"Derivatives" => in_derivatives = false,
                 Event::End(ref e) if d.is_fmi3() && in_variables => {
                     if let Some(v) = current.take_if(|v| v.type_name.as_bytes() == e.name().as_ref()) {
                         d.variables.push(v);
@@ -226,7 +273,31 @@ impl Description {
         platform: &str,
         extension: &str,
     ) -> Result<String, String> {
-        self.check_interface("2.0", entries, platform, extension)
+        self.check_interface("2.0", Interface::CoSimulation, entries, platform, extension)
+    }
+
+    /// Checks that a host on this platform can run the archive as Model Exchange of its
+    /// FMI version (2.0 or 3.0; `platform` is that version's platform folder); returns the
+    /// `<ModelExchange>` model identifier.
+    pub fn check_model_exchange(
+        &self,
+        entries: &[String],
+        platform: &str,
+        extension: &str,
+    ) -> Result<String, String> {
+        let version = if self.is_fmi3() { "3.0" } else { "2.0" };
+        self.check_interface(version, Interface::ModelExchange, entries, platform, extension)
+    }
+
+    /// The interfaces the description declares, in words (for messages): "Co-Simulation
+    /// and Model Exchange", "Co-Simulation", "Model Exchange" or "no interface".
+    pub fn interfaces(&self) -> &'static str {
+        match (self.co_simulation.is_some(), self.model_exchange.is_some()) {
+            (true, true) => "Co-Simulation and Model Exchange",
+            (true, false) => "Co-Simulation",
+            (false, true) => "Model Exchange",
+            (false, false) => "no interface",
+        }
     }
 
     /// Checks that a host on this platform can run the archive as FMI 3.0 Co-Simulation
@@ -238,12 +309,13 @@ impl Description {
         platform: &str,
         extension: &str,
     ) -> Result<String, String> {
-        self.check_interface("3.0", entries, platform, extension)
+        self.check_interface("3.0", Interface::CoSimulation, entries, platform, extension)
     }
 
     fn check_interface(
         &self,
         version: &str,
+        interface: Interface,
         entries: &[String],
         platform: &str,
         extension: &str,
@@ -254,6 +326,17 @@ impl Description {
                 "{} is an FMI {} FMU; expected FMI {version} (fmiVersion=\"{version}\")",
                 self.model_name, self.fmi_version
             ));
+        }
+        if interface == Interface::ModelExchange {
+            let Some(id) = self.model_exchange.clone() else {
+                return Err(format!(
+                    "{} has no Model Exchange interface; expected FMI {version} Model Exchange (a \
+                     <ModelExchange> element); it declares {}",
+                    self.model_name,
+                    self.interfaces()
+                ));
+            };
+            return self.check_binary(&id, entries, platform, extension);
         }
         let Some(id) = self.co_simulation.clone() else {
             return Err(match &self.model_exchange {
@@ -269,6 +352,16 @@ impl Description {
                 None => format!("{} declares neither CoSimulation nor ModelExchange", self.model_name),
             });
         };
+        self.check_binary(&id, entries, platform, extension)
+    }
+
+    fn check_binary(
+        &self,
+        id: &str,
+        entries: &[String],
+        platform: &str,
+        extension: &str,
+    ) -> Result<String, String> {
         let binary = format!("binaries/{platform}/{id}.{extension}");
         if !entries.iter().any(|e| *e == binary) {
             let mut platforms: Vec<&str> = entries
@@ -285,7 +378,7 @@ impl Description {
                 if platforms.is_empty() { "none".to_string() } else { platforms.join(", ") }
             ));
         }
-        Ok(id)
+        Ok(id.to_string())
     }
 
     /// The `BaseUnit` attributes of unit `name`, when the description defines it.

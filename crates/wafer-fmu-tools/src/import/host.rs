@@ -11,7 +11,7 @@
 
 #![allow(unsafe_code)] // loads and calls a foreign binary: every unsafe block states its SAFETY argument
 
-use super::description::Description;
+use super::description::{Description, Interface};
 use crate::description::Kind;
 use std::cell::RefCell;
 use std::collections::HashMap;
@@ -43,6 +43,27 @@ type SetState = unsafe extern "C" fn(fmi2Component, fmi2FMUstate) -> c_int;
 type StateSize = unsafe extern "C" fn(fmi2Component, fmi2FMUstate, *mut usize) -> c_int;
 type Serialize = unsafe extern "C" fn(fmi2Component, fmi2FMUstate, *mut c_char, usize) -> c_int;
 type Deserialize = unsafe extern "C" fn(fmi2Component, *const c_char, usize, *mut fmi2FMUstate) -> c_int;
+type NewDiscreteStates = unsafe extern "C" fn(fmi2Component, *mut fmi2EventInfo) -> c_int;
+type CompletedStep =
+    unsafe extern "C" fn(fmi2Component, fmi2Boolean, *mut fmi2Boolean, *mut fmi2Boolean) -> c_int;
+type SetTime = unsafe extern "C" fn(fmi2Component, f64) -> c_int;
+type GetVec = unsafe extern "C" fn(fmi2Component, *mut f64, usize) -> c_int;
+type SetVec = unsafe extern "C" fn(fmi2Component, *const f64, usize) -> c_int;
+
+/// The Model Exchange functions (FMI 2.0, section 3.2), looked up for an archive opened as
+/// Model Exchange.
+struct MeFunctions {
+    enter_event_mode: NoArg,
+    new_discrete_states: NewDiscreteStates,
+    enter_continuous_time_mode: NoArg,
+    completed_integrator_step: CompletedStep,
+    set_time: SetTime,
+    set_continuous_states: SetVec,
+    get_derivatives: GetVec,
+    get_event_indicators: GetVec,
+    get_continuous_states: GetVec,
+    get_nominals: GetVec,
+}
 
 struct Functions {
     instantiate: Instantiate,
@@ -58,7 +79,10 @@ struct Functions {
     set_integer: SetI,
     get_boolean: GetI,
     set_boolean: SetI,
-    do_step: DoStep,
+    /// Co-Simulation only (an archive opened as Model Exchange need not export it).
+    do_step: Option<DoStep>,
+    /// Model Exchange only.
+    me: Option<MeFunctions>,
     get_state: GetState,
     set_state: SetState,
     free_state: GetState,
@@ -81,6 +105,7 @@ impl std::error::Error for HostError {}
 
 /// An unpacked FMU with its binary loaded.
 pub struct Fmu {
+    interface: Interface,
     resources: CString,
     guid: CString,
     model_identifier: String,
@@ -143,10 +168,29 @@ impl Fmu {
     /// Checks that `archive` is an FMI 2.0 Co-Simulation FMU with a binary for this
     /// platform, unpacks it and loads `binaries/<platform_folder()>/<modelIdentifier>.<so|dll>`.
     pub fn open(archive: &Path) -> Result<Self, String> {
+        Self::open_as(archive, Interface::CoSimulation)
+    }
+
+    /// [`Fmu::open`] for the interface given: Co-Simulation, or Model Exchange (the
+    /// `<ModelExchange>` model identifier's binary, with the Model Exchange functions).
+    pub fn open_as(archive: &Path, interface: Interface) -> Result<Self, String> {
         let (description, entries) = Description::read_archive(archive)?;
-        let id = description
-            .check_co_simulation(&entries, platform_folder(), library_extension())
-            .map_err(|e| format!("{}: {e}", archive.display()))?;
+        let id = match interface {
+            Interface::CoSimulation => {
+                description.check_co_simulation(&entries, platform_folder(), library_extension())
+            }
+            Interface::ModelExchange => {
+                if description.fmi_version != "2.0" {
+                    Err(format!(
+                        "{} is an FMI {} FMU; expected FMI 2.0 (fmiVersion=\"2.0\")",
+                        description.model_name, description.fmi_version
+                    ))
+                } else {
+                    description.check_model_exchange(&entries, platform_folder(), library_extension())
+                }
+            }
+        }
+        .map_err(|e| format!("{}: {e}", archive.display()))?;
         let (dir, library) = unpack_and_load(archive, platform_folder(), &id)?;
         let variables = description
             .variables
@@ -170,7 +214,25 @@ impl Fmu {
                 set_integer: sym(&library, "fmi2SetInteger")?,
                 get_boolean: sym(&library, "fmi2GetBoolean")?,
                 set_boolean: sym(&library, "fmi2SetBoolean")?,
-                do_step: sym(&library, "fmi2DoStep")?,
+                do_step: match interface {
+                    Interface::CoSimulation => Some(sym(&library, "fmi2DoStep")?),
+                    Interface::ModelExchange => None,
+                },
+                me: match interface {
+                    Interface::CoSimulation => None,
+                    Interface::ModelExchange => Some(MeFunctions {
+                        enter_event_mode: sym(&library, "fmi2EnterEventMode")?,
+                        new_discrete_states: sym(&library, "fmi2NewDiscreteStates")?,
+                        enter_continuous_time_mode: sym(&library, "fmi2EnterContinuousTimeMode")?,
+                        completed_integrator_step: sym(&library, "fmi2CompletedIntegratorStep")?,
+                        set_time: sym(&library, "fmi2SetTime")?,
+                        set_continuous_states: sym(&library, "fmi2SetContinuousStates")?,
+                        get_derivatives: sym(&library, "fmi2GetDerivatives")?,
+                        get_event_indicators: sym(&library, "fmi2GetEventIndicators")?,
+                        get_continuous_states: sym(&library, "fmi2GetContinuousStates")?,
+                        get_nominals: sym(&library, "fmi2GetNominalsOfContinuousStates")?,
+                    }),
+                },
                 get_state: sym(&library, "fmi2GetFMUstate")?,
                 set_state: sym(&library, "fmi2SetFMUstate")?,
                 free_state: sym(&library, "fmi2FreeFMUstate")?,
@@ -181,6 +243,7 @@ impl Fmu {
         };
         let uri = resource_uri(&dir.path().join("resources"));
         Ok(Fmu {
+            interface,
             resources: CString::new(uri).map_err(|e| e.to_string())?,
             guid: CString::new(guid).map_err(|e| e.to_string())?,
             model_identifier: id,
@@ -218,7 +281,13 @@ impl Fmu {
         }
     }
 
-    /// Instantiates a co-simulation slave.
+    /// The interface the archive was opened for.
+    pub fn interface(&self) -> Interface {
+        self.interface
+    }
+
+    /// Instantiates the interface the archive was opened for: a co-simulation slave, or a
+    /// Model Exchange instance (fmi2ModelExchange).
     pub fn instantiate(&self, instance_name: &str, logging_on: bool) -> Result<Slave<'_>, HostError> {
         let messages = Box::new(RefCell::new(Vec::new()));
         let callbacks = Box::new(fmi2CallbackFunctions {
@@ -236,7 +305,10 @@ impl Fmu {
         let c = unsafe {
             (self.functions.instantiate)(
                 name.as_ptr(),
-                FMI2_CO_SIMULATION,
+                match self.interface {
+                    Interface::CoSimulation => FMI2_CO_SIMULATION,
+                    Interface::ModelExchange => FMI2_MODEL_EXCHANGE,
+                },
                 self.guid.as_ptr(),
                 self.resources.as_ptr(),
                 &*callbacks,
@@ -469,9 +541,112 @@ impl Slave<'_> {
     }
 
     pub fn do_step(&mut self, t: f64, h: f64) -> Result<(), HostError> {
-        // SAFETY: a live instance.
-        let s = unsafe { (self.fmu.functions.do_step)(self.c, t, h, FMI2_TRUE) };
+        let do_step = self.fmu.functions.do_step.ok_or_else(|| {
+            HostError(format!(
+                "{}: opened as Model Exchange; fmi2DoStep is not available",
+                self.fmu.model_identifier
+            ))
+        })?;
+        // SAFETY: a live instance; the function has fmi2DoStep's signature.
+        let s = unsafe { do_step(self.c, t, h, FMI2_TRUE) };
         self.check("fmi2DoStep", s).map(|_| ())
+    }
+
+    fn me(&self) -> Result<&MeFunctions, HostError> {
+        self.fmu.functions.me.as_ref().ok_or_else(|| {
+            HostError(format!(
+                "{}: opened as Co-Simulation; the Model Exchange functions are not available",
+                self.fmu.model_identifier
+            ))
+        })
+    }
+
+    /// fmi2EnterEventMode.
+    pub fn enter_event_mode(&mut self) -> Result<(), HostError> {
+        let f = self.me()?.enter_event_mode;
+        // SAFETY: a live Model Exchange instance.
+        let s = unsafe { f(self.c) };
+        self.check("fmi2EnterEventMode", s).map(|_| ())
+    }
+
+    /// fmi2NewDiscreteStates: one step of the event iteration.
+    pub fn new_discrete_states(&mut self) -> Result<fmi2EventInfo, HostError> {
+        let f = self.me()?.new_discrete_states;
+        let mut info = fmi2EventInfo {
+            newDiscreteStatesNeeded: FMI2_FALSE,
+            terminateSimulation: FMI2_FALSE,
+            nominalsOfContinuousStatesChanged: FMI2_FALSE,
+            valuesOfContinuousStatesChanged: FMI2_FALSE,
+            nextEventTimeDefined: FMI2_FALSE,
+            nextEventTime: 0.0,
+        };
+        // SAFETY: a live Model Exchange instance; `info` is a valid out-pointer.
+        let s = unsafe { f(self.c, &mut info) };
+        self.check("fmi2NewDiscreteStates", s).map(|_| info)
+    }
+
+    /// fmi2EnterContinuousTimeMode.
+    pub fn enter_continuous_time_mode(&mut self) -> Result<(), HostError> {
+        let f = self.me()?.enter_continuous_time_mode;
+        // SAFETY: a live Model Exchange instance.
+        let s = unsafe { f(self.c) };
+        self.check("fmi2EnterContinuousTimeMode", s).map(|_| ())
+    }
+
+    /// fmi2CompletedIntegratorStep (no fmi2SetFMUstate before this point): returns
+    /// (enterEventMode, terminateSimulation).
+    pub fn completed_integrator_step(&mut self) -> Result<(bool, bool), HostError> {
+        let f = self.me()?.completed_integrator_step;
+        let (mut event, mut stop) = (FMI2_FALSE, FMI2_FALSE);
+        // SAFETY: a live Model Exchange instance; both out-pointers are valid.
+        let s = unsafe { f(self.c, FMI2_TRUE, &mut event, &mut stop) };
+        self.check("fmi2CompletedIntegratorStep", s).map(|_| (event != FMI2_FALSE, stop != FMI2_FALSE))
+    }
+
+    /// fmi2SetTime.
+    pub fn set_time(&mut self, t: f64) -> Result<(), HostError> {
+        let f = self.me()?.set_time;
+        // SAFETY: a live Model Exchange instance.
+        let s = unsafe { f(self.c, t) };
+        self.check("fmi2SetTime", s).map(|_| ())
+    }
+
+    /// fmi2SetContinuousStates.
+    pub fn set_continuous_states(&mut self, x: &[f64]) -> Result<(), HostError> {
+        let f = self.me()?.set_continuous_states;
+        // SAFETY: a live Model Exchange instance; `x` holds x.len() values.
+        let s = unsafe { f(self.c, x.as_ptr(), x.len()) };
+        self.check("fmi2SetContinuousStates", s).map(|_| ())
+    }
+
+    fn get_vec(&mut self, call: &str, f: GetVec, out: &mut [f64]) -> Result<(), HostError> {
+        // SAFETY: a live Model Exchange instance; `out` holds out.len() values.
+        let s = unsafe { f(self.c, out.as_mut_ptr(), out.len()) };
+        self.check(call, s).map(|_| ())
+    }
+
+    /// fmi2GetDerivatives.
+    pub fn get_derivatives(&mut self, dx: &mut [f64]) -> Result<(), HostError> {
+        let f = self.me()?.get_derivatives;
+        self.get_vec("fmi2GetDerivatives", f, dx)
+    }
+
+    /// fmi2GetEventIndicators.
+    pub fn get_event_indicators(&mut self, z: &mut [f64]) -> Result<(), HostError> {
+        let f = self.me()?.get_event_indicators;
+        self.get_vec("fmi2GetEventIndicators", f, z)
+    }
+
+    /// fmi2GetContinuousStates.
+    pub fn get_continuous_states(&mut self, x: &mut [f64]) -> Result<(), HostError> {
+        let f = self.me()?.get_continuous_states;
+        self.get_vec("fmi2GetContinuousStates", f, x)
+    }
+
+    /// fmi2GetNominalsOfContinuousStates.
+    pub fn get_nominals_of_continuous_states(&mut self, x: &mut [f64]) -> Result<(), HostError> {
+        let f = self.me()?.get_nominals;
+        self.get_vec("fmi2GetNominalsOfContinuousStates", f, x)
     }
 
     pub fn get_state(&mut self) -> Result<SavedState, HostError> {

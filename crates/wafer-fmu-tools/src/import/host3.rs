@@ -18,7 +18,7 @@
 
 #![allow(unsafe_code)] // loads and calls a foreign binary: every unsafe block states its SAFETY argument
 
-use super::description::Description;
+use super::description::{Description, Interface};
 use super::host::{library_extension, sym, unpack_and_load, HostError};
 use crate::description::{Kind, Start};
 use std::cell::RefCell;
@@ -60,8 +60,64 @@ type DoStep = unsafe extern "C" fn(
     *mut f64,
 ) -> c_int;
 
+type InstantiateMe = unsafe extern "C" fn(
+    fmi3String,
+    fmi3String,
+    fmi3String,
+    fmi3Boolean,
+    fmi3Boolean,
+    fmi3InstanceEnvironment,
+    fmi3LogMessageCallback,
+) -> fmi3Instance;
+type UpdateDiscreteStates = unsafe extern "C" fn(
+    fmi3Instance,
+    *mut fmi3Boolean,
+    *mut fmi3Boolean,
+    *mut fmi3Boolean,
+    *mut fmi3Boolean,
+    *mut fmi3Boolean,
+    *mut f64,
+) -> c_int;
+type CompletedStep =
+    unsafe extern "C" fn(fmi3Instance, fmi3Boolean, *mut fmi3Boolean, *mut fmi3Boolean) -> c_int;
+type SetTime = unsafe extern "C" fn(fmi3Instance, f64) -> c_int;
+type GetVec = unsafe extern "C" fn(fmi3Instance, *mut f64, usize) -> c_int;
+type SetVec = unsafe extern "C" fn(fmi3Instance, *const f64, usize) -> c_int;
+type GetCount = unsafe extern "C" fn(fmi3Instance, *mut usize) -> c_int;
+
+/// The Model Exchange functions (FMI 3.0, section 3), looked up for an archive opened as
+/// Model Exchange.
+struct MeFunctions {
+    instantiate: InstantiateMe,
+    enter_event_mode: NoArg,
+    update_discrete_states: UpdateDiscreteStates,
+    enter_continuous_time_mode: NoArg,
+    completed_integrator_step: CompletedStep,
+    set_time: SetTime,
+    set_continuous_states: SetVec,
+    get_derivatives: GetVec,
+    get_event_indicators: GetVec,
+    get_continuous_states: GetVec,
+    get_nominals: GetVec,
+    number_of_continuous_states: GetCount,
+    number_of_event_indicators: GetCount,
+}
+
+/// What fmi3UpdateDiscreteStates returned.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DiscreteStates {
+    pub discrete_states_need_update: bool,
+    pub terminate_simulation: bool,
+    pub nominals_changed: bool,
+    pub values_changed: bool,
+    /// nextEventTime when nextEventTimeDefined.
+    pub next_event_time: Option<f64>,
+}
+
 struct Functions {
-    instantiate: Instantiate,
+    /// Co-Simulation only.
+    instantiate: Option<Instantiate>,
+    me: Option<MeFunctions>,
     free: Free,
     enter_init: EnterInit,
     exit_init: NoArg,
@@ -69,13 +125,16 @@ struct Functions {
     reset: NoArg,
     get_float64: Get<f64>,
     set_float64: Set<f64>,
+    get_float32: Get<f32>,
+    set_float32: Set<f32>,
     get_int32: Get<i32>,
     set_int32: Set<i32>,
     get_int64: Get<i64>,
     set_int64: Set<i64>,
     get_boolean: Get<fmi3Boolean>,
     set_boolean: Set<fmi3Boolean>,
-    do_step: DoStep,
+    /// Co-Simulation only.
+    do_step: Option<DoStep>,
 }
 
 /// How a variable is read and written.
@@ -89,6 +148,7 @@ struct Access {
 
 /// An unpacked FMI 3.0 Co-Simulation FMU with its binary loaded.
 pub struct Fmu {
+    interface: Interface,
     resources: CString,
     token: CString,
     model_identifier: String,
@@ -115,10 +175,26 @@ impl Fmu {
     /// Checks that `archive` is an FMI 3.0 Co-Simulation FMU with a binary for this
     /// platform, unpacks it and loads `binaries/<platform_folder()>/<modelIdentifier>.<so|dll>`.
     pub fn open(archive: &Path) -> Result<Self, String> {
+        Self::open_as(archive, Interface::CoSimulation)
+    }
+
+    /// [`Fmu::open`] for the interface given: Co-Simulation, or Model Exchange (the
+    /// `<ModelExchange>` model identifier's binary, with the Model Exchange functions).
+    pub fn open_as(archive: &Path, interface: Interface) -> Result<Self, String> {
         let (description, entries) = Description::read_archive(archive)?;
-        let id = description
-            .check_co_simulation3(&entries, platform_folder(), library_extension())
-            .map_err(|e| format!("{}: {e}", archive.display()))?;
+        let id = match interface {
+            Interface::CoSimulation => {
+                description.check_co_simulation3(&entries, platform_folder(), library_extension())
+            }
+            Interface::ModelExchange if !description.is_fmi3() => Err(format!(
+                "{} is an FMI {} FMU; expected FMI 3.0 (fmiVersion=\"3.0\")",
+                description.model_name, description.fmi_version
+            )),
+            Interface::ModelExchange => {
+                description.check_model_exchange(&entries, platform_folder(), library_extension())
+            }
+        }
+        .map_err(|e| format!("{}: {e}", archive.display()))?;
         let (dir, library) = unpack_and_load(archive, platform_folder(), &id)?;
         let variables = description
             .variables
@@ -132,7 +208,28 @@ impl Fmu {
         // SAFETY: each symbol is looked up with the signature of fmi3FunctionTypes.h.
         let functions = unsafe {
             Functions {
-                instantiate: sym(&library, "fmi3InstantiateCoSimulation")?,
+                instantiate: match interface {
+                    Interface::CoSimulation => Some(sym(&library, "fmi3InstantiateCoSimulation")?),
+                    Interface::ModelExchange => None,
+                },
+                me: match interface {
+                    Interface::CoSimulation => None,
+                    Interface::ModelExchange => Some(MeFunctions {
+                        instantiate: sym(&library, "fmi3InstantiateModelExchange")?,
+                        enter_event_mode: sym(&library, "fmi3EnterEventMode")?,
+                        update_discrete_states: sym(&library, "fmi3UpdateDiscreteStates")?,
+                        enter_continuous_time_mode: sym(&library, "fmi3EnterContinuousTimeMode")?,
+                        completed_integrator_step: sym(&library, "fmi3CompletedIntegratorStep")?,
+                        set_time: sym(&library, "fmi3SetTime")?,
+                        set_continuous_states: sym(&library, "fmi3SetContinuousStates")?,
+                        get_derivatives: sym(&library, "fmi3GetContinuousStateDerivatives")?,
+                        get_event_indicators: sym(&library, "fmi3GetEventIndicators")?,
+                        get_continuous_states: sym(&library, "fmi3GetContinuousStates")?,
+                        get_nominals: sym(&library, "fmi3GetNominalsOfContinuousStates")?,
+                        number_of_continuous_states: sym(&library, "fmi3GetNumberOfContinuousStates")?,
+                        number_of_event_indicators: sym(&library, "fmi3GetNumberOfEventIndicators")?,
+                    }),
+                },
                 free: sym(&library, "fmi3FreeInstance")?,
                 enter_init: sym(&library, "fmi3EnterInitializationMode")?,
                 exit_init: sym(&library, "fmi3ExitInitializationMode")?,
@@ -140,13 +237,18 @@ impl Fmu {
                 reset: sym(&library, "fmi3Reset")?,
                 get_float64: sym(&library, "fmi3GetFloat64")?,
                 set_float64: sym(&library, "fmi3SetFloat64")?,
+                get_float32: sym(&library, "fmi3GetFloat32")?,
+                set_float32: sym(&library, "fmi3SetFloat32")?,
                 get_int32: sym(&library, "fmi3GetInt32")?,
                 set_int32: sym(&library, "fmi3SetInt32")?,
                 get_int64: sym(&library, "fmi3GetInt64")?,
                 set_int64: sym(&library, "fmi3SetInt64")?,
                 get_boolean: sym(&library, "fmi3GetBoolean")?,
                 set_boolean: sym(&library, "fmi3SetBoolean")?,
-                do_step: sym(&library, "fmi3DoStep")?,
+                do_step: match interface {
+                    Interface::CoSimulation => Some(sym(&library, "fmi3DoStep")?),
+                    Interface::ModelExchange => None,
+                },
             }
         };
         // FMI 3.0 passes the absolute path of the resources folder, with a trailing
@@ -156,6 +258,7 @@ impl Fmu {
         })?;
         resources.push(std::path::MAIN_SEPARATOR);
         Ok(Fmu {
+            interface,
             resources: CString::new(resources).map_err(|e| e.to_string())?,
             token: CString::new(token).map_err(|e| e.to_string())?,
             model_identifier: id,
@@ -199,15 +302,48 @@ impl Fmu {
         }
     }
 
-    /// Instantiates a co-simulation instance (fmi3InstantiateCoSimulation, without event
-    /// mode, early return or intermediate variables).
+    /// The interface the archive was opened for.
+    pub fn interface(&self) -> Interface {
+        self.interface
+    }
+
+    /// Instantiates the interface the archive was opened for: a co-simulation instance
+    /// (fmi3InstantiateCoSimulation, without event mode, early return or intermediate
+    /// variables), or a Model Exchange one (fmi3InstantiateModelExchange).
     pub fn instantiate(&self, instance_name: &str, logging_on: bool) -> Result<Slave<'_>, HostError> {
         let messages = Box::new(RefCell::new(Vec::new()));
         let name = CString::new(instance_name).map_err(|e| HostError(e.to_string()))?;
+        let env = &*messages as *const RefCell<Vec<String>> as *mut _;
+        if let Some(me) = &self.functions.me {
+            // SAFETY: every pointer is valid for the call; `messages`, the instance
+            // environment, outlives the instance (it is freed after fmi3FreeInstance).
+            let c = unsafe {
+                (me.instantiate)(
+                    name.as_ptr(),
+                    self.token.as_ptr(),
+                    self.resources.as_ptr(),
+                    FMI3_FALSE,
+                    fmi3Boolean::from(logging_on),
+                    env,
+                    Some(collect_log),
+                )
+            };
+            if c.is_null() {
+                return Err(HostError(format!(
+                    "fmi3InstantiateModelExchange of {} returned NULL: {}",
+                    self.model_identifier,
+                    messages.borrow().join("; ")
+                )));
+            }
+            return Ok(Slave { fmu: self, c, messages });
+        }
+        let instantiate = self.functions.instantiate.ok_or_else(|| {
+            HostError(format!("{}: fmi3InstantiateCoSimulation is not available", self.model_identifier))
+        })?;
         // SAFETY: every pointer is valid for the call; `messages`, the instance
         // environment, outlives the instance (it is freed after fmi3FreeInstance).
         let c = unsafe {
-            (self.functions.instantiate)(
+            instantiate(
                 name.as_ptr(),
                 self.token.as_ptr(),
                 self.resources.as_ptr(),
@@ -217,7 +353,7 @@ impl Fmu {
                 FMI3_FALSE,
                 ptr::null(),
                 0,
-                &*messages as *const RefCell<Vec<String>> as *mut _,
+                env,
                 Some(collect_log),
                 None,
             )
@@ -336,6 +472,24 @@ impl Slave<'_> {
         self.check("fmi3GetFloat64", s)
     }
 
+    pub fn set_float32(&mut self, vr: &[u32], values: &[f32]) -> Result<(), HostError> {
+        assert_eq!(vr.len(), values.len());
+        // SAFETY: both slices hold vr.len() elements.
+        let s = unsafe {
+            (self.fmu.functions.set_float32)(self.c, vr.as_ptr(), vr.len(), values.as_ptr(), values.len())
+        };
+        self.check("fmi3SetFloat32", s)
+    }
+
+    pub fn get_float32(&mut self, vr: &[u32], out: &mut [f32]) -> Result<(), HostError> {
+        assert_eq!(vr.len(), out.len());
+        // SAFETY: both slices hold vr.len() elements.
+        let s = unsafe {
+            (self.fmu.functions.get_float32)(self.c, vr.as_ptr(), vr.len(), out.as_mut_ptr(), out.len())
+        };
+        self.check("fmi3GetFloat32", s)
+    }
+
     pub fn set_int32(&mut self, vr: &[u32], values: &[i32]) -> Result<(), HostError> {
         assert_eq!(vr.len(), values.len());
         // SAFETY: both slices hold vr.len() elements.
@@ -421,19 +575,15 @@ impl Slave<'_> {
     /// (which it may not, as this host does not allow it), is an error.
     pub fn do_step(&mut self, t: f64, h: f64) -> Result<(), HostError> {
         let (mut event, mut terminate, mut early, mut last) = (FMI3_FALSE, FMI3_FALSE, FMI3_FALSE, t);
+        let do_step = self.fmu.functions.do_step.ok_or_else(|| {
+            HostError(format!(
+                "{}: opened as Model Exchange; fmi3DoStep is not available",
+                self.fmu.model_identifier
+            ))
+        })?;
         // SAFETY: a live instance; the four out-pointers are valid for the call.
-        let s = unsafe {
-            (self.fmu.functions.do_step)(
-                self.c,
-                t,
-                h,
-                FMI3_TRUE,
-                &mut event,
-                &mut terminate,
-                &mut early,
-                &mut last,
-            )
-        };
+        let s =
+            unsafe { do_step(self.c, t, h, FMI3_TRUE, &mut event, &mut terminate, &mut early, &mut last) };
         self.check("fmi3DoStep", s)?;
         if terminate != FMI3_FALSE {
             return Err(HostError(format!(
@@ -449,6 +599,128 @@ impl Slave<'_> {
             )));
         }
         Ok(())
+    }
+}
+
+impl Slave<'_> {
+    fn me(&self) -> Result<&MeFunctions, HostError> {
+        self.fmu.functions.me.as_ref().ok_or_else(|| {
+            HostError(format!(
+                "{}: opened as Co-Simulation; the Model Exchange functions are not available",
+                self.fmu.model_identifier
+            ))
+        })
+    }
+
+    /// fmi3EnterEventMode.
+    pub fn enter_event_mode(&mut self) -> Result<(), HostError> {
+        let f = self.me()?.enter_event_mode;
+        // SAFETY: a live Model Exchange instance.
+        let s = unsafe { f(self.c) };
+        self.check("fmi3EnterEventMode", s)
+    }
+
+    /// fmi3UpdateDiscreteStates: one step of the event iteration.
+    pub fn update_discrete_states(&mut self) -> Result<DiscreteStates, HostError> {
+        let f = self.me()?.update_discrete_states;
+        let mut b = [FMI3_FALSE; 5];
+        let mut next = 0.0;
+        let [p0, p1, p2, p3, p4] = b.each_mut();
+        // SAFETY: a live Model Exchange instance; the six out-pointers are valid.
+        let s = unsafe { f(self.c, p0, p1, p2, p3, p4, &mut next) };
+        self.check("fmi3UpdateDiscreteStates", s)?;
+        let on = |x: fmi3Boolean| x != FMI3_FALSE;
+        Ok(DiscreteStates {
+            discrete_states_need_update: on(b[0]),
+            terminate_simulation: on(b[1]),
+            nominals_changed: on(b[2]),
+            values_changed: on(b[3]),
+            next_event_time: on(b[4]).then_some(next),
+        })
+    }
+
+    /// fmi3EnterContinuousTimeMode.
+    pub fn enter_continuous_time_mode(&mut self) -> Result<(), HostError> {
+        let f = self.me()?.enter_continuous_time_mode;
+        // SAFETY: a live Model Exchange instance.
+        let s = unsafe { f(self.c) };
+        self.check("fmi3EnterContinuousTimeMode", s)
+    }
+
+    /// fmi3CompletedIntegratorStep (no fmi3SetFMUState before this point): returns
+    /// (enterEventMode, terminateSimulation).
+    pub fn completed_integrator_step(&mut self) -> Result<(bool, bool), HostError> {
+        let f = self.me()?.completed_integrator_step;
+        let (mut event, mut stop) = (FMI3_FALSE, FMI3_FALSE);
+        // SAFETY: a live Model Exchange instance; both out-pointers are valid.
+        let s = unsafe { f(self.c, FMI3_TRUE, &mut event, &mut stop) };
+        self.check("fmi3CompletedIntegratorStep", s)?;
+        Ok((event != FMI3_FALSE, stop != FMI3_FALSE))
+    }
+
+    /// fmi3SetTime.
+    pub fn set_time(&mut self, t: f64) -> Result<(), HostError> {
+        let f = self.me()?.set_time;
+        // SAFETY: a live Model Exchange instance.
+        let s = unsafe { f(self.c, t) };
+        self.check("fmi3SetTime", s)
+    }
+
+    /// fmi3SetContinuousStates.
+    pub fn set_continuous_states(&mut self, x: &[f64]) -> Result<(), HostError> {
+        let f = self.me()?.set_continuous_states;
+        // SAFETY: a live Model Exchange instance; `x` holds x.len() values.
+        let s = unsafe { f(self.c, x.as_ptr(), x.len()) };
+        self.check("fmi3SetContinuousStates", s)
+    }
+
+    fn get_vec(&mut self, call: &str, f: GetVec, out: &mut [f64]) -> Result<(), HostError> {
+        // SAFETY: a live Model Exchange instance; `out` holds out.len() values.
+        let s = unsafe { f(self.c, out.as_mut_ptr(), out.len()) };
+        self.check(call, s)
+    }
+
+    /// fmi3GetContinuousStateDerivatives.
+    pub fn get_derivatives(&mut self, dx: &mut [f64]) -> Result<(), HostError> {
+        let f = self.me()?.get_derivatives;
+        self.get_vec("fmi3GetContinuousStateDerivatives", f, dx)
+    }
+
+    /// fmi3GetEventIndicators.
+    pub fn get_event_indicators(&mut self, z: &mut [f64]) -> Result<(), HostError> {
+        let f = self.me()?.get_event_indicators;
+        self.get_vec("fmi3GetEventIndicators", f, z)
+    }
+
+    /// fmi3GetContinuousStates.
+    pub fn get_continuous_states(&mut self, x: &mut [f64]) -> Result<(), HostError> {
+        let f = self.me()?.get_continuous_states;
+        self.get_vec("fmi3GetContinuousStates", f, x)
+    }
+
+    /// fmi3GetNominalsOfContinuousStates.
+    pub fn get_nominals_of_continuous_states(&mut self, x: &mut [f64]) -> Result<(), HostError> {
+        let f = self.me()?.get_nominals;
+        self.get_vec("fmi3GetNominalsOfContinuousStates", f, x)
+    }
+
+    fn count(&mut self, call: &str, f: GetCount) -> Result<usize, HostError> {
+        let mut n = 0usize;
+        // SAFETY: a live Model Exchange instance; `n` is a valid out-pointer.
+        let s = unsafe { f(self.c, &mut n) };
+        self.check(call, s).map(|_| n)
+    }
+
+    /// fmi3GetNumberOfContinuousStates.
+    pub fn number_of_continuous_states(&mut self) -> Result<usize, HostError> {
+        let f = self.me()?.number_of_continuous_states;
+        self.count("fmi3GetNumberOfContinuousStates", f)
+    }
+
+    /// fmi3GetNumberOfEventIndicators.
+    pub fn number_of_event_indicators(&mut self) -> Result<usize, HostError> {
+        let f = self.me()?.number_of_event_indicators;
+        self.count("fmi3GetNumberOfEventIndicators", f)
     }
 }
 

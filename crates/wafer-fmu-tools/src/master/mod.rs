@@ -7,18 +7,71 @@
 //! computed at t_{n-1}), so no algebraic loop arises and the order of the steps does not
 //! matter. Communication points are counted as integers (t_n = n h).
 //!
-//! The plant may be any FMI 2.0 Co-Simulation FMU (a design team's own stage model):
-//! [`PlantMap`] says which of its variables take the roles of the loop, each with a
-//! factor to SI units. The plant receives `current x factor`; the controller receives
-//! `position_measured x factor` [m]; the metrics use `position x factor` [m] (or the
-//! measured position when the plant has no true position). The trace is in SI units.
+//! The plant may be any FMU of FMI 2.0 or 3.0, Co-Simulation or Model Exchange (a design
+//! team's own stage model): [`PlantMap`] says which of its variables take the roles of the
+//! loop, each with a factor to SI units. The plant receives `current x factor`; the
+//! controller receives `position_measured x factor` [m]; the metrics use `position x
+//! factor` [m] (or the measured position when the plant has no true position). The trace
+//! is in SI units.
+//!
+//! The loop drives the plant through one small interface, [`Plant`] (set the input at
+//! t_n, advance to t_n+1, read the outputs, terminate), with two rooms behind it:
+//! [`cs`], a Co-Simulation plant that steps itself (doStep), and [`me`], a Model Exchange
+//! plant that the master integrates ([`solver`]) and whose events it handles.
+
+pub mod cs;
+pub mod me;
+pub mod solver;
 
 use crate::description::{Kind, Start};
 use crate::import::any::{AnyFmu, AnySlave};
-use crate::import::description::Description;
+use crate::import::description::{Description, Interface};
 use crate::import::host::HostError;
+use solver::Tolerances;
 use std::collections::BTreeMap;
 use std::path::Path;
+
+/// A plant as the loop sees it, whatever its interface.
+pub trait Plant {
+    /// Initialization for an experiment from 0 to `stop`; afterwards the plant is ready to
+    /// advance.
+    fn initialize(&mut self, stop: f64) -> Result<(), HostError>;
+    /// The raw values of the position_measured and position variables at the current
+    /// communication point.
+    fn outputs(&mut self, y: &mut [f64; 2]) -> Result<(), HostError>;
+    /// The input (the current times its factor) from communication point `t` on.
+    fn set_input(&mut self, t: f64, value: f64) -> Result<(), HostError>;
+    /// From communication point `t` to `t + h`.
+    fn advance(&mut self, t: f64, h: f64) -> Result<(), HostError>;
+    fn terminate(&mut self) -> Result<(), HostError>;
+}
+
+/// The value reference of the plant's input `name` and whether it is an FMI 3.0 Float32.
+pub(crate) fn input_port(fmu: &AnyFmu, name: &str) -> Result<(u32, bool), HostError> {
+    match fmu.description().variable(name) {
+        Some(v) if v.type_name == "Float32" => Ok((v.value_reference, true)),
+        _ => fmu.real(name).map(|vr| (vr, false)),
+    }
+}
+
+/// How the plant archive is run: which interface (`None`: Co-Simulation when the archive
+/// has it, else Model Exchange), and the tolerances of the integrator for Model Exchange.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PlantOptions {
+    pub interface: Option<Interface>,
+    pub tolerances: Tolerances,
+}
+
+impl PlantOptions {
+    /// Parses `--plant-interface cs|me`.
+    pub fn parse_interface(text: &str) -> Result<Interface, String> {
+        match text.trim() {
+            "cs" => Ok(Interface::CoSimulation),
+            "me" => Ok(Interface::ModelExchange),
+            t => Err(format!("--plant-interface {t}: expected cs (Co-Simulation) or me (Model Exchange)")),
+        }
+    }
+}
 
 /// One role of the loop bound to a variable of the plant: `loop value = variable x factor`
 /// for the plant's outputs, `variable = loop value x factor` for its input.
@@ -116,19 +169,29 @@ impl PlantMap {
     pub fn check(&self, d: &Description) -> Result<(), String> {
         let lists = || format!("the plant's inputs: {}; its outputs: {}", d.list("input"), d.list("output"));
         for (role, port) in self.entries() {
-            let want = ROLES.iter().find(|r| r.0 == role).map(|r| r.1).unwrap_or("output");
+            let causality = ROLES.iter().find(|r| r.0 == role).map(|r| r.1).unwrap_or("output");
+            // FMI 3.0: a Float64, or for the current (an input in A) also a Float32; a Float32
+            // position would resolve only about 3e-8 m at 0.3 m.
+            let float32_ok = d.is_fmi3() && role == "current";
+            let want = match (d.is_fmi3(), float32_ok) {
+                (false, _) => format!("Real {causality}"),
+                (true, true) => format!("Float64 or Float32 {causality}"),
+                (true, false) => {
+                    format!("Float64 {causality} (a Float32 resolves only about 3e-8 m at 0.3 m)")
+                }
+            };
             let Some(v) = d.variable(&port.name) else {
                 return Err(format!(
-                    "--map {role}={}: the plant {} has no variable {:?}; role {role} needs a Real {want}; {}",
+                    "--map {role}={}: the plant {} has no variable {:?}; role {role} needs a {want}; {}",
                     port.name,
                     d.model_name,
                     port.name,
                     lists()
                 ));
             };
-            if v.causality != want {
+            if v.causality != causality {
                 return Err(format!(
-                    "--map {role}={}: {} is a{} {} of the plant; role {role} needs a Real {want}; {}",
+                    "--map {role}={}: {} is a{} {} of the plant; role {role} needs a {want}; {}",
                     port.name,
                     port.name,
                     if v.causality.starts_with(['a', 'e', 'i', 'o', 'u']) { "n" } else { "" },
@@ -136,9 +199,9 @@ impl PlantMap {
                     lists()
                 ));
             }
-            if v.kind != Some(Kind::Real) {
+            if v.kind != Some(Kind::Real) && !(float32_ok && v.type_name == "Float32") {
                 return Err(format!(
-                    "--map {role}={}: {} is of type {}; role {role} needs a Real {want}; {}",
+                    "--map {role}={}: {} is of type {}; role {role} needs a {want}; {}",
                     port.name,
                     port.name,
                     v.type_name,
@@ -158,6 +221,8 @@ pub struct LoopFmus {
     pub plant_map: PlantMap,
     /// The plant is this project's `WaferStagePlant` (not a `--plant` of the user's).
     pub plant_is_ours: bool,
+    /// The interface the plant was opened for, and the Model Exchange tolerances.
+    pub plant_options: PlantOptions,
 }
 
 impl LoopFmus {
@@ -170,43 +235,120 @@ impl LoopFmus {
             plant: AnyFmu::open(&dir.join("WaferStagePlant.fmu"))?,
             plant_map: PlantMap::ours(),
             plant_is_ours: true,
+            plant_options: PlantOptions::default(),
         })
     }
 
-    /// Checks a foreign plant and its mapping without loading its binary: FMI 2.0
-    /// Co-Simulation, a binary for this platform, every mapped name an input or output of
-    /// type Real as its role needs. An FMI 3.0 plant is refused (the loop's own FMI 3.0
-    /// archives run from `dir`).
+    /// Checks a foreign plant and its mapping without loading its binary, for the default
+    /// interface ([`LoopFmus::check_plant_as`]).
     pub fn check_plant(plant: &Path, map: &PlantMap) -> Result<Description, String> {
-        let (d, entries) = Description::read_archive(plant)?;
-        d.check_co_simulation(
-            &entries,
-            crate::import::host::platform_folder(),
-            crate::import::host::library_extension(),
-        )
-        .map_err(|e| {
-            let hint = if d.is_fmi3() {
-                "; a --plant must be FMI 2.0 Co-Simulation (this project's own FMI 3.0 archives, \
-                 WaferStagePlant.fmu included, run as a folder: simulate --fmus DIR)"
-            } else {
-                ""
-            };
-            format!("--plant {}: {e}{hint}", plant.display())
-        })?;
-        map.check(&d).map_err(|e| format!("--plant {}: {e}", plant.display()))?;
-        Ok(d)
+        Self::check_plant_as(plant, map, None).map(|(d, _)| d)
     }
 
-    /// The trajectory and controller of `dir` with the user's plant, checked first.
+    /// Checks a foreign plant and its mapping without loading its binary: FMI 2.0 or 3.0,
+    /// the interface asked for (`None`: Co-Simulation when the archive has it, else Model
+    /// Exchange) declared, a binary of it for this platform, every mapped name an input or
+    /// output of the type its role needs. Returns the description and the interface taken.
+    pub fn check_plant_as(
+        plant: &Path,
+        map: &PlantMap,
+        interface: Option<Interface>,
+    ) -> Result<(Description, Interface), String> {
+        let at = |e: String| format!("--plant {}: {e}", plant.display());
+        let (d, entries) = Description::read_archive(plant)?;
+        if !(d.is_fmi3() || d.fmi_version == "2.0") {
+            return Err(at(format!(
+                "{} is an FMI {:?} FMU; expected FMI 2.0 or 3.0 (Co-Simulation or Model Exchange)",
+                d.model_name, d.fmi_version
+            )));
+        }
+        let version = if d.is_fmi3() { "3.0" } else { "2.0" };
+        let taken = match interface {
+            Some(i) => {
+                let offered = match i {
+                    Interface::CoSimulation => d.co_simulation.is_some(),
+                    Interface::ModelExchange => d.model_exchange.is_some(),
+                };
+                if !offered {
+                    return Err(at(format!(
+                        "--plant-interface {}: {} offers no FMI {version} {} interface; it declares {} \
+                         (use --plant-interface {}{})",
+                        if i == Interface::CoSimulation { "cs" } else { "me" },
+                        d.model_name,
+                        i.name(),
+                        d.interfaces(),
+                        if i == Interface::CoSimulation { "me" } else { "cs" },
+                        if i == Interface::CoSimulation { ", or leave it out" } else { "" },
+                    )));
+                }
+                i
+            }
+            None if d.co_simulation.is_some() => Interface::CoSimulation,
+            None if d.model_exchange.is_some() => Interface::ModelExchange,
+            None => {
+                return Err(at(format!(
+                    "{} declares neither CoSimulation nor ModelExchange; expected FMI {version} \
+                     Co-Simulation or Model Exchange",
+                    d.model_name
+                )))
+            }
+        };
+        let ext = crate::import::host::library_extension();
+        let platform = if d.is_fmi3() {
+            crate::import::host3::platform_folder()
+        } else {
+            crate::import::host::platform_folder()
+        };
+        match (taken, d.is_fmi3()) {
+            (Interface::CoSimulation, false) => d.check_co_simulation(&entries, platform, ext),
+            (Interface::CoSimulation, true) => d.check_co_simulation3(&entries, platform, ext),
+            (Interface::ModelExchange, _) => d.check_model_exchange(&entries, platform, ext),
+        }
+        .map_err(at)?;
+        map.check(&d).map_err(at)?;
+        Ok((d, taken))
+    }
+
+    /// The trajectory and controller of `dir` with the user's plant, checked first, run as
+    /// Co-Simulation when it has that interface.
     pub fn with_plant(dir: &Path, plant: &Path, map: PlantMap) -> Result<Self, String> {
-        Self::check_plant(plant, &map)?;
+        Self::with_plant_options(dir, plant, map, PlantOptions::default())
+    }
+
+    /// [`LoopFmus::with_plant`] with the interface and tolerances given; the options kept
+    /// name the interface taken.
+    pub fn with_plant_options(
+        dir: &Path,
+        plant: &Path,
+        map: PlantMap,
+        options: PlantOptions,
+    ) -> Result<Self, String> {
+        let (_, interface) = Self::check_plant_as(plant, &map, options.interface)?;
         Ok(LoopFmus {
             trajectory: AnyFmu::open(&dir.join("ScanTrajectory.fmu"))?,
             controller: AnyFmu::open(&dir.join("WaferStageController.fmu"))?,
-            plant: AnyFmu::open(plant)?,
+            plant: AnyFmu::open_as(plant, interface)?,
             plant_map: map,
             plant_is_ours: false,
+            plant_options: PlantOptions { interface: Some(interface), ..options },
         })
+    }
+
+    /// What runs the plant, in words: "WaferStagePlant, FMI 3.0 Model Exchange (integrated
+    /// by CVODE BDF, rtol 1e-10, atol 1e-12)".
+    pub fn plant_summary(&self) -> String {
+        let d = self.plant.description();
+        let version = if d.is_fmi3() { "3.0" } else { "2.0" };
+        match self.plant.interface() {
+            Interface::CoSimulation => format!("{}, FMI {version} Co-Simulation", d.model_name),
+            Interface::ModelExchange => format!(
+                "{}, FMI {version} Model Exchange (integrated by {}, rtol {:e}, atol {:e})",
+                d.model_name,
+                solver::DEFAULT_SOLVER,
+                self.plant_options.tolerances.rtol,
+                self.plant_options.tolerances.atol
+            ),
+        }
     }
 }
 
@@ -314,7 +456,14 @@ pub fn simulate(fmus: &LoopFmus, setup: &LoopSetup) -> Result<Trace, HostError> 
     let mut traj = start(tr, "trajectory", &setup.trajectory, false)?;
     let mut ctrl = start(ct, "controller", &setup.controller, false)?;
     // A foreign plant logs its reasons only with logging on; ours logs refusals anyway.
-    let mut plant = start(pl, "plant", &setup.plant, !fmus.plant_is_ours)?;
+    let logging = !fmus.plant_is_ours;
+    let map = &fmus.plant_map;
+    let mut plant: Box<dyn Plant + '_> = match pl.interface() {
+        Interface::CoSimulation => Box::new(cs::CsPlant::new(pl, map, &setup.plant, logging)?),
+        Interface::ModelExchange => {
+            Box::new(me::MePlant::new(pl, map, &setup.plant, logging, fmus.plant_options.tolerances)?)
+        }
+    };
 
     // Stop time: given, or the trajectory's duration (a calculated parameter).
     let stop = match setup.stop {
@@ -331,14 +480,13 @@ pub fn simulate(fmus: &LoopFmus, setup: &LoopSetup) -> Result<Trace, HostError> 
         }
     };
     let steps = (stop / h).round() as u64;
-    for s in [&mut traj, &mut ctrl, &mut plant] {
+    for s in [&mut traj, &mut ctrl] {
         s.enter_initialization_mode(0.0, Some(steps as f64 * h))?;
         s.exit_initialization_mode()?;
     }
+    plant.initialize(steps as f64 * h).map_err(|e| HostError(format!("at t = 0 s, plant: {e}")))?;
     let traj_out = [tr.real("position")?, tr.real("velocity")?, tr.real("acceleration")?];
-    let map = &fmus.plant_map;
     let true_position = map.position.as_ref().unwrap_or(&map.position_measured);
-    let plant_out = [pl.real(&map.position_measured.name)?, pl.real(&true_position.name)?];
     let plant_factor = [map.position_measured.factor, true_position.factor];
     let ctrl_in = [
         ct.real("position_measured")?,
@@ -347,7 +495,6 @@ pub fn simulate(fmus: &LoopFmus, setup: &LoopSetup) -> Result<Trace, HostError> 
         ct.real("reference_acceleration")?,
     ];
     let ctrl_out = [ct.real("current")?];
-    let plant_in = [pl.real(&map.current.name)?];
 
     let n = steps as usize + 1;
     let mut trace = Trace {
@@ -364,7 +511,7 @@ pub fn simulate(fmus: &LoopFmus, setup: &LoopSetup) -> Result<Trace, HostError> 
     for k in 0..=steps {
         let t = k as f64 * h;
         traj.get_real(&traj_out, &mut r)?;
-        plant.get_real(&plant_out, &mut y).map_err(|e| at(t, "plant", e))?;
+        plant.outputs(&mut y).map_err(|e| at(t, "plant", e))?;
         ctrl.get_real(&ctrl_out, &mut u)?;
         for (i, port) in [&map.position_measured, true_position].into_iter().enumerate() {
             if !y[i].is_finite() {
@@ -386,13 +533,14 @@ pub fn simulate(fmus: &LoopFmus, setup: &LoopSetup) -> Result<Trace, HostError> 
             break;
         }
         ctrl.set_real(&ctrl_in, &[y[0], r[0], r[1], r[2]])?;
-        plant.set_real(&plant_in, &[u[0] * map.current.factor]).map_err(|e| at(t, "plant", e))?;
+        plant.set_input(t, u[0] * map.current.factor).map_err(|e| at(t, "plant", e))?;
         traj.do_step(t, h)?;
         ctrl.do_step(t, h)?;
-        plant.do_step(t, h).map_err(|e| at(t, "plant", e))?;
+        plant.advance(t, h).map_err(|e| at(t, "plant", e))?;
     }
-    for s in [&mut traj, &mut ctrl, &mut plant] {
+    for s in [&mut traj, &mut ctrl] {
         s.terminate()?;
     }
+    plant.terminate()?;
     Ok(trace)
 }
