@@ -87,10 +87,10 @@ impl Cvode {
                 CVodeCreate(CV_BDF, ctx),
             )
         };
-        // SAFETY: `y` and `matrix` are checked for NULL before the call.
         let linear = if y.is_null() || matrix.is_null() {
             std::ptr::null_mut()
         } else {
+            // SAFETY: `y` and `matrix` are live (not NULL), of the context `ctx`.
             unsafe { SUNLinSol_Dense(y, matrix, ctx) }
         };
         let me = Cvode {
