@@ -11,6 +11,9 @@
 //! * `model_capi/trajectory_doStep`: ScanTrajectory fmi2DoStep of 1 ms.
 //! * `closed_loop/native_scan`: `wafer_fmu_tools::master::simulate` of the full scan (6.796 s at
 //!   1 kHz, three FMUs, Jacobi), instantiation and termination included.
+//! * `closed_loop_plant/model_exchange` and `closed_loop_plant/co_simulation`: the native
+//!   loop of the full scan with WaferStagePlant.fmu given as `--plant`, run as Model
+//!   Exchange (integrated by the master with CVODE) and as co-simulation.
 //! * `closed_loop/testbed_scan`: the same loop inside WaferStageTestbed.fmu, one fmi2DoStep
 //!   over the whole scan (when that archive is there).
 //!
@@ -51,8 +54,9 @@ use wafer_fmu::control::{CommonParams, Controller, Sample};
 use wafer_fmu::models::wafer_stage_controller::Vars;
 use wafer_fmu::trajectory::{Trajectory, TrajectoryParams};
 use wafer_fmu_tools::export::config::Config;
+use wafer_fmu_tools::import::description::Interface;
 use wafer_fmu_tools::import::host::{Fmu, Slave};
-use wafer_fmu_tools::master::{simulate, LoopFmus, LoopSetup};
+use wafer_fmu_tools::master::{simulate, LoopFmus, LoopSetup, PlantMap, PlantOptions};
 
 const T: f64 = 1e-3;
 const ALGORITHMS: [(&str, i32); 4] = [("PID", 1), ("SMC", 2), ("FOSTA", 3), ("ANN_FSA", 4)];
@@ -429,6 +433,22 @@ fn closed_loop(c: &mut Criterion, dir: &Path, scan_len: usize) {
         }
         group.bench_function("testbed_scan", |b| b.iter(|| black_box(run())));
     }
+    group.finish();
+
+    // The plant given as --plant: its Model Exchange interface integrated by the master
+    // (CVODE BDF at the default tolerances, events at every input change and sensor
+    // sample) against its co-simulation (DOPRI5 inside each doStep), both with the FMU's
+    // logging on as for any --plant.
+    let plant = dir.join("WaferStagePlant.fmu");
+    let kind = |interface| {
+        let options = PlantOptions { interface: Some(interface), ..Default::default() };
+        LoopFmus::with_plant_options(dir, &plant, PlantMap::ours(), options).unwrap()
+    };
+    let (cs, me) = (kind(Interface::CoSimulation), kind(Interface::ModelExchange));
+    let mut group = c.benchmark_group("closed_loop_plant");
+    group.sample_size(10).warm_up_time(Duration::from_millis(300)).measurement_time(Duration::from_secs(3));
+    group.bench_function("co_simulation", |b| b.iter(|| black_box(simulate(&cs, &setup).unwrap())));
+    group.bench_function("model_exchange", |b| b.iter(|| black_box(simulate(&me, &setup).unwrap())));
     group.finish();
 }
 

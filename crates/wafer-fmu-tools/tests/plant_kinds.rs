@@ -10,14 +10,18 @@
 //!   all four algorithms (FOSTA's and ANN-FSA's loops amplify differences of 1e-13 m to
 //!   1e-7 m and more later in the scan: the co-simulation plant at two integrator
 //!   tolerances differs as much, asserted below).
+//! * `tune` runs with Model Exchange and FMI 3.0 plants and improves on its start.
 //! * Bad plants, mappings, interfaces and tolerances are refused before anything runs or
 //!   is written, each kind with its message; `export --ssp` takes FMI 2.0 Co-Simulation
 //!   plants only and says which plants `simulate --plant` runs.
 
+use std::collections::BTreeMap;
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use wafer_fmu::description::{FmiVersion, Start};
+use wafer_fmu::trajectory::{Trajectory, TrajectoryParams};
+use wafer_fmu_tools::experiment::tune;
 use wafer_fmu_tools::export::config::Config;
 use wafer_fmu_tools::export::{export_with, find_library, ExportOptions, Platform};
 use wafer_fmu_tools::import::any::AnyFmu;
@@ -385,4 +389,28 @@ fn export_ssp_refuses_plants_an_ssp_master_cannot_run_and_names_the_ones_it_take
     assert!(
         String::from_utf8_lossy(&out.stderr).contains("export --ssp takes FMI 2.0 Co-Simulation plants only")
     );
+}
+
+#[test]
+fn tune_runs_with_model_exchange_and_fmi3_plants() {
+    let (d2, d3) = (export(FmiVersion::V2), export(FmiVersion::V3));
+    let traj = Trajectory::new(TrajectoryParams::default()).unwrap();
+    let start = BTreeMap::from([("pid_crossover_frequency".to_string(), 5.0)]);
+    let mut base = LoopSetup::default();
+    base.plant.insert("sensor_noise".into(), Start::Real(0.0));
+    for (plant, interface, label) in [
+        (
+            d2.path().join(PLANT),
+            Interface::ModelExchange,
+            "WaferStagePlant, FMI 2.0 Model Exchange (integrated by CVODE BDF",
+        ),
+        (d3.path().join(PLANT), Interface::CoSimulation, "WaferStagePlant, FMI 3.0 Co-Simulation as set up"),
+        (d3.path().join(PLANT), Interface::ModelExchange, "WaferStagePlant, FMI 3.0 Model Exchange"),
+    ] {
+        let fmus = with(d2.path(), &plant, interface);
+        let t = tune::tune(&fmus, &traj, "PID", &start, base.clone(), 4, Box::new(|_, _| {})).unwrap();
+        assert!(t.cost < t.start_cost, "{label}: {} -> {}", t.start_cost, t.cost);
+        assert!(t.plants.contains(label), "{label:?} not in {}", t.plants);
+        Config::parse(&tune::preset_toml(&t), "preset").unwrap();
+    }
 }

@@ -195,7 +195,12 @@ pub fn tune(
     } else {
         (
             vec![BTreeMap::new()],
-            format!("the plant {} as set up (Case 1)", fmus.plant.description().model_name),
+            match (fmus.plant.interface(), fmus.plant.description().is_fmi3()) {
+                (crate::import::description::Interface::CoSimulation, false) => {
+                    format!("the plant {} as set up (Case 1)", fmus.plant.description().model_name)
+                }
+                _ => format!("the plant {} as set up (Case 1)", fmus.plant_summary()),
+            },
         )
     };
     let problem = Problem {
