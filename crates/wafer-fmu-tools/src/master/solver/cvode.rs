@@ -226,7 +226,11 @@ impl Solver for Cvode {
         if let Some(e) = call.error {
             return Err(e);
         }
-        self.check(&format!("CVode (towards t = {stop} s)"), flag)?;
+        if flag < 0 {
+            return self
+                .check(&format!("CVode (towards t = {stop} s)"), flag)
+                .map(|_| Reached { t, root: false });
+        }
         x.copy_from_slice(self.state());
         let root = flag == CV_ROOT_RETURN;
         if root {
