@@ -239,7 +239,8 @@ enum Command {
 
 fn load_config(path: Option<&PathBuf>) -> Result<Config, String> {
     match path {
-        None => Ok(Config::default()),
+        // The start values as compiled, checked like a file, so their notices are printed.
+        None => Config::parse("", "the default configuration"),
         Some(p) => {
             let text = std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
             Config::parse(&text, &p.display().to_string())
