@@ -1,7 +1,10 @@
-"""The closed loop trajectory -> controller <-> plant in fmpy, with any plant.
+"""The closed loop trajectory -> controller <-> plant, with any plant.
 
-:func:`closed_loop` runs exactly the scheme of the native master (``wafer-fmu simulate``,
-``crates/wafer-fmu-tools/src/master.rs``), so both give the same traces for the same archives and settings:
+:func:`closed_loop` runs the loop in the native master (``wafer-fmu simulate``, the
+extension ``wafer_fmu._native``) in this process; :func:`fmpy_loop` is the independent
+reference, the same scheme written in Python on fmpy. Both follow exactly the master's
+scheme (``crates/wafer-fmu-tools/src/master.rs``), so they give the same traces for the same
+archives and settings:
 
 * parameters are set after instantiation, before ``setupExperiment``;
 * the stop time is given or the trajectory's calculated parameter ``duration``;
@@ -13,18 +16,23 @@
   the measured position).
 
 Every name and factor is checked before anything runs; a failure raises ``ValueError``
-naming the thing and what was expected.
+naming the thing and what was expected. An FMU that fails raises :class:`WaferFmuError`
+with its message and the time.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import re
 import shutil
 import subprocess
+import sys
 import tempfile
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, Union
 
 import numpy as np
 from fmpy import extract, read_model_description
@@ -44,13 +52,37 @@ OUR_MAP = {"current": "current", "position_measured": "position_measured", "posi
 COLUMNS = ("time", "reference", "measured", "position", "error", "current")
 
 
+#: A path of an archive.
+PathLike = Union[str, "os.PathLike[str]"]
+
+#: A progress callback: called with (k, steps), the communication point reached and the
+#: number of steps of the run.
+Progress = Callable[[int, int], Any]
+
+
+class WaferFmuError(RuntimeError):
+    """An FMU of the loop failed: ``message`` is what the master reported (the call, its
+    status and what the FMU logged), ``time`` the communication point [s] where it happened
+    (``None`` when it failed before the first step)."""
+
+    def __init__(self, message: str, time: float | None = None):
+        super().__init__(message)
+        self.message = message
+        self.time = time
+
+    @classmethod
+    def from_message(cls, message: str) -> "WaferFmuError":
+        m = re.search(r"at t = ([-+0-9.eE]+) s", message)
+        return cls(message, float(m.group(1)) if m else None)
+
+
 @dataclass(frozen=True)
 class Port:
     name: str
     factor: float = 1.0
 
 
-def parse_map(mapping: dict | None) -> dict[str, Port]:
+def parse_map(mapping: Mapping[str, Any] | None) -> dict[str, Port]:
     """``{"current": "F*33.2554", "position_measured": ("x_mm", 0.001)}`` -> ports.
 
     A value is ``"NAME"``, ``"NAME*FACTOR"`` or ``(NAME, FACTOR)``. Roles left out keep the
@@ -160,10 +192,11 @@ def _wafer_fmu_binary(given) -> str:
         "set WAFER_FMU_BIN or put wafer-fmu on PATH (cargo build --release: target/release/wafer-fmu)")
 
 
-def _native_loop(binary: str, controller: Path, trajectory: Path, plant: Path, ports: dict[str, Port],
+def _cli_loop(binary: str, controller: Path, trajectory: Path, plant: Path, ports: dict[str, Port],
                  values: dict[str, dict], interface: str, rtol, atol, step: float,
                  stop: float | None) -> dict[str, np.ndarray]:
-    """The loop in the native master (``wafer-fmu simulate --plant``), its CSV read back."""
+    """The loop in the native master as a command (``wafer-fmu simulate --plant``), its CSV
+    read back: for the plant kinds the master in this process does not load yet."""
     root = Path(tempfile.mkdtemp(prefix="wafer-fmu-loop-"))
     try:
         fmus = root / "fmus"
@@ -188,7 +221,10 @@ def _native_loop(binary: str, controller: Path, trajectory: Path, plant: Path, p
             cmd += ["--plant-atol", repr(float(atol))]
         p = subprocess.run(cmd, capture_output=True, text=True)
         if p.returncode != 0:
-            raise RuntimeError(f"the native master failed (exit {p.returncode}): {p.stderr.strip()}")
+            err = p.stderr.strip().removeprefix("error: ")
+            if err.startswith(("--map", "--set", "--plant-set", "--plant ")):
+                raise ValueError(err)
+            raise WaferFmuError.from_message(f"the native master failed (exit {p.returncode}): {err}")
         data = np.loadtxt(csv, delimiter=",", skiprows=1, ndmin=2)
     finally:
         shutil.rmtree(root, ignore_errors=True)
@@ -242,7 +278,7 @@ class _Slave:
         self.fmu.freeInstance()
 
 
-def _split_start_values(start_values: dict | None) -> dict[str, dict]:
+def _split_start_values(start_values: Mapping[str, Any] | None) -> dict[str, dict]:
     out: dict[str, dict] = {"trajectory": {}, "controller": {}, "plant": {}}
     for key, value in (start_values or {}).items():
         if isinstance(value, dict) and key in out:
@@ -257,48 +293,30 @@ def _split_start_values(start_values: dict | None) -> dict[str, dict]:
     return out
 
 
-def closed_loop(controller="dist/WaferStageController.fmu", plant="dist/WaferStagePlant.fmu",
-                trajectory=None, map: dict | None = None, start_values: dict | None = None,
-                step: float = 1e-3, stop: float | None = None, plant_interface: str | None = None,
-                plant_rtol: float | None = None, plant_atol: float | None = None,
-                wafer_fmu: str | None = None) -> dict[str, np.ndarray]:
-    """Runs the closed loop and returns its traces as numpy arrays.
+def _value_text(value: Any) -> str:
+    """A start value as ``wafer-fmu simulate --set`` reads it (floats in full precision)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
 
-    Parameters
-    ----------
-    controller, plant, trajectory : path of the archives (``trajectory`` defaults to
-        ``ScanTrajectory.fmu`` beside the controller). ``plant`` may be an FMI 2.0 or 3.0
-        FMU, Co-Simulation or Model Exchange. An FMI 2.0 Co-Simulation plant runs in fmpy,
-        in this process; every other kind runs in the native master (``wafer-fmu simulate
-        --plant``, which integrates a Model Exchange plant itself), with the same scheme.
-    map : the plant's variables for the roles ``current``, ``position_measured`` and
-        ``position``: ``{"current": "F*33.2554", "position_measured": "x_mm*0.001"}``.
-        Default: WaferStagePlant's names.
-    start_values : ``{"controller.algorithm": "PID", "plant.m_kg": 12.0}`` or
-        ``{"controller": {...}, "plant": {...}, "trajectory": {...}}``.
-    step : the communication step h [s].
-    stop : the stop time [s]; default: the trajectory's ``duration``.
-    plant_interface : "cs" or "me" for an archive with both interfaces; default:
-        Co-Simulation when the archive has it, else Model Exchange.
-    plant_rtol, plant_atol : the relative and absolute tolerances of the native master's
-        integrator for a Model Exchange plant (default: the master's, see ``wafer-fmu
-        simulate --help``).
-    wafer_fmu : the ``wafer-fmu`` binary for the native master (default: ``$WAFER_FMU_BIN``,
-        then ``wafer-fmu`` on ``PATH``).
 
-    Returns
-    -------
-    dict with the columns ``time``, ``reference``, ``measured``, ``position``, ``error``
-    (measured - reference) [m] and ``current`` [A], one row per communication point,
-    in SI units after the mapping: the same as ``wafer-fmu simulate --csv``.
+@dataclass
+class _Prepared:
+    controller: Path
+    plant: Path
+    trajectory: Path
+    ports: dict[str, Port]
+    md: Any
+    interface: str
+    values: dict[str, dict]
 
-    Examples
-    --------
-    >>> from wafer_fmu import closed_loop                          # doctest: +SKIP
-    >>> r = closed_loop(plant="Stage.fmu", map={"current": "F*33.2554",
-    ...                 "position_measured": "x_mm*0.001"})
-    >>> float((r["error"] ** 2).mean() ** 0.5)                      # RMS error [m]
-    """
+
+def _prepare(controller: PathLike, plant: PathLike, trajectory: PathLike | None, map: Mapping[str, Any] | None,
+             start_values: Mapping[str, Any] | None, step: float, stop: float | None,
+             plant_interface: str | None, plant_rtol: float | None, plant_atol: float | None) -> _Prepared:
+    """Every check of :func:`closed_loop` before anything runs (``ValueError``)."""
     controller = Path(controller)
     plant = Path(plant)
     trajectory = Path(trajectory) if trajectory is not None else controller.with_name("ScanTrajectory.fmu")
@@ -317,13 +335,146 @@ def closed_loop(controller="dist/WaferStageController.fmu", plant="dist/WaferSta
     for name, tol in (("plant_rtol", plant_rtol), ("plant_atol", plant_atol)):
         if tol is not None and not (isinstance(tol, (int, float)) and math.isfinite(tol) and tol > 0):
             raise ValueError(f"{name} = {tol!r}; expected a finite number > 0")
-    if (md.fmiVersion, interface) != ("2.0", "cs"):
-        return _native_loop(_wafer_fmu_binary(wafer_fmu), controller, trajectory, plant, ports, values,
-                            interface, plant_rtol, plant_atol, step, stop)
-    if plant_rtol is not None or plant_atol is not None:
+    if (md.fmiVersion, interface) == ("2.0", "cs") and (plant_rtol is not None or plant_atol is not None):
         raise ValueError("plant_rtol and plant_atol apply to a Model Exchange plant; this plant runs as "
                          "Co-Simulation")
+    return _Prepared(controller, plant, trajectory, ports, md, interface, values)
 
+
+def _load_native():
+    try:
+        from . import _native
+    except ImportError:
+        return None
+    return _native
+
+
+class _ProgressLine:
+    """``progress=True``: one line on stderr, rewritten as the scan goes."""
+
+    def __init__(self, step: float):
+        self.step = step
+
+    def __call__(self, k: int, steps: int) -> None:
+        end = "\n" if k == steps else ""
+        sys.stderr.write(f"\rclosed loop: t = {k * self.step:.3f} s of {steps * self.step:.3f} s "
+                         f"({100.0 * k / max(steps, 1):5.1f} %){end}")
+        sys.stderr.flush()
+
+
+def _in_process(native, prep: _Prepared, step: float, stop: float | None,
+                progress: bool | Progress | None) -> dict[str, np.ndarray]:
+    """The loop in the native master in this process (``wafer_fmu._native.simulate``)."""
+    fmus = prep.controller.parent
+    tmp = None
+    if not (prep.controller.name == "WaferStageController.fmu" and prep.trajectory == fmus / "ScanTrajectory.fmu"):
+        tmp = Path(tempfile.mkdtemp(prefix="wafer-fmu-loop-"))
+        shutil.copy(prep.controller, tmp / "WaferStageController.fmu")
+        shutil.copy(prep.trajectory, tmp / "ScanTrajectory.fmu")
+        fmus = tmp
+    callback = _ProgressLine(step) if progress is True else (progress or None)
+    try:
+        cols = native.simulate(
+            str(fmus), plant=str(prep.plant),
+            map=[f"{role}={port.name}*{port.factor!r}" for role, port in prep.ports.items()],
+            set=[f"{model}.{k}={_value_text(v)}" for model in ("trajectory", "controller")
+                 for k, v in prep.values[model].items()],
+            plant_set=[f"{k}={_value_text(v)}" for k, v in prep.values["plant"].items()],
+            step=float(step), stop=None if stop is None else float(stop), progress=callback)
+    except native.WaferFmuError as e:
+        raise WaferFmuError.from_message(str(e)) from None
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+    return {name: np.frombuffer(cols[name], dtype="<f8").copy() for name in COLUMNS}
+
+
+def closed_loop(controller: PathLike = "dist/WaferStageController.fmu", plant: PathLike = "dist/WaferStagePlant.fmu",
+                trajectory: PathLike | None = None, map: Mapping[str, Any] | None = None,
+                start_values: Mapping[str, Any] | None = None, step: float = 1e-3, stop: float | None = None,
+                plant_interface: str | None = None, plant_rtol: float | None = None,
+                plant_atol: float | None = None, wafer_fmu: str | None = None,
+                progress: bool | Progress | None = None) -> dict[str, np.ndarray]:
+    """Runs the closed loop in the native master, in this process, and returns its traces
+    as numpy arrays: those of ``wafer-fmu simulate`` with the same archives and settings,
+    bit for bit.
+
+    Parameters
+    ----------
+    controller, plant, trajectory : path of the archives (``trajectory`` defaults to
+        ``ScanTrajectory.fmu`` beside the controller; :func:`wafer_fmu.archive` gives the
+        package's). ``plant`` may be an FMI 2.0 or 3.0 FMU, Co-Simulation or Model
+        Exchange. An FMI 2.0 Co-Simulation plant (the project's ``WaferStagePlant``, a
+        pythonfmu plant, ...) runs in the master inside this process; the other kinds run in
+        the master as the ``wafer-fmu simulate --plant`` command, which integrates a Model
+        Exchange plant itself, with the same scheme.
+    map : the plant's variables for the roles ``current``, ``position_measured`` and
+        ``position``: ``{"current": "F*33.2554", "position_measured": "x_mm*0.001"}``
+        (``NAME*FACTOR`` or ``(NAME, FACTOR)``: the plant receives ``current [A] x FACTOR``,
+        the loop takes ``output x FACTOR`` [m]). Default: WaferStagePlant's names.
+    start_values : ``{"controller.algorithm": "PID", "plant.m_kg": 12.0}`` or
+        ``{"controller": {...}, "plant": {...}, "trajectory": {...}}``, in the units of the
+        FMUs' variables.
+    step : the communication step h [s].
+    stop : the stop time [s]; default: the trajectory's ``duration``.
+    plant_interface : "cs" or "me" for an archive with both interfaces; default:
+        Co-Simulation when the archive has it, else Model Exchange.
+    plant_rtol, plant_atol : the relative and absolute tolerances of the native master's
+        integrator for a Model Exchange plant (default: the master's, see ``wafer-fmu
+        simulate --help``).
+    wafer_fmu : the ``wafer-fmu`` binary for the plant kinds that run as the command
+        (default: ``$WAFER_FMU_BIN``, then ``wafer-fmu`` on ``PATH``).
+    progress : ``True`` for a progress line on stderr, or a callable ``f(k, steps)`` called
+        every 500 communication points and at the end (an exception it raises stops the
+        run and propagates).
+
+    Returns
+    -------
+    dict with the columns ``time`` [s], ``reference``, ``measured``, ``position``,
+    ``error`` (measured - reference) [m] and ``current`` [A], one row per communication
+    point, in SI units after the mapping: the same as ``wafer-fmu simulate --csv``.
+
+    Raises
+    ------
+    ValueError
+        a bad mapping, start value, step, stop time or tolerance (before anything runs).
+    WaferFmuError
+        an FMU failed (``.message``: the FMU's message, ``.time``: when [s]).
+    KeyboardInterrupt
+        Ctrl-C during the run (checked every 500 communication points).
+
+    Examples
+    --------
+    >>> from wafer_fmu import archive, closed_loop                 # doctest: +SKIP
+    >>> r = closed_loop(controller=archive("WaferStageController"), plant="Stage.fmu",
+    ...                 map={"current": "F*33.2554", "position_measured": "x_mm*0.001"})
+    >>> float((r["error"] ** 2).mean() ** 0.5)                      # RMS error [m]
+    """
+    prep = _prepare(controller, plant, trajectory, map, start_values, step, stop, plant_interface,
+                    plant_rtol, plant_atol)
+    native = _load_native()
+    if (prep.md.fmiVersion, prep.interface) != ("2.0", "cs"):
+        return _cli_loop(_wafer_fmu_binary(wafer_fmu), prep.controller, prep.trajectory, prep.plant, prep.ports,
+                         prep.values, prep.interface, plant_rtol, plant_atol, step, stop)
+    if native is None:
+        # The source folder without the built extension (PYTHONPATH=python): the fmpy loop.
+        return fmpy_loop(prep.controller, prep.plant, prep.trajectory, map, start_values, step, stop)
+    return _in_process(native, prep, step, stop, progress)
+
+
+def fmpy_loop(controller: PathLike = "dist/WaferStageController.fmu", plant: PathLike = "dist/WaferStagePlant.fmu",
+              trajectory: PathLike | None = None, map: Mapping[str, Any] | None = None,
+              start_values: Mapping[str, Any] | None = None, step: float = 1e-3,
+              stop: float | None = None) -> dict[str, np.ndarray]:
+    """The closed loop written in Python on fmpy (FMI 2.0 Co-Simulation FMUs): the
+    independent reference of :func:`closed_loop`, same parameters, same columns, same
+    values bit for bit (and about 18 times slower)."""
+    prep = _prepare(controller, plant, trajectory, map, start_values, step, stop, None, None, None)
+    if (prep.md.fmiVersion, prep.interface) != ("2.0", "cs"):
+        raise ValueError(f"fmpy_loop runs an FMI 2.0 Co-Simulation plant; {prep.plant} is FMI {prep.md.fmiVersion} "
+                         f"{prep.interface.upper()}: use closed_loop")
+    controller, plant, trajectory = prep.controller, prep.plant, prep.trajectory
+    ports, values = prep.ports, prep.values
     root = Path(tempfile.mkdtemp(prefix="wafer-fmu-loop-"))
     slaves = []
     try:
@@ -367,7 +518,7 @@ def closed_loop(controller="dist/WaferStageController.fmu", plant="dist/WaferSta
             y_raw = plnt.fmu.getReal(y_vr)
             for name, x in zip((ports["position_measured"].name, true_pos.name), y_raw):
                 if not math.isfinite(x):
-                    raise RuntimeError(f"at t = {t} s, the plant's output {name} = {x} is not finite")
+                    raise WaferFmuError(f"at t = {t} s, the plant's output {name} = {x} is not finite", t)
             y = (y_raw[0] * y_f[0], y_raw[1] * y_f[1])
             u = ctrl.fmu.getReal(u_vr)
             rows[n] = (t, r[0], y[0], y[1], y[0] - r[0], u[0])
@@ -380,7 +531,7 @@ def closed_loop(controller="dist/WaferStageController.fmu", plant="dist/WaferSta
             try:
                 plnt.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=step)
             except Exception as e:
-                raise RuntimeError(f"at t = {t} s, the plant's doStep failed: {e}") from e
+                raise WaferFmuError(f"at t = {t} s, the plant's doStep failed: {e}", t) from e
     finally:
         for s in reversed(slaves):
             s.close()

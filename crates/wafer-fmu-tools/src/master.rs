@@ -304,6 +304,17 @@ fn start<'a>(
 
 /// Runs the closed loop and records it.
 pub fn simulate(fmus: &LoopFmus, setup: &LoopSetup) -> Result<Trace, HostError> {
+    simulate_observed(fmus, setup, &mut |_, _| Ok(()))
+}
+
+/// [`simulate`], calling `observe(k, steps)` at every communication point k = 0..=steps
+/// before the slaves step (progress, a request to stop): an error it returns ends the run
+/// with that error. The trace is the same as [`simulate`]'s.
+pub fn simulate_observed(
+    fmus: &LoopFmus,
+    setup: &LoopSetup,
+    observe: &mut dyn FnMut(u64, u64) -> Result<(), HostError>,
+) -> Result<Trace, HostError> {
     let h = setup.step;
     if !(h.is_finite() && h > 0.0) {
         return Err(HostError(format!("communication step {h}; expected > 0")));
@@ -362,6 +373,7 @@ pub fn simulate(fmus: &LoopFmus, setup: &LoopSetup) -> Result<Trace, HostError> 
     let (mut r, mut y, mut u) = ([0.0; 3], [0.0; 2], [0.0; 1]);
     let at = |t: f64, who: &str, e: HostError| HostError(format!("at t = {t} s, {who}: {e}"));
     for k in 0..=steps {
+        observe(k, steps)?;
         let t = k as f64 * h;
         traj.get_real(&traj_out, &mut r)?;
         plant.get_real(&plant_out, &mut y).map_err(|e| at(t, "plant", e))?;

@@ -1,0 +1,234 @@
+//! `wafer_fmu._native`: the native master of `wafer-fmu simulate` in the Python process,
+//! and the exporter of `wafer-fmu export` with the FMU library's binary inside this
+//! extension. The Python package (`python/wafer_fmu`) wraps both with checks, numpy
+//! arrays and docstrings.
+//!
+//! `simulate` takes the CLI's own settings (`--set MODEL.NAME=VALUE`, `--map`,
+//! `--plant-set`) and runs the same code as the command (`master::simulate_observed`),
+//! so the traces are the command's, bit for bit. The loop runs with the GIL released;
+//! every `check_every` communication points it takes the GIL back to look for Ctrl-C
+//! (`KeyboardInterrupt`) and to call the progress callback.
+
+use pyo3::create_exception;
+use pyo3::exceptions::{PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyBytes, PyDict};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use wafer_fmu::description::{FmiVersion, Kind, Start};
+use wafer_fmu_tools::export::config::Config;
+use wafer_fmu_tools::export::{export_with, ExportOptions, Platform};
+use wafer_fmu_tools::import::host::HostError;
+use wafer_fmu_tools::master::{simulate_observed, LoopFmus, LoopSetup, PlantMap};
+
+create_exception!(
+    _native,
+    WaferFmuError,
+    PyRuntimeError,
+    "An FMU of the loop failed: its message (what it logged) and the time [s] of the failure."
+);
+
+/// The FMU library's shared library, built with this extension (build.rs).
+static LIBRARY: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/libwafer_fmu.so"));
+
+/// Parses MODEL.NAME=VALUE settings as `wafer-fmu simulate --set` does.
+fn settings(set: &[String]) -> Result<Config, String> {
+    let mut sections: BTreeMap<&str, Vec<String>> = BTreeMap::new();
+    for s in set {
+        let (key, value) = s.split_once('=').ok_or_else(|| format!("--set {s}: expected MODEL.NAME=VALUE"))?;
+        let (model, name) = key.split_once('.').ok_or_else(|| format!("--set {s}: expected MODEL.NAME=VALUE"))?;
+        let value = value.trim();
+        let is_literal = value.parse::<f64>().is_ok() || value == "true" || value == "false";
+        let v = if is_literal { value.to_string() } else { format!("{value:?}") };
+        sections.entry(model).or_default().push(format!("{name} = {v}"));
+    }
+    let mut text = String::new();
+    for (m, lines) in sections {
+        text.push_str(&format!("[{m}]\n{}\n", lines.join("\n")));
+    }
+    Config::parse(&text, "--set")
+}
+
+/// The loop's archives of `dir` with `plant` (checked before anything runs) and the
+/// plant's start values, as `wafer-fmu simulate --plant --map --plant-set` opens them.
+fn open(
+    dir: &Path,
+    plant: Option<&Path>,
+    map: &[String],
+    plant_set: &[String],
+) -> Result<(LoopFmus, BTreeMap<String, Start>), String> {
+    let Some(plant) = plant else {
+        if let Some(first) = map.first().or(plant_set.first()) {
+            return Err(format!("{first}: --map and --plant-set need --plant FILE.fmu"));
+        }
+        return Ok((LoopFmus::open(dir)?, BTreeMap::new()));
+    };
+    let map_ = PlantMap::parse(map)?;
+    let d = LoopFmus::check_plant(plant, &map_)?;
+    let mut values = BTreeMap::new();
+    for entry in plant_set {
+        let (name, value) =
+            entry.split_once('=').ok_or_else(|| format!("--plant-set {entry}: expected NAME=VALUE"))?;
+        let (name, value) = (name.trim(), value.trim());
+        let v = d.variable(name).ok_or_else(|| {
+            format!(
+                "--plant-set {entry}: the plant {} has no variable {name:?}; its parameters: {}",
+                d.model_name,
+                d.list("parameter")
+            )
+        })?;
+        if !matches!(v.causality.as_str(), "parameter" | "input") {
+            return Err(format!(
+                "--plant-set {entry}: {name} is a {} variable; expected a parameter or an input; its parameters: {}",
+                v.causality,
+                d.list("parameter")
+            ));
+        }
+        let start = match v.kind {
+            Some(Kind::Real) => value.parse().ok().filter(|x: &f64| x.is_finite()).map(Start::Real),
+            Some(Kind::Integer) => value.parse().ok().map(Start::Integer),
+            Some(Kind::Boolean) => value.parse().ok().map(Start::Boolean),
+            None => None,
+        }
+        .ok_or_else(|| {
+            format!("--plant-set {entry}: {value:?} is not a valid value for {name}, a {} variable", v.type_name)
+        })?;
+        values.insert(name.to_string(), start);
+    }
+    Ok((LoopFmus::with_plant(dir, plant, map_)?, values))
+}
+
+/// What ended a run: a setting refused before the loop started (`ValueError`), an FMU's
+/// failure (`WaferFmuError`), or Ctrl-C / the progress callback (its Python exception).
+enum Failure {
+    Setting(String),
+    Fmu(String),
+    Python(PyErr),
+}
+
+/// Runs the closed loop in the native master and returns its columns (time, reference,
+/// measured, position, error, current) as little-endian f64 bytes.
+#[pyfunction]
+#[pyo3(signature = (fmus, plant=None, map=vec![], set=vec![], plant_set=vec![], step=1e-3, stop=None,
+                    progress=None, check_every=500))]
+#[allow(clippy::too_many_arguments)]
+fn simulate<'py>(
+    py: Python<'py>,
+    fmus: PathBuf,
+    plant: Option<PathBuf>,
+    map: Vec<String>,
+    set: Vec<String>,
+    plant_set: Vec<String>,
+    step: f64,
+    stop: Option<f64>,
+    progress: Option<Py<PyAny>>,
+    check_every: u64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let every = check_every.max(1);
+    let result = py.detach(move || -> Result<_, Failure> {
+        let cfg = settings(&set).map_err(Failure::Setting)?;
+        if plant.is_some() {
+            if let Some(s) = set.iter().find(|s| s.starts_with("plant.")) {
+                return Err(Failure::Setting(format!(
+                    "--set {s}: with --plant, set the plant's parameters with --plant-set NAME=VALUE"
+                )));
+            }
+        }
+        let (loaded, plant_values) = open(&fmus, plant.as_deref(), &map, &plant_set).map_err(Failure::Setting)?;
+        let mut setup = LoopSetup {
+            trajectory: cfg.of("ScanTrajectory"),
+            controller: cfg.of("WaferStageController"),
+            plant: cfg.of("WaferStagePlant"),
+            step,
+            stop,
+        };
+        setup.plant.extend(plant_values);
+        let mut stopped: Option<PyErr> = None;
+        let mut observe = |k: u64, steps: u64| -> Result<(), HostError> {
+            if k % every != 0 && k != steps {
+                return Ok(());
+            }
+            Python::attach(|py| {
+                let r = py.check_signals().and_then(|_| match &progress {
+                    Some(f) => f.call1(py, (k, steps)).map(|_| ()),
+                    None => Ok(()),
+                });
+                r.map_err(|e| {
+                    stopped = Some(e);
+                    HostError(format!("stopped at step {k} of {steps}"))
+                })
+            })
+        };
+        let trace = simulate_observed(&loaded, &setup, &mut observe);
+        match (trace, stopped) {
+            (_, Some(e)) => Err(Failure::Python(e)),
+            (Ok(t), None) => Ok(t),
+            (Err(e), None) => Err(Failure::Fmu(e.to_string())),
+        }
+    });
+    let trace = match result {
+        Ok(t) => t,
+        Err(Failure::Setting(m)) => return Err(PyValueError::new_err(m)),
+        Err(Failure::Fmu(m)) => return Err(WaferFmuError::new_err(m)),
+        Err(Failure::Python(e)) => return Err(e),
+    };
+    let out = PyDict::new(py);
+    let columns: [(&str, &Vec<f64>); 6] = [
+        ("time", &trace.time),
+        ("reference", &trace.reference),
+        ("measured", &trace.measured),
+        ("position", &trace.position),
+        ("error", &trace.error),
+        ("current", &trace.current),
+    ];
+    for (name, v) in columns {
+        let bytes: Vec<u8> = v.iter().flat_map(|x| x.to_le_bytes()).collect();
+        out.set_item(name, PyBytes::new(py, &bytes))?;
+    }
+    Ok(out)
+}
+
+/// Writes the archives of one FMI version (2 or 3) into `out` as `wafer-fmu export
+/// [--config FILE] --fmi-version N` does, with the FMU library inside this extension, and
+/// returns their paths and the exporter's notices.
+#[pyfunction]
+#[pyo3(signature = (out, fmi_version=2, config=None, ssp=false))]
+fn export(
+    py: Python<'_>,
+    out: PathBuf,
+    fmi_version: u8,
+    config: Option<String>,
+    ssp: bool,
+) -> PyResult<(Vec<PathBuf>, Vec<String>)> {
+    let version = match fmi_version {
+        2 => FmiVersion::V2,
+        3 => FmiVersion::V3,
+        v => return Err(PyValueError::new_err(format!("fmi_version = {v}; expected 2 or 3"))),
+    };
+    py.detach(move || {
+        let cfg = match &config {
+            Some(text) => Config::parse(text, "config").map_err(PyValueError::new_err)?,
+            None => Config::default(),
+        };
+        let dir = tempfile::tempdir().map_err(|e| WaferFmuError::new_err(format!("cannot make a temporary folder: {e}")))?;
+        let lib = dir.path().join(wafer_fmu_tools::export::LIBRARY_FILE);
+        std::fs::write(&lib, LIBRARY).map_err(|e| WaferFmuError::new_err(format!("cannot write {}: {e}", lib.display())))?;
+        let opts = ExportOptions {
+            libraries: vec![(Platform::Linux64, lib)],
+            ssp,
+            versions: vec![version],
+            ..Default::default()
+        };
+        export_with(&cfg, &opts, &out).map_err(WaferFmuError::new_err)
+    })
+}
+
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("GENERATION_TOOL", wafer_fmu::description::GENERATION_TOOL)?;
+    m.add("WaferFmuError", m.py().get_type::<WaferFmuError>())?;
+    m.add_function(wrap_pyfunction!(simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(export, m)?)?;
+    Ok(())
+}
