@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Runs every test: Rust (unit, C-API, integration) and Python (fmpy, fmutool, pythonfmu,
-# libcosimpy). Creates the Python virtualenv from the pinned requirements when missing.
+# libcosimpy, the installed package and a downstream test suite in a virtualenv of its
+# own). Creates the Python virtualenv from the pinned requirements when missing, and
+# builds and installs the Python package (maturin) into it.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -88,7 +90,21 @@ if [ "$(cat "$cswrapper/.requirements.sha256" 2>/dev/null)" != "$(sha256sum "$cr
   sha256sum "$creq" | cut -d' ' -f1 > "$cswrapper/.requirements.sha256"
 fi
 
+echo "== The Python package: the wheel (maturin, the extension with the FMU library inside), installed into .venv"
+# As `pip install .` builds it: the extension's build script builds the FMU library itself.
+wheels=target/wheels
+rm -f "$wheels"/wafer_fmu-*.whl
+"$venv/bin/maturin" build --release --quiet --out "$wheels"
+wheel=$(ls "$wheels"/wafer_fmu-*.whl)
+"$venv/bin/pip" install --quiet --disable-pip-version-check --no-deps --force-reinstall "$wheel"
+# The tests that import the source folder (PYTHONPATH=python) get the same extension.
+native=$(cd / && "$OLDPWD/$venv/bin/python" -c 'import wafer_fmu._native as n; print(n.__file__)')
+rm -f python/wafer_fmu/_native*.so
+cp "$native" python/wafer_fmu/
+echo "installed $(basename "$wheel")"
+
 echo "== Python tests"
+export WAFER_FMU_WHEEL="$PWD/$wheel"
 export WAFER_FMU_DIST="$PWD/$dist"
 export WAFER_FMU_DIST3="$PWD/$dist/fmi3"
 export WAFER_FMU_BIN="$PWD/target/release/wafer-fmu"

@@ -107,10 +107,11 @@ enum Failure {
 }
 
 /// Runs the closed loop in the native master and returns its columns (time, reference,
-/// measured, position, error, current) as little-endian f64 bytes.
+/// measured, position, error, current) as little-endian f64 bytes, and `summary`, the
+/// command's summary line; `csv`: also writes the command's CSV there.
 #[pyfunction]
 #[pyo3(signature = (fmus, plant=None, map=vec![], set=vec![], plant_set=vec![], step=1e-3, stop=None,
-                    progress=None, check_every=500))]
+                    progress=None, check_every=500, csv=None))]
 #[allow(clippy::too_many_arguments)]
 fn simulate<'py>(
     py: Python<'py>,
@@ -123,6 +124,7 @@ fn simulate<'py>(
     stop: Option<f64>,
     progress: Option<Py<PyAny>>,
     check_every: u64,
+    csv: Option<PathBuf>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let every = check_every.max(1);
     let result = py.detach(move || -> Result<_, Failure> {
@@ -144,7 +146,9 @@ fn simulate<'py>(
         };
         setup.plant.extend(plant_values);
         let mut stopped: Option<PyErr> = None;
+        let mut started = false;
         let mut observe = |k: u64, steps: u64| -> Result<(), HostError> {
+            started = true;
             if k % every != 0 && k != steps {
                 return Ok(());
             }
@@ -163,6 +167,10 @@ fn simulate<'py>(
         match (trace, stopped) {
             (_, Some(e)) => Err(Failure::Python(e)),
             (Ok(t), None) => Ok(t),
+            // A start value an FMU refuses before the loop starts is a bad setting.
+            (Err(e), None) if !started && [" fmi2Set", " fmi3Set", "no variable"].iter().any(|w| e.0.contains(w)) => {
+                Err(Failure::Setting(e.to_string()))
+            }
             (Err(e), None) => Err(Failure::Fmu(e.to_string())),
         }
     });
@@ -173,6 +181,16 @@ fn simulate<'py>(
         Err(Failure::Python(e)) => return Err(e),
     };
     let out = PyDict::new(py);
+    let s = trace.summary();
+    // The command's summary line and CSV, byte for byte.
+    out.set_item(
+        "summary",
+        format!("rms_error_m={:e} peak_error_m={:e} rms_current_a={:e}", s.rms_error, s.peak_error, s.rms_current),
+    )?;
+    if let Some(path) = csv {
+        std::fs::write(&path, trace.to_csv())
+            .map_err(|e| WaferFmuError::new_err(format!("cannot write {}: {e}", path.display())))?;
+    }
     let columns: [(&str, &Vec<f64>); 6] = [
         ("time", &trace.time),
         ("reference", &trace.reference),
