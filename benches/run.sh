@@ -17,7 +17,9 @@
 # 4. benches/fmpy_loop.py with the project's virtualenv (.venv, created from
 #    tests/python/requirements.txt when missing): the fmpy FMU2Slave Jacobi loop, and the
 #    same loop with a pythonfmu plant;
-# 5. prints the table (and writes it to target/bench-results/table.md).
+# 5. benches/closed_loop_py.py: closed_loop() of the Python package (built and installed into
+#    .venv when missing) against the wafer-fmu simulate command and fmpy_loop(), per scan;
+# 6. prints the table (and writes it to target/bench-results/table.md).
 #
 # Criterion's figures are the medians of target/bench-results/criterion/*/new/estimates.json.
 # The ratios with a target for two sides of one process (fractional flatness, full GL vs
@@ -70,6 +72,14 @@ if [ ! -x "$venv/bin/python" ] || [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; 
   echo "$want" > "$stamp"
 fi
 "$venv/bin/python" benches/fmpy_loop.py --fmus "$dist" --json "$out/fmpy.json"
+
+echo "== closed_loop() of the Python package against wafer-fmu simulate"
+if ! (cd / && "$OLDPWD/$venv/bin/python" -c 'import wafer_fmu._native') 2>/dev/null; then
+  "$venv/bin/maturin" build --release --quiet --out target/wheels
+  "$venv/bin/pip" install --quiet --disable-pip-version-check --no-deps --force-reinstall target/wheels/wafer_fmu-*.whl
+fi
+(cd / && WAFER_FMU_CACHE="$OLDPWD/target/bench-cache" "$OLDPWD/$venv/bin/python" "$OLDPWD/benches/closed_loop_py.py" \
+  --wafer-fmu "$OLDPWD/target/release/wafer-fmu" --json "$OLDPWD/$out/closed_loop_py.json")
 
 echo
 "$venv/bin/python" - "$out" <<'PY'
@@ -159,6 +169,16 @@ for key, label in (("fmpy", "fmpy FMU2Slave loop"), ("fmpy_pythonfmu_plant", "fm
     target, met = (">= 100x", f / scan >= 100) if key == "fmpy" else ("", None)
     row(f"{label}, full scan: time / native closed loop",
         f"{t(f)} / {t(scan)} = {f / scan:.1f}x (real-time factor {sim_time / (f * 1e-9):.1f})", target, met)
+
+cl = load("closed_loop_py.json")
+row("closed_loop() from Python (native master in process), full scan from the archives / "
+    "wafer-fmu simulate (a process, same archives)",
+    f"{t(cl['closed_loop']['median_s'] * 1e9)} / {t(cl['cli']['median_s'] * 1e9)} = "
+    f"{cl['ratio_closed_loop_cli']:.2f}x (paired, median of {len(cl['cli']['times'])} rounds)",
+    "<= 1.2x", cl["ratio_closed_loop_cli"] <= 1.2)
+row("fmpy_loop() (the same loop on fmpy) / closed_loop(), full scan from the archives",
+    f"{t(cl['fmpy_loop']['median_s'] * 1e9)} / {t(cl['closed_loop']['median_s'] * 1e9)} = "
+    f"{cl['fmpy_loop']['median_s'] / cl['closed_loop']['median_s']:.1f}x")
 
 s = foot["state_size"]
 for m in s["models"]:

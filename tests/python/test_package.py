@@ -115,8 +115,11 @@ def test_the_package_is_typed_and_documented():
         assert f.__doc__, name
         assert "return" in f.__annotations__, name
     doc = wafer_fmu.closed_loop.__doc__
-    for unit in ("[s]", "[m]", "[A]", "[um]"):
-        assert unit in doc or unit == "[um]", unit
+    for unit in ("[s]", "[m]", "[A]"):
+        assert unit in doc, unit
+    for name in ("assert_rms_below", "assert_peak_below", "figures"):
+        assert "[um]" in getattr(wafer_fmu.assertions, name).__doc__ or "[s]" in getattr(
+            wafer_fmu.assertions, name).__doc__, name
 
 
 def test_console_scripts_are_installed():
