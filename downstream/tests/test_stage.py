@@ -7,11 +7,11 @@ runs in the native master with the package's trajectory and controller and our p
 import pytest
 
 #: The RMS error [um] each algorithm must keep with our plant, in Case 2 (floor vibration).
-RMS_LIMIT_UM = {"PID": 13.0, "SMC": 5.5, "FOSTA": 2.5, "ANN_FSA": 2.5}
+RMS_LIMIT_UM = {"PID": 13.0, "SMC": 1.0, "FOSTA": 1.0, "ANN_FSA": 1.0}
 #: The peak error [um] ANN-FSA may reach anywhere in the scan.
-PEAK_LIMIT_UM = 6.0
+PEAK_LIMIT_UM = 3.0
 #: Our amplifier's current limit [A].
-CURRENT_LIMIT_A = 10.0
+CURRENT_LIMIT_A = 1.0
 
 
 def test_ann_fsa_keeps_the_rms_below_its_limit_in_case_2(closed_loop_runner):
@@ -27,10 +27,15 @@ def test_ann_fsa_peak_stays_below_its_limit(closed_loop_runner):
     closed_loop_runner("ANN_FSA", case=2).assert_peak_below(PEAK_LIMIT_UM)
 
 
+#: What the floor's vibration may add to ANN-FSA's RMS error [um].
+VIBRATION_COST_UM = 0.1
+
+
 def test_the_floor_vibration_costs_ann_fsa_little(closed_loop_runner):
     c1 = closed_loop_runner("ANN_FSA", case=1).rms_um
     c2 = closed_loop_runner("ANN_FSA", case=2).rms_um
-    assert abs(c2 - c1) <= 0.05 * c1, f"Case 2 - Case 1 = {c2 - c1:+.3f} um, over 5 % of {c1:.3f} um"
+    assert c2 - c1 <= VIBRATION_COST_UM, \
+        f"the floor vibration adds {c2 - c1:.3f} um RMS ({c1:.3f} -> {c2:.3f} um), over {VIBRATION_COST_UM} um allowed"
 
 
 def test_ann_fsa_tracks_better_than_pid(closed_loop_runner):

@@ -76,8 +76,12 @@ def test_the_downstream_suite_passes(team_venv):
 
 def test_the_downstream_suite_fails_when_a_tolerance_is_tightened(team_venv):
     root, py = team_venv
-    p = run_suite(root, py, "tightened",
-                  lambda s: s.replace('"ANN_FSA": 2.5}', '"ANN_FSA": 0.5}'))
+    def tighten(text: str) -> str:
+        edited = text.replace('"ANN_FSA": 1.0}', '"ANN_FSA": 0.5}')
+        assert edited != text, "the example's ANN-FSA limit is no longer 1.0 um"
+        return edited
+
+    p = run_suite(root, py, "tightened", tighten)
     assert p.returncode == 1, p.stdout + p.stderr
     assert re.search(r"2 failed, \d+ passed", p.stdout), p.stdout
     assert re.search(r"ANN_FSA, Case 2: RMS \d\.\d\d um > 0\.50 um allowed, peak at t = \d+\.\d{3} s in the "
