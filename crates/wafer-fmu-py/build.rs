@@ -19,7 +19,9 @@ fn main() {
             p
         }
         None => {
-            for dir in ["src", "crates/wafer-core/src", "build.rs", "Cargo.toml", "Cargo.lock", "modelDescription"] {
+            for dir in
+                ["src", "crates/wafer-core/src", "build.rs", "Cargo.toml", "Cargo.lock", "modelDescription"]
+            {
                 let p = root.join(dir);
                 if p.exists() {
                     println!("cargo:rerun-if-changed={}", p.display());
@@ -43,18 +45,33 @@ fn nested_build(root: &Path, out: &Path) -> PathBuf {
     let dir = target.join("wafer-fmu-py-library");
     let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
     let mut cmd = Command::new(cargo);
-    cmd.current_dir(root)
-        .args(["build", "--release", "--lib", "-p", "wafer-fmu", "--target-dir"])
-        .arg(&dir);
+    cmd.current_dir(root).args(["build", "--release", "--lib", "-p", "wafer-fmu", "--target-dir"]).arg(&dir);
     // The outer build's settings for this crate are not the FMU library's.
     for (k, _) in std::env::vars_os() {
         let k = k.to_string_lossy().into_owned();
-        if k.starts_with("CARGO_FEATURE_") || k.starts_with("CARGO_CFG_") || k.starts_with("CARGO_PKG_")
-            || k.starts_with("DEP_") || k.starts_with("PYO3_")
-            || ["CARGO_ENCODED_RUSTFLAGS", "CARGO_MANIFEST_DIR", "CARGO_MANIFEST_PATH", "CARGO_TARGET_DIR",
-                "OUT_DIR", "TARGET", "HOST", "NUM_JOBS", "OPT_LEVEL", "PROFILE", "DEBUG", "RUSTC_LINKER",
-                "CARGO_PRIMARY_PACKAGE", "CARGO_CRATE_NAME", "RUSTFLAGS"]
-                .contains(&k.as_str())
+        if k.starts_with("CARGO_FEATURE_")
+            || k.starts_with("CARGO_CFG_")
+            || k.starts_with("CARGO_PKG_")
+            || k.starts_with("DEP_")
+            || k.starts_with("PYO3_")
+            || [
+                "CARGO_ENCODED_RUSTFLAGS",
+                "CARGO_MANIFEST_DIR",
+                "CARGO_MANIFEST_PATH",
+                "CARGO_TARGET_DIR",
+                "OUT_DIR",
+                "TARGET",
+                "HOST",
+                "NUM_JOBS",
+                "OPT_LEVEL",
+                "PROFILE",
+                "DEBUG",
+                "RUSTC_LINKER",
+                "CARGO_PRIMARY_PACKAGE",
+                "CARGO_CRATE_NAME",
+                "RUSTFLAGS",
+            ]
+            .contains(&k.as_str())
         {
             cmd.env_remove(&k);
         }

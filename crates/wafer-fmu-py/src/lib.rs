@@ -35,8 +35,10 @@ static LIBRARY: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/libwafer_fmu.s
 fn settings(set: &[String]) -> Result<Config, String> {
     let mut sections: BTreeMap<&str, Vec<String>> = BTreeMap::new();
     for s in set {
-        let (key, value) = s.split_once('=').ok_or_else(|| format!("--set {s}: expected MODEL.NAME=VALUE"))?;
-        let (model, name) = key.split_once('.').ok_or_else(|| format!("--set {s}: expected MODEL.NAME=VALUE"))?;
+        let (key, value) =
+            s.split_once('=').ok_or_else(|| format!("--set {s}: expected MODEL.NAME=VALUE"))?;
+        let (model, name) =
+            key.split_once('.').ok_or_else(|| format!("--set {s}: expected MODEL.NAME=VALUE"))?;
         let value = value.trim();
         let is_literal = value.parse::<f64>().is_ok() || value == "true" || value == "false";
         let v = if is_literal { value.to_string() } else { format!("{value:?}") };
@@ -91,7 +93,10 @@ fn open(
             None => None,
         }
         .ok_or_else(|| {
-            format!("--plant-set {entry}: {value:?} is not a valid value for {name}, a {} variable", v.type_name)
+            format!(
+                "--plant-set {entry}: {value:?} is not a valid value for {name}, a {} variable",
+                v.type_name
+            )
         })?;
         values.insert(name.to_string(), start);
     }
@@ -136,7 +141,8 @@ fn simulate<'py>(
                 )));
             }
         }
-        let (loaded, plant_values) = open(&fmus, plant.as_deref(), &map, &plant_set).map_err(Failure::Setting)?;
+        let (loaded, plant_values) =
+            open(&fmus, plant.as_deref(), &map, &plant_set).map_err(Failure::Setting)?;
         let mut setup = LoopSetup {
             trajectory: cfg.of("ScanTrajectory"),
             controller: cfg.of("WaferStageController"),
@@ -168,7 +174,9 @@ fn simulate<'py>(
             (_, Some(e)) => Err(Failure::Python(e)),
             (Ok(t), None) => Ok(t),
             // A start value an FMU refuses before the loop starts is a bad setting.
-            (Err(e), None) if !started && [" fmi2Set", " fmi3Set", "no variable"].iter().any(|w| e.0.contains(w)) => {
+            (Err(e), None)
+                if !started && [" fmi2Set", " fmi3Set", "no variable"].iter().any(|w| e.0.contains(w)) =>
+            {
                 Err(Failure::Setting(e.to_string()))
             }
             (Err(e), None) => Err(Failure::Fmu(e.to_string())),
@@ -185,7 +193,10 @@ fn simulate<'py>(
     // The command's summary line and CSV, byte for byte.
     out.set_item(
         "summary",
-        format!("rms_error_m={:e} peak_error_m={:e} rms_current_a={:e}", s.rms_error, s.peak_error, s.rms_current),
+        format!(
+            "rms_error_m={:e} peak_error_m={:e} rms_current_a={:e}",
+            s.rms_error, s.peak_error, s.rms_current
+        ),
     )?;
     if let Some(path) = csv {
         std::fs::write(&path, trace.to_csv())
@@ -228,9 +239,11 @@ fn export(
             Some(text) => Config::parse(text, "config").map_err(PyValueError::new_err)?,
             None => Config::default(),
         };
-        let dir = tempfile::tempdir().map_err(|e| WaferFmuError::new_err(format!("cannot make a temporary folder: {e}")))?;
+        let dir = tempfile::tempdir()
+            .map_err(|e| WaferFmuError::new_err(format!("cannot make a temporary folder: {e}")))?;
         let lib = dir.path().join(wafer_fmu_tools::export::LIBRARY_FILE);
-        std::fs::write(&lib, LIBRARY).map_err(|e| WaferFmuError::new_err(format!("cannot write {}: {e}", lib.display())))?;
+        std::fs::write(&lib, LIBRARY)
+            .map_err(|e| WaferFmuError::new_err(format!("cannot write {}: {e}", lib.display())))?;
         let opts = ExportOptions {
             libraries: vec![(Platform::Linux64, lib)],
             ssp,
