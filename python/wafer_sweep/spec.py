@@ -56,6 +56,20 @@ B_BAR = 3.9124
 
 DEFAULT_FMU = "dist/WaferStageTestbed.fmu"
 
+
+def default_fmu() -> Path:
+    """The testbed of a spec without ``fmu``: ``dist/WaferStageTestbed.fmu`` when it is there,
+    else the installed package's own archive (``wafer_fmu.archive("WaferStageTestbed")``)."""
+    path = Path(DEFAULT_FMU)
+    if path.is_file():
+        return path
+    try:
+        from wafer_fmu import archive
+
+        return archive("WaferStageTestbed")
+    except ImportError:  # the source folder without the built extension
+        return path
+
 # Spec name -> (FMU enumeration item, display name in the CSV and the figures).
 CONTROLLERS = {
     "PID": ("PID", "PID"),
@@ -397,7 +411,7 @@ def parse_spec(spec: dict, md=None, fmu: str | Path | None = None, path: Path | 
     if unknown:
         raise SpecError(f"unknown key {unknown[0]!r}; valid keys: {_choices(TOP_KEYS)}")
 
-    fmu_path = Path(fmu) if fmu is not None else Path(spec.get("fmu", DEFAULT_FMU))
+    fmu_path = Path(fmu) if fmu is not None else Path(spec["fmu"]) if "fmu" in spec else default_fmu()
     if md is None:
         if not fmu_path.is_file():
             raise SpecError(f"fmu = {str(fmu_path)!r}: no such file (export it with `wafer-fmu export --out DIR`)")

@@ -282,3 +282,13 @@ def test_assertion_messages_speak_micrometres_seconds_and_phases():
     trace["error"] = err.copy()
     trace["error"][800] = 9e-6
     assert assertions.figures(trace).peak_phase == "constant-velocity phase"
+
+
+def test_wafer_sweep_uses_the_packages_testbed_when_the_spec_names_none(tmp_path):
+    spec = "\n".join(line for line in (REPO / "python" / "specs" / "default.toml").read_text().splitlines()
+                     if not line.startswith("fmu ="))
+    (tmp_path / "study.toml").write_text(spec)
+    p = subprocess.run([tool("wafer-sweep"), "--spec", "study.toml", "--check"], cwd=tmp_path, capture_output=True,
+                       text=True, timeout=300, env=clean_env(WAFER_FMU_CACHE=str(tmp_path / "cache")))
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "484" in p.stdout, p.stdout
