@@ -247,7 +247,7 @@ def test_ctrl_c_stops_a_long_run(pkg_fmus, tmp_path):
         t0 = time.monotonic()
         try:
             wafer_fmu.closed_loop(controller={str(pkg_fmus['WaferStageController'])!r},
-                                  plant={str(pkg_fmus['WaferStagePlant'])!r}, stop=100000.0)
+                                  plant={str(pkg_fmus['WaferStagePlant'])!r}, stop=10000.0)
         except KeyboardInterrupt:
             print(f"interrupted after {{time.monotonic() - t0:.2f}} s", flush=True)
             sys.exit(3)
