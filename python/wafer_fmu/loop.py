@@ -26,9 +26,11 @@ import math
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
+import threading
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -373,6 +375,21 @@ def _in_process(native, prep: _Prepared, step: float, stop: float | None,
         shutil.copy(prep.trajectory, tmp / "ScanTrajectory.fmu")
         fmus = tmp
     callback = _ProgressLine(step) if progress is True else (progress or None)
+    # Ctrl-C: while the loop runs, SIGINT only raises a flag, and the master's check every
+    # 500 communication points raises KeyboardInterrupt there; so a plant that runs Python
+    # code (pythonfmu) is never interrupted inside its own doStep.
+    interrupted: list[bool] = []
+
+    def observe(k: int, steps: int) -> None:
+        if interrupted:
+            raise KeyboardInterrupt
+        if callback is not None:
+            callback(k, steps)
+
+    previous = None
+    if threading.current_thread() is threading.main_thread() and \
+            signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        previous = signal.signal(signal.SIGINT, lambda signum, frame: interrupted.append(True))
     try:
         cols = native.simulate(
             str(fmus), plant=str(prep.plant),
@@ -380,10 +397,12 @@ def _in_process(native, prep: _Prepared, step: float, stop: float | None,
             set=[f"{model}.{k}={_value_text(v)}" for model in ("trajectory", "controller")
                  for k, v in prep.values[model].items()],
             plant_set=[f"{k}={_value_text(v)}" for k, v in prep.values["plant"].items()],
-            step=float(step), stop=None if stop is None else float(stop), progress=callback)
+            step=float(step), stop=None if stop is None else float(stop), progress=observe)
     except native.WaferFmuError as e:
         raise WaferFmuError.from_message(str(e)) from None
     finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
     return {name: np.frombuffer(cols[name], dtype="<f8").copy() for name in COLUMNS}

@@ -240,14 +240,17 @@ def test_progress_line_on_stderr(pkg_fmus, tmp_path):
     assert "t = 6.796 s of 6.796 s (100.0 %)" in p.stderr
 
 
-def test_ctrl_c_stops_a_long_run(pkg_fmus, tmp_path):
+@pytest.mark.parametrize("kind", ["ours", "pythonfmu"])
+def test_ctrl_c_stops_a_long_run(pkg_fmus, foreign_stage, tmp_path, kind):
+    # A pythonfmu plant runs Python code in its doStep: Ctrl-C must stop the loop, not the plant.
+    plant, map_ = (pkg_fmus["WaferStagePlant"], None) if kind == "ours" else (foreign_stage, FOREIGN_MAP)
     code = textwrap.dedent(f"""
         import sys, time, wafer_fmu
         print("start", flush=True)
         t0 = time.monotonic()
         try:
             wafer_fmu.closed_loop(controller={str(pkg_fmus['WaferStageController'])!r},
-                                  plant={str(pkg_fmus['WaferStagePlant'])!r}, stop=10000.0)
+                                  plant={str(plant)!r}, map={map_!r}, stop=10000.0)
         except KeyboardInterrupt:
             print(f"interrupted after {{time.monotonic() - t0:.2f}} s", flush=True)
             sys.exit(3)
