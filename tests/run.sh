@@ -81,15 +81,6 @@ if [ ! -x "$venv/bin/python" ] || [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; 
   "$venv/bin/pip" install --quiet --disable-pip-version-check -r "$req"
   echo "$want" > "$stamp"
 fi
-# fmpy's Co-Simulation wrapper (only in fmpy 0.3.27 and older), beside the environment.
-cswrapper="$venv/fmpy-cswrapper"
-creq=tests/python/requirements-cswrapper.txt
-if [ "$(cat "$cswrapper/.requirements.sha256" 2>/dev/null)" != "$(sha256sum "$creq" | cut -d' ' -f1)" ]; then
-  rm -rf "$cswrapper"
-  "$venv/bin/pip" install --quiet --disable-pip-version-check --no-deps --target "$cswrapper" -r "$creq"
-  sha256sum "$creq" | cut -d' ' -f1 > "$cswrapper/.requirements.sha256"
-fi
-
 echo "== The Python package: the wheel (maturin, the extension with the FMU library inside), installed into .venv"
 # As `pip install .` builds it: the extension's build script builds the FMU library itself.
 wheels=target/wheels
@@ -108,5 +99,4 @@ export WAFER_FMU_WHEEL="$PWD/$wheel"
 export WAFER_FMU_DIST="$PWD/$dist"
 export WAFER_FMU_DIST3="$PWD/$dist/fmi3"
 export WAFER_FMU_BIN="$PWD/target/release/wafer-fmu"
-export WAFER_FMU_CSWRAPPER="$PWD/$cswrapper"
 "$venv/bin/python" -m pytest -q -rsx tests/python

@@ -3,7 +3,7 @@
 :func:`closed_loop` runs the loop in the native master (``wafer-fmu simulate``, the
 extension ``wafer_fmu._native``) in this process; :func:`fmpy_loop` is the independent
 reference, the same scheme written in Python on fmpy. Both follow exactly the master's
-scheme (``crates/wafer-fmu-tools/src/master.rs``), so they give the same traces for the same
+scheme (``crates/wafer-fmu-tools/src/master/mod.rs``), so they give the same traces for the same
 archives and settings:
 
 * parameters are set after instantiation, before ``setupExperiment``;
@@ -364,8 +364,8 @@ class _ProgressLine:
         sys.stderr.flush()
 
 
-def _in_process(native, prep: _Prepared, step: float, stop: float | None,
-                progress: bool | Progress | None) -> dict[str, np.ndarray]:
+def _in_process(native, prep: _Prepared, step: float, stop: float | None, progress: bool | Progress | None,
+                plant_rtol: float | None = None, plant_atol: float | None = None) -> dict[str, np.ndarray]:
     """The loop in the native master in this process (``wafer_fmu._native.simulate``)."""
     fmus = prep.controller.parent
     tmp = None
@@ -397,7 +397,9 @@ def _in_process(native, prep: _Prepared, step: float, stop: float | None,
             set=[f"{model}.{k}={_value_text(v)}" for model in ("trajectory", "controller")
                  for k, v in prep.values[model].items()],
             plant_set=[f"{k}={_value_text(v)}" for k, v in prep.values["plant"].items()],
-            step=float(step), stop=None if stop is None else float(stop), progress=observe)
+            step=float(step), stop=None if stop is None else float(stop), progress=observe,
+            plant_interface=prep.interface, plant_rtol=None if plant_rtol is None else float(plant_rtol),
+            plant_atol=None if plant_atol is None else float(plant_atol))
     except native.WaferFmuError as e:
         raise WaferFmuError.from_message(str(e)) from None
     finally:
@@ -423,10 +425,12 @@ def closed_loop(controller: PathLike = "dist/WaferStageController.fmu", plant: P
     controller, plant, trajectory : path of the archives (``trajectory`` defaults to
         ``ScanTrajectory.fmu`` beside the controller; :func:`wafer_fmu.archive` gives the
         package's). ``plant`` may be an FMI 2.0 or 3.0 FMU, Co-Simulation or Model
-        Exchange. An FMI 2.0 Co-Simulation plant (the project's ``WaferStagePlant``, a
-        pythonfmu plant, ...) runs in the master inside this process; the other kinds run in
-        the master as the ``wafer-fmu simulate --plant`` command, which integrates a Model
-        Exchange plant itself, with the same scheme.
+        Exchange (the project's ``WaferStagePlant``, a pythonfmu plant, a Modelica tool's
+        Model Exchange export, ...); it runs in the native master inside this process,
+        which integrates a Model Exchange plant itself (CVODE BDF, with the standard's event
+        handling). Without the built extension (the source folder on ``PYTHONPATH``) an FMI
+        2.0 Co-Simulation plant runs in :func:`fmpy_loop` and the other kinds in the
+        ``wafer-fmu simulate --plant`` command.
     map : the plant's variables for the roles ``current``, ``position_measured`` and
         ``position``: ``{"current": "F*33.2554", "position_measured": "x_mm*0.001"}``
         (``NAME*FACTOR`` or ``(NAME, FACTOR)``: the plant receives ``current [A] x FACTOR``,
@@ -441,8 +445,9 @@ def closed_loop(controller: PathLike = "dist/WaferStageController.fmu", plant: P
     plant_rtol, plant_atol : the relative and absolute tolerances of the native master's
         integrator for a Model Exchange plant (default: the master's, see ``wafer-fmu
         simulate --help``).
-    wafer_fmu : the ``wafer-fmu`` binary for the plant kinds that run as the command
-        (default: ``$WAFER_FMU_BIN``, then ``wafer-fmu`` on ``PATH``).
+    wafer_fmu : without the built extension, the ``wafer-fmu`` binary for the plant kinds
+        that run as the command (default: ``$WAFER_FMU_BIN``, then ``wafer-fmu`` on
+        ``PATH``).
     progress : ``True`` for a progress line on stderr, or a callable ``f(k, steps)`` called
         every 500 communication points and at the end (an exception it raises stops the
         run and propagates).
@@ -472,13 +477,14 @@ def closed_loop(controller: PathLike = "dist/WaferStageController.fmu", plant: P
     prep = _prepare(controller, plant, trajectory, map, start_values, step, stop, plant_interface,
                     plant_rtol, plant_atol)
     native = _load_native()
-    if (prep.md.fmiVersion, prep.interface) != ("2.0", "cs"):
-        return _cli_loop(_wafer_fmu_binary(wafer_fmu), prep.controller, prep.trajectory, prep.plant, prep.ports,
-                         prep.values, prep.interface, plant_rtol, plant_atol, step, stop)
-    if native is None:
-        # The source folder without the built extension (PYTHONPATH=python): the fmpy loop.
+    if native is not None:
+        return _in_process(native, prep, step, stop, progress, plant_rtol, plant_atol)
+    # The source folder without the built extension (PYTHONPATH=python): the fmpy loop for an
+    # FMI 2.0 Co-Simulation plant, the wafer-fmu command for every other kind.
+    if (prep.md.fmiVersion, prep.interface) == ("2.0", "cs"):
         return fmpy_loop(prep.controller, prep.plant, prep.trajectory, map, start_values, step, stop)
-    return _in_process(native, prep, step, stop, progress)
+    return _cli_loop(_wafer_fmu_binary(wafer_fmu), prep.controller, prep.trajectory, prep.plant, prep.ports,
+                     prep.values, prep.interface, plant_rtol, plant_atol, step, stop)
 
 
 def fmpy_loop(controller: PathLike = "dist/WaferStageController.fmu", plant: PathLike = "dist/WaferStagePlant.fmu",

@@ -2,7 +2,7 @@
 //!
 //! The three component models are the same [`Model`]s as in their own FMUs; this model
 //! only exchanges their signals every `step` seconds exactly as the native master
-//! (`master.rs` of the `wafer-fmu-tools` package) does through the C API (Jacobi):
+//! (`master/mod.rs` of the `wafer-fmu-tools` package) does through the C API (Jacobi):
 //!
 //! ```text
 //! at t_n = t_0 + n h:  r, r', r'' <- trajectory;  y, p <- plant;  u <- controller

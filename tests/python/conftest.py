@@ -4,7 +4,7 @@
   fallback ``target/test-fmus`` and ``target/release/wafer-fmu`` under the repository root),
 * ``run_native``: runs the native master (``wafer-fmu simulate``) and loads its CSV,
 * ``jacobi_loop``: a hand-written fmpy ``FMU2Slave`` master that follows exactly the native
-  master's scheme (crates/wafer-fmu-tools/src/master.rs) and returns the same columns; ``jacobi_loop3``: the same
+  master's scheme (crates/wafer-fmu-tools/src/master/mod.rs) and returns the same columns; ``jacobi_loop3``: the same
   master on the FMI 3.0 archives with ``FMU3Slave`` (``WAFER_FMU_DIST3``; fallback the
   ``fmi3`` folder of the FMI 2.0 archives' folder).
 
@@ -269,7 +269,7 @@ def jacobi_loop(
     slave=None,
 ) -> dict[str, np.ndarray]:
     """The closed loop trajectory -> controller <- plant, controller -> plant, exactly as
-    the native master (crates/wafer-fmu-tools/src/master.rs) runs it:
+    the native master (crates/wafer-fmu-tools/src/master/mod.rs) runs it:
 
     * parameters are set after instantiation, before setupExperiment;
     * the stop time is given or the trajectory's calculated parameter ``duration``, read

@@ -19,10 +19,9 @@ closes the project's loop around each archive and agrees with a reference loop t
 replaces the plant FMU by the Radau integration: RMS error within 1e-6 relative, position
 within 1e-10 m at every point.
 
-The Model Exchange and FMI 3.0 archives need a master with ``--plant-interface``; without
-it those tests skip with the reason printed, except under CI (``CI=true``), where they fail.
-The FMI 2.0 Co-Simulation build (``cs2``, the same C code and integrator) runs through
-every master.
+``closed_loop()`` from Python runs each kind in process and equals the command bit for bit;
+``tune --plant`` tunes PID against each kind. The FMI 2.0 Co-Simulation build (``cs2``, the
+same C code and integrator) is the kind every master runs.
 """
 
 from __future__ import annotations
@@ -260,19 +259,11 @@ def _help(wafer_bin: Path, command: str) -> str:
 
 
 def interface_args(wafer_bin: Path, kind: str, command: str = "simulate") -> list[str]:
-    """The options that bind an archive of this kind as the plant. ``cs2`` works with any
-    master; the others need ``--plant-interface``: without it the test skips (printing why),
-    except under CI, where it fails."""
+    """The options that bind an archive of this kind as the plant: the interface named
+    explicitly (``cs2`` without it, as any master takes an FMI 2.0 Co-Simulation plant)."""
     if kind == "cs2":
         return []
-    if "--plant-interface" in _help(wafer_bin, command):
-        return ["--plant-interface", "me" if kind in fp.ME_KINDS else "cs"]
-    reason = (f"{wafer_bin} {command} has no --plant-interface option (Model Exchange and FMI 3.0 plants): "
-              f"the {kind} archives wait for it")
-    if os.environ.get("CI") == "true":
-        pytest.fail(reason + "; under CI this is a failure")
-    print(reason)
-    pytest.skip(reason)
+    return ["--plant-interface", "me" if kind in fp.ME_KINDS else "cs"]
 
 
 def simulate(wafer_bin, fmus, plant, plant_id, kind, algorithm, tmp_path, extra=(), check=True):
@@ -351,7 +342,7 @@ def test_simulate_reports_the_plants_termination(wafer_bin, fmus, plants, tmp_pa
         assert load_csv(csv)["time"][-1] < STOP, out
 
 
-@pytest.mark.parametrize("kind", ("me2", "cs2"))
+@pytest.mark.parametrize("kind", ("me2", "me3", "cs3", "cs2"))
 def test_tune_with_a_foreign_plant(wafer_bin, fmus, plants, tmp_path, kind):
     plant = plants["StiffStage", kind]
     out = tmp_path / "tuned.toml"
@@ -368,6 +359,21 @@ def test_tune_with_a_foreign_plant(wafer_bin, fmus, plants, tmp_path, kind):
     assert found, text
     start, tuned = map(float, found.groups())
     assert tuned <= start, text
+
+
+@pytest.mark.parametrize("kind", ("me2", "me3", "cs3", "cs2"))
+@pytest.mark.parametrize("plant_id", PLANT_IDS)
+def test_closed_loop_from_python_equals_the_command(wafer_bin, fmus, plants, tmp_path, plant_id, kind):
+    """``wafer_fmu.closed_loop`` with each kind of foreign plant: the command's trace, bit for bit."""
+    from wafer_fmu import closed_loop
+
+    _, csv = simulate(wafer_bin, fmus, plants[plant_id, kind], plant_id, kind, "PID", tmp_path)
+    cli = load_csv(csv)
+    r = closed_loop(controller=fmus["WaferStageController"], plant=plants[plant_id, kind], map=fp.MAPS[plant_id],
+                    start_values={"controller.algorithm": "PID"}, stop=STOP,
+                    plant_interface=None if kind == "cs2" else ("me" if kind in fp.ME_KINDS else "cs"))
+    for column, values in cli.items():
+        assert np.array_equal(r[column], values), f"{plant_id} {kind}: {column} differs from the command's"
 
 
 @pytest.mark.parametrize("kind", ("me2", "me3", "cs2"))

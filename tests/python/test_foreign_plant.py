@@ -278,9 +278,10 @@ def test_bad_plants_are_refused_with_what_was_expected(wafer_bin, fmus, stage, t
     fmi3 = rewritten(stage, tmp_path, "fmi3.fmu", lambda x: x.replace('fmiVersion="2.0"', 'fmiVersion="3.0"'))
     cases = [
         (not_zip, "is not an FMU (not a zip archive"),
-        (me_only, "is Model Exchange only; expected FMI 2.0 Co-Simulation"),
+        # Declared Model Exchange only: run as Model Exchange, whose functions this binary lacks.
+        (me_only, "me.fmu as Model Exchange: the binary does not export fmi2EnterEventMode"),
         (no_linux, "has no binary for this platform: expected binaries/linux64/ForeignStage.so"),
-        (fmi3, "is an FMI 3.0 FMU; expected FMI 2.0"),
+        (fmi3, "has no binary for this platform: expected binaries/x86_64-linux/ForeignStage.so"),
     ]
     for plant, message in cases:
         p = simulate(wafer_bin, fmus, ["--plant", str(plant), *args], tmp_path, check=False)

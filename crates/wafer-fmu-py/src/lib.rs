@@ -4,7 +4,8 @@
 //! arrays and docstrings.
 //!
 //! `simulate` takes the CLI's own settings (`--set MODEL.NAME=VALUE`, `--map`,
-//! `--plant-set`) and runs the same code as the command (`master::simulate_observed`),
+//! `--plant-set`, `--plant-interface`, `--plant-rtol`, `--plant-atol`), opens the loop as
+//! the command does (`master::request`) and runs the same code (`master::simulate_observed`),
 //! so the traces are the command's, bit for bit. The loop runs with the GIL released;
 //! every `check_every` communication points it takes the GIL back to look for Ctrl-C
 //! (`KeyboardInterrupt`) and to call the progress callback.
@@ -13,13 +14,13 @@ use pyo3::create_exception;
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
-use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
-use wafer_fmu::description::{FmiVersion, Kind, Start};
+use std::path::PathBuf;
+use wafer_fmu::description::FmiVersion;
 use wafer_fmu_tools::export::config::Config;
 use wafer_fmu_tools::export::{export_with, ExportOptions, Platform};
 use wafer_fmu_tools::import::host::HostError;
-use wafer_fmu_tools::master::{simulate_observed, LoopFmus, LoopSetup, PlantMap};
+use wafer_fmu_tools::master::request::{settings, PlantRequest};
+use wafer_fmu_tools::master::{simulate_observed, LoopSetup};
 
 create_exception!(
     _native,
@@ -30,78 +31,6 @@ create_exception!(
 
 /// The FMU library's shared library, built with this extension (build.rs).
 static LIBRARY: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/libwafer_fmu.so"));
-
-/// Parses MODEL.NAME=VALUE settings as `wafer-fmu simulate --set` does.
-fn settings(set: &[String]) -> Result<Config, String> {
-    let mut sections: BTreeMap<&str, Vec<String>> = BTreeMap::new();
-    for s in set {
-        let (key, value) =
-            s.split_once('=').ok_or_else(|| format!("--set {s}: expected MODEL.NAME=VALUE"))?;
-        let (model, name) =
-            key.split_once('.').ok_or_else(|| format!("--set {s}: expected MODEL.NAME=VALUE"))?;
-        let value = value.trim();
-        let is_literal = value.parse::<f64>().is_ok() || value == "true" || value == "false";
-        let v = if is_literal { value.to_string() } else { format!("{value:?}") };
-        sections.entry(model).or_default().push(format!("{name} = {v}"));
-    }
-    let mut text = String::new();
-    for (m, lines) in sections {
-        text.push_str(&format!("[{m}]\n{}\n", lines.join("\n")));
-    }
-    Config::parse(&text, "--set")
-}
-
-/// The loop's archives of `dir` with `plant` (checked before anything runs) and the
-/// plant's start values, as `wafer-fmu simulate --plant --map --plant-set` opens them.
-fn open(
-    dir: &Path,
-    plant: Option<&Path>,
-    map: &[String],
-    plant_set: &[String],
-) -> Result<(LoopFmus, BTreeMap<String, Start>), String> {
-    let Some(plant) = plant else {
-        if let Some(first) = map.first().or(plant_set.first()) {
-            return Err(format!("{first}: --map and --plant-set need --plant FILE.fmu"));
-        }
-        return Ok((LoopFmus::open(dir)?, BTreeMap::new()));
-    };
-    let map_ = PlantMap::parse(map)?;
-    let d = LoopFmus::check_plant(plant, &map_)?;
-    let mut values = BTreeMap::new();
-    for entry in plant_set {
-        let (name, value) =
-            entry.split_once('=').ok_or_else(|| format!("--plant-set {entry}: expected NAME=VALUE"))?;
-        let (name, value) = (name.trim(), value.trim());
-        let v = d.variable(name).ok_or_else(|| {
-            format!(
-                "--plant-set {entry}: the plant {} has no variable {name:?}; its parameters: {}",
-                d.model_name,
-                d.list("parameter")
-            )
-        })?;
-        if !matches!(v.causality.as_str(), "parameter" | "input") {
-            return Err(format!(
-                "--plant-set {entry}: {name} is a {} variable; expected a parameter or an input; its parameters: {}",
-                v.causality,
-                d.list("parameter")
-            ));
-        }
-        let start = match v.kind {
-            Some(Kind::Real) => value.parse().ok().filter(|x: &f64| x.is_finite()).map(Start::Real),
-            Some(Kind::Integer) => value.parse().ok().map(Start::Integer),
-            Some(Kind::Boolean) => value.parse().ok().map(Start::Boolean),
-            None => None,
-        }
-        .ok_or_else(|| {
-            format!(
-                "--plant-set {entry}: {value:?} is not a valid value for {name}, a {} variable",
-                v.type_name
-            )
-        })?;
-        values.insert(name.to_string(), start);
-    }
-    Ok((LoopFmus::with_plant(dir, plant, map_)?, values))
-}
 
 /// What ended a run: a setting refused before the loop started (`ValueError`), an FMU's
 /// failure (`WaferFmuError`), or Ctrl-C / the progress callback (its Python exception).
@@ -116,7 +45,8 @@ enum Failure {
 /// command's summary line; `csv`: also writes the command's CSV there.
 #[pyfunction]
 #[pyo3(signature = (fmus, plant=None, map=vec![], set=vec![], plant_set=vec![], step=1e-3, stop=None,
-                    progress=None, check_every=500, csv=None))]
+                    progress=None, check_every=500, csv=None, plant_interface=None, plant_rtol=None,
+                    plant_atol=None))]
 #[allow(clippy::too_many_arguments)]
 fn simulate<'py>(
     py: Python<'py>,
@@ -130,19 +60,24 @@ fn simulate<'py>(
     progress: Option<Py<PyAny>>,
     check_every: u64,
     csv: Option<PathBuf>,
+    plant_interface: Option<String>,
+    plant_rtol: Option<f64>,
+    plant_atol: Option<f64>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let every = check_every.max(1);
     let result = py.detach(move || -> Result<_, Failure> {
         let cfg = settings(&set).map_err(Failure::Setting)?;
-        if plant.is_some() {
-            if let Some(s) = set.iter().find(|s| s.starts_with("plant.")) {
-                return Err(Failure::Setting(format!(
-                    "--set {s}: with --plant, set the plant's parameters with --plant-set NAME=VALUE"
-                )));
-            }
-        }
-        let (loaded, plant_values) =
-            open(&fmus, plant.as_deref(), &map, &plant_set).map_err(Failure::Setting)?;
+        let defaults = PlantRequest::default();
+        let request = PlantRequest {
+            plant,
+            interface: plant_interface,
+            rtol: plant_rtol.unwrap_or(defaults.rtol),
+            atol: plant_atol.unwrap_or(defaults.atol),
+            map,
+            plant_set,
+        };
+        request.check_settings(&set).map_err(Failure::Setting)?;
+        let (loaded, plant_values) = request.open(&fmus).map_err(Failure::Setting)?;
         let mut setup = LoopSetup {
             trajectory: cfg.of("ScanTrajectory"),
             controller: cfg.of("WaferStageController"),

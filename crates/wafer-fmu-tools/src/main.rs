@@ -21,8 +21,8 @@ use wafer_fmu_tools::export::{
     config::Config, export, export_with, find_library, find_windows_library, trajectory_of, ExportOptions,
     Platform,
 };
-use wafer_fmu_tools::master::solver::Tolerances;
-use wafer_fmu_tools::master::{simulate, LoopFmus, LoopSetup, PlantMap, PlantOptions};
+use wafer_fmu_tools::master::request::{settings, PlantRequest};
+use wafer_fmu_tools::master::{simulate, LoopFmus, LoopSetup, PlantMap};
 
 #[derive(Parser)]
 #[command(
@@ -68,69 +68,30 @@ struct PlantArgs {
 }
 
 impl PlantArgs {
-    /// The loop's archives from `dir` with this plant (checked before anything runs), and
-    /// the plant's start values.
-    fn open(&self, dir: &Path) -> Result<(LoopFmus, BTreeMap<String, Start>), String> {
-        let Some(plant) = &self.plant else {
-            if let Some(first) = self.map.first().or(self.plant_set.first()) {
-                return Err(format!("{first}: --map and --plant-set need --plant FILE.fmu"));
-            }
-            if let Some(i) = &self.plant_interface {
-                return Err(format!("--plant-interface {i}: needs --plant FILE.fmu"));
-            }
-            return Ok((LoopFmus::open(dir)?, BTreeMap::new()));
-        };
-        let map = PlantMap::parse(&self.map)?;
-        let options = self.options()?;
-        let (d, _) = LoopFmus::check_plant_as(plant, &map, options.interface)?;
-        let mut values = BTreeMap::new();
-        for entry in &self.plant_set {
-            let (name, value) =
-                entry.split_once('=').ok_or_else(|| format!("--plant-set {entry}: expected NAME=VALUE"))?;
-            let (name, value) = (name.trim(), value.trim());
-            let v = d.variable(name).ok_or_else(|| {
-                format!(
-                    "--plant-set {entry}: the plant {} has no variable {name:?}; its parameters: {}",
-                    d.model_name,
-                    d.list("parameter")
-                )
-            })?;
-            if !matches!(v.causality.as_str(), "parameter" | "input") {
-                return Err(format!(
-                    "--plant-set {entry}: {name} is a {} variable; expected a parameter or an input; its parameters: {}",
-                    v.causality,
-                    d.list("parameter")
-                ));
-            }
-            let start = match v.kind {
-                Some(wafer_fmu::description::Kind::Real) => {
-                    value.parse().ok().filter(|x: &f64| x.is_finite()).map(Start::Real)
-                }
-                Some(wafer_fmu::description::Kind::Integer) => value.parse().ok().map(Start::Integer),
-                Some(wafer_fmu::description::Kind::Boolean) => value.parse().ok().map(Start::Boolean),
-                None => None,
-            }
-            .ok_or_else(|| {
-                format!(
-                    "--plant-set {entry}: {value:?} is not a valid value for {name}, a {} variable",
-                    v.type_name
-                )
-            })?;
-            values.insert(name.to_string(), start);
+    /// The request these options make.
+    fn request(&self) -> PlantRequest {
+        PlantRequest {
+            plant: self.plant.clone(),
+            interface: self.plant_interface.clone(),
+            rtol: self.plant_rtol,
+            atol: self.plant_atol,
+            map: self.map.clone(),
+            plant_set: self.plant_set.clone(),
         }
-        let loaded = LoopFmus::with_plant_options(dir, plant, map, options)?;
-        eprintln!(
-            "plant: {}, {}",
-            plant.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default(),
-            loaded.plant_summary().split_once(", ").map(|(_, k)| k.to_string()).unwrap_or_default()
-        );
-        Ok((loaded, values))
     }
 
-    /// The interface asked for and the tolerances, checked.
-    fn options(&self) -> Result<PlantOptions, String> {
-        let interface = self.plant_interface.as_deref().map(PlantOptions::parse_interface).transpose()?;
-        Ok(PlantOptions { interface, tolerances: Tolerances::new(self.plant_rtol, self.plant_atol)? })
+    /// The loop's archives from `dir` with this plant (checked before anything runs), and
+    /// the plant's start values; says on stderr which interface of a --plant it took.
+    fn open(&self, dir: &Path) -> Result<(LoopFmus, BTreeMap<String, Start>), String> {
+        let (loaded, values) = self.request().open(dir)?;
+        if let Some(plant) = &self.plant {
+            eprintln!(
+                "plant: {}, {}",
+                plant.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default(),
+                loaded.plant_summary().split_once(", ").map(|(_, k)| k.to_string()).unwrap_or_default()
+            );
+        }
+        Ok((loaded, values))
     }
 }
 
@@ -517,27 +478,6 @@ fn run(
     Ok(())
 }
 
-/// Parses MODEL.NAME=VALUE settings into a configuration-file text and checks it
-/// like one.
-fn settings(set: &[String]) -> Result<Config, String> {
-    let mut sections: BTreeMap<&str, Vec<String>> = BTreeMap::new();
-    for s in set {
-        let (key, value) =
-            s.split_once('=').ok_or_else(|| format!("--set {s}: expected MODEL.NAME=VALUE"))?;
-        let (model, name) =
-            key.split_once('.').ok_or_else(|| format!("--set {s}: expected MODEL.NAME=VALUE"))?;
-        let value = value.trim();
-        let is_literal = value.parse::<f64>().is_ok() || value == "true" || value == "false";
-        let v = if is_literal { value.to_string() } else { format!("{value:?}") };
-        sections.entry(model).or_default().push(format!("{name} = {v}"));
-    }
-    let mut text = String::new();
-    for (m, lines) in sections {
-        text.push_str(&format!("[{m}]\n{}\n", lines.join("\n")));
-    }
-    Config::parse(&text, "--set")
-}
-
 fn simulate_cmd(
     fmus: &Path,
     set: &[String],
@@ -547,13 +487,7 @@ fn simulate_cmd(
     plant: &PlantArgs,
 ) -> Result<(), String> {
     let cfg = settings(set)?;
-    if plant.plant.is_some() {
-        if let Some(s) = set.iter().find(|s| s.starts_with("plant.")) {
-            return Err(format!(
-                "--set {s}: with --plant, set the plant's parameters with --plant-set NAME=VALUE"
-            ));
-        }
-    }
+    plant.request().check_settings(set)?;
     let (loaded, plant_values) = plant.open(fmus)?;
     let mut setup = LoopSetup { step, stop, ..base_setup(&cfg) };
     setup.plant.extend(plant_values);

@@ -340,13 +340,10 @@ impl Description {
         }
         let Some(id) = self.co_simulation.clone() else {
             return Err(match &self.model_exchange {
-                Some(_) if version == "2.0" => format!(
-                    "{} is Model Exchange only; expected FMI 2.0 Co-Simulation (wrap it first with fmpy's \
-                     cswrapper, in fmpy 0.3.27 and older: python -m fmpy.cli add-cswrapper FILE.fmu)",
-                    self.model_name
-                ),
                 Some(_) => format!(
-                    "{} is Model Exchange only; expected FMI {version} Co-Simulation (a <CoSimulation> element)",
+                    "{} is Model Exchange only; expected FMI {version} Co-Simulation (a <CoSimulation> \
+                     element); as a --plant it runs as Model Exchange (--plant-interface me, the default \
+                     for such an archive)",
                     self.model_name
                 ),
                 None => format!("{} declares neither CoSimulation nor ModelExchange", self.model_name),
@@ -512,7 +509,8 @@ mod tests {
         let me = Description { co_simulation: None, model_exchange: Some("Stage3".into()), ..d };
         let e = me.check_co_simulation3(&entries, "x86_64-linux", "so").unwrap_err();
         assert!(
-            e.contains("Model Exchange only; expected FMI 3.0 Co-Simulation") && !e.contains("cswrapper"),
+            e.contains("Model Exchange only; expected FMI 3.0 Co-Simulation")
+                && e.contains("--plant-interface me"),
             "{e}"
         );
         let v2 = Description::parse(XML).unwrap();

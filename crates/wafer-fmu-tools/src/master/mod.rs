@@ -21,6 +21,7 @@
 
 pub mod cs;
 pub mod me;
+pub mod request;
 pub mod solver;
 
 use crate::description::{Kind, Start};
@@ -327,7 +328,13 @@ impl LoopFmus {
         Ok(LoopFmus {
             trajectory: AnyFmu::open(&dir.join("ScanTrajectory.fmu"))?,
             controller: AnyFmu::open(&dir.join("WaferStageController.fmu"))?,
-            plant: AnyFmu::open_as(plant, interface)?,
+            plant: AnyFmu::open_as(plant, interface).map_err(|e| {
+                let as_what = match interface {
+                    Interface::CoSimulation => "Co-Simulation",
+                    Interface::ModelExchange => "Model Exchange",
+                };
+                format!("--plant {} as {as_what}: {e}", plant.display())
+            })?,
             plant_map: map,
             plant_is_ours: false,
             plant_options: PlantOptions { interface: Some(interface), ..options },
