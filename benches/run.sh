@@ -19,7 +19,9 @@
 #    same loop with a pythonfmu plant;
 # 5. benches/closed_loop_py.py: closed_loop() of the Python package (built and installed into
 #    .venv when missing) against the wafer-fmu simulate command and fmpy_loop(), per scan;
-# 6. prints the table (and writes it to target/bench-results/table.md).
+# 6. benches/me_plant_bench.py: the native loop with the foreign Model Exchange plants of
+#    tests/plants against fmpy's own CVode of the same plant and input;
+# 7. prints the table (and writes it to target/bench-results/table.md).
 #
 # Criterion's figures are the medians of target/bench-results/criterion/*/new/estimates.json.
 # The ratios with a target for two sides of one process (fractional flatness, full GL vs
@@ -80,6 +82,9 @@ if ! (cd / && "$OLDPWD/$venv/bin/python" -c 'import wafer_fmu._native') 2>/dev/n
 fi
 (cd / && WAFER_FMU_CACHE="$OLDPWD/target/bench-cache" "$OLDPWD/$venv/bin/python" "$OLDPWD/benches/closed_loop_py.py" \
   --wafer-fmu "$OLDPWD/target/release/wafer-fmu" --json "$OLDPWD/$out/closed_loop_py.json")
+
+echo "== the native loop with foreign Model Exchange plants against fmpy's CVode"
+"$venv/bin/python" benches/me_plant_bench.py --fmus "$dist" --json "$out/me_plant.json"
 
 echo
 "$venv/bin/python" - "$out" <<'PY'
@@ -182,6 +187,13 @@ row("closed_loop() from Python (native master in process), full scan from the ar
 row("fmpy_loop() (the same loop on fmpy) / closed_loop(), full scan from the archives",
     f"{t(cl['fmpy_loop']['median_s'] * 1e9)} / {t(cl['closed_loop']['median_s'] * 1e9)} = "
     f"{cl['fmpy_loop']['median_s'] / cl['closed_loop']['median_s']:.1f}x")
+
+mp = load("me_plant.json")
+for plant_id, f in mp["plants"].items():
+    row(f"foreign Model Exchange plant {plant_id} (tests/plants), {mp['stop_s']:g} s of the loop at rtol "
+        f"{mp['rtol']:g}: fmpy's CVode of the plant alone / the native loop's plant share (the whole loop)",
+        f"{t(f['fmpy_s'] * 1e9)} / {t(f['plant_s'] * 1e9)} = {f['ratio_plant']:.1f}x "
+        f"(whole loop {t(f['native_s'] * 1e9)}: {f['ratio_loop']:.1f}x)", ">= 10x", f["ratio_plant"] >= 10)
 
 s = foot["state_size"]
 for m in s["models"]:
