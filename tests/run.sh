@@ -26,7 +26,7 @@ echo "identical: $(ls target/export-before | tr '\n' ' ')"
 
 if rustup target list --installed 2>/dev/null | grep -q x86_64-pc-windows-gnu && command -v x86_64-w64-mingw32-gcc >/dev/null; then
   echo "== The win64 library and host (cross-compiled)"
-  cargo build --release --lib --example loop_trace --target x86_64-pc-windows-gnu
+  cargo build --release -p wafer-fmu --lib --example loop_trace --target x86_64-pc-windows-gnu
 elif [ "${CI:-}" = "true" ]; then
   echo "error: CI installs the x86_64-pc-windows-gnu target and mingw-w64 (.ci/run), but they are missing" >&2
   exit 1

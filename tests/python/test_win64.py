@@ -9,8 +9,8 @@ a build or run that fails is a failure):
 
 * the Rust target (``rustup target add x86_64-pc-windows-gnu``) and Debian's
   ``gcc-mingw-w64-x86-64`` (the linker of .cargo/config.toml, and objdump): the fixture
-  builds the DLL and the Windows host itself (``cargo build --release --lib --example
-  loop_trace --target x86_64-pc-windows-gnu``), a no-op when they are up to date;
+  builds the DLL and the Windows host itself (``cargo build --release -p wafer-fmu --lib
+  --example loop_trace --target x86_64-pc-windows-gnu``), a no-op when they are up to date;
 * ``wine64`` (Debian 12: wine 8.0) for the closed-loop comparison. wine 8.0 lacks
   bcryptprimitives.dll, which Rust's standard library imports (ProcessPrng); the test then
   builds the one-function shim of win64/bcryptprimitives_shim.c and puts it beside the
@@ -87,7 +87,8 @@ def windows_build():
     for tool in (MINGW_GCC, MINGW_OBJDUMP):
         if shutil.which(tool) is None:
             missing(f"{tool} not found (apt-get install gcc-mingw-w64-x86-64)")
-    p = run(["cargo", "build", "--release", "--lib", "--example", "loop_trace", "--target", TARGET], cwd=REPO, timeout=3000)
+    p = run(["cargo", "build", "--release", "-p", "wafer-fmu", "--lib", "--example", "loop_trace", "--target", TARGET],
+            cwd=REPO, timeout=3000)
     assert p.returncode == 0, f"cross build failed:\n{p.stderr[-4000:]}"
     assert DLL.is_file() and WIN_HOST.is_file()
     return DLL

@@ -124,7 +124,7 @@ enum Command {
         #[arg(long)]
         library: Option<PathBuf>,
         /// Platforms to put binaries for, comma-separated: linux64, win64. win64 needs the
-        /// library cross-compiled with `cargo build --release --lib --target x86_64-pc-windows-gnu`.
+        /// library cross-compiled with `cargo build --release -p wafer-fmu --lib --target x86_64-pc-windows-gnu`.
         #[arg(long, default_value = "linux64")]
         platforms: String,
         /// The win64 DLL (default: target/x86_64-pc-windows-gnu/release/wafer_fmu.dll).

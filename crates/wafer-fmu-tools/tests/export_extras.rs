@@ -174,7 +174,7 @@ fn wrong_or_missing_windows_libraries_stop_the_export_before_any_file_is_written
         &tmp.path().join("o"),
     );
     assert!(String::from_utf8_lossy(&r.stderr)
-        .contains("cargo build --release --lib --target x86_64-pc-windows-gnu"));
+        .contains("cargo build --release -p wafer-fmu --lib --target x86_64-pc-windows-gnu"));
 }
 
 #[test]
@@ -202,7 +202,7 @@ fn without_a_cross_compiled_dll_the_message_names_the_expected_file_and_the_buil
         tmp.path().join("target").join("x86_64-pc-windows-gnu").join("release").join("wafer_fmu.dll");
     assert!(err.contains(&format!("{}, which does not exist", expected.display())), "{err}");
     assert!(err.contains("rustup target add x86_64-pc-windows-gnu"), "{err}");
-    assert!(err.contains("cargo build --release --lib --target x86_64-pc-windows-gnu"), "{err}");
+    assert!(err.contains("cargo build --release -p wafer-fmu --lib --target x86_64-pc-windows-gnu"), "{err}");
     assert!(files_in(&out).is_empty());
     // linux64 alone still works from there.
     let r = Command::new(bin.join("wafer-fmu")).args(["export", "--out"]).arg(&out).output().unwrap();

@@ -78,7 +78,7 @@ pub const WINDOWS_LIBRARY_FILE: &str = "wafer_fmu.dll";
 /// How to build the Windows library on a Debian machine.
 pub const WINDOWS_BUILD: &str =
     "rustup target add x86_64-pc-windows-gnu && apt-get install gcc-mingw-w64-x86-64 \
-     && cargo build --release --lib --target x86_64-pc-windows-gnu (the linker is set in .cargo/config.toml)";
+     && cargo build --release -p wafer-fmu --lib --target x86_64-pc-windows-gnu (the linker is set in .cargo/config.toml)";
 
 impl Platform {
     /// Every platform, in archive order.

@@ -8,6 +8,7 @@
 //! Another solver is one more file here implementing [`Solver`]; today's is SUNDIALS
 //! CVODE's BDF ([`cvode`]).
 
+#[cfg(feature = "model-exchange")]
 pub mod cvode;
 
 use crate::import::host::HostError;
@@ -74,9 +75,26 @@ pub trait Solver {
 
 /// The solver the master integrates Model Exchange plants with, for `nx` states and `nz`
 /// event indicators.
+#[cfg(feature = "model-exchange")]
 pub fn default_solver(nx: usize, nz: usize, tolerances: Tolerances) -> Result<Box<dyn Solver>, HostError> {
     Ok(Box::new(cvode::Cvode::new(nx, nz, tolerances)?))
 }
 
+/// Without the `model-exchange` feature there is no integrator: a Model Exchange plant is
+/// refused with a message.
+#[cfg(not(feature = "model-exchange"))]
+pub fn default_solver(nx: usize, nz: usize, tolerances: Tolerances) -> Result<Box<dyn Solver>, HostError> {
+    let _ = (nx, nz, tolerances);
+    Err(HostError(
+        "this build of the tools has no Model Exchange integrator (built without the feature \
+         model-exchange); run the plant as Co-Simulation or rebuild with the default features"
+            .into(),
+    ))
+}
+
 /// The name of [`default_solver`]'s method.
+#[cfg(feature = "model-exchange")]
 pub const DEFAULT_SOLVER: &str = cvode::NAME;
+/// The name of [`default_solver`]'s method.
+#[cfg(not(feature = "model-exchange"))]
+pub const DEFAULT_SOLVER: &str = "no integrator (built without the model-exchange feature)";
