@@ -2,7 +2,7 @@
 //! [`AnySlave`]. The FMU integrates itself: each communication interval
 //! [t_n, t_n + h] is one doStep after the input was set at t_n.
 
-use super::{input_port, Plant, PlantMap};
+use super::{instantiate_plant, Plant, PlantMap};
 use crate::description::Start;
 use crate::import::any::{AnyFmu, AnySlave};
 use crate::import::host::HostError;
@@ -26,13 +26,7 @@ impl<'a> CsPlant<'a> {
         params: &BTreeMap<String, Start>,
         logging: bool,
     ) -> Result<Self, HostError> {
-        let mut s = fmu.instantiate("plant", logging)?;
-        for (k, v) in params {
-            s.set_by_name(k, *v)?;
-        }
-        let true_position = map.position.as_ref().unwrap_or(&map.position_measured);
-        let out = [fmu.real(&map.position_measured.name)?, fmu.real(&true_position.name)?];
-        let (input, input_f32) = input_port(fmu, &map.current.name)?;
+        let (s, out, input, input_f32) = instantiate_plant(fmu, map, params, logging)?;
         Ok(CsPlant { s, out, input, input_f32 })
     }
 }

@@ -22,7 +22,7 @@
 //! differ in their last bits).
 
 use super::solver::{self, Reached, Solver, System, Tolerances};
-use super::{input_port, Plant, PlantMap};
+use super::{instantiate_plant, Plant, PlantMap};
 use crate::description::Start;
 use crate::import::any::{AnyFmu, AnySlave};
 use crate::import::host::HostError;
@@ -94,13 +94,7 @@ impl<'a> MePlant<'a> {
         logging: bool,
         tolerances: Tolerances,
     ) -> Result<Self, HostError> {
-        let mut s = fmu.instantiate("plant", logging)?;
-        for (k, v) in params {
-            s.set_by_name(k, *v)?;
-        }
-        let true_position = map.position.as_ref().unwrap_or(&map.position_measured);
-        let out = [fmu.real(&map.position_measured.name)?, fmu.real(&true_position.name)?];
-        let (input, input_f32) = input_port(fmu, &map.current.name)?;
+        let (s, out, input, input_f32) = instantiate_plant(fmu, map, params, logging)?;
         Ok(MePlant {
             s,
             id: fmu.model_identifier().to_string(),

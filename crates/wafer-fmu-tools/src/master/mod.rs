@@ -55,6 +55,25 @@ pub(crate) fn input_port(fmu: &AnyFmu, name: &str) -> Result<(u32, bool), HostEr
     }
 }
 
+/// An instance of the plant `fmu` with its start values `params` set, and the value
+/// references of its outputs [position_measured, position] and of its input (whether it is
+/// an FMI 3.0 Float32), as both interfaces need them.
+pub(crate) fn instantiate_plant<'a>(
+    fmu: &'a AnyFmu,
+    map: &PlantMap,
+    params: &BTreeMap<String, Start>,
+    logging: bool,
+) -> Result<(AnySlave<'a>, [u32; 2], u32, bool), HostError> {
+    let mut s = fmu.instantiate("plant", logging)?;
+    for (k, v) in params {
+        s.set_by_name(k, *v)?;
+    }
+    let true_position = map.position.as_ref().unwrap_or(&map.position_measured);
+    let out = [fmu.real(&map.position_measured.name)?, fmu.real(&true_position.name)?];
+    let (input, input_f32) = input_port(fmu, &map.current.name)?;
+    Ok((s, out, input, input_f32))
+}
+
 /// How the plant archive is run: which interface (`None`: Co-Simulation when the archive
 /// has it, else Model Exchange), and the tolerances of the integrator for Model Exchange.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
