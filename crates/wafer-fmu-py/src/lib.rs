@@ -172,7 +172,7 @@ fn export(
     py.detach(move || {
         let cfg = match &config {
             Some(text) => Config::parse(text, "config").map_err(PyValueError::new_err)?,
-            None => Config::default(),
+            None => Config::compiled().map_err(PyValueError::new_err)?,
         };
         let dir = tempfile::tempdir()
             .map_err(|e| WaferFmuError::new_err(format!("cannot make a temporary folder: {e}")))?;
@@ -185,7 +185,9 @@ fn export(
             versions: vec![version],
             ..Default::default()
         };
-        export_with(&cfg, &opts, &out).map_err(WaferFmuError::new_err)
+        // The models' notices about the start values first, then the exporter's own.
+        let (paths, warnings) = export_with(&cfg, &opts, &out).map_err(WaferFmuError::new_err)?;
+        Ok((paths, cfg.warnings.iter().cloned().chain(warnings).collect()))
     })
 }
 

@@ -214,8 +214,7 @@ enum Command {
 
 fn load_config(path: Option<&PathBuf>) -> Result<Config, String> {
     match path {
-        // The start values as compiled, checked like a file, so their notices are printed.
-        None => Config::parse("", "the default configuration"),
+        None => Config::compiled(),
         Some(p) => {
             let text = std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
             Config::parse(&text, &p.display().to_string())

@@ -66,6 +66,12 @@ impl Config {
         out
     }
 
+    /// The start values as compiled, checked like a file, so that their notices (ANN_FSA's
+    /// gains outside Theorem 1) are in `warnings` too.
+    pub fn compiled() -> Result<Self, String> {
+        Self::parse("", "the default configuration")
+    }
+
     /// Parses and checks a configuration file's text; `source` names it in messages.
     pub fn parse(text: &str, source: &str) -> Result<Self, String> {
         let table: toml::Table =
