@@ -154,6 +154,45 @@ def test_console_wafer_fmu_export_writes_archives(tmp_path):
         assert sorted(x.name for x in (tmp_path / v).glob("*.fmu")) == sorted(f"{m}.fmu" for m in wafer_fmu.MODELS)
 
 
+def test_console_wafer_fmu_is_the_rust_command(tmp_path):
+    """The installed command parses and prints as the Rust binary: help of every
+    subcommand byte for byte, and a usage error with the same message and status 2."""
+    for args in (["--help"], ["run", "--help"], ["tune", "--help"], ["analyze", "--help"], ["export", "--help"],
+                 ["simulate", "--help"], ["--version"]):
+        py = subprocess.run([tool("wafer-fmu"), *args], capture_output=True, text=True, env=clean_env(),
+                            timeout=120, cwd=tmp_path)
+        rs = subprocess.run([str(bin_path()), *args], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+        assert (py.returncode, py.stdout) == (rs.returncode, rs.stdout) == (0, rs.stdout), (args, py.stderr)
+    py = subprocess.run([tool("wafer-fmu"), "simulate", "--no-such-option"], capture_output=True, text=True,
+                        env=clean_env(), timeout=120, cwd=tmp_path)
+    rs = subprocess.run([str(bin_path()), "simulate", "--no-such-option"], capture_output=True, text=True,
+                        timeout=120, cwd=tmp_path)
+    assert py.returncode == rs.returncode == 2
+    assert "--no-such-option" in py.stderr and py.stderr == rs.stderr
+
+
+def test_console_wafer_fmu_tune_and_analyze_run_outside_the_repository(tmp_path):
+    """tune (which exports the missing archives with the extension's FMU library) and
+    analyze run from the installed package in an empty folder; the Rust binary on the
+    same archives writes the same preset and the same analysis, byte for byte."""
+    tune = ["tune", "--controller", "PID", "--iterations", "2", "--fmus", "dist"]
+    py = subprocess.run([tool("wafer-fmu"), *tune, "--out", "py.toml"], capture_output=True, text=True,
+                        env=clean_env(), timeout=600, cwd=tmp_path)
+    assert py.returncode == 0, py.stderr
+    assert sorted(x.name for x in (tmp_path / "dist").glob("*.fmu")) == sorted(f"{m}.fmu" for m in wafer_fmu.MODELS)
+    rs = subprocess.run([str(bin_path()), *tune, "--out", "rs.toml"], capture_output=True, text=True, timeout=600,
+                        cwd=tmp_path)
+    assert rs.returncode == 0, rs.stderr
+    assert (tmp_path / "py.toml").read_bytes() == (tmp_path / "rs.toml").read_bytes()
+    assert "pid_crossover_frequency" in (tmp_path / "py.toml").read_text()
+    for exe, out in ((tool("wafer-fmu"), "py"), (str(bin_path()), "rs")):
+        p = subprocess.run([exe, "analyze", "--out", out], capture_output=True, text=True, timeout=600,
+                           cwd=tmp_path, env=clean_env() if out == "py" else None)
+        assert p.returncode == 0, p.stderr
+    for name in ("analysis.md", "analysis.csv"):
+        assert (tmp_path / "py" / name).read_bytes() == (tmp_path / "rs" / name).read_bytes(), name
+
+
 @pytest.mark.parametrize("algorithm", ALGORITHMS)
 def test_closed_loop_equals_the_command_and_the_fmpy_loop_bit_for_bit(pkg_fmus, tmp_path, algorithm):
     ctrl, plant = pkg_fmus["WaferStageController"], pkg_fmus["WaferStagePlant"]

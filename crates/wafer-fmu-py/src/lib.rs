@@ -174,11 +174,7 @@ fn export(
             Some(text) => Config::parse(text, "config").map_err(PyValueError::new_err)?,
             None => Config::compiled().map_err(PyValueError::new_err)?,
         };
-        let dir = tempfile::tempdir()
-            .map_err(|e| WaferFmuError::new_err(format!("cannot make a temporary folder: {e}")))?;
-        let lib = dir.path().join(wafer_fmu_tools::export::LIBRARY_FILE);
-        std::fs::write(&lib, LIBRARY)
-            .map_err(|e| WaferFmuError::new_err(format!("cannot write {}: {e}", lib.display())))?;
+        let lib = library_file().map_err(WaferFmuError::new_err)?;
         let opts = ExportOptions {
             libraries: vec![(Platform::Linux64, lib)],
             ssp,
@@ -191,6 +187,35 @@ fn export(
     })
 }
 
+/// The embedded FMU library written once per process to a temporary folder (removed at exit
+/// with the folder's guard kept here).
+static LIBRARY_FILE: std::sync::OnceLock<Result<(tempfile::TempDir, PathBuf), String>> = std::sync::OnceLock::new();
+
+fn library_file() -> Result<PathBuf, String> {
+    LIBRARY_FILE
+        .get_or_init(|| {
+            let dir = tempfile::tempdir().map_err(|e| format!("cannot make a temporary folder: {e}"))?;
+            let lib = dir.path().join(wafer_fmu_tools::export::LIBRARY_FILE);
+            std::fs::write(&lib, LIBRARY).map_err(|e| format!("cannot write {}: {e}", lib.display()))?;
+            Ok((dir, lib))
+        })
+        .as_ref()
+        .map(|(_, lib)| lib.clone())
+        .map_err(Clone::clone)
+}
+
+/// Runs the `wafer-fmu` command line `argv` (without the program name) in this process, as
+/// the Rust binary does, every subcommand and option, with the FMU library inside this
+/// extension as the default `--library`; returns the exit status (0 ok, 1 failed, 2 usage).
+/// Output goes to this process's stdout and stderr. The GIL is released while it runs.
+#[pyfunction]
+fn cli(py: Python<'_>, argv: Vec<String>) -> PyResult<u8> {
+    let lib = library_file().map_err(WaferFmuError::new_err)?;
+    Ok(py.detach(move || {
+        wafer_fmu_tools::cli::main(std::iter::once("wafer-fmu".to_string()).chain(argv), Some(lib))
+    }))
+}
+
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
@@ -198,5 +223,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("WaferFmuError", m.py().get_type::<WaferFmuError>())?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(export, m)?)?;
+    m.add_function(wrap_pyfunction!(cli, m)?)?;
     Ok(())
 }

@@ -7,10 +7,12 @@
 //! * [`import`]: reading any FMU's description, and loading its binary (the host).
 //! * [`master`]: the Jacobi co-simulation of the loop through the C API.
 //! * [`experiment`]: the paper's experiment, its metrics, the tuning and the plots.
+//! * [`cli`]: the `wafer-fmu` command line (its binary and the Python package run it).
 
 #![deny(unsafe_code)]
 
 pub mod analyze;
+pub mod cli;
 pub mod description;
 pub mod experiment;
 pub mod export;

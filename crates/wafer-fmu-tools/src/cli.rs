@@ -1,0 +1,666 @@
+//! The `wafer-fmu` command: exports the FMUs and runs the paper's experiment through them.
+//! The binary (`src/main.rs`) and the Python package's `wafer-fmu` console script (through
+//! the extension `wafer_fmu._native.cli`) both run [`main`], so the installed command has
+//! every subcommand and option of the Rust one, with the same output.
+//!
+//! * no arguments (or `run`): the main job: export to `dist/`, run Case 1 and Case 2 for
+//!   the four controllers over 10 noise seeds through the archives, with the paper's gains
+//!   and with the tuned presets of `presets/tuned/`, print Table 1 and write `results/`;
+//! * `export [--config FILE.toml] [--out DIR] [--library PATH] [--platforms linux64,win64]
+//!   [--win64-library PATH] [--fmi-version 2|3|2,3] [--ssp]`: write the archives (and the
+//!   SSP package);
+//! * `simulate`: one closed loop through the archives of a folder (FMI 2.0 or FMI 3.0
+//!   Co-Simulation, each loaded as its description says), its trace as CSV;
+//! * `tune --controller NAME [--out preset.toml]`: optimise a controller's gains.
+
+use clap::{Args, Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::collections::BTreeMap;
+use std::ffi::OsString;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use wafer_fmu::description::{FmiVersion, Start};
+use crate::experiment::{self, plots, tune, ExperimentSpec, Row, CONTROLLERS, PAPER_TABLE1};
+use crate::export::{
+    config::Config, export, export_with, find_library, find_windows_library, trajectory_of, ExportOptions,
+    Platform,
+};
+use crate::master::request::{settings, PlantRequest};
+use crate::master::{simulate, LoopFmus, LoopSetup, PlantMap};
+
+#[derive(Parser)]
+#[command(
+    name = "wafer-fmu",
+    version,
+    about = "FMI 2.0 and 3.0 wafer-stage FMUs: export, experiment, tuning"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+/// A plant of the user's in place of WaferStagePlant.
+#[derive(Args, Clone, Default)]
+struct PlantArgs {
+    /// Your own plant: an FMU of FMI 2.0 or 3.0, Co-Simulation or Model Exchange, with a
+    /// binary for this platform, used in place of WaferStagePlant.
+    #[arg(long)]
+    plant: Option<PathBuf>,
+    /// The interface of --plant to run: cs (Co-Simulation: the FMU steps itself) or me
+    /// (Model Exchange: the master integrates it with CVODE BDF and handles its events).
+    /// Default: cs when the archive has a Co-Simulation interface, else me; the one taken
+    /// is printed to stderr.
+    #[arg(long, value_name = "cs|me")]
+    plant_interface: Option<String>,
+    /// Model Exchange plants: the integrator's relative tolerance (0 < RTOL < 1).
+    #[arg(long, value_name = "RTOL", default_value_t = 1e-11)]
+    plant_rtol: f64,
+    /// Model Exchange plants: the integrator's absolute tolerance (> 0), times each state's
+    /// nominal value.
+    #[arg(long, value_name = "ATOL", default_value_t = 1e-13)]
+    plant_atol: f64,
+    /// Binds a role of the loop to a variable of --plant: current (the plant's input
+    /// receives current x FACTOR, e.g. current=F*33.2554 for a force input),
+    /// position_measured (the controller receives the output x FACTOR [m], e.g.
+    /// position_measured=x_mm*0.001), position (the true position x FACTOR [m] for the
+    /// metrics; default: the measured one). FACTOR defaults to 1.
+    #[arg(long = "map", value_name = "ROLE=NAME[*FACTOR]")]
+    map: Vec<String>,
+    /// A parameter or start value of --plant.
+    #[arg(long = "plant-set", value_name = "NAME=VALUE")]
+    plant_set: Vec<String>,
+}
+
+impl PlantArgs {
+    /// The request these options make.
+    fn request(&self) -> PlantRequest {
+        PlantRequest {
+            plant: self.plant.clone(),
+            interface: self.plant_interface.clone(),
+            rtol: self.plant_rtol,
+            atol: self.plant_atol,
+            map: self.map.clone(),
+            plant_set: self.plant_set.clone(),
+        }
+    }
+
+    /// The loop's archives from `dir` with this plant (checked before anything runs), and
+    /// the plant's start values; says on stderr which interface of a --plant it took.
+    fn open(&self, dir: &Path) -> Result<(LoopFmus, BTreeMap<String, Start>), String> {
+        let (loaded, values) = self.request().open(dir)?;
+        if let Some(plant) = &self.plant {
+            eprintln!(
+                "plant: {}, {}",
+                plant.file_name().map(|f| f.to_string_lossy().into_owned()).unwrap_or_default(),
+                loaded.plant_summary().split_once(", ").map(|(_, k)| k.to_string()).unwrap_or_default()
+            );
+        }
+        Ok((loaded, values))
+    }
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// The PID loop in the frequency domain: margins, crossover, sensitivity peak and
+    /// bandwidth of the sampled loop on the nominal model; Bode and Nyquist plots, tables
+    /// (Markdown, CSV), the transfer functions (TOML) and an HTML report.
+    Analyze {
+        /// Start-value overrides ([controller] pid_crossover_frequency, A_nominal, ...).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// A start value of the controller: controller.NAME=VALUE (instead of --config).
+        #[arg(long = "set", value_name = "controller.NAME=VALUE")]
+        set: Vec<String>,
+        /// Output folder.
+        #[arg(long, default_value = "results/analysis")]
+        out: PathBuf,
+    },
+    /// Write one archive per model (ScanTrajectory.fmu, WaferStagePlant.fmu,
+    /// WaferStageController.fmu, ...), each with documentation/index.html.
+    Export {
+        /// Start-value overrides per model ([trajectory], [plant], [controller]).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Output folder.
+        #[arg(long, default_value = "dist")]
+        out: PathBuf,
+        /// The crate's linux64 shared library (default: beside this executable).
+        #[arg(long)]
+        library: Option<PathBuf>,
+        /// Platforms to put binaries for, comma-separated: linux64, win64. win64 needs the
+        /// library cross-compiled with `cargo build --release -p wafer-fmu --lib --target x86_64-pc-windows-gnu`.
+        #[arg(long, default_value = "linux64")]
+        platforms: String,
+        /// The win64 DLL (default: target/x86_64-pc-windows-gnu/release/wafer_fmu.dll).
+        #[arg(long)]
+        win64_library: Option<PathBuf>,
+        /// FMI versions to export: 2, 3, or 2,3 (both, into the sub-folders fmi2/ and fmi3/
+        /// of --out). FMI 3.0 archives put the binaries under x86_64-linux and x86_64-windows.
+        #[arg(long, default_value = "2")]
+        fmi_version: String,
+        /// Also write WaferStageLoop.ssp: the closed loop of the three FMUs as an SSP 1.0 package
+        /// (with --plant and --map: with your plant in place of WaferStagePlant).
+        #[arg(long)]
+        ssp: bool,
+        /// Folder of tuned presets: the SSP package gets variants with the tuned gains of
+        /// the exported algorithm when its preset is there.
+        #[arg(long, default_value = "presets/tuned")]
+        presets: PathBuf,
+        #[command(flatten)]
+        plant: PlantArgs,
+    },
+    /// The main job: export, run the experiment through the archives, write results/.
+    Run {
+        /// Start-value overrides for the exported archives.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long, default_value = "dist")]
+        out: PathBuf,
+        /// Folder for table1.csv, table1.md and the figures.
+        #[arg(long, default_value = "results")]
+        results: PathBuf,
+        /// Number of noise seeds (1, 2, ... n).
+        #[arg(long, default_value_t = 10)]
+        seeds: i32,
+        /// Folder of tuned presets (<controller>.toml); missing files are skipped.
+        #[arg(long, default_value = "presets/tuned")]
+        presets: PathBuf,
+    },
+    /// Run one closed loop through exported archives and write its trace as CSV.
+    Simulate {
+        /// Folder with the three archives, each FMI 2.0 or FMI 3.0 Co-Simulation (e.g. the
+        /// output of export --fmi-version 3).
+        #[arg(long, default_value = "dist")]
+        fmus: PathBuf,
+        /// Parameter or start value: MODEL.NAME=VALUE with MODEL one of trajectory,
+        /// plant, controller (e.g. controller.algorithm=PID, plant.noise_seed=3).
+        #[arg(long = "set", value_name = "MODEL.NAME=VALUE")]
+        set: Vec<String>,
+        /// Communication step [s].
+        #[arg(long, default_value_t = 1e-3)]
+        step: f64,
+        /// Stop time [s] (default: the trajectory's duration).
+        #[arg(long)]
+        stop: Option<f64>,
+        /// Output CSV (time, reference, measured, position, error, current), full precision,
+        /// in SI units after the plant's mapping.
+        #[arg(long)]
+        csv: Option<PathBuf>,
+        #[command(flatten)]
+        plant: PlantArgs,
+    },
+    /// Optimise a controller's gains against the plant FMU (Nelder-Mead) and write a preset.
+    Tune {
+        /// PID, SMC, FOSTA or ANN-FSA.
+        #[arg(long)]
+        controller: String,
+        /// Where to write the preset (a configuration file the exporter accepts).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Folder with the three archives (exported first when missing).
+        #[arg(long, default_value = "dist")]
+        fmus: PathBuf,
+        /// Nelder-Mead iterations.
+        #[arg(long, default_value_t = 60)]
+        iterations: u64,
+        /// Start gains NAME=VALUE (default: the paper's).
+        #[arg(long = "start", value_name = "NAME=VALUE")]
+        start: Vec<String>,
+        /// Start from the gains of a preset file (its [controller] entries that this
+        /// controller tunes); --start entries override them.
+        #[arg(long)]
+        start_from: Option<PathBuf>,
+        /// With --plant, the cost is the RMS error with that plant (no robustness set).
+        #[command(flatten)]
+        plant: PlantArgs,
+    },
+}
+
+fn load_config(path: Option<&PathBuf>) -> Result<Config, String> {
+    match path {
+        None => Config::compiled(),
+        Some(p) => {
+            let text = std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
+            Config::parse(&text, &p.display().to_string())
+        }
+    }
+}
+
+fn do_export(
+    config: Option<&PathBuf>,
+    out: &Path,
+    library: Option<&PathBuf>,
+    quiet: bool,
+) -> Result<Config, String> {
+    let cfg = load_config(config)?;
+    for w in &cfg.warnings {
+        eprintln!("warning: {w}");
+    }
+    let lib = match library {
+        Some(l) => l.clone(),
+        None => default_library()?,
+    };
+    for p in export(&cfg, &lib, out)? {
+        if !quiet {
+            println!("wrote {}", p.display());
+        }
+    }
+    Ok(cfg)
+}
+
+/// The `export` subcommand.
+fn export_cmd(
+    config: Option<&PathBuf>,
+    out: &Path,
+    library: Option<&PathBuf>,
+    platforms: &str,
+    win64_library: Option<&PathBuf>,
+    fmi_version: &str,
+    ssp: bool,
+    presets: &Path,
+    plant: &PlantArgs,
+) -> Result<(), String> {
+    let platforms = Platform::parse_list(platforms)?;
+    let versions = FmiVersion::parse_list(fmi_version)?;
+    let cfg = load_config(config)?;
+    if let Some(first) = plant.plant_set.first() {
+        return Err(format!(
+            "--plant-set {first}: export does not set the plant's parameters; export your plant with them"
+        ));
+    }
+    if let Some(i) = &plant.plant_interface {
+        return Err(format!(
+            "--plant-interface {i}: export --ssp takes FMI 2.0 Co-Simulation plants only; \
+             simulate --plant runs the other kinds"
+        ));
+    }
+    let ssp_plant = match &plant.plant {
+        Some(p) => Some((p.clone(), PlantMap::parse(&plant.map)?)),
+        None => {
+            if let Some(first) = plant.map.first() {
+                return Err(format!("--map {first}: --map needs --plant FILE.fmu"));
+            }
+            None
+        }
+    };
+    let mut libraries = Vec::new();
+    for p in platforms {
+        let path = match p {
+            Platform::Linux64 => match library {
+                Some(l) => l.clone(),
+                None => default_library()?,
+            },
+            Platform::Win64 => match win64_library {
+                Some(l) => l.clone(),
+                None => find_windows_library()?,
+            },
+        };
+        libraries.push((p, path));
+    }
+    for w in &cfg.warnings {
+        eprintln!("warning: {w}");
+    }
+    let opts = ExportOptions { libraries, ssp, ssp_plant, presets: Some(presets.to_path_buf()), versions };
+    let (paths, warnings) = export_with(&cfg, &opts, out)?;
+    for w in warnings {
+        eprintln!("warning: {w}");
+    }
+    for p in paths {
+        println!("wrote {}", p.display());
+    }
+    Ok(())
+}
+
+fn bar(total: u64, what: &str) -> ProgressBar {
+    let pb = ProgressBar::new(total);
+    if let Ok(style) = ProgressStyle::with_template("{msg:<28} [{bar:40}] {pos}/{len} {elapsed}") {
+        pb.set_style(style.progress_chars("=> "));
+    }
+    pb.set_message(what.to_string());
+    pb
+}
+
+fn base_setup(cfg: &Config) -> LoopSetup {
+    LoopSetup {
+        trajectory: cfg.of("ScanTrajectory"),
+        controller: cfg.of("WaferStageController"),
+        plant: cfg.of("WaferStagePlant"),
+        ..Default::default()
+    }
+}
+
+/// Reads the [controller] section of each preset file present.
+fn load_presets(dir: &Path) -> Result<BTreeMap<String, BTreeMap<String, Start>>, String> {
+    let mut out = BTreeMap::new();
+    for (name, _) in CONTROLLERS {
+        let path = dir.join(format!("{name}.toml"));
+        if !path.is_file() {
+            continue;
+        }
+        let text =
+            std::fs::read_to_string(&path).map_err(|e| format!("cannot read {}: {e}", path.display()))?;
+        let cfg = Config::parse(&text, &path.display().to_string())?;
+        let mut gains = cfg.of("WaferStageController");
+        gains.remove("algorithm");
+        out.insert(name.to_string(), gains);
+    }
+    Ok(out)
+}
+
+fn um(x: f64) -> String {
+    format!("{:.3}", x * 1e6)
+}
+
+/// Table 1 beside the paper's numbers, plus the metrics beyond RMS.
+fn print_table(title: &str, rows: &[Row]) -> String {
+    let mut s = format!("\n{title}\n\n");
+    s.push_str("| controller | case | RMS mean [um] | RMS std [um] | paper RMS [um] | C2 - C1 [um] | paper C2 - C1 [um] | peak [um] | MA [um] | MSD [um] | peak in transition [%] | settling [ms] | I rms [A] | I peak [A] | chattering [A] | saturation [%] |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    for r in rows {
+        let paper = PAPER_TABLE1.iter().find(|p| p.0 == r.controller);
+        let paper_rms = paper.map(|p| if r.case == 1 { p.1 } else { p.2 });
+        let other = rows.iter().find(|o| o.controller == r.controller && o.case != r.case);
+        let (diff, paper_diff) = if r.case == 2 {
+            (
+                other.map(|o| format!("{:+.3}", (r.rms_mean - o.rms_mean) * 1e6)).unwrap_or_default(),
+                paper.map(|p| format!("{:+.2}", p.2 - p.1)).unwrap_or_default(),
+            )
+        } else {
+            (String::new(), String::new())
+        };
+        let m = &r.mean;
+        s.push_str(&format!(
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {:.0} | {} | {:.4} | {:.3} | {:.1} | {:.2} |\n",
+            r.controller,
+            r.case,
+            um(r.rms_mean),
+            um(r.rms_std),
+            paper_rms.map(|x| format!("{x:.2}")).unwrap_or_default(),
+            diff,
+            paper_diff,
+            um(m.peak_error),
+            um(m.ma),
+            um(m.msd),
+            r.peak_in_transition * 100.0,
+            if m.settling_time.is_finite() { format!("{:.1}", m.settling_time * 1e3) } else { "never".into() },
+            m.rms_current,
+            m.peak_current,
+            m.chattering,
+            m.saturation_duty * 100.0
+        ));
+    }
+    s.push('\n');
+    for (claim, held, why) in experiment::claims(rows) {
+        s.push_str(&format!(
+            "- claim {claim}: **{}** ({why})\n",
+            if held { "holds" } else { "does not hold" }
+        ));
+    }
+    s
+}
+
+fn run(
+    config: Option<&PathBuf>,
+    out: &Path,
+    results: &Path,
+    seeds: i32,
+    presets: &Path,
+) -> Result<(), String> {
+    if seeds < 1 {
+        return Err(format!("--seeds {seeds}: expected at least 1"));
+    }
+    let cfg = do_export(config, out, None, false)?;
+    let traj = trajectory_of(&cfg)?;
+    let fmus = LoopFmus::open(out)?;
+    std::fs::create_dir_all(results).map_err(|e| format!("cannot create {}: {e}", results.display()))?;
+    let tuned = load_presets(presets)?;
+    let mut md = String::from("# Table 1, reproduced through the exported FMUs\n");
+    md.push_str(&format!(
+        "\nCase 1: no extra disturbance; Case 2: a_d = 0.03 m/s^2 at 1 Hz. {seeds} noise seeds per controller and case; \
+         RMS over the whole {:.3} s scan, sampled at 1 kHz; MA/MSD over the 250-sample exposure window during constant velocity; \
+         peak in transition: share of seeds whose peak error lies in an acceleration phase or <= 50 ms after one; \
+         settling to +-1 um after each acceleration phase (the largest; never: some phase does not settle into the band).\n",
+        traj.duration()
+    ));
+    let mut csv = String::new();
+    let sets: Vec<(&str, BTreeMap<String, BTreeMap<String, Start>>)> = if tuned.is_empty() {
+        vec![("paper", BTreeMap::new())]
+    } else {
+        vec![("paper", BTreeMap::new()), ("tuned", tuned)]
+    };
+    for (label, gains) in &sets {
+        let spec = ExperimentSpec {
+            seeds: (1..=seeds).collect(),
+            base: base_setup(&cfg),
+            gains: gains.clone(),
+            threads: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(2).min(8),
+        };
+        let pb = bar(0, &format!("experiment, {label} gains"));
+        let pb2 = pb.clone();
+        let results_v = experiment::run(&fmus, &traj, &spec, &move |done, total| {
+            pb2.set_length(total as u64);
+            pb2.set_position(done as u64);
+        })?;
+        pb.finish_and_clear();
+        let rows = experiment::table(&results_v);
+        let title = format!(
+            "Table 1 with the {label} gains (simulation, mean over {seeds} seeds; paper: real testbed)"
+        );
+        let text = print_table(&title, &rows);
+        println!("{text}");
+        md.push_str(&format!("\n## {label} gains\n{text}"));
+        let table = experiment::table_csv(&rows);
+        if csv.is_empty() {
+            csv = table.clone();
+            // The figures show the paper's gains.
+            let traces: Vec<(&str, u8, &crate::master::Trace)> = results_v
+                .iter()
+                .filter_map(|r| r.trace.as_ref().map(|t| (r.controller, r.case, t)))
+                .collect();
+            if let Some((_, _, t)) = traces.first() {
+                let acc: Vec<f64> = t.time.iter().map(|&x| traj.eval(x).acceleration).collect();
+                plots::reference(&results.join("reference.png"), t, &acc)?;
+            }
+            for case in [1u8, 2] {
+                let of_case: Vec<(&str, &crate::master::Trace)> =
+                    traces.iter().filter(|(_, c, _)| *c == case).map(|(n, _, t)| (*n, *t)).collect();
+                plots::errors(&results.join(format!("errors_case{case}.png")), case, &of_case)?;
+            }
+            plots::table_bars(&results.join("table1.png"), &rows)?;
+        } else {
+            std::fs::write(results.join(format!("table1_{label}.csv")), &table)
+                .map_err(|e| format!("cannot write results: {e}"))?;
+        }
+    }
+    std::fs::write(results.join("table1.csv"), csv).map_err(|e| format!("cannot write results: {e}"))?;
+    std::fs::write(results.join("table1.md"), md).map_err(|e| format!("cannot write results: {e}"))?;
+    println!(
+        "wrote {}/table1.csv, table1.md, reference.png, errors_case1.png, errors_case2.png, table1.png",
+        results.display()
+    );
+    Ok(())
+}
+
+fn simulate_cmd(
+    fmus: &Path,
+    set: &[String],
+    step: f64,
+    stop: Option<f64>,
+    csv: Option<&PathBuf>,
+    plant: &PlantArgs,
+) -> Result<(), String> {
+    let cfg = settings(set)?;
+    plant.request().check_settings(set)?;
+    let (loaded, plant_values) = plant.open(fmus)?;
+    let mut setup = LoopSetup { step, stop, ..base_setup(&cfg) };
+    setup.plant.extend(plant_values);
+    let trace = simulate(&loaded, &setup).map_err(|e| e.to_string())?;
+    let s = trace.summary();
+    println!(
+        "rms_error_m={:e} peak_error_m={:e} rms_current_a={:e}",
+        s.rms_error, s.peak_error, s.rms_current
+    );
+    if let Some(path) = csv {
+        std::fs::write(path, trace.to_csv()).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+    }
+    Ok(())
+}
+
+fn tune_cmd(
+    controller: &str,
+    out: Option<&PathBuf>,
+    fmus: &Path,
+    iterations: u64,
+    start: &[String],
+    start_from: Option<&PathBuf>,
+    plant: &PlantArgs,
+) -> Result<(), String> {
+    let tuned = tune::tuned_gains(controller)?;
+    if !fmus.join("WaferStageController.fmu").is_file() {
+        do_export(None, fmus, None, true)?;
+    }
+    let mut start_gains = BTreeMap::new();
+    if let Some(file) = start_from {
+        for (k, v) in load_config(Some(file))?.of("WaferStageController") {
+            if let (Some(_), Start::Real(x)) = (tuned.iter().find(|(n, _, _)| *n == k), v) {
+                start_gains.insert(k, x);
+            }
+        }
+    }
+    for s in start {
+        let (k, v) = s.split_once('=').ok_or_else(|| format!("--start {s}: expected NAME=VALUE"))?;
+        let v: f64 = v.parse().map_err(|_| format!("--start {s}: {v} is not a number"))?;
+        if !tune::tuned_gains(controller)?.iter().any(|(n, _, _)| *n == k) {
+            return Err(format!("--start {s}: {k} is not a tuned gain of {controller}"));
+        }
+        start_gains.insert(k.to_string(), v);
+    }
+    let (loaded, plant_values) = plant.open(fmus)?;
+    let mut base = LoopSetup::default();
+    base.plant.extend(plant_values);
+    let traj = trajectory_of(&Config::default())?;
+    let pb = ProgressBar::new_spinner();
+    pb.set_message(format!("tuning {controller}"));
+    let pb2 = pb.clone();
+    let progress = Box::new(move |n: usize, best: f64| {
+        pb2.set_message(format!("evaluation {n}: best worst-case RMS {:.4} um", best * 1e6));
+        pb2.tick();
+    });
+    let mut t = tune::tune(&loaded, &traj, controller, &start_gains, base, iterations, progress)?;
+    if let Some(file) = start_from {
+        t.start = format!("the gains of {} ({})", file.display(), t.start);
+    }
+    pb.finish_and_clear();
+    println!(
+        "{controller}: worst-case RMS over {} {:.4} um -> {:.4} um ({} evaluations)",
+        t.plants.replace("\n# ", " "),
+        t.start_cost * 1e6,
+        t.cost * 1e6,
+        t.evaluations
+    );
+    for (k, v) in &t.gains {
+        println!("  {k} = {v}");
+    }
+    let text = tune::preset_toml(&t);
+    Config::parse(&text, "tuned preset")?;
+    if let Some(path) = out {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        }
+        std::fs::write(path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        println!("wrote {}", path.display());
+    }
+    Ok(())
+}
+
+fn analyze_cmd(config: Option<&PathBuf>, set: &[String], out: &Path) -> Result<(), String> {
+    if config.is_some() && !set.is_empty() {
+        return Err("analyze takes --config or --set, not both".into());
+    }
+    let cfg = if set.is_empty() { load_config(config)? } else { settings(set)? };
+    let params = crate::analyze::pid_params_of(&cfg.of("WaferStageController"))?;
+    let analysis = crate::analyze::report::Analysis::of_pid(params);
+    let written = analysis.write(out)?;
+    print!("{}", analysis.markdown());
+    let names: Vec<String> =
+        written.iter().filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned())).collect();
+    println!("\nwrote {}/{}", out.display(), names.join(", "));
+    Ok(())
+}
+
+/// The FMU library that `export` and the main job put into the archives when no
+/// `--library` is given, when set by [`main`]; else the one beside the running executable
+/// ([`find_library`]).
+static DEFAULT_LIBRARY: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+
+fn default_library() -> Result<PathBuf, String> {
+    match DEFAULT_LIBRARY.get() {
+        Some(p) => Ok(p.clone()),
+        None => find_library(),
+    }
+}
+
+/// Runs the command line `args` (the program name first) and returns the exit status: 0,
+/// 1 when a subcommand failed (its message on stderr, `error: ...`), 2 for a usage error
+/// (clap's message). `library`: the FMU library to export when `--library` is not given
+/// (the Python extension passes the one it embeds; the binary passes `None`: the one
+/// beside it). Never exits the process itself.
+pub fn main<I, T>(args: I, library: Option<PathBuf>) -> u8
+where
+    I: IntoIterator<Item = T>,
+    T: Into<OsString> + Clone,
+{
+    if let Some(lib) = library {
+        // One library per process: a second call with another one keeps the first.
+        let _ = DEFAULT_LIBRARY.set(lib);
+    }
+    let cli = match Cli::try_parse_from(args) {
+        Ok(cli) => cli,
+        Err(e) => {
+            let _ = e.print();
+            return u8::try_from(e.exit_code()).unwrap_or(2);
+        }
+    };
+    let result = match &cli.command {
+        None => run(None, Path::new("dist"), Path::new("results"), 10, Path::new("presets/tuned")),
+        Some(Command::Run { config, out, results, seeds, presets }) => {
+            run(config.as_ref(), out, results, *seeds, presets)
+        }
+        Some(Command::Analyze { config, set, out }) => analyze_cmd(config.as_ref(), set, out),
+        Some(Command::Simulate { fmus, set, step, stop, csv, plant }) => {
+            simulate_cmd(fmus, set, *step, *stop, csv.as_ref(), plant)
+        }
+        Some(Command::Export {
+            config,
+            out,
+            library,
+            platforms,
+            win64_library,
+            fmi_version,
+            ssp,
+            presets,
+            plant,
+        }) => export_cmd(
+            config.as_ref(),
+            out,
+            library.as_ref(),
+            platforms,
+            win64_library.as_ref(),
+            fmi_version,
+            *ssp,
+            presets,
+            plant,
+        ),
+        Some(Command::Tune { controller, out, fmus, iterations, start, start_from, plant }) => {
+            tune_cmd(controller, out.as_ref(), fmus, *iterations, start, start_from.as_ref(), plant)
+        }
+    };
+    let _ = std::io::stdout().flush();
+    match result {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("error: {e}");
+            1
+        }
+    }
+}
