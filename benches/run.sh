@@ -11,17 +11,20 @@
 #    doStep, the native closed loop of the full scan, and the same loop inside
 #    WaferStageTestbed.fmu) and benches/footprint.rs (serialized FMU state sizes, resident
 #    memory over 1e7 ANN-FSA samples);
-# 3. benches/c: the plant as first written (RK4 at 0.1 ms, every force term at every stage,
+# 3. benches/callgrind.sh: instructions per FMI call (SetReal of 4, the DoStep boundary,
+#    GetReal of 1; FMI 2.0 and 3.0) of the controller archive and of the Reference-FMUs'
+#    Feedthrough in C (benches/c/reference-fmus), counted by callgrind;
+# 4. benches/c: the plant as first written (RK4 at 0.1 ms, every force term at every stage,
 #    libm) in plain C, compiled with gcc -O2, against WaferStageTestbed.fmu (unzipped,
 #    dlopened) driven from C with one fmi2DoStep over the scan, in alternating rounds;
-# 4. benches/fmpy_loop.py with the project's virtualenv (.venv, created from
+# 5. benches/fmpy_loop.py with the project's virtualenv (.venv, created from
 #    tests/python/requirements.txt when missing): the fmpy FMU2Slave Jacobi loop, and the
 #    same loop with a pythonfmu plant;
-# 5. benches/closed_loop_py.py: closed_loop() of the Python package (built and installed into
+# 6. benches/closed_loop_py.py: closed_loop() of the Python package (built and installed into
 #    .venv when missing) against the wafer-fmu simulate command and fmpy_loop(), per scan;
-# 6. benches/me_plant_bench.py: the native loop with the foreign Model Exchange plants of
+# 7. benches/me_plant_bench.py: the native loop with the foreign Model Exchange plants of
 #    tests/plants against fmpy's own CVode of the same plant and input;
-# 7. prints the table (and writes it to target/bench-results/table.md).
+# 8. prints the table (and writes it to target/bench-results/table.md).
 #
 # Criterion's figures are the medians of target/bench-results/criterion/*/new/estimates.json.
 # The ratios with a target for two sides of one process (fractional flatness, full GL vs
@@ -46,6 +49,9 @@ export WAFER_FMU_DIST="$PWD/$dist"
 
 echo "== cargo bench"
 cargo bench --bench fractional --bench fmi --bench footprint
+
+echo "== instructions per FMI call (callgrind)"
+bash benches/callgrind.sh "$dist" "$out/callgrind.json"
 
 echo "== plain-C first plant vs WaferStageTestbed driven from C"
 cdir=target/bench-c
@@ -148,6 +154,16 @@ for alg in ("PID", "SMC", "FOSTA", "ANN_FSA"):
     row(f"controller {alg}: C API (SetReal x4 + DoStep + GetReal x1) / pure Rust step",
         f"{t(c)} / {t(r)} = {c / r:.2f}x (interleaved: {p['capi_ns']:.0f} / {p['rust_ns']:.0f} ns = "
         f"{p['ratio']:.2f}x, overhead {p['capi_ns'] - p['rust_ns']:.0f} ns)", target, met)
+cg = load("callgrind.json")
+for v, (set_, step, get) in {2: ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal"),
+                             3: ("fmi3SetFloat64", "fmi3DoStep", "fmi3GetFloat64")}.items():
+    w, f = cg[f"fmi{v}"]["wafer"], cg[f"fmi{v}"]["feedthrough"]
+    row(f"C boundary per exchange, FMI {v}.0, ANN_FSA controller (callgrind instructions): {set_} of 4 + "
+        f"{step} less the model's step + {get} of 1 / the same calls on the Reference-FMUs' Feedthrough (C, gcc -O2)",
+        f"{w['set_4']:.0f} + {w['do_step_boundary']:.0f} + {w['get_1']:.0f} = {w['boundary']:.0f} / "
+        f"{f['set_4']:.0f} + {f['do_step']:.0f} + {f['get_1']:.0f} = {f['boundary']:.0f} "
+        f"(the model's step {w['model_do_step']:.0f}, the law {w['law']:.0f})",
+        "below Feedthrough", w["boundary"] < f["boundary"])
 row("plant fmi2DoStep (1 ms, DOPRI5)", t(ns("model_capi/plant_doStep")))
 pcj = load("plant_c.json")
 row("first plant in plain C (RK4 at 0.1 ms, every term at every stage, libm sin/tanh), per 1 ms step",
