@@ -302,6 +302,9 @@ fn generate_model(
     let mut defaults = String::new();
     let mut consts = String::new();
     let mut get: BTreeMap<&str, String> = BTreeMap::new();
+    // The body of `computed_reals_finite`: every computed Real (as `computed_reals`) tested
+    // without a branch per variable.
+    let mut finite = String::new();
     let mut set: BTreeMap<&str, String> = BTreeMap::new();
     let mut names = std::collections::BTreeSet::new();
     let mut index: BTreeMap<&str, Vec<usize>> = BTreeMap::new();
@@ -408,6 +411,9 @@ fn generate_model(
             v.ty,
             f.to_uppercase()
         );
+        if kind == "real" && matches!(v.causality.as_str(), "output" | "local" | "calculatedParameter") {
+            let _ = writeln!(finite, "            all &= self.{f}.is_finite();");
+        }
         let _ = writeln!(get.entry(kind).or_default(), "            {vr} => Some(self.{f}),");
         let _ = writeln!(set.entry(kind).or_default(), "            {vr} => self.{f} = value,");
     }
@@ -457,7 +463,7 @@ fn generate_model(
         let s = set.get(kind).cloned().unwrap_or_default();
         let _ = write!(
             accessors,
-            "    fn get_{kind}(&self, vr: u32) -> Option<{ty}> {{\n        match vr {{\n{g}            _ => None,\n        }}\n    }}\n\n    fn set_{kind}(&mut self, vr: u32, value: {ty}) -> bool {{\n        match vr {{\n{s}            _ => return false,\n        }}\n        #[allow(unreachable_code)]\n        true\n    }}\n\n"
+            "    #[inline]\n    fn get_{kind}(&self, vr: u32) -> Option<{ty}> {{\n        match vr {{\n{g}            _ => None,\n        }}\n    }}\n\n    #[inline]\n    fn set_{kind}(&mut self, vr: u32, value: {ty}) -> bool {{\n        match vr {{\n{s}            _ => return false,\n        }}\n        #[allow(unreachable_code)]\n        true\n    }}\n\n"
         );
     }
     let mut composition = String::new();
@@ -535,6 +541,12 @@ pub mod {module} {{
     impl VarStore for Vars {{
         fn meta() -> &'static ModelMeta {{
             &MODEL
+        }}
+
+        #[inline]
+        fn computed_reals_finite(&self) -> bool {{
+            let mut all = true;
+{finite}            all
         }}
 
 {accessors}    }}

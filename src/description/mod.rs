@@ -531,6 +531,9 @@ pub trait VarStore: Default + Clone + Send + 'static {
     fn set_integer(&mut self, vr: u32, value: i32) -> bool;
     fn get_boolean(&self, vr: u32) -> Option<bool>;
     fn set_boolean(&mut self, vr: u32, value: bool) -> bool;
+    /// Whether every Real of [`ModelMeta::computed_reals`] is finite: one test per
+    /// variable, no lookup by value reference and no branch until the end.
+    fn computed_reals_finite(&self) -> bool;
 
     /// Sets a variable by name from a start value of the matching type.
     fn set_start(&mut self, name: &str, value: Start) -> Result<(), String> {

@@ -33,6 +33,8 @@ const STATE_LIVE: u64 = 0x5746_4d55_5354_4154; // "WFMUSTAT"
 
 pub(crate) struct Handle {
     pub(crate) magic: u64,
+    /// The FMI version of the instance (`component.version()`, read once).
+    version: FmiVersion,
     pub(crate) component: Box<dyn Component>,
 }
 
@@ -103,6 +105,7 @@ fn call(
 /// The boundary of every function of FMI `version` that takes an instance: refuses an
 /// instance of the other version, checks the state, runs `f` catching panics, logs a
 /// refusal. An FMI 3.0 instance enters Terminated when a call fails (FMI 3.0, 2.3.1).
+#[inline]
 pub(crate) fn call_as(
     c: fmi2Component,
     version: FmiVersion,
@@ -112,24 +115,48 @@ pub(crate) fn call_as(
 ) -> fmi2Status {
     // SAFETY: see `handle`.
     let Some(h) = (unsafe { handle(c) }) else { return fmi2Status::fmi2Error };
+    let own = h.version == version;
     let component: &mut dyn Component = &mut *h.component;
     let result = catch_unwind(AssertUnwindSafe(|| {
-        if component.version() != version {
-            let other = component.version();
-            return Err(Refusal::error(format!(
-                "{function}: this instance was created by the FMI {} interface ({}...); use its {} functions",
-                other.text(),
-                match other {
-                    FmiVersion::V2 => "fmi2Instantiate",
-                    FmiVersion::V3 if component.is_model_exchange() => "fmi3InstantiateModelExchange",
-                    FmiVersion::V3 => "fmi3InstantiateCoSimulation",
-                },
-                other.prefix()
-            )));
+        if !own {
+            return Err(other_version(function, component));
         }
         component.check_state(function, allowed)?;
         f(component)
     }));
+    match result {
+        Ok(Ok(false)) => fmi2Status::fmi2OK,
+        Ok(Ok(true)) => fmi2Status::fmi2Warning,
+        refused => refused_status(h, own, function, refused),
+    }
+}
+
+/// The refusal of a call on an instance of the other FMI version.
+#[cold]
+fn other_version(function: &str, component: &dyn Component) -> Refusal {
+    let other = component.version();
+    Refusal::error(format!(
+        "{function}: this instance was created by the FMI {} interface ({}...); use its {} functions",
+        other.text(),
+        match other {
+            FmiVersion::V2 => "fmi2Instantiate",
+            FmiVersion::V3 if component.is_model_exchange() => "fmi3InstantiateModelExchange",
+            FmiVersion::V3 => "fmi3InstantiateCoSimulation",
+        },
+        other.prefix()
+    ))
+}
+
+/// The status of a call that was refused or panicked, logged; an instance of the calling
+/// version (`own`) that failed enters Terminated when its version says so.
+#[cold]
+#[inline(never)]
+fn refused_status(
+    h: &mut Handle,
+    own: bool,
+    function: &str,
+    result: std::thread::Result<CallResult>,
+) -> fmi2Status {
     let status = match result {
         Ok(r) => status_of(r, h.component.logger()),
         Err(p) => {
@@ -138,12 +165,13 @@ pub(crate) fn call_as(
             fmi2Status::fmi2Error
         }
     };
-    if status >= fmi2Status::fmi2Error && h.component.version() == version {
+    if status >= fmi2Status::fmi2Error && own {
         h.component.enter_terminated();
     }
     status
 }
 
+#[inline]
 pub(crate) unsafe fn slice<'a, T>(
     p: *const T,
     n: usize,
@@ -153,13 +181,14 @@ pub(crate) unsafe fn slice<'a, T>(
     if n == 0 {
         Ok(&[])
     } else if p.is_null() {
-        Err(Refusal::error(format!("{function}: {what} is NULL but {n} values were announced")))
+        Err(null_array(function, what, n))
     } else {
         // SAFETY: the host promises `n` valid elements at `p`.
         Ok(unsafe { std::slice::from_raw_parts(p, n) })
     }
 }
 
+#[inline]
 pub(crate) unsafe fn slice_mut<'a, T>(
     p: *mut T,
     n: usize,
@@ -169,11 +198,18 @@ pub(crate) unsafe fn slice_mut<'a, T>(
     if n == 0 {
         Ok(&mut [])
     } else if p.is_null() {
-        Err(Refusal::error(format!("{function}: {what} is NULL but {n} values were announced")))
+        Err(null_array(function, what, n))
     } else {
         // SAFETY: the host promises `n` writable elements at `p`.
         Ok(unsafe { std::slice::from_raw_parts_mut(p, n) })
     }
+}
+
+/// The refusal of a NULL array with `n` > 0 values announced.
+#[cold]
+#[inline(never)]
+fn null_array(function: &str, what: &str, n: usize) -> Refusal {
+    Refusal::error(format!("{function}: {what} is NULL but {n} values were announced"))
 }
 
 /// A C string argument: `Ok(None)` for NULL, `Err` when it is not UTF-8.
@@ -269,7 +305,7 @@ pub(crate) fn create_instance_of(
 
 /// Boxes an instance into a registered handle.
 pub(crate) fn register(component: Box<dyn Component>) -> fmi2Component {
-    let c = Box::into_raw(Box::new(Handle { magic: LIVE, component }));
+    let c = Box::into_raw(Box::new(Handle { magic: LIVE, version: component.version(), component }));
     registry(&INSTANCES).insert(c as usize);
     c as fmi2Component
 }

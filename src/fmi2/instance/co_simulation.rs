@@ -4,7 +4,7 @@
 //! leaves the instance in Error (FMI 2.0) or Terminated (FMI 3.0).
 
 use super::{CallResult, FsmState, Instance, Refusal, TIME_TOLERANCE};
-use crate::description::FmiVersion;
+use crate::description::{FmiVersion, VarStore};
 use crate::fmi2::logger::Category;
 use crate::fmi2::model::Model;
 
@@ -15,49 +15,71 @@ pub trait CoSimulation {
 
 impl<M: Model> CoSimulation for Instance<M> {
     fn do_step(&mut self, t: f64, h: f64) -> CallResult {
-        let f = self.n("fmi2DoStep");
+        // The name in messages, worked out only for one (FMI 3.0's is a look-up).
+        let version = self.version;
+        let f = move || super::function_name(version, "fmi2DoStep");
         if !t.is_finite() {
             return Err(Refusal::error(format!(
-                "{f}: currentCommunicationPoint = {t}; expected a finite number"
+                "{}: currentCommunicationPoint = {t}; expected a finite number",
+                f()
             )));
         }
         if !(h.is_finite() && h > 0.0) {
             return Err(Refusal::error(format!(
-                "{f}: communicationStepSize = {h}; expected a finite number > 0"
+                "{}: communicationStepSize = {h}; expected a finite number > 0",
+                f()
             )));
         }
         let now = self.s.time;
         if (t - now).abs() > TIME_TOLERANCE * now.abs().max(1.0) {
             return Err(Refusal::error(format!(
-                "{f}: expected currentCommunicationPoint = {now:.16} but was {t:.16}"
+                "{}: expected currentCommunicationPoint = {now:.16} but was {t:.16}",
+                f()
             )));
         }
         let end = t + h;
         if !end.is_finite() {
-            return Err(Refusal::error(format!("{f}: t + h = {end} is not finite")));
+            return Err(Refusal::error(format!("{}: t + h = {end} is not finite", f())));
         }
         if let Some(stop) = self.s.stop_time {
             if end > stop + TIME_TOLERANCE * stop.abs().max(1.0) {
                 return Err(Refusal::error(format!(
-                    "{f}: the step from {t} to {end} goes past the stop time {stop} given in {}",
+                    "{}: the step from {t} to {end} goes past the stop time {stop} given in {}",
+                    f(),
                     self.n("fmi2SetupExperiment")
                 )));
             }
         }
         let Some(model) = self.s.model.as_mut() else {
-            return Err(Refusal::error(format!("{f}: the model is not initialized")));
+            return Err(Refusal::error(format!("{}: the model is not initialized", f())));
         };
         // The model advances from its own time to t + h: bound that span, not only h (at a
         // large time a communication point within the tolerance can be far from it).
         let span = (end - now).max(h);
         model.check_step(span).map_err(|e| {
             Refusal::error(if span > h {
-                format!("{f}: the step from the FMU's time {now} to t + h = {end} spans {span} s: {e}")
+                format!("{}: the step from the FMU's time {now} to t + h = {end} spans {span} s: {e}", f())
             } else {
-                format!("{f}: communicationStepSize = {h}: {e}")
+                format!("{}: communicationStepSize = {h}: {e}", f())
             })
         })?;
-        let result = model.do_step(&mut self.s.vars, t, h).and_then(|warning| {
+        let result = model.do_step(&mut self.s.vars, t, h);
+        if matches!(result, Ok(None)) && self.s.vars.computed_reals_finite() {
+            self.s.time = end;
+            return Ok(false);
+        }
+        self.step_outcome(result, t, end)
+    }
+}
+
+impl<M: Model> Instance<M> {
+    /// The outcome of a step from `t` to `end` that warned, failed or left an output that
+    /// is not finite.
+    #[cold]
+    #[inline(never)]
+    fn step_outcome(&mut self, result: Result<Option<String>, String>, t: f64, end: f64) -> CallResult {
+        let f = self.n("fmi2DoStep");
+        let result = result.and_then(|warning| {
             match Self::non_finite(&self.s.vars) {
                 // A finite state can still overflow an output (a quantized reading of a huge
                 // position): never hand a host a NaN or an infinity with fmi2OK.

@@ -249,12 +249,55 @@ pub trait Component: CoSimulation + ModelExchange {
     fn deserialize(&self, bytes: &[u8]) -> Result<Box<dyn Any + Send>, Refusal>;
 }
 
+/// How one variable may be set, worked out once per instance from its causality and
+/// variability ([`Instance::settable_in`]), so that a setter decides with one test per
+/// value and reaches the full checks, which word the refusals, only for a value that fails
+/// the test or a parameter.
+#[derive(Debug, Clone, Copy)]
+struct SetRule {
+    /// The states ([`FsmState`] bits) in which the variable may be set.
+    states: u8,
+    /// A parameter: its value is checked against its range by the full check.
+    parameter: bool,
+    ty: VarType,
+}
+
+impl SetRule {
+    /// Whether a value `x` may be stored without the full checks: settable in the state
+    /// `fsm`, not a parameter, and `plain(x)` (the whole check of a value for a
+    /// variable that is not a parameter: finite for a Real).
+    fn passes<T>(&self, fsm: u8, x: T, plain: impl Fn(T) -> bool) -> bool {
+        self.states & fsm != 0 && !self.parameter && plain(x)
+    }
+}
+
+/// The [`SetRule`]s of the Real, Integer and Boolean variables, each table indexed by the
+/// FMI 2.0 value reference (as [`ModelMeta::lookup`]).
+#[derive(Debug, Default)]
+struct SetRules([Vec<SetRule>; 3]);
+
+impl SetRules {
+    fn of(kind: Kind) -> usize {
+        match kind {
+            Kind::Real => 0,
+            Kind::Integer => 1,
+            Kind::Boolean => 2,
+        }
+    }
+
+    fn get(&self, kind: Kind, vr: u32) -> Option<&SetRule> {
+        self.0[Self::of(kind)].get(vr as usize)
+    }
+}
+
 /// One instance of model `M`.
 pub struct Instance<M: Model> {
     logger: Logger,
     version: FmiVersion,
     /// Instantiated for Model Exchange (fmi2ModelExchange, fmi3InstantiateModelExchange).
     model_exchange: bool,
+    /// Built when the instance is created (and again when it becomes Model Exchange).
+    rules: SetRules,
     /// Start values (the description's, overridden by the archive's resources): what
     /// `fmi2Reset` returns to.
     start_vars: M::Vars,
@@ -277,7 +320,39 @@ impl<M: Model> Instance<M> {
             model: None,
             dirty: true,
         };
-        Instance { logger, version, model_exchange: false, start_vars, s }
+        let mut i =
+            Instance { logger, version, model_exchange: false, rules: SetRules::default(), start_vars, s };
+        i.build_rules();
+        i
+    }
+
+    /// Fills [`Instance::rules`] for the interface and version the instance serves.
+    fn build_rules(&mut self) {
+        const STATES: [FsmState; 8] = [
+            FsmState::Instantiated,
+            FsmState::InitializationMode,
+            FsmState::StepComplete,
+            FsmState::StepFailed,
+            FsmState::Terminated,
+            FsmState::Error,
+            FsmState::EventMode,
+            FsmState::ContinuousTimeMode,
+        ];
+        let meta = Self::meta_of();
+        let rule = |i: usize| {
+            let v = &meta.variables[i];
+            let states = STATES
+                .iter()
+                .filter(|&&fsm| self.settable_in(v, fsm))
+                .fold(0u8, |bits, &fsm| bits | fsm as u8);
+            SetRule { states, parameter: v.causality == Causality::Parameter, ty: v.ty }
+        };
+        let rules = SetRules([
+            meta.reals.iter().map(|&i| rule(i)).collect(),
+            meta.integers.iter().map(|&i| rule(i)).collect(),
+            meta.booleans.iter().map(|&i| rule(i)).collect(),
+        ]);
+        self.rules = rules;
     }
 
     /// Co-Simulation step state: after initialization, before termination.
@@ -313,6 +388,9 @@ impl<M: Model> Instance<M> {
     /// that is not finite, from a precomputed list of value references, so the per-step
     /// check stays cheap. Inputs and parameters are checked when they are set.
     fn non_finite(vars: &M::Vars) -> Option<(&'static str, f64)> {
+        if vars.computed_reals_finite() {
+            return None;
+        }
         let meta = Self::meta_of();
         meta.computed_reals.iter().find_map(|&vr| {
             let x = vars.get_real(vr)?;
@@ -331,22 +409,29 @@ impl<M: Model> Instance<M> {
     }
 
     /// In initialization mode, outputs and calculated parameters are computed on demand.
+    #[inline]
     fn refresh(&mut self, function: &str) -> CallResult {
         if self.s.fsm == FsmState::InitializationMode && self.s.dirty {
-            let mut warnings = Vec::new();
-            let (vars, model) = self
-                .initialized(&mut warnings)
-                .map_err(|e| Refusal::error(format!("{function}: cannot compute the initial values: {e}")))?;
-            self.s.vars = vars;
-            self.s.model = Some(model);
-            self.s.dirty = false;
+            return self.recompute(function);
         }
         Ok(false)
     }
 
-    /// Whether `v` may be set in the current state (FMI 2.0, section 4.2.4 table).
-    fn check_settable(&self, function: &str, v: &VarMeta) -> Result<(), Refusal> {
-        let fsm = self.s.fsm;
+    /// The initial values computed from the variables as they are set now.
+    #[inline(never)]
+    fn recompute(&mut self, function: &str) -> CallResult {
+        let mut warnings = Vec::new();
+        let (vars, model) = self
+            .initialized(&mut warnings)
+            .map_err(|e| Refusal::error(format!("{function}: cannot compute the initial values: {e}")))?;
+        self.s.vars = vars;
+        self.s.model = Some(model);
+        self.s.dirty = false;
+        Ok(false)
+    }
+
+    /// Whether `v` may be set in state `fsm` (FMI 2.0, section 4.2.4 table).
+    fn settable_in(&self, v: &VarMeta, fsm: FsmState) -> bool {
         // FMI 2.0.1 (section 3.2.3 table): in Continuous-Time Mode fmi2SetReal also sets a
         // continuous state (FMI 3.0 has fmi3SetContinuousStates only).
         let meta = Self::meta_of();
@@ -355,18 +440,25 @@ impl<M: Model> Instance<M> {
             && fsm == FsmState::ContinuousTimeMode
             && meta.states.iter().any(|&(x, _)| std::ptr::eq(&meta.variables[x], v))
         {
-            return Ok(());
+            return true;
         }
-        let ok = match (v.causality, v.variability) {
+        let running =
+            matches!(fsm, FsmState::StepComplete | FsmState::EventMode | FsmState::ContinuousTimeMode);
+        match (v.causality, v.variability) {
             (_, Variability::Constant) => false,
             (Causality::Input, _) => true,
             // Model Exchange: tunable parameters change at events only.
             (Causality::Parameter, Variability::Tunable) => fsm != FsmState::ContinuousTimeMode,
-            (Causality::Parameter, _) => !self.running(),
-            (Causality::Output, _) => !self.running() && v.initial == Some(Initial::Exact),
+            (Causality::Parameter, _) => !running,
+            (Causality::Output, _) => !running && v.initial == Some(Initial::Exact),
             _ => false,
-        };
-        if ok {
+        }
+    }
+
+    /// Whether `v` may be set in the current state, refused with the reason.
+    fn check_settable(&self, function: &str, v: &VarMeta) -> Result<(), Refusal> {
+        let fsm = self.s.fsm;
+        if self.settable_in(v, fsm) {
             return Ok(());
         }
         let why = match (v.causality, v.variability) {
@@ -400,14 +492,21 @@ impl<M: Model> Instance<M> {
         Ok(())
     }
 
+    #[inline]
     fn after_set(&mut self, function: &str) -> CallResult {
         if !self.running() {
             self.s.dirty = true;
         } else if self.model_exchange && self.s.fsm != FsmState::Terminated {
-            // The outputs that follow from the inputs (an input sets no discrete state) and
-            // from a continuous state set by value reference.
-            self.me_refresh_from_store(function)?;
+            return self.me_after_set(function);
         }
+        Ok(false)
+    }
+
+    /// Model Exchange: the outputs that follow from the inputs (an input sets no discrete
+    /// state) and from a continuous state set by value reference.
+    #[inline(never)]
+    fn me_after_set(&mut self, function: &str) -> CallResult {
+        self.me_refresh_from_store(function)?;
         Ok(false)
     }
 
@@ -417,19 +516,37 @@ impl<M: Model> Instance<M> {
         kind: Kind,
         vr: &[u32],
         values: &[T],
+        plain: impl Fn(T) -> bool,
         check: impl Fn(&Self, &VarMeta, T) -> Result<(), Refusal>,
         store: impl Fn(&mut M::Vars, u32, T) -> bool,
     ) -> CallResult {
         // Check everything first: a refused call changes nothing.
+        let fsm = self.s.fsm as u8;
         for (&r, &x) in vr.iter().zip(values) {
-            let v = self.lookup(function, kind, r)?;
-            self.check_settable(function, v)?;
-            check(self, v, x)?;
+            if !self.rules.get(kind, r).is_some_and(|rule| rule.passes(fsm, x, &plain)) {
+                self.check_set(function, kind, r, x, &check)?;
+            }
         }
         for (&r, &x) in vr.iter().zip(values) {
             store(&mut self.s.vars, r, x);
         }
         self.after_set(function)
+    }
+
+    /// The full checks of setting the variable `kind`, `r` to `x`, for a value that does
+    /// not pass its [`SetRule`]: the refusal, or Ok for a parameter in its range.
+    #[inline(never)]
+    fn check_set<T: Copy>(
+        &self,
+        function: &str,
+        kind: Kind,
+        r: u32,
+        x: T,
+        check: impl Fn(&Self, &VarMeta, T) -> Result<(), Refusal>,
+    ) -> Result<(), Refusal> {
+        let v = self.lookup(function, kind, r)?;
+        self.check_settable(function, v)?;
+        check(self, v, x)
     }
 
     fn get_values<T: Copy>(
@@ -441,8 +558,11 @@ impl<M: Model> Instance<M> {
         load: impl Fn(&M::Vars, u32) -> Option<T>,
     ) -> CallResult {
         self.refresh(function)?;
-        for &r in vr {
-            self.lookup(function, kind, r)?;
+        let n = self.rules.0[SetRules::of(kind)].len();
+        if vr.iter().any(|&r| r as usize >= n) {
+            for &r in vr {
+                self.lookup(function, kind, r)?;
+            }
         }
         for (o, &r) in out.iter_mut().zip(vr) {
             if let Some(x) = load(&self.s.vars, r) {
@@ -503,6 +623,13 @@ impl<M: Model> Instance<M> {
         }
     }
 
+    /// The rule of the variable with FMI 3.0 value reference `vr` when it is one of type
+    /// `ty` (not `time`).
+    fn rule3(&self, vr: u32, ty: VarType) -> Option<&SetRule> {
+        let (kind, r) = fmi3_vr::split(vr)?;
+        self.rules.get(kind, r).filter(|rule| rule.ty == ty)
+    }
+
     fn get3<T: Copy>(
         &mut self,
         function: &str,
@@ -514,21 +641,44 @@ impl<M: Model> Instance<M> {
     ) -> CallResult {
         self.refresh(function)?;
         for &r in vr {
-            Self::resolve3(function, r, ty)?;
+            if self.rule3(r, ty).is_none() {
+                Self::resolve3(function, r, ty)?;
+            }
         }
-        let meta = Self::meta_of();
         for (o, &r) in out.iter_mut().zip(vr) {
-            match meta.lookup_fmi3(r) {
-                Some(Fmi3Ref::Time) => *o = time(self.s.time),
-                Some(Fmi3Ref::Var(v)) => {
-                    if let Some(x) = load(&self.s.vars, v.vr) {
+            match fmi3_vr::split(r) {
+                None => *o = time(self.s.time),
+                Some((_, r2)) => {
+                    if let Some(x) = load(&self.s.vars, r2) {
                         *o = x;
                     }
                 }
-                None => {}
             }
         }
         Ok(false)
+    }
+
+    /// The full checks of setting the FMI 3.0 value reference `r` of type `ty` to `x`, for
+    /// a value that does not pass its [`SetRule`].
+    #[inline(never)]
+    fn check_set3<T: Copy>(
+        &self,
+        function: &str,
+        ty: VarType,
+        r: u32,
+        x: T,
+        check: impl Fn(&Self, &VarMeta, T) -> Result<(), Refusal>,
+    ) -> Result<(), Refusal> {
+        let v = match Self::resolve3(function, r, ty)? {
+            Fmi3Ref::Var(v) => v,
+            Fmi3Ref::Time => {
+                return Err(Refusal::error(format!(
+                    "{function}: value reference {r} is time, the independent variable; it cannot be set (fmi3EnterInitializationMode, fmi3DoStep and fmi3SetTime advance it)"
+                )))
+            }
+        };
+        self.check_settable(function, v)?;
+        check(self, v, x)
     }
 
     fn set3<T: Copy>(
@@ -537,29 +687,59 @@ impl<M: Model> Instance<M> {
         ty: VarType,
         vr: &[u32],
         values: &[T],
+        plain: impl Fn(T) -> bool,
         check: impl Fn(&Self, &VarMeta, T) -> Result<(), Refusal>,
         store: impl Fn(&mut M::Vars, u32, T) -> bool,
     ) -> CallResult {
         // Check everything first: a refused call changes nothing.
+        let fsm = self.s.fsm as u8;
         for (&r, &x) in vr.iter().zip(values) {
-            let v = match Self::resolve3(function, r, ty)? {
-                Fmi3Ref::Var(v) => v,
-                Fmi3Ref::Time => {
-                    return Err(Refusal::error(format!(
-                        "{function}: value reference {r} is time, the independent variable; it cannot be set (fmi3EnterInitializationMode, fmi3DoStep and fmi3SetTime advance it)"
-                    )))
-                }
-            };
-            self.check_settable(function, v)?;
-            check(self, v, x)?;
+            if !self.rule3(r, ty).is_some_and(|rule| rule.passes(fsm, x, &plain)) {
+                self.check_set3(function, ty, r, x, &check)?;
+            }
         }
-        let meta = Self::meta_of();
         for (&r, &x) in vr.iter().zip(values) {
-            if let Some(Fmi3Ref::Var(v)) = meta.lookup_fmi3(r) {
-                store(&mut self.s.vars, v.vr, x);
+            if let Some((_, r2)) = fmi3_vr::split(r) {
+                store(&mut self.s.vars, r2, x);
             }
         }
         self.after_set(function)
+    }
+
+    /// The refusal of a call in a state its mask does not allow.
+    #[cold]
+    #[inline(never)]
+    fn state_refusal(&self, function: &str, allowed: u8) -> Refusal {
+        let interface: [FsmState; 6] = if self.model_exchange {
+            [
+                FsmState::Instantiated,
+                FsmState::InitializationMode,
+                FsmState::EventMode,
+                FsmState::ContinuousTimeMode,
+                FsmState::Terminated,
+                FsmState::Error,
+            ]
+        } else {
+            [
+                FsmState::Instantiated,
+                FsmState::InitializationMode,
+                FsmState::StepComplete,
+                FsmState::StepFailed,
+                FsmState::Terminated,
+                FsmState::Error,
+            ]
+        };
+        let expected: Vec<&str> =
+            interface.into_iter().filter(|s| allowed & *s as u8 != 0).map(|s| s.name(self.version)).collect();
+        Refusal::error(format!(
+            "{function} must not be called in state {}; allowed in: {}",
+            self.s.fsm.name(self.version),
+            if expected.is_empty() {
+                "none (not supported by this slave)".to_string()
+            } else {
+                expected.join(", ")
+            }
+        ))
     }
 
     /// The model's notices about its parameters (ANN_FSA with gains outside Theorem 1),
@@ -590,36 +770,7 @@ impl<M: Model> Component for Instance<M> {
         if allowed & self.s.fsm as u8 != 0 {
             return Ok(());
         }
-        let interface: [FsmState; 6] = if self.model_exchange {
-            [
-                FsmState::Instantiated,
-                FsmState::InitializationMode,
-                FsmState::EventMode,
-                FsmState::ContinuousTimeMode,
-                FsmState::Terminated,
-                FsmState::Error,
-            ]
-        } else {
-            [
-                FsmState::Instantiated,
-                FsmState::InitializationMode,
-                FsmState::StepComplete,
-                FsmState::StepFailed,
-                FsmState::Terminated,
-                FsmState::Error,
-            ]
-        };
-        let expected: Vec<&str> =
-            interface.into_iter().filter(|s| allowed & *s as u8 != 0).map(|s| s.name(self.version)).collect();
-        Err(Refusal::error(format!(
-            "{function} must not be called in state {}; allowed in: {}",
-            self.s.fsm.name(self.version),
-            if expected.is_empty() {
-                "none (not supported by this slave)".to_string()
-            } else {
-                expected.join(", ")
-            }
-        )))
+        Err(self.state_refusal(function, allowed))
     }
 
     fn setup_experiment(&mut self, tolerance: Option<f64>, start: f64, stop: Option<f64>) -> CallResult {
@@ -711,6 +862,7 @@ impl<M: Model> Component for Instance<M> {
             Kind::Real,
             vr,
             values,
+            |x: f64| x.is_finite(),
             |s, v, x| s.check_real_value("fmi2SetReal", v, x),
             |vars, r, x| vars.set_real(r, x),
         )
@@ -722,6 +874,7 @@ impl<M: Model> Component for Instance<M> {
             Kind::Integer,
             vr,
             values,
+            |_| true,
             |_, v, x| {
                 if v.causality == Causality::Parameter {
                     v.check_range(f64::from(x))
@@ -740,6 +893,7 @@ impl<M: Model> Component for Instance<M> {
             Kind::Boolean,
             vr,
             values,
+            |_| true,
             |_, _, _| Ok(()),
             |vars, r, x| vars.set_boolean(r, x != 0),
         )
@@ -765,6 +919,7 @@ impl<M: Model> Component for Instance<M> {
             VarType::Real,
             vr,
             values,
+            |x: f64| x.is_finite(),
             |s, v, x| s.check_real_value(function, v, x),
             |vars, r, x| vars.set_real(r, x),
         )
@@ -780,6 +935,7 @@ impl<M: Model> Component for Instance<M> {
             VarType::Integer,
             vr,
             values,
+            |_| true,
             |_, v, x| {
                 if v.causality == Causality::Parameter {
                     v.check_range(f64::from(x)).map_err(|e| Refusal::error(format!("{function}: {e}")))?;
@@ -800,6 +956,8 @@ impl<M: Model> Component for Instance<M> {
             VarType::Enumeration,
             vr,
             values,
+            // Every value is narrowed to 32 bits by the full check.
+            |_| false,
             |_, v, x| {
                 // Every item value fits in 32 bits; a wider value is no item.
                 let narrow = i32::try_from(x).map_err(|_| {
@@ -825,6 +983,7 @@ impl<M: Model> Component for Instance<M> {
             VarType::Boolean,
             vr,
             values,
+            |_| true,
             |_, _, _| Ok(()),
             |vars, r, x| vars.set_boolean(r, x != 0),
         )

@@ -46,6 +46,7 @@ impl<M: Model> Instance<M> {
         }
         let mut i = Self::for_version(logger, start_vars, version);
         i.model_exchange = true;
+        i.build_rules();
         Ok(i)
     }
 
