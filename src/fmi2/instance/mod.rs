@@ -510,6 +510,8 @@ impl<M: Model> Instance<M> {
         Ok(false)
     }
 
+    // The value's two checks (`plain`, `check`) and its store, each a closure of the setter.
+    #[allow(clippy::too_many_arguments)]
     fn set_values<T: Copy>(
         &mut self,
         function: &str,
@@ -681,6 +683,8 @@ impl<M: Model> Instance<M> {
         check(self, v, x)
     }
 
+    // The value's two checks (`plain`, `check`) and its store, each a closure of the setter.
+    #[allow(clippy::too_many_arguments)]
     fn set3<T: Copy>(
         &mut self,
         function: &str,
