@@ -7,6 +7,11 @@
 //! converts a refusal into its status and a logged message. Output arguments are written
 //! only when the call succeeds.
 //!
+//! The success path costs about a function call: the boundary tests the pointer, the magic
+//! word, the version recorded in the handle and the state mask; a refusal's message is
+//! built in cold functions only when a check fails; nothing is allocated or formatted
+//! (benches/callgrind.sh counts the instructions per call).
+//!
 //! The instance and FMU-state handles, their registries, the boundary and the argument
 //! helpers are shared with the FMI 3.0 functions (`crate::fmi3::api`): a handle records
 //! the version that created it, and each version's functions refuse the other's instances.

@@ -5,6 +5,15 @@
 //! Reference FMUs: `co_simulation.rs` (the step) and `model_exchange.rs` (Event Mode,
 //! Continuous-Time Mode, the continuous states). Safe Rust; `api.rs` (and
 //! `crate::fmi3::api`) turn C arguments into the slices used here.
+//!
+//! The setters decide each value with one test against the instance's `SetRule`s, built
+//! once from the description (in which states a variable may be set, whether it is a
+//! parameter, its type): a value of a variable that is not a parameter is stored when its
+//! state bit is set and the value passes the type's plain check (finite for a Real). Any
+//! other value goes through the full checks (`check_settable`, the range of a parameter),
+//! which give the refusals their words; a refused call changes nothing. After a step the
+//! computed Reals are tested for finiteness by one generated function
+//! (`VarStore::computed_reals_finite`); only a failure looks for the variable to name.
 
 use super::logger::{Category, Logger};
 use super::model::Model;
