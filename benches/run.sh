@@ -171,7 +171,7 @@ row("first plant in plain C (RK4 at 0.1 ms, every term at every stage, libm sin/
 row("WaferStageTestbed driven from C (trajectory, ANN-FSA, DOPRI5 plant), one fmi2DoStep per scan: "
     "per 1 ms step / first plant in C",
     f"{t(pcj['testbed_ns'])} / {t(pcj['c_plant_ns'])} = {pcj['ratio']:.2f}x (interleaved, median of "
-    f"{pcj['rounds']} rounds)", "<= 0.5x", pcj["ratio"] <= 0.5)
+    f"{pcj['rounds']} rounds)", "<= 0.3x", pcj["ratio"] <= 0.3)
 row("trajectory fmi2DoStep (1 ms)", t(ns("model_capi/trajectory_doStep")))
 
 scan = ns("closed_loop/native_scan")
