@@ -24,6 +24,7 @@ import tempfile
 import time
 import zipfile
 from collections import deque
+from contextlib import contextmanager, nullcontext
 from pathlib import Path
 
 from . import worker
@@ -47,6 +48,16 @@ class Stats:
         self.task_s = 0.0  # inside the tasks, summed
         self.start_s = 0.0  # starting FMU children, summed
         self.wall_s = 0.0  # of the whole execution
+        self.phases: dict[str, float] = {}  # the fixed costs around the execution, seconds by name
+
+    @contextmanager
+    def phase(self, name: str):
+        """Times the block as the fixed cost `name` (summed when it recurs)."""
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.phases[name] = self.phases.get(name, 0.0) + time.perf_counter() - t0
 
     @property
     def overhead(self) -> float:
@@ -59,6 +70,7 @@ class Stats:
         d = dict(vars(self))
         d["overhead"] = self.overhead
         d.pop("batch_sizes")
+        d.update({f"{k}_s": v for k, v in d.pop("phases").items()})
         d["batch_min"] = min(self.batch_sizes, default=0)
         d["batch_max"] = max(self.batch_sizes, default=0)
         return d
@@ -140,7 +152,8 @@ def run_serial(study, runs=None, progress: bool = True, run_timeout: float | Non
     t0 = time.perf_counter()
     own = runner is None
     if own:
-        runner = serial_runner(study, run_timeout)
+        with (nullcontext() if stats is None else stats.phase("FMU install")):
+            runner = serial_runner(study, run_timeout)
     start_before = runner.start_s
     bar = Progress(len(runs), progress)
     out, fmu_s, cpu_s = [], 0.0, 0.0
@@ -208,27 +221,30 @@ def run_dask(study, client=None, scheduler: str | None = None, workers: int | No
 
     runs = study.runs() if runs is None else runs
     limit = _limit(study, run_timeout)
+    stats = Stats() if stats is None else stats
     own_cluster = own_client = plugin = None
     if client is None:
-        if scheduler:
-            client = own_client = Client(scheduler)
-            upload = True if upload is None else upload
-        else:
-            own_cluster = local_cluster(workers)
-            client = own_client = Client(own_cluster)
-            client.wait_for_workers(len(own_cluster.workers))
+        with stats.phase("connection"):
+            if scheduler:
+                client = own_client = Client(scheduler)
+                upload = True if upload is None else upload
+            else:
+                own_cluster = local_cluster(workers)
+                client = own_client = Client(own_cluster)
+                client.wait_for_workers(len(own_cluster.workers))
     pending = {}  # future -> its runs
     t_start = time.perf_counter()
     try:
         if upload:
-            with tempfile.TemporaryDirectory() as tmp:
+            with stats.phase("package upload"), tempfile.TemporaryDirectory() as tmp:
                 client.upload_file(str(package_zip(tmp)))
-        data = Path(study.fmu).read_bytes()
-        digest = digest_of(data)
-        # A worker plugin, not scattered data: a worker that dies (e.g. in the FMU) would
-        # take scattered data with it, and every task depending on it.
-        plugin = worker.InstallFMU(data, digest)
-        client.register_plugin(plugin)
+        with stats.phase("FMU install"):
+            data = Path(study.fmu).read_bytes()
+            digest = digest_of(data)
+            # A worker plugin, not scattered data: a worker that dies (e.g. in the FMU) would
+            # take scattered data with it, and every task depending on it.
+            plugin = worker.InstallFMU(data, digest)
+            client.register_plugin(plugin)
         threads = _threads(client)
         bar = Progress(len(runs), progress)
         queue = deque(runs)
@@ -291,13 +307,13 @@ def run_dask(study, client=None, scheduler: str | None = None, workers: int | No
             results[r.index] = worker.failed(r, "no result came back from the cluster")
             if sink is not None:
                 sink([results[r.index]])
-        if stats is not None:
-            stats.runs, stats.workers, stats.tasks, stats.batch_sizes = len(runs), threads, len(sizes), sizes
-            stats.fmu_s, stats.fmu_cpu_s = totals["fmu_s"], totals["fmu_cpu_s"]
-            stats.task_s, stats.start_s = totals["wall_s"], totals["start_s"]
-            stats.wall_s = time.perf_counter() - t_start
+        stats.runs, stats.workers, stats.tasks, stats.batch_sizes = len(runs), threads, len(sizes), sizes
+        stats.fmu_s, stats.fmu_cpu_s = totals["fmu_s"], totals["fmu_cpu_s"]
+        stats.task_s, stats.start_s = totals["wall_s"], totals["start_s"]
+        stats.wall_s = time.perf_counter() - t_start
         return [results[k] for k in sorted(results)]
     finally:
+        t_end = time.perf_counter()
         if pending:  # interrupted: the cluster stops what it has not started
             try:
                 client.cancel(list(pending))
@@ -312,3 +328,4 @@ def run_dask(study, client=None, scheduler: str | None = None, workers: int | No
             own_client.close()
         if own_cluster is not None:
             own_cluster.close()
+        stats.phases["disconnection"] = time.perf_counter() - t_end

@@ -281,6 +281,9 @@ def _plt():
 
 def _save(fig, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
+    # The layout is done (tight_layout); without a layout engine left on the figure,
+    # savefig draws it once, not a second time to lay it out again.
+    fig.set_layout_engine(None)
     fig.savefig(path, dpi=110, metadata={"Software": None})
 
 
@@ -425,8 +428,9 @@ def plot_heatmap(study, table: list[dict], path: Path) -> Path | None:
                 mid = (finite.min() + finite.max()) / 2 if finite.size else 0
                 for (i, j), v in np.ndenumerate(z):
                     if np.isfinite(v):
+                        # Inside its cell: left out of tight_layout's measurements (484 texts on an 11 x 11 grid).
                         ax.text(cx[j], cy[i], f"{v:.3g}", ha="center", va="center", fontsize=6,
-                                color="w" if v < mid else "k")
+                                color="w" if v < mid else "k", in_layout=False)
             for cells, marker, color in ((div, "x", "r"), (fail, "+", "m")):
                 if cells:
                     ax.plot([cx[j] for _, j in cells], [cy[i] for i, _ in cells], marker, color=color, ms=9, mew=2, ls="none")
@@ -533,16 +537,25 @@ def summary(study, table: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_all(out: str | Path, study, runs, results) -> dict[str, Path]:
-    """sweep.csv, sweep_hist.png, sweep_heatmap.png (when two parameters vary), sweep_summary.md."""
+def write_all(out: str | Path, study, runs, results, stats=None) -> dict[str, Path]:
+    """sweep.csv, sweep_hist.png, sweep_heatmap.png (when two parameters vary), sweep_summary.md.
+    `stats` (an engine.Stats) gets the time of each as a phase."""
+    from contextlib import nullcontext
+
+    def phase(name):
+        return nullcontext() if stats is None else stats.phase(name)
+
     out = Path(out)
-    table = rows(study, runs, results)
-    paths = {"csv": write_csv(out / "sweep.csv", study, runs, results)}
-    paths["hist"] = plot_histograms(study, table, out / "sweep_hist.png")
-    hm = plot_heatmap(study, table, out / "sweep_heatmap.png")
+    with phase("CSV"):
+        table = rows(study, runs, results)
+        paths = {"csv": write_csv(out / "sweep.csv", study, runs, results)}
+    with phase("figures"):
+        paths["hist"] = plot_histograms(study, table, out / "sweep_hist.png")
+        hm = plot_heatmap(study, table, out / "sweep_heatmap.png")
     if hm is not None:
         paths["heatmap"] = hm
-    text = summary(study, table)
-    (out / "sweep_summary.md").write_text(text)
+    with phase("summary"):
+        text = summary(study, table)
+        (out / "sweep_summary.md").write_text(text)
     paths["summary"] = out / "sweep_summary.md"
     return paths

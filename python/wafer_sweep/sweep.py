@@ -38,6 +38,18 @@ from pathlib import Path
 from .spec import SpecError, Study, load_spec
 
 
+def process_age() -> float | None:
+    """Seconds since this process started (Linux: /proc), None where unknown."""
+    try:
+        with open("/proc/self/stat") as f:
+            start_ticks = int(f.read().rsplit(")", 1)[1].split()[19])
+        with open("/proc/uptime") as f:
+            uptime = float(f.read().split()[0])
+        return max(0.0, uptime - start_ticks / os.sysconf("SC_CLK_TCK"))
+    except (OSError, ValueError, IndexError):
+        return None
+
+
 def _interrupt(signum, frame):
     raise KeyboardInterrupt()
 
@@ -102,7 +114,7 @@ def run_study(spec, out: str | Path | None = "results", scheduler: str | None = 
     if out is not None:
         from .report import write_all
 
-        paths = write_all(out, study, runs, results)
+        paths = write_all(out, study, runs, results, stats=stats)
         writer.close(complete=True)
     return study, runs, results, paths
 
@@ -148,6 +160,9 @@ def main(argv=None) -> int:
     # A polite kill (SIGTERM) ends like Ctrl-C: the cluster is closed, sweep.csv keeps every row.
     signal.signal(signal.SIGTERM, _interrupt)
     stats = Stats()
+    age = process_age()
+    if age is not None:
+        stats.phases["start-up"] = age  # the interpreter, the imports, reading the spec
     t0 = time.perf_counter()
     try:
         study, runs, results, paths = run_study(study, out=a.out, scheduler=a.scheduler, workers=a.workers,
@@ -166,6 +181,9 @@ def main(argv=None) -> int:
         print(f"{stats.runs} runs executed in {stats.wall_s:.1f} s on {stats.workers} worker thread"
               f"{'s' if stats.workers > 1 else ''}, {stats.tasks} task{'s' if stats.tasks > 1 else ''}; "
               f"{stats.fmu_s / stats.runs * 1e3:.1f} ms per run in the FMU; overhead {stats.overhead * 100:.1f} %")
+    if stats.phases:
+        print("fixed costs: " + ", ".join(f"{k} {v:.2f} s" for k, v in stats.phases.items())
+              + (f", starting the FMU children {stats.start_s:.2f} s" if stats.runs else ""))
     for key in ("csv", "hist", "heatmap", "summary"):
         if key in paths:
             print(f"wrote {paths[key]}")
