@@ -19,7 +19,32 @@ The package imports nothing heavy on import (Dask workers load it to unpickle th
 the names below are loaded on first use.
 """
 
+import sys
 from importlib import import_module
+
+
+def _worker_process() -> bool:
+    """A Dask worker's own process (not a client's, nor one that also runs the scheduler)."""
+    workers, scheduler = sys.modules.get("distributed.worker"), sys.modules.get("distributed.scheduler")
+    return bool(workers is not None and workers.Worker._instances) and not (
+        scheduler is not None and scheduler.Scheduler._instances)
+
+
+# ``Client.upload_file`` (a sweep sending a new version of this package to a cluster) runs
+# this file again on every worker (importlib.reload); the submodules that worker imported
+# before are of the previous version and would stay in use. So they go: the FMU children
+# they started are ended, and the next task imports the new ones (and extracts the archive
+# again). On first import there is nothing to drop; a process that runs the client or the
+# scheduler keeps its modules (they are the client's own).
+_previous = [name for name in sys.modules if name.startswith(__name__ + ".")]
+if _previous and _worker_process():
+    _worker = sys.modules.get(__name__ + ".worker")
+    if _worker is not None and hasattr(_worker, "close_runners"):
+        _worker.close_runners()
+    for _name in _previous:
+        del sys.modules[_name]
+        globals().pop(_name.rsplit(".", 1)[1], None)
+del _previous
 
 _EXPORTS = {
     "Run": "spec",

@@ -47,7 +47,12 @@ class Stats:
         self.fmu_cpu_s = 0.0  # CPU time of the FMU children in those doSteps (< fmu_s: a loaded machine)
         self.task_s = 0.0  # inside the tasks, summed
         self.start_s = 0.0  # starting FMU children, summed
+        self.starts = 0  # FMU children started
         self.wall_s = 0.0  # of the whole execution
+        self.archive = ""  # the archive's SHA-256 (Dask)
+        self.cluster_workers = 0  # workers when the sweep started (Dask)
+        self.reused_on = 0  # of which already held the archive's extraction
+        self.children_kept = 0  # FMU children of the archive already running on them
         self.phases: dict[str, float] = {}  # the fixed costs around the execution, seconds by name
 
     @contextmanager
@@ -154,12 +159,11 @@ def run_serial(study, runs=None, progress: bool = True, run_timeout: float | Non
     if own:
         with (nullcontext() if stats is None else stats.phase("FMU install")):
             runner = serial_runner(study, run_timeout)
-    start_before = runner.start_s
+    start_before, starts_before = runner.start_s, runner.starts
     bar = Progress(len(runs), progress)
     out, fmu_s, cpu_s = [], 0.0, 0.0
     try:
-        for r in runs:
-            res, dt, dc = runner.run(r)
+        for res, dt, dc in runner.run_many(runs):
             fmu_s += dt
             cpu_s += dc
             out.append(res)
@@ -174,7 +178,7 @@ def run_serial(study, runs=None, progress: bool = True, run_timeout: float | Non
         wall = time.perf_counter() - t0
         stats.runs, stats.workers, stats.tasks, stats.batch_sizes = len(runs), 1, 1, [len(runs)]
         stats.fmu_s, stats.fmu_cpu_s, stats.task_s, stats.wall_s = fmu_s, cpu_s, wall, wall
-        stats.start_s = runner.start_s - start_before
+        stats.start_s, stats.starts = runner.start_s - start_before, runner.starts - starts_before
     return sorted(out, key=lambda r: r["index"])
 
 
@@ -187,6 +191,30 @@ def package_zip(directory: str | Path) -> Path:
         for p in sorted(pkg.glob("*.py")):
             z.write(p, f"wafer_sweep/{p.name}")
     return path
+
+
+def package_digest() -> str:
+    """The SHA-256 of this package's sources (names and contents), as package_zip packs them."""
+    h = hashlib.sha256()
+    for p in sorted(Path(__file__).resolve().parent.glob("*.py")):
+        h.update(p.name.encode() + b"\0" + p.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+PACKAGE_KEY = ["wafer_sweep", "package"]  # the scheduler's metadata: the digest uploaded last
+
+
+def upload_package(client) -> bool:
+    """Sends this package to the cluster's workers (``Client.upload_file``: also to workers
+    that join later), unless the scheduler records that this very version (package_digest)
+    was uploaded before. Returns whether it was sent."""
+    digest = package_digest()
+    if client.get_metadata(PACKAGE_KEY, None) == digest:
+        return False
+    with tempfile.TemporaryDirectory() as tmp:
+        client.upload_file(str(package_zip(tmp)))
+    client.set_metadata(PACKAGE_KEY, digest)
+    return True
 
 
 def local_cluster(workers: int | None = None):
@@ -236,14 +264,25 @@ def run_dask(study, client=None, scheduler: str | None = None, workers: int | No
     t_start = time.perf_counter()
     try:
         if upload:
-            with stats.phase("package upload"), tempfile.TemporaryDirectory() as tmp:
-                client.upload_file(str(package_zip(tmp)))
+            with stats.phase("package upload"):
+                upload_package(client)
         with stats.phase("FMU install"):
+            from .install import InstallFMU
+
             data = Path(study.fmu).read_bytes()
             digest = digest_of(data)
+            try:
+                held = client.run(worker.installed, digest)
+            except Exception:  # noqa: BLE001 - e.g. a worker with another version of this package
+                held = {}
+            stats.archive = digest
+            stats.reused_on = sum(h["archive"] for h in held.values())
+            stats.children_kept = sum(h["children"] for h in held.values())
+            stats.cluster_workers = len(held)
             # A worker plugin, not scattered data: a worker that dies (e.g. in the FMU) would
-            # take scattered data with it, and every task depending on it.
-            plugin = worker.InstallFMU(data, digest)
+            # take scattered data with it, and every task depending on it. A worker that has
+            # extracted this archive (the same SHA-256) before keeps its extraction.
+            plugin = InstallFMU(data, digest)
             client.register_plugin(plugin)
         threads = _threads(client)
         bar = Progress(len(runs), progress)
@@ -251,7 +290,7 @@ def run_dask(study, client=None, scheduler: str | None = None, workers: int | No
         results = {}
         cost = [0.0, 0]  # task seconds (child start-up excluded), runs
         sizes = []
-        totals = {"fmu_s": 0.0, "fmu_cpu_s": 0.0, "wall_s": 0.0, "start_s": 0.0}
+        totals = {"fmu_s": 0.0, "fmu_cpu_s": 0.0, "wall_s": 0.0, "start_s": 0.0, "starts": 0}
         ac = as_completed()
 
         def batch_size() -> int:
@@ -309,7 +348,7 @@ def run_dask(study, client=None, scheduler: str | None = None, workers: int | No
                 sink([results[r.index]])
         stats.runs, stats.workers, stats.tasks, stats.batch_sizes = len(runs), threads, len(sizes), sizes
         stats.fmu_s, stats.fmu_cpu_s = totals["fmu_s"], totals["fmu_cpu_s"]
-        stats.task_s, stats.start_s = totals["wall_s"], totals["start_s"]
+        stats.task_s, stats.start_s, stats.starts = totals["wall_s"], totals["start_s"], totals["starts"]
         stats.wall_s = time.perf_counter() - t_start
         return [results[k] for k in sorted(results)]
     finally:

@@ -11,8 +11,9 @@ parameters, the child is killed and a new one started for the next run.
 Protocol, over two pipes (the child's stdout is redirected to its stderr, so that
 nothing the FMU prints can corrupt it): length-prefixed pickles, ``("init", unzipdir,
 digest)`` -> ``("ready", pid)``, then ``("run", index, start_values, stop_time)`` ->
-``("result", result, fmu_seconds, fmu_cpu_seconds)``. The child exits when its request pipe closes (the
-parent exited, however it ended).
+``("result", result, fmu_seconds, fmu_cpu_seconds)``, one result per request, in order; the
+parent keeps the next request in the pipe while the child runs one (:meth:`Runner.run_many`).
+The child exits when its request pipe closes (the parent exited, however it ended).
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from pathlib import Path
 from .testbed import empty_result
 
 START_TIMEOUT = 120.0  # s: interpreter, fmpy and the model description
+WINDOW = 2  # requests in the child's pipe: the one it runs and the next
 _HEADER = struct.Struct("<Q")
 
 
@@ -153,28 +155,61 @@ class Runner:
             pass
         self.kill()
 
-    # -- a run -----------------------------------------------------------------------------
+    # -- runs ------------------------------------------------------------------------------
+
+    @property
+    def alive(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
 
     def run(self, run) -> tuple[dict, float, float]:
-        if self.proc is not None and self.proc.poll() is not None:  # died between runs
-            self.kill()
-        if self.proc is None:
-            self.start()
+        """One run: (result, seconds in the FMU's doStep, CPU seconds in it)."""
+        return next(self.run_many([run]))
+
+    def run_many(self, runs):
+        """Yields (result, seconds in doStep, CPU seconds in it) for each run, in order.
+
+        The next request is in the child's pipe before the current result is read
+        (``WINDOW`` requests outstanding), so the child never waits for the parent between
+        runs; the time limit of a run counts from the moment its result is awaited. A run
+        whose child died or exceeded the limit is failed, the child is killed, and the
+        requests it had not answered go to a new child."""
+        runs = list(runs)
+        done = sent = 0
         try:
-            _send(self.req, ("run", run.index, dict(run.start_values), run.stop_time))
-            msg = _recv(self.res, None if self.limit is None else time.monotonic() + self.limit)
-        except (ChildDied, OSError):
-            code = self.kill()
-            out = empty_result(run.index)
-            out["message"] = f"the FMU process died during the run (exit status {code})"
-            return out, 0.0, 0.0
-        if msg is None:
-            self.kill()
-            out = empty_result(run.index)
-            out["message"] = f"exceeded the time limit of {self.limit:g} s per run (run_timeout); stopped"
-            return out, self.limit, self.limit
-        _, result, fmu_s, cpu_s = msg
-        return result, fmu_s, cpu_s
+            while done < len(runs):
+                if self.proc is not None and self.proc.poll() is not None:  # died between runs
+                    self.kill()
+                if self.proc is None:
+                    self.start()
+                    sent = done
+                run = runs[done]
+                try:
+                    while sent < min(len(runs), done + WINDOW):
+                        r = runs[sent]
+                        _send(self.req, ("run", r.index, dict(r.start_values), r.stop_time))
+                        sent += 1
+                    msg = _recv(self.res, None if self.limit is None else time.monotonic() + self.limit)
+                except (ChildDied, OSError):
+                    code = self.kill()
+                    out = empty_result(run.index)
+                    out["message"] = f"the FMU process died during the run (exit status {code})"
+                    done += 1
+                    yield out, 0.0, 0.0
+                    continue
+                if msg is None:
+                    self.kill()
+                    out = empty_result(run.index)
+                    out["message"] = f"exceeded the time limit of {self.limit:g} s per run (run_timeout); stopped"
+                    done += 1
+                    yield out, self.limit, self.limit
+                    continue
+                _, result, fmu_s, cpu_s = msg
+                assert result["index"] == run.index, (result["index"], run.index)
+                done += 1
+                yield result, fmu_s, cpu_s
+        finally:
+            if sent > done and self.proc is not None:  # left early: the child's answers would come late
+                self.kill()
 
 
 def _child(req: int, res: int) -> int:

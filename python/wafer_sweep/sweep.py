@@ -181,9 +181,13 @@ def main(argv=None) -> int:
         print(f"{stats.runs} runs executed in {stats.wall_s:.1f} s on {stats.workers} worker thread"
               f"{'s' if stats.workers > 1 else ''}, {stats.tasks} task{'s' if stats.tasks > 1 else ''}; "
               f"{stats.fmu_s / stats.runs * 1e3:.1f} ms per run in the FMU; overhead {stats.overhead * 100:.1f} %")
+    if stats.archive:
+        print(f"FMU archive {stats.archive[:16]} (SHA-256): already extracted on {stats.reused_on} of "
+              f"{stats.cluster_workers} workers, {stats.children_kept} FMU children of it running; "
+              f"{stats.starts} started")
     if stats.phases:
         print("fixed costs: " + ", ".join(f"{k} {v:.2f} s" for k, v in stats.phases.items())
-              + (f", starting the FMU children {stats.start_s:.2f} s" if stats.runs else ""))
+              + (f", starting {stats.starts} FMU children {stats.start_s:.2f} s" if stats.runs else ""))
     for key in ("csv", "hist", "heatmap", "summary"):
         if key in paths:
             print(f"wrote {paths[key]}")

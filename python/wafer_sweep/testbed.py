@@ -37,6 +37,11 @@ _DIVERGED_AT = re.compile(r"diverged at t = ([-+0-9.eE]+)")
 _CACHE: dict[str, tuple[str, object, float]] = {}
 
 
+def is_prepared(digest: str) -> bool:
+    """Whether this process has extracted the archive with this SHA-256."""
+    return digest in _CACHE
+
+
 def prepare(fmu, digest: str):
     """(unzip directory, model description, default internal step) of the archive, extracted
     once per process. `fmu` is a path, the archive's bytes, an unzip directory, or None
@@ -45,7 +50,7 @@ def prepare(fmu, digest: str):
     if hit is not None:
         return hit
     if fmu is None:
-        raise RuntimeError(f"the testbed archive {digest[:16]} is not installed in this process (InstallFMU plugin missing)")
+        raise RuntimeError(f"the testbed archive {digest[:16]} is not installed in this process (the InstallFMU worker plugin is missing)")
     from fmpy import extract, read_model_description
 
     if not isinstance(fmu, (bytes, bytearray, memoryview)) and Path(fmu).is_dir():

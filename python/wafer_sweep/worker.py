@@ -1,15 +1,20 @@
 """The sweep's task: a batch of closed-loop scans of the testbed FMU.
 
 Runs in the Dask workers (and in the sweep's own process for ``--serial``). The archive is
-given as a path (serial) or installed on every worker by the :class:`InstallFMU` worker
-plugin, which carries its bytes (so workers on other machines need no shared file system,
-and a worker that restarts after a crash gets it again); each process extracts it once,
-keyed by its SHA-256 (:func:`wafer_sweep.testbed.prepare`).
+given as a path (serial) or installed on every worker by the
+:class:`wafer_sweep.install.InstallFMU` worker plugin, which carries its bytes (so workers
+on other machines need no shared file system, and a worker that restarts after a crash gets
+it again); each process extracts it once, keyed by its SHA-256
+(:func:`wafer_sweep.testbed.prepare`), and keeps the extraction for later sweeps of the
+same archive. A different archive (another SHA-256, whatever its file name) is extracted
+apart.
 
 Each process keeps one FMU child process per thread (:class:`wafer_sweep.runner.Runner`),
-started by its first batch and reused by every later one: the FMU is instantiated once per
-child and reset between runs, and a run that exceeds the time limit only costs a restart of
-the child. See :mod:`wafer_sweep.testbed` for the statuses of a run.
+started by its first batch and reused by every later one, also by later sweeps of the same
+archive: the FMU is instantiated once per child and reset between runs; a child that died
+(killed, or crashed in the FMU) is started again by the next run, and a run that exceeds
+the time limit only costs a restart of the child. See :mod:`wafer_sweep.testbed` for the
+statuses of a run.
 """
 
 from __future__ import annotations
@@ -20,27 +25,10 @@ import time
 
 from .testbed import METRICS, OUTPUTS, Testbed, empty_result, prepare  # noqa: F401 - re-exported
 
-try:
-    from distributed.diagnostics.plugin import WorkerPlugin
-except ImportError:  # serial use without distributed
-    WorkerPlugin = object
-
-
-class InstallFMU(WorkerPlugin):
-    """Extracts the archive on every worker of the cluster, also on workers that join or
-    restart later."""
-
-    def __init__(self, data: bytes, digest: str):
-        self.data = data
-        self.digest = digest
-        self.name = f"wafer-sweep-fmu-{digest[:16]}"
-
-    def setup(self, worker=None):
-        prepare(self.data, self.digest)
-
-
-# (digest, limit) -> idle runners of this process; a batch takes one and gives it back.
-_IDLE: dict[tuple, list] = {}
+# digest -> idle runners of this process; a batch takes one and gives it back. They outlive
+# the sweep that started them: the next sweep of the same archive (the same SHA-256) on
+# this worker gets them running, with their instance; another archive's are closed.
+_IDLE: dict[str, list] = {}
 _ALL: list = []
 _LOCK = threading.Lock()
 
@@ -48,20 +36,38 @@ _LOCK = threading.Lock()
 def _take(digest: str, limit: float | None):
     from .runner import Runner
 
+    stale = []
     with _LOCK:
-        idle = _IDLE.setdefault((digest, limit), [])
-        if idle:
-            return idle.pop()
-    unzipdir, _, _ = prepare(None, digest)
-    r = Runner(unzipdir, digest, limit)
-    with _LOCK:
-        _ALL.append(r)
-    return r
+        for other in [d for d in _IDLE if d != digest]:
+            stale += _IDLE.pop(other)
+        idle = _IDLE.setdefault(digest, [])
+        runner = idle.pop() if idle else None
+        for r in stale:
+            _ALL.remove(r)
+    for r in stale:
+        r.close()
+    if runner is None:
+        unzipdir, _, _ = prepare(None, digest)
+        runner = Runner(unzipdir, digest, limit)
+        with _LOCK:
+            _ALL.append(runner)
+    runner.limit = limit
+    return runner
 
 
 def _give_back(runner) -> None:
     with _LOCK:
-        _IDLE.setdefault((runner.digest, runner.limit), []).append(runner)
+        _IDLE.setdefault(runner.digest, []).append(runner)
+
+
+def installed(digest: str) -> dict:
+    """What this process holds of the archive `digest`: {"archive": extracted, "children":
+    FMU children running it}. Run on the workers (``Client.run``) before a sweep."""
+    from .testbed import is_prepared
+
+    with _LOCK:
+        children = sum(r.alive for r in _ALL if r.digest == digest)
+    return {"archive": is_prepared(digest), "children": children}
 
 
 @atexit.register
@@ -84,23 +90,22 @@ def run_batch(digest: str, runs, limit: float | None = None, fmu=None) -> dict:
 
     Returns {"results": [one per run], "fmu_s": seconds in the FMU's doStep, "fmu_cpu_s":
     CPU seconds in it, "wall_s": seconds of this task, "start_s": seconds spent starting FMU
-    children}."""
+    children, "starts": how many were started}."""
     t0 = time.perf_counter()
     if fmu is not None:
         prepare(fmu, digest)
     runner = _take(digest, limit)
-    start_before = runner.start_s
+    start_before, starts_before = runner.start_s, runner.starts
     results, fmu_s, cpu_s = [], 0.0, 0.0
     try:
-        for r in runs:
-            res, dt, dc = runner.run(r)
+        for res, dt, dc in runner.run_many(runs):
             results.append(res)
             fmu_s += dt
             cpu_s += dc
     finally:
         _give_back(runner)
     return {"results": results, "fmu_s": fmu_s, "fmu_cpu_s": cpu_s, "wall_s": time.perf_counter() - t0,
-            "start_s": runner.start_s - start_before}
+            "start_s": runner.start_s - start_before, "starts": runner.starts - starts_before}
 
 
 # -- in-process use (no time limit) ------------------------------------------------------
