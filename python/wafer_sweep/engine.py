@@ -49,6 +49,7 @@ class Stats:
         self.start_s = 0.0  # starting FMU children, summed
         self.starts = 0  # FMU children started
         self.wall_s = 0.0  # of the whole execution
+        self.package_sent = None  # whether this package was sent to the workers (None: not asked to)
         self.archive = ""  # the archive's SHA-256 (Dask)
         self.cluster_workers = 0  # workers when the sweep started (Dask)
         self.reused_on = 0  # of which already held the archive's extraction
@@ -265,7 +266,7 @@ def run_dask(study, client=None, scheduler: str | None = None, workers: int | No
     try:
         if upload:
             with stats.phase("package upload"):
-                upload_package(client)
+                stats.package_sent = upload_package(client)
         with stats.phase("FMU install"):
             from .install import InstallFMU
 
@@ -277,7 +278,7 @@ def run_dask(study, client=None, scheduler: str | None = None, workers: int | No
                 held = {}
             stats.archive = digest
             stats.reused_on = sum(h["archive"] for h in held.values())
-            stats.children_kept = sum(h["children"] for h in held.values())
+            stats.children_kept = sum(len(h["children"]) for h in held.values())
             stats.cluster_workers = len(held)
             # A worker plugin, not scattered data: a worker that dies (e.g. in the FMU) would
             # take scattered data with it, and every task depending on it. A worker that has

@@ -181,6 +181,9 @@ def main(argv=None) -> int:
         print(f"{stats.runs} runs executed in {stats.wall_s:.1f} s on {stats.workers} worker thread"
               f"{'s' if stats.workers > 1 else ''}, {stats.tasks} task{'s' if stats.tasks > 1 else ''}; "
               f"{stats.fmu_s / stats.runs * 1e3:.1f} ms per run in the FMU; overhead {stats.overhead * 100:.1f} %")
+    if stats.package_sent is not None:
+        print("package wafer_sweep: " + ("sent to the workers" if stats.package_sent else
+                                          "this version already on the workers (not sent)"))
     if stats.archive:
         print(f"FMU archive {stats.archive[:16]} (SHA-256): already extracted on {stats.reused_on} of "
               f"{stats.cluster_workers} workers, {stats.children_kept} FMU children of it running; "

@@ -62,11 +62,12 @@ def _give_back(runner) -> None:
 
 def installed(digest: str) -> dict:
     """What this process holds of the archive `digest`: {"archive": extracted, "children":
-    FMU children running it}. Run on the workers (``Client.run``) before a sweep."""
+    the process ids of the FMU children running it}. Run on the workers (``Client.run``)
+    before a sweep."""
     from .testbed import is_prepared
 
     with _LOCK:
-        children = sum(r.alive for r in _ALL if r.digest == digest)
+        children = [r.proc.pid for r in _ALL if r.digest == digest and r.alive]
     return {"archive": is_prepared(digest), "children": children}
 
 
