@@ -34,6 +34,9 @@ struct ModelHeader {
     /// Continuous states for Model Exchange (empty: Co-Simulation only).
     #[serde(default)]
     state: Vec<StateDecl>,
+    /// Whether the model provides directional (and, in FMI 3.0, adjoint) derivatives.
+    #[serde(default)]
+    directional_derivatives: bool,
 }
 
 /// A continuous state and the variable that is its derivative.
@@ -518,6 +521,7 @@ pub mod {module} {{
         booleans: {booleans},
         computed_reals: {computed_reals},
         states: {states},
+        directional_derivatives: {dd},
     }};
 
     /// Values of every variable, initialised with the start values of the description.
@@ -542,6 +546,7 @@ pub mod {module} {{
 {composition}}}
 
 "#,
-        desc = file.model.description
+        desc = file.model.description,
+        dd = file.model.directional_derivatives
     )
 }

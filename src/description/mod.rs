@@ -397,6 +397,10 @@ pub struct ModelMeta {
     /// (declaration index of the state, declaration index of its derivative). Empty for a
     /// model that is Co-Simulation only.
     pub states: &'static [(usize, usize)],
+    /// Whether the model provides the partial derivatives of its unknowns
+    /// ([`crate::fmi2::model::Model::partial_derivative`]): `providesDirectionalDerivative`
+    /// (FMI 2.0), `providesDirectionalDerivatives` and `providesAdjointDerivatives` (FMI 3.0).
+    pub directional_derivatives: bool,
 }
 
 /// The table a base type's value references index.
@@ -460,14 +464,20 @@ impl ModelMeta {
     /// `dependencies`: each depends on every known of Initialization Mode
     /// ([`ModelMeta::initialization_knowns`]).
     pub fn initial_unknowns(&self) -> Vec<usize> {
-        (0..self.variables.len())
-            .filter(|&i| {
-                let v = &self.variables[i];
-                is_initial_unknown(v)
-                    || (self.is_state_or_derivative(i)
-                        && matches!(v.initial, Some(Initial::Calculated) | Some(Initial::Approx)))
-            })
-            .collect()
+        (0..self.variables.len()).filter(|&i| self.is_initial_unknown_at(i)).collect()
+    }
+
+    /// Whether the variable with declaration index `i` is one of the
+    /// [`ModelMeta::initial_unknowns`].
+    pub fn is_initial_unknown_at(&self, i: usize) -> bool {
+        let v = &self.variables[i];
+        is_initial_unknown(v)
+            || (self.is_state_or_derivative(i) && matches!(v.initial, Some(Initial::Calculated) | Some(Initial::Approx)))
+    }
+
+    /// Whether the variable with declaration index `i` is a continuous state.
+    pub fn is_state(&self, i: usize) -> bool {
+        self.states.iter().any(|&(x, _)| x == i)
     }
 
     /// The knowns of Initialization Mode: `time`, the inputs, the parameters (their

@@ -802,18 +802,18 @@ pub unsafe extern "C" fn fmi2GetDirectionalDerivative(
     dvKnown: *const fmi2Real,
     dvUnknown: *mut fmi2Real,
 ) -> fmi2Status {
-    call(c, "fmi2GetDirectionalDerivative", mask::DIRECTIONAL_DERIVATIVE, |_| {
+    call(c, "fmi2GetDirectionalDerivative", mask::DIRECTIONAL_DERIVATIVE, |i| {
         let f = "fmi2GetDirectionalDerivative";
         // SAFETY: `slice` and `slice_mut` only check and borrow the caller's arrays of the stated lengths (the standard's contract); NULL with a non-zero length is refused.
-        unsafe {
-            slice(vUnknown_ref, nUnknown, f, "vUnknown_ref[]")?;
-            slice(vKnown_ref, nKnown, f, "vKnown_ref[]")?;
-            slice(dvKnown, nKnown, f, "dvKnown[]")?;
-            slice_mut(dvUnknown, nUnknown, f, "dvUnknown[]")?;
-        }
-        Err(Refusal::error(format!(
-            "{f} is not provided by this FMU (providesDirectionalDerivative=\"false\")"
-        )))
+        let (unknowns, knowns, seed, out) = unsafe {
+            (
+                slice(vUnknown_ref, nUnknown, f, "vUnknown_ref[]")?,
+                slice(vKnown_ref, nKnown, f, "vKnown_ref[]")?,
+                slice(dvKnown, nKnown, f, "dvKnown[]")?,
+                slice_mut(dvUnknown, nUnknown, f, "dvUnknown[]")?,
+            )
+        };
+        i.directional_derivative(f, unknowns, knowns, seed, out)
     })
 }
 

@@ -4,6 +4,16 @@ use crate::description::VarStore;
 use serde::{de::DeserializeOwned, Serialize};
 use std::fmt::Debug;
 
+/// What a partial derivative is taken with respect to (a known of
+/// [`Model::partial_derivative`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Wrt {
+    /// The Real variable with this FMI 2.0 value reference: a continuous state or an input.
+    Real(u32),
+    /// The time (FMI 3.0's independent variable).
+    Time,
+}
+
 /// A co-simulation model. The framework owns the FMI state machine, the checks of every
 /// argument and the variable store; the model only computes.
 pub trait Model: Sized + Clone + Debug + PartialEq + Send + Serialize + DeserializeOwned + 'static {
@@ -73,5 +83,18 @@ pub trait Model: Sized + Clone + Debug + PartialEq + Send + Serialize + Deserial
     fn update_discrete(&mut self, vars: &mut Self::Vars) -> Result<(), String> {
         let _ = vars;
         Ok(())
+    }
+
+    /// Directional derivatives (only for a model whose description sets
+    /// `directional_derivatives`, `ModelMeta::directional_derivatives`): the partial
+    /// derivative of the Real unknown with FMI 2.0 value reference `unknown` (an output or
+    /// a state derivative) with respect to `known` at the current time and states with the
+    /// inputs in `vars`, the other knowns and the discrete states held. The framework has
+    /// checked that the pair is one the standard allows in the current state; the answer
+    /// must be zero for a known the unknown's `dependencies` do not list. Must not
+    /// allocate.
+    fn partial_derivative(&mut self, vars: &Self::Vars, unknown: u32, known: Wrt) -> Result<f64, String> {
+        let _ = (vars, unknown, known);
+        Err("this model provides no directional derivatives".into())
     }
 }

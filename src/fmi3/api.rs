@@ -12,7 +12,8 @@
 //! Model Exchange (for the models with continuous states) is in
 //! [`super::model_exchange`]. Refused with fmi3Error and a message: Scheduled Execution,
 //! the types the models do not have, Event Mode in Co-Simulation, Configuration Mode,
-//! clocks, directional, adjoint and output derivatives.
+//! clocks and output derivatives. Directional and adjoint derivatives for the models that
+//! declare them (`crate::fmi2::instance`'s `derivatives.rs`), refused for the others.
 
 #![allow(unsafe_code, non_snake_case, clippy::missing_safety_doc, clippy::too_many_arguments)]
 
@@ -708,9 +709,13 @@ pub unsafe extern "C" fn fmi3DeserializeFMUState(
 
 // ---------------------------------------------------------------- derivatives
 
+/// fmi3GetDirectionalDerivative (`adjoint` false: a seed per known, a sensitivity per
+/// unknown) and fmi3GetAdjointDerivative (a seed per unknown, a sensitivity per known);
+/// every variable is a scalar, so each array has one element per value reference.
 fn derivative(
     c: fmi3Instance,
     f: &'static str,
+    adjoint: bool,
     unknowns: *const fmi3ValueReference,
     nUnknowns: usize,
     knowns: *const fmi3ValueReference,
@@ -719,17 +724,32 @@ fn derivative(
     nSeed: usize,
     sensitivity: *mut fmi3Float64,
     nSensitivity: usize,
-    attribute: &str,
 ) -> fmi3Status {
-    call(c, f, mask::DIRECTIONAL_DERIVATIVE, |_| {
-        // SAFETY: `slice` and `slice_mut` only check and borrow the caller's arrays of the stated lengths (the standard's contract); NULL with a non-zero length is refused.
-        unsafe {
-            slice(unknowns, nUnknowns, f, "unknowns[]")?;
-            slice(knowns, nKnowns, f, "knowns[]")?;
-            slice(seed, nSeed, f, "seed[]")?;
-            slice_mut(sensitivity, nSensitivity, f, "sensitivity[]")?;
+    call(c, f, mask::DIRECTIONAL_DERIVATIVE, |i| {
+        let (n_seed, n_sensitivity, per_seed, per_sensitivity) = if adjoint {
+            (nUnknowns, nKnowns, "nUnknowns", "nKnowns")
+        } else {
+            (nKnowns, nUnknowns, "nKnowns", "nUnknowns")
+        };
+        if nSeed != n_seed || nSensitivity != n_sensitivity {
+            return Err(Refusal::error(format!(
+                "{f}: nSeed = {nSeed} and nSensitivity = {nSensitivity}; expected nSeed = {per_seed} = {n_seed} and nSensitivity = {per_sensitivity} = {n_sensitivity} (every variable is a scalar)"
+            )));
         }
-        Err(Refusal::error(format!("{f} is not provided by this FMU ({attribute}=\"false\")")))
+        // SAFETY: `slice` and `slice_mut` only check and borrow the caller's arrays of the stated lengths (the standard's contract); NULL with a non-zero length is refused.
+        let (unknowns, knowns, seed, out) = unsafe {
+            (
+                slice(unknowns, nUnknowns, f, "unknowns[]")?,
+                slice(knowns, nKnowns, f, "knowns[]")?,
+                slice(seed, nSeed, f, "seed[]")?,
+                slice_mut(sensitivity, nSensitivity, f, "sensitivity[]")?,
+            )
+        };
+        if adjoint {
+            i.adjoint_derivative(f, unknowns, knowns, seed, out)
+        } else {
+            i.directional_derivative(f, unknowns, knowns, seed, out)
+        }
     })
 }
 
@@ -748,6 +768,7 @@ pub unsafe extern "C" fn fmi3GetDirectionalDerivative(
     derivative(
         c,
         "fmi3GetDirectionalDerivative",
+        false,
         unknowns,
         nUnknowns,
         knowns,
@@ -756,7 +777,6 @@ pub unsafe extern "C" fn fmi3GetDirectionalDerivative(
         nSeed,
         sensitivity,
         nSensitivity,
-        "providesDirectionalDerivatives",
     )
 }
 
@@ -775,6 +795,7 @@ pub unsafe extern "C" fn fmi3GetAdjointDerivative(
     derivative(
         c,
         "fmi3GetAdjointDerivative",
+        true,
         unknowns,
         nUnknowns,
         knowns,
@@ -783,7 +804,6 @@ pub unsafe extern "C" fn fmi3GetAdjointDerivative(
         nSeed,
         sensitivity,
         nSensitivity,
-        "providesAdjointDerivatives",
     )
 }
 

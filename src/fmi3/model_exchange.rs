@@ -13,8 +13,8 @@
 //! instantiated for Model Exchange. A refused call leaves the instance in Terminated
 //! (section 2.3.1), as in Co-Simulation.
 //!
-//! Not provided (fmi3Error with a message, in [`super::api`]): directional and adjoint
-//! derivatives, fmi3EvaluateDiscreteStates, clocks.
+//! Directional and adjoint derivatives are in [`super::api`] (for the models that declare
+//! them). Not provided (fmi3Error with a message): fmi3EvaluateDiscreteStates, clocks.
 
 #![allow(unsafe_code, non_snake_case, clippy::missing_safety_doc)]
 

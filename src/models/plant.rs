@@ -17,8 +17,44 @@
 //! Event Mode at time `t` (an importer may reach an event slightly late) the latest due
 //! sample is taken from the state at `t`, and the next time event is the first instant not
 //! yet sampled. Which sample is next is part of the model, and so of the FMU state.
+//!
+//! # Partial derivatives
+//!
+//! `fmi2GetDirectionalDerivative`, `fmi3GetDirectionalDerivative` and
+//! `fmi3GetAdjointDerivative` give exact products with the Jacobian of the equations of
+//! `docs/model.md` §2 at the current time, states and inputs (analytic, from
+//! [`Plant::acceleration_partials`]). With the states `x = (p, p')`, the inputs
+//! `u = (i, F_ext)`, the outputs `y = (position_measured, position, velocity,
+//! applied_current)` and `x' = (p', p'') = (p', f(t, p, p', i, F_ext))`:
+//!
+//! ```text
+//! A = dx'/dx = [ 0      1     ]    B = dx'/du = [ 0      0     ]    dx'/dt = [ 0    ]
+//!              [ df/dp  df/dp' ]                [ df/di  1 / M ]             [ df/dt ]
+//!
+//! C = dy/dx  = [ 0  0 ]            D = dy/du  = [ 0        0 ]
+//!              [ 1  0 ]                         [ 0        0 ]
+//!              [ 0  1 ]                         [ 0        0 ]
+//!              [ 0  0 ]                         [ i_sat'   0 ]
+//!
+//! df/dp  = -(F_cog k cos(k p) + 2 k k_r Ke i_sat cos(2 k p + 0.7) + k_c) / M,   k = 2 pi / tau
+//! df/dp' = -(Kv + (Fc / v_c)(1 - tanh^2(p' / v_c))) / M   (0 beyond |p' / v_c| = 20, where the force is +-Fc)
+//! df/di  = Ke (1 - k_r sin(2 k p + 0.7)) i_sat' / M
+//! df/dt  = a_d 2 pi f_d cos(2 pi f_d t)                   (FMI 3.0: time is a known)
+//! i_sat' = 1 for |i| < i_max, 0 for |i| >= i_max          (at the corner: the one-sided slope towards saturation)
+//! ```
+//!
+//! Model Exchange asks for rows of `[A B]` and `[C D]`; Co-Simulation for the columns of
+//! the inputs only (`B`, `D`: the states are internal). The reading `position_measured`
+//! is a discrete-time variable: between samples it is held, so its derivative with respect
+//! to every continuous known is zero; the sample itself is a discrete state (the "rest" of
+//! the standard's `unknowns = h(knowns, rest)`, held by a partial derivative), and the
+//! quantised staircase `quantize(p + n_k, q)` it is taken from has a zero derivative
+//! wherever it has one. Its row of `C` is therefore zero in every mode, though its
+//! `dependencies` name `position` (a sample taken at an event does depend on it).
+//! Nominal plant (friction, ripple, cogging, cable and disturbance off, |i| < i_max):
+//! `A = [[0, 1], [0, -Kv/M]]`, `B = [[0, 0], [Ke/M, 1/M]]`.
 
-use crate::fmi2::model::Model;
+use crate::fmi2::model::{Model, Wrt};
 use crate::models::on_grid;
 use crate::models::wafer_stage_plant::Vars;
 use crate::plant::{Integrator, Plant, PlantParams};
@@ -208,6 +244,32 @@ impl Model for PlantModel {
         let p = self.plant.params();
         let next = self.plant.start_time() + self.next_sample * p.sensor_period;
         (next > self.plant.time()).then_some(next)
+    }
+
+    /// The entries of A, B, C, D (and the time column) of the module doc.
+    fn partial_derivative(&mut self, vars: &Vars, unknown: u32, known: Wrt) -> Result<f64, String> {
+        use crate::models::wafer_stage_plant::vr;
+        self.plant.set_inputs(vars.current, vars.external_force);
+        self.plant.set_disturbance(vars.disturbance_amplitude, vars.disturbance_frequency);
+        let one_if = |r: u32| if known == Wrt::Real(r) { 1.0 } else { 0.0 };
+        Ok(match unknown {
+            vr::POSITION_MEASURED => 0.0,
+            vr::POSITION => one_if(vr::POSITION),
+            vr::VELOCITY => one_if(vr::VELOCITY),
+            vr::APPLIED_CURRENT => one_if(vr::CURRENT) * self.plant.applied_current_slope(),
+            vr::ACCELERATION => {
+                let d = self.plant.acceleration_partials();
+                match known {
+                    Wrt::Time => d.time,
+                    Wrt::Real(vr::POSITION) => d.position,
+                    Wrt::Real(vr::VELOCITY) => d.velocity,
+                    Wrt::Real(vr::CURRENT) => d.current,
+                    Wrt::Real(vr::EXTERNAL_FORCE) => d.external_force,
+                    Wrt::Real(_) => 0.0,
+                }
+            }
+            other => return Err(format!("value reference {other} is not an unknown of the plant")),
+        })
     }
 
     /// Takes the latest sample that is due at the current time, if not yet taken (an

@@ -523,6 +523,31 @@ impl PartialEq for PhaseMemo {
     }
 }
 
+/// The partial derivatives of the acceleration `p'' = f(t, p, p', i, F_ext)`
+/// ([`Plant::acceleration_partials`]), with `k = 2 pi / tau`, `phi = 2 k p + 0.7` and
+/// `i_sat' = d i_sat / d i` ([`Plant::applied_current_slope`]):
+///
+/// ```text
+/// df/dp     = -(F_cog k cos(k p) + 2 k k_r Ke i_sat cos(phi) + k_c) / M
+/// df/dp'    = -(Kv + (Fc / v_c) (1 - tanh^2(p' / v_c))) / M      (0 beyond |p' / v_c| = 20)
+/// df/di     = Ke (1 - k_r sin(phi)) i_sat' / M
+/// df/dF_ext = 1 / M
+/// df/dt     = a_d 2 pi f_d cos(2 pi f_d t)
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Partials {
+    /// df/dp [1/s^2].
+    pub position: f64,
+    /// df/dp' [1/s].
+    pub velocity: f64,
+    /// df/di [m/(s^2 A)].
+    pub current: f64,
+    /// df/dF_ext [1/kg].
+    pub external_force: f64,
+    /// df/dt [m/s^3].
+    pub time: f64,
+}
+
 /// Counts of the integrator's work since the start.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct Work {
@@ -651,6 +676,58 @@ impl Plant {
             *m = PhaseMemo { valid: true, pos, sin: s, cos: c };
         }
         f.base_at_phase(pos, (m.sin, m.cos))
+    }
+
+    /// The partial derivatives of the acceleration `p'' = f(t, p, p', i, F_ext)` at the
+    /// current time and state with the held inputs (see [`Partials`] for the equations).
+    /// Exact: the derivatives of the written force, not of the evaluation's polynomial
+    /// (which is within 1e-18 m/s^2 of it).
+    pub fn acceleration_partials(&self) -> Partials {
+        let p = &self.params;
+        let (pos, vel) = (self.x[0], self.x[1]);
+        let inv_m = 1.0 / p.mass;
+        let slope = self.applied_current_slope();
+        let i_sat = self.applied_current();
+        let k = 2.0 * PI / p.magnet_pitch;
+        let (mut d_pos, mut ripple) = (-p.cable_stiffness, 0.0);
+        if p.cogging_force != 0.0 || p.ripple_factor != 0.0 {
+            let phase = 2.0 * k * pos + 0.7;
+            d_pos -= p.cogging_force * k * (k * pos).cos()
+                + 2.0 * k * p.ripple_factor * p.force_constant * i_sat * phase.cos();
+            ripple = p.ripple_factor * phase.sin();
+        }
+        let mut d_vel = -p.viscous_friction;
+        let z = vel.abs() / p.coulomb_velocity;
+        if p.coulomb_friction != 0.0 && z <= 20.0 {
+            // d tanh z / dz = 1 - tanh^2 z = 4 e / (1 + e)^2, e = exp(-2 |z|); beyond
+            // |z| = 20 the force is +-Fc exactly (see the evaluation), its slope 0.
+            let e = (-2.0 * z).exp();
+            d_vel -= p.coulomb_friction / p.coulomb_velocity * (4.0 * e / ((1.0 + e) * (1.0 + e)));
+        }
+        let omega = 2.0 * PI * p.disturbance_frequency;
+        let d_time = if omega == 0.0 {
+            0.0
+        } else {
+            p.disturbance_amplitude * omega * (omega * self.time).cos()
+        };
+        Partials {
+            position: d_pos * inv_m,
+            velocity: d_vel * inv_m,
+            current: p.force_constant * (1.0 - ripple) * slope * inv_m,
+            external_force: inv_m,
+            time: d_time,
+        }
+    }
+
+    /// `d i_sat / d i`: 1 inside the amplifier's range `|i| < i_max`, 0 from the corner
+    /// `|i| = i_max` on (the one-sided derivative towards saturation: a larger command
+    /// gives no more current).
+    pub fn applied_current_slope(&self) -> f64 {
+        if self.current.abs() < self.params.current_limit {
+            1.0
+        } else {
+            0.0
+        }
     }
 
     /// Acceleration p'' at time `t` and state `x` with the held inputs.
@@ -1126,6 +1203,56 @@ mod tests {
         for (pos, vel, want) in [(0.006, 0.1, 6.394814867504657), (-0.006, -5e-5, 6.726088190649857)] {
             let a = plant.acceleration(0.0, &Vector2::new(pos, vel));
             assert!((a - want).abs() < 1e-12, "p = {pos}, v = {vel}: {a} vs {want}");
+        }
+    }
+
+    /// The partial derivatives against central differences of the acceleration, at random
+    /// states across several magnet pitches, velocities through the Coulomb smoothing and
+    /// beyond, currents on both sides of zero below the limit and times of the disturbance.
+    /// The step h_j = 1e-6 x (the scale of the variable) leaves a truncation error of
+    /// f''' h^2 / 6 and a rounding error of 1e-16 |f| / h: below 1e-6 relative to the
+    /// largest partial of the same row.
+    #[test]
+    fn the_partials_are_the_central_differences_of_the_acceleration() {
+        let p = PlantParams { disturbance_amplitude: 0.03, disturbance_frequency: 1.3, ..Default::default() };
+        let mut rng = SampleRng::new(5, 7);
+        let u = |r: &mut SampleRng| (r.next_u64() >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+        for n in 0..2000 {
+            let mut plant = Plant::new(p, 0.0).unwrap();
+            let pos = 0.1 * u(&mut rng);
+            // Inside the Coulomb smoothing (|v| ~ v_c), across it, and far beyond.
+            let vel = [1e-4, 1e-3, 0.1][n % 3] * 2.0 * u(&mut rng);
+            let (i, f_ext, t) = (5.0 * u(&mut rng), 2.0 * u(&mut rng), 10.0 * u(&mut rng));
+            if (i.abs() - p.current_limit).abs() < 1e-3 {
+                continue;
+            }
+            plant.set_inputs(i, f_ext);
+            plant.set_state(t, pos, vel);
+            let d = plant.acceleration_partials();
+            let at = |t: f64, pos: f64, vel: f64, i: f64, f_ext: f64| {
+                let mut q = Plant::new(p, 0.0).unwrap();
+                q.set_inputs(i, f_ext);
+                q.acceleration(t, &Vector2::new(pos, vel))
+            };
+            let hp = 1e-6 * p.magnet_pitch;
+            let hv = 1e-6 * p.coulomb_velocity.max(vel.abs());
+            let (hi, hf, ht) = (1e-6, 1e-6, 1e-6);
+            let fd = [
+                (at(t, pos + hp, vel, i, f_ext) - at(t, pos - hp, vel, i, f_ext)) / (2.0 * hp),
+                (at(t, pos, vel + hv, i, f_ext) - at(t, pos, vel - hv, i, f_ext)) / (2.0 * hv),
+                (at(t, pos, vel, i + hi, f_ext) - at(t, pos, vel, i - hi, f_ext)) / (2.0 * hi),
+                (at(t, pos, vel, i, f_ext + hf) - at(t, pos, vel, i, f_ext - hf)) / (2.0 * hf),
+                (at(t + ht, pos, vel, i, f_ext) - at(t - ht, pos, vel, i, f_ext)) / (2.0 * ht),
+            ];
+            let exact = [d.position, d.velocity, d.current, d.external_force, d.time];
+            let scale = exact.iter().chain(&fd).fold(0.0f64, |m, x| m.max(x.abs()));
+            for (j, (e, f)) in exact.iter().zip(&fd).enumerate() {
+                assert!((e - f).abs() <= 1e-6 * scale, "partial {j} at p = {pos}, v = {vel}, i = {i}: {e} vs {f}");
+            }
+            if i.abs() > p.current_limit {
+                assert_eq!(d.current, 0.0);
+                assert_eq!(plant.applied_current_slope(), 0.0);
+            }
         }
     }
 

@@ -3,7 +3,8 @@
 //! state machine with its one mask table ([`mask`]), argument checks and the variable
 //! store. The calls of each interface live in a room of their own, as in the Modelica
 //! Reference FMUs: `co_simulation.rs` (the step) and `model_exchange.rs` (Event Mode,
-//! Continuous-Time Mode, the continuous states). Safe Rust; `api.rs` (and
+//! Continuous-Time Mode, the continuous states) and `derivatives.rs` (the partial
+//! derivatives). Safe Rust; `api.rs` (and
 //! `crate::fmi3::api`) turn C arguments into the slices used here.
 
 use super::logger::{Category, Logger};
@@ -17,8 +18,10 @@ use serde::{Deserialize, Serialize};
 use std::any::Any;
 
 mod co_simulation;
+mod derivatives;
 mod model_exchange;
 pub use co_simulation::CoSimulation;
+pub use derivatives::Derivatives;
 pub use model_exchange::ModelExchange;
 
 /// Co-simulation states of the standard (section 4.2.4) that a synchronous slave reaches.
@@ -198,7 +201,7 @@ pub struct Snapshot<M: Model> {
 }
 
 /// The type-erased interface of an instance, used by `api.rs`.
-pub trait Component: CoSimulation + ModelExchange {
+pub trait Component: CoSimulation + ModelExchange + Derivatives {
     fn meta(&self) -> &'static ModelMeta;
     fn logger(&self) -> &Logger;
     fn logger_mut(&mut self) -> &mut Logger;

@@ -47,21 +47,23 @@ pub fn render(
         let _ = writeln!(
             s,
             "  <ModelExchange modelIdentifier=\"{}\" needsExecutionTool=\"false\" canBeInstantiatedOnlyOncePerProcess=\"false\" \
-             canGetAndSetFMUState=\"true\" canSerializeFMUState=\"true\" providesDirectionalDerivatives=\"false\" \
-             providesAdjointDerivatives=\"false\" providesPerElementDependencies=\"false\" \
+             canGetAndSetFMUState=\"true\" canSerializeFMUState=\"true\" providesDirectionalDerivatives=\"{dd}\" \
+             providesAdjointDerivatives=\"{dd}\" providesPerElementDependencies=\"false\" \
              needsCompletedIntegratorStep=\"false\" providesEvaluateDiscreteStates=\"false\"/>",
-            model.model_identifier
+            model.model_identifier,
+            dd = model.directional_derivatives
         );
     }
     let _ = writeln!(
         s,
         "  <CoSimulation modelIdentifier=\"{}\" needsExecutionTool=\"false\" canBeInstantiatedOnlyOncePerProcess=\"false\" \
-         canGetAndSetFMUState=\"true\" canSerializeFMUState=\"true\" providesDirectionalDerivatives=\"false\" \
-         providesAdjointDerivatives=\"false\" providesPerElementDependencies=\"false\" \
+         canGetAndSetFMUState=\"true\" canSerializeFMUState=\"true\" providesDirectionalDerivatives=\"{dd}\" \
+         providesAdjointDerivatives=\"{dd}\" providesPerElementDependencies=\"false\" \
          canHandleVariableCommunicationStepSize=\"true\" maxOutputDerivativeOrder=\"0\" providesIntermediateUpdate=\"false\" \
          mightReturnEarlyFromDoStep=\"false\" canReturnEarlyAfterIntermediateUpdate=\"false\" hasEventMode=\"false\" \
          providesEvaluateDiscreteStates=\"false\"/>",
-        model.model_identifier
+        model.model_identifier,
+        dd = model.directional_derivatives
     );
     s.push_str(&unit_definitions(model, &["s"]));
     if !model.enumerations.is_empty() {

@@ -247,6 +247,21 @@ impl AnySlave<'_> {
         }
     }
 
+    /// fmi2GetDirectionalDerivative, fmi3GetDirectionalDerivative: `sensitivity = J seed`
+    /// (value references of the archive's FMI version).
+    pub fn get_directional_derivative(
+        &mut self,
+        unknowns: &[u32],
+        knowns: &[u32],
+        seed: &[f64],
+        sensitivity: &mut [f64],
+    ) -> Result<(), HostError> {
+        match self {
+            AnySlave::V2(s) => s.get_directional_derivative(unknowns, knowns, seed, sensitivity),
+            AnySlave::V3(s) => s.get_directional_derivative(unknowns, knowns, seed, sensitivity),
+        }
+    }
+
     /// Model Exchange: getEventIndicators.
     pub fn get_event_indicators(&mut self, z: &mut [f64]) -> Result<(), HostError> {
         match self {

@@ -47,6 +47,10 @@ pub struct Variable {
     pub variability: String,
     pub unit: Option<String>,
     pub description: Option<String>,
+    /// `derivative`: the variable is the derivative of a state, named in FMI 2.0 by its
+    /// index (1-based, in the order of the ScalarVariables), in FMI 3.0 by its value
+    /// reference.
+    pub derivative: Option<u32>,
 }
 
 /// The parts of a model description a host uses.
@@ -71,6 +75,12 @@ pub struct Description {
     /// Number of continuous states (the `<Derivatives>` unknowns of FMI 2.0, the
     /// `<ContinuousStateDerivative>` elements of FMI 3.0).
     pub number_of_continuous_states: usize,
+    /// The value references of the state derivatives, in the order of the state vector.
+    pub derivatives: Vec<u32>,
+    /// `providesDirectionalDerivative` (FMI 2.0) / `providesDirectionalDerivatives` (FMI
+    /// 3.0) of the `ModelExchange` and the `CoSimulation` element.
+    pub directional_derivatives_me: bool,
+    pub directional_derivatives_cs: bool,
     pub variables: Vec<Variable>,
     /// `DefaultExperiment stepSize`.
     pub default_step: Option<f64>,
@@ -79,6 +89,42 @@ pub struct Description {
 }
 
 impl Description {
+    /// The Real (Float64) variable with value reference `vr`.
+    pub fn real_by_reference(&self, vr: u32) -> Option<&Variable> {
+        self.variables.iter().find(|v| v.kind == Some(Kind::Real) && v.value_reference == vr)
+    }
+
+    /// The continuous states in the order of the state vector, each with its derivative.
+    pub fn states(&self) -> Result<Vec<(&Variable, &Variable)>, String> {
+        self.derivatives
+            .iter()
+            .map(|&vr| {
+                let der = self.real_by_reference(vr).ok_or_else(|| {
+                    format!("{}: the state derivative with value reference {vr} is no Real variable", self.model_name)
+                })?;
+                let state = der.derivative.and_then(|k| {
+                    if self.is_fmi3() {
+                        self.real_by_reference(k)
+                    } else {
+                        self.variables.get((k as usize).wrapping_sub(1))
+                    }
+                });
+                let state = state.ok_or_else(|| {
+                    format!("{}: {} is listed as a state derivative but names no state in its derivative attribute", self.model_name, der.name)
+                })?;
+                Ok((state, der))
+            })
+            .collect()
+    }
+
+    /// Whether the interface provides directional derivatives.
+    pub fn provides_directional_derivatives(&self, interface: Interface) -> bool {
+        match interface {
+            Interface::ModelExchange => self.directional_derivatives_me,
+            Interface::CoSimulation => self.directional_derivatives_cs,
+        }
+    }
+
     /// Parses `modelDescription.xml` text.
     pub fn parse(xml: &str) -> Result<Self, String> {
         let mut reader = quick_xml::Reader::from_str(xml);
@@ -88,6 +134,10 @@ impl Description {
         let mut in_variables = false;
         let mut in_derivatives = false;
         let mut indicators_declared = false;
+        let provides = |attr: &dyn Fn(&[u8]) -> Option<String>| {
+            attr(b"providesDirectionalDerivative").or_else(|| attr(b"providesDirectionalDerivatives")).as_deref()
+                == Some("true")
+        };
         loop {
             let event =
                 reader.read_event().map_err(|e| format!("modelDescription.xml is not valid XML: {e}"))?;
@@ -139,6 +189,7 @@ impl Description {
                                 }),
                                 unit: attr(b"unit"),
                                 description: attr(b"description"),
+                                derivative: attr(b"derivative").and_then(|v| v.parse().ok()),
                             };
                             if matches!(event, Event::Start(_)) {
                                 // Its children (Dimension, Start, Alias) follow; it ends with
@@ -148,9 +199,13 @@ impl Description {
                                 d.variables.push(v);
                             }
                         }
-                        b"CoSimulation" => d.co_simulation = attr(b"modelIdentifier"),
+                        b"CoSimulation" => {
+                            d.co_simulation = attr(b"modelIdentifier");
+                            d.directional_derivatives_cs = provides(&attr);
+                        }
                         b"ModelExchange" => {
                             d.model_exchange = attr(b"modelIdentifier");
+                            d.directional_derivatives_me = provides(&attr);
                             d.needs_completed_integrator_step = if d.is_fmi3() {
                                 attr(b"needsCompletedIntegratorStep").as_deref() == Some("true")
                             } else {
@@ -158,8 +213,19 @@ impl Description {
                             };
                         }
                         b"Derivatives" => in_derivatives = matches!(event, Event::Start(_)),
-                        b"Unknown" if in_derivatives => d.number_of_continuous_states += 1,
-                        b"ContinuousStateDerivative" => d.number_of_continuous_states += 1,
+                        b"Unknown" if in_derivatives => {
+                            d.number_of_continuous_states += 1;
+                            let index: Option<usize> = attr(b"index").and_then(|i| i.parse().ok());
+                            if let Some(v) = index.and_then(|i| d.variables.get(i.wrapping_sub(1))) {
+                                d.derivatives.push(v.value_reference);
+                            }
+                        }
+                        b"ContinuousStateDerivative" => {
+                            d.number_of_continuous_states += 1;
+                            if let Some(vr) = attr(b"valueReference").and_then(|v| v.parse().ok()) {
+                                d.derivatives.push(vr);
+                            }
+                        }
                         b"EventIndicator" if !indicators_declared => d.number_of_event_indicators += 1,
                         b"DefaultExperiment" => {
                             d.default_step = attr(b"stepSize").and_then(|s| s.parse().ok())
@@ -188,6 +254,7 @@ impl Description {
                                 variability: attr(b"variability").unwrap_or_else(|| "continuous".into()),
                                 unit: None,
                                 description: attr(b"description"),
+                                derivative: None,
                             });
                         }
                         t @ (b"Real" | b"Integer" | b"Enumeration" | b"Boolean" | b"String") => {
@@ -200,6 +267,7 @@ impl Description {
                                     _ => Some(Kind::Integer),
                                 };
                                 v.unit = attr(b"unit");
+                                v.derivative = attr(b"derivative").and_then(|v| v.parse().ok());
                             }
                         }
                         _ => {}

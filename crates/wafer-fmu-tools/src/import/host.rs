@@ -49,6 +49,8 @@ type CompletedStep =
 type SetTime = unsafe extern "C" fn(fmi2Component, f64) -> c_int;
 type GetVec = unsafe extern "C" fn(fmi2Component, *mut f64, usize) -> c_int;
 type SetVec = unsafe extern "C" fn(fmi2Component, *const f64, usize) -> c_int;
+type DirectionalDerivative =
+    unsafe extern "C" fn(fmi2Component, *const u32, usize, *const u32, usize, *const f64, *mut f64) -> c_int;
 
 /// The Model Exchange functions (FMI 2.0, section 3.2), looked up for an archive opened as
 /// Model Exchange.
@@ -89,6 +91,9 @@ struct Functions {
     state_size: StateSize,
     serialize: Serialize,
     deserialize: Deserialize,
+    /// `None` when the binary does not export it (an FMU that does not provide it may
+    /// leave it out).
+    directional_derivative: Option<DirectionalDerivative>,
 }
 
 /// An error from the FMU: the call, its status and what the FMU logged.
@@ -239,6 +244,7 @@ impl Fmu {
                 state_size: sym(&library, "fmi2SerializedFMUstateSize")?,
                 serialize: sym(&library, "fmi2SerializeFMUstate")?,
                 deserialize: sym(&library, "fmi2DeSerializeFMUstate")?,
+                directional_derivative: sym(&library, "fmi2GetDirectionalDerivative").ok(),
             }
         };
         let uri = resource_uri(&dir.path().join("resources"));
@@ -623,6 +629,36 @@ impl Slave<'_> {
         // SAFETY: a live Model Exchange instance; `out` holds out.len() values.
         let s = unsafe { f(self.c, out.as_mut_ptr(), out.len()) };
         self.check(call, s).map(|_| ())
+    }
+
+    /// fmi2GetDirectionalDerivative: `dv_unknown = J dv_known`, J the partial derivatives
+    /// of the `unknowns` with respect to the `knowns` (Real value references) in the
+    /// current state.
+    pub fn get_directional_derivative(
+        &mut self,
+        unknowns: &[u32],
+        knowns: &[u32],
+        dv_known: &[f64],
+        dv_unknown: &mut [f64],
+    ) -> Result<(), HostError> {
+        assert_eq!(knowns.len(), dv_known.len());
+        assert_eq!(unknowns.len(), dv_unknown.len());
+        let f = self.fmu.functions.directional_derivative.ok_or_else(|| {
+            HostError(format!("{}: the binary does not export fmi2GetDirectionalDerivative", self.fmu.model_identifier))
+        })?;
+        // SAFETY: a live instance; each slice holds the length passed with it.
+        let s = unsafe {
+            f(
+                self.c,
+                unknowns.as_ptr(),
+                unknowns.len(),
+                knowns.as_ptr(),
+                knowns.len(),
+                dv_known.as_ptr(),
+                dv_unknown.as_mut_ptr(),
+            )
+        };
+        self.check("fmi2GetDirectionalDerivative", s).map(|_| ())
     }
 
     /// fmi2GetDerivatives.

@@ -84,6 +84,18 @@ type SetTime = unsafe extern "C" fn(fmi3Instance, f64) -> c_int;
 type GetVec = unsafe extern "C" fn(fmi3Instance, *mut f64, usize) -> c_int;
 type SetVec = unsafe extern "C" fn(fmi3Instance, *const f64, usize) -> c_int;
 type GetCount = unsafe extern "C" fn(fmi3Instance, *mut usize) -> c_int;
+/// fmi3GetDirectionalDerivative and fmi3GetAdjointDerivative.
+type Derivative = unsafe extern "C" fn(
+    fmi3Instance,
+    *const fmi3ValueReference,
+    usize,
+    *const fmi3ValueReference,
+    usize,
+    *const f64,
+    usize,
+    *mut f64,
+    usize,
+) -> c_int;
 
 /// The Model Exchange functions (FMI 3.0, section 3), looked up for an archive opened as
 /// Model Exchange.
@@ -135,6 +147,9 @@ struct Functions {
     set_boolean: Set<fmi3Boolean>,
     /// Co-Simulation only.
     do_step: Option<DoStep>,
+    /// `None` when the binary does not export them.
+    directional_derivative: Option<Derivative>,
+    adjoint_derivative: Option<Derivative>,
 }
 
 /// How a variable is read and written.
@@ -249,6 +264,8 @@ impl Fmu {
                     Interface::CoSimulation => Some(sym(&library, "fmi3DoStep")?),
                     Interface::ModelExchange => None,
                 },
+                directional_derivative: sym(&library, "fmi3GetDirectionalDerivative").ok(),
+                adjoint_derivative: sym(&library, "fmi3GetAdjointDerivative").ok(),
             }
         };
         // FMI 3.0 passes the absolute path of the resources folder, with a trailing
@@ -678,6 +695,66 @@ impl Slave<'_> {
         // SAFETY: a live Model Exchange instance; `out` holds out.len() values.
         let s = unsafe { f(self.c, out.as_mut_ptr(), out.len()) };
         self.check(call, s)
+    }
+
+    fn derivative(
+        &mut self,
+        call: &str,
+        f: Option<Derivative>,
+        unknowns: &[u32],
+        knowns: &[u32],
+        seed: &[f64],
+        sensitivity: &mut [f64],
+    ) -> Result<(), HostError> {
+        let f = f.ok_or_else(|| {
+            HostError(format!("{}: the binary does not export {call}", self.fmu.model_identifier))
+        })?;
+        // SAFETY: a live instance; each slice holds the length passed with it.
+        let s = unsafe {
+            f(
+                self.c,
+                unknowns.as_ptr(),
+                unknowns.len(),
+                knowns.as_ptr(),
+                knowns.len(),
+                seed.as_ptr(),
+                seed.len(),
+                sensitivity.as_mut_ptr(),
+                sensitivity.len(),
+            )
+        };
+        self.check(call, s)
+    }
+
+    /// fmi3GetDirectionalDerivative: `sensitivity = J seed` (a seed per known, a
+    /// sensitivity per unknown), J the partial derivatives of the `unknowns` with respect
+    /// to the `knowns` in the current state.
+    pub fn get_directional_derivative(
+        &mut self,
+        unknowns: &[u32],
+        knowns: &[u32],
+        seed: &[f64],
+        sensitivity: &mut [f64],
+    ) -> Result<(), HostError> {
+        assert_eq!(knowns.len(), seed.len());
+        assert_eq!(unknowns.len(), sensitivity.len());
+        let f = self.fmu.functions.directional_derivative;
+        self.derivative("fmi3GetDirectionalDerivative", f, unknowns, knowns, seed, sensitivity)
+    }
+
+    /// fmi3GetAdjointDerivative: `sensitivity = J^T seed` (a seed per unknown, a
+    /// sensitivity per known).
+    pub fn get_adjoint_derivative(
+        &mut self,
+        unknowns: &[u32],
+        knowns: &[u32],
+        seed: &[f64],
+        sensitivity: &mut [f64],
+    ) -> Result<(), HostError> {
+        assert_eq!(unknowns.len(), seed.len());
+        assert_eq!(knowns.len(), sensitivity.len());
+        let f = self.fmu.functions.adjoint_derivative;
+        self.derivative("fmi3GetAdjointDerivative", f, unknowns, knowns, seed, sensitivity)
     }
 
     /// fmi3GetContinuousStateDerivatives.

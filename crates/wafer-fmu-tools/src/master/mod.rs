@@ -17,9 +17,11 @@
 //! The loop drives the plant through one small interface, [`Plant`] (set the input at
 //! t_n, advance to t_n+1, read the outputs, terminate), with two rooms behind it:
 //! [`cs`], a Co-Simulation plant that steps itself (doStep), and [`me`], a Model Exchange
-//! plant that the master integrates ([`solver`]) and whose events it handles.
+//! plant that the master integrates ([`solver`]) and whose events it handles. [`linearize`]
+//! gives the A, B, C, D matrices of a Model Exchange plant at an operating point.
 
 pub mod cs;
+pub mod linearize;
 pub mod me;
 pub mod request;
 pub mod solver;
