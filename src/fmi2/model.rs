@@ -47,6 +47,14 @@ pub trait Model: Sized + Clone + Debug + PartialEq + Send + Serialize + Deserial
     /// message, before it can reach a later failure.
     fn check_restored(&self, vars: &Self::Vars) -> Result<(), String>;
 
+    /// Co-Simulation: inputs were set at the current communication point; writes the
+    /// outputs that follow from them at once (direct feedthrough: the outputs whose
+    /// `dependencies` name an input), so that a getter before the next step reads them.
+    /// Must not allocate.
+    fn inputs_set(&mut self, vars: &mut Self::Vars) {
+        let _ = vars;
+    }
+
     /// Model Exchange (only for a model whose description declares continuous states,
     /// `ModelMeta::states`): writes the continuous states, in the order of the
     /// description, into `x` (the framework checks the length).

@@ -215,6 +215,12 @@ impl Model for PlantModel {
         Ok(None)
     }
 
+    /// `applied_current` follows the current at once (the other outputs are of the state).
+    fn inputs_set(&mut self, vars: &mut Vars) {
+        let limit = self.plant.params().current_limit;
+        vars.applied_current = vars.current.clamp(-limit, limit);
+    }
+
     /// [position, velocity].
     fn states(&self, x: &mut [f64]) -> Result<(), String> {
         x.copy_from_slice(&[self.plant.position(), self.plant.velocity()]);

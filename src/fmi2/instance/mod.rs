@@ -410,6 +410,9 @@ impl<M: Model> Instance<M> {
             // The outputs that follow from the inputs (an input sets no discrete state) and
             // from a continuous state set by value reference.
             self.me_refresh_from_store(function)?;
+        } else if let Some(model) = self.s.model.as_mut() {
+            // Co-Simulation: the outputs with direct feedthrough.
+            model.inputs_set(&mut self.s.vars);
         }
         Ok(false)
     }

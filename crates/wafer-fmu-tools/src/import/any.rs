@@ -262,6 +262,23 @@ impl AnySlave<'_> {
         }
     }
 
+    /// fmi3GetAdjointDerivative: `sensitivity = J^T seed` (FMI 3.0 only: FMI 2.0 has none).
+    pub fn get_adjoint_derivative(
+        &mut self,
+        unknowns: &[u32],
+        knowns: &[u32],
+        seed: &[f64],
+        sensitivity: &mut [f64],
+    ) -> Result<(), HostError> {
+        match self {
+            AnySlave::V2(s) => Err(HostError(format!(
+                "{}: FMI 2.0 has no adjoint derivatives; use fmi2GetDirectionalDerivative",
+                s.fmu().model_identifier()
+            ))),
+            AnySlave::V3(s) => s.get_adjoint_derivative(unknowns, knowns, seed, sensitivity),
+        }
+    }
+
     /// Model Exchange: getEventIndicators.
     pub fn get_event_indicators(&mut self, z: &mut [f64]) -> Result<(), HostError> {
         match self {
