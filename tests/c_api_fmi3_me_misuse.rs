@@ -343,25 +343,30 @@ fn model_exchange_misuse_is_refused_with_a_message() {
             (api.GetOutputDerivatives)(c, ptr::null(), 0, ptr::null(), y.as_mut_ptr(), 0),
             "fmi3GetOutputDerivatives must not be called in state EventMode",
         );
+        // The plant provides directional and adjoint derivatives: refused here are wrong
+        // counts, NULL arrays and references that are no unknowns or knowns.
+        let (acc, pos, mass) = (i.vr("acceleration"), i.vr("position"), i.vr("mass"));
         refused(
             &i,
-            (api.GetDirectionalDerivative)(
-                c,
-                ptr::null(),
-                0,
-                ptr::null(),
-                0,
-                ptr::null(),
-                0,
-                y.as_mut_ptr(),
-                0,
-            ),
-            "providesDirectionalDerivatives=\"false\"",
+            (api.GetDirectionalDerivative)(c, [acc].as_ptr(), 1, [pos].as_ptr(), 1, [1.0, 0.0].as_ptr(), 2, y.as_mut_ptr(), 1),
+            "fmi3GetDirectionalDerivative: nSeed = 2 and nSensitivity = 1; expected nSeed = nKnowns = 1",
         );
+        at(&i, 2);
         refused(
             &i,
-            (api.GetAdjointDerivative)(c, ptr::null(), 0, ptr::null(), 0, ptr::null(), 0, y.as_mut_ptr(), 0),
-            "providesAdjointDerivatives=\"false\"",
+            (api.GetAdjointDerivative)(c, [acc].as_ptr(), 1, [pos].as_ptr(), 1, ptr::null(), 1, y.as_mut_ptr(), 1),
+            "fmi3GetAdjointDerivative: seed[] is NULL but 1 values were announced",
+        );
+        at(&i, 2);
+        refused(
+            &i,
+            (api.GetDirectionalDerivative)(c, [acc].as_ptr(), 1, [mass].as_ptr(), 1, [1.0].as_ptr(), 1, y.as_mut_ptr(), 1),
+            "is mass, a parameter variable, not a known; in EventMode the knowns are the continuous states, the inputs and time",
+        );
+        at(&i, 2);
+        assert_eq!(
+            (api.GetAdjointDerivative)(c, [acc].as_ptr(), 1, [pos].as_ptr(), 1, [1.0].as_ptr(), 1, y.as_mut_ptr(), 1),
+            fmi3OK
         );
         refused(&i, (api.EvaluateDiscreteStates)(c), "providesEvaluateDiscreteStates=\"false\"");
 

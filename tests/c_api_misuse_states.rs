@@ -200,9 +200,10 @@ fn functions() -> Vec<(&'static str, &'static [St], Call)> {
 }
 
 /// The derivative functions are refused even where allowed: the FMU declares it does not
-/// provide them.
-fn unsupported(name: &str) -> Option<&'static str> {
+/// provide them (the plant provides directional derivatives: an empty call succeeds).
+fn unsupported(model: Model, name: &str) -> Option<&'static str> {
     match name {
+        "fmi2GetDirectionalDerivative" if model == Model::Plant => None,
         "fmi2GetDirectionalDerivative" => Some("providesDirectionalDerivative"),
         "fmi2SetRealInputDerivatives" => Some("canInterpolateInputs"),
         "fmi2GetRealOutputDerivatives" => Some("maxOutputDerivativeOrder"),
@@ -241,7 +242,7 @@ fn state_table_cases(cases: &mut Vec<Case>) {
                         i.expect(fmi2Error, "must not be called in state", &what, call);
                         st
                     }));
-                } else if let Some(needle) = unsupported(name) {
+                } else if let Some(needle) = unsupported(m, name) {
                     cases.push(case(what.clone(), m, st, move |i| {
                         i.expect(fmi2Error, needle, &what, call);
                         st

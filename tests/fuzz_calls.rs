@@ -1465,16 +1465,22 @@ impl Run {
             }
         };
         // Not provided by these FMUs: always fmi2Error, for the state or for the capability.
+        // The plant provides directional derivatives: an empty call succeeds where allowed,
+        // and value reference 0 (the input current) is no unknown.
         let msgs = self.inst(k).log.all();
         let group = [F::DirectionalDerivative, F::InputDerivatives, F::OutputDerivatives][f.min(2) as usize];
         let call = format!("derivative function {group:?} (n = {n}, NULL mask {z:#x})");
+        let provided = f == 0 && self.model(k) == Model::Plant;
+        if provided && n == 0 && allowed(group, self.fsm(k)) {
+            return self.status(k, got, &[fmi2OK], &call);
+        }
         self.status(k, got, &[fmi2Error], &call)?;
         let needle = if !allowed(group, self.fsm(k)) {
             "must not be called"
         } else if n > 0 && z & 0x80 != 0 && z & 0x0f != 0 {
             "is NULL|providesDirectionalDerivative|canInterpolateInputs|maxOutputDerivativeOrder"
         } else {
-            "providesDirectionalDerivative|canInterpolateInputs|maxOutputDerivativeOrder"
+            "providesDirectionalDerivative|canInterpolateInputs|maxOutputDerivativeOrder|not an unknown|cannot compute the initial values"
         };
         self.last_error_mentions(&msgs, needle, &call)
     }
