@@ -151,6 +151,7 @@ def test_directional_derivatives_match_central_differences(plant):
                 for i in range(len(unknowns)):
                     seed = [0.0] * len(unknowns)
                     seed[i] = 1.0
-                    assert p.fmu.getAdjointDerivative(unknowns, knowns, seed) == pytest.approx(list(j[i]), rel=0, abs=0)
+                    row = p.fmu.getAdjointDerivative(unknowns, knowns, seed, nSensitivity=len(knowns))
+                    assert list(row) == list(j[i]), (i, row, j[i])
     finally:
         p.close()
