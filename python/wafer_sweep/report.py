@@ -270,7 +270,34 @@ def _result_of(row: dict, run, study, default_step: float) -> dict:
 # --------------------------------------------------------------------------------------
 
 
+_MPL_LOADING = None  # the thread importing matplotlib while the runs go on (preload_figures)
+
+
+def _import_mpl() -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot  # noqa: F401  (pyplot, the colour maps, the font list)
+    from matplotlib.font_manager import FontProperties, findfont, get_font
+
+    get_font(findfont(FontProperties()))  # the default font, opened once
+
+
+def preload_figures() -> None:
+    """Starts importing matplotlib in a background thread, so that the import (about 0.7 s,
+    more on a loaded machine) overlaps the runs instead of following them: the client
+    mostly waits for the FMU child or the cluster meanwhile. `_plt` waits for it."""
+    global _MPL_LOADING
+    if _MPL_LOADING is None:
+        import threading
+
+        _MPL_LOADING = threading.Thread(target=_import_mpl, name="import matplotlib", daemon=True)
+        _MPL_LOADING.start()
+
+
 def _plt():
+    if _MPL_LOADING is not None:
+        _MPL_LOADING.join()
     import matplotlib
 
     matplotlib.use("Agg")
@@ -279,12 +306,71 @@ def _plt():
     return plt
 
 
+# zlib level 1 instead of PIL's 6: the figures' PNGs are about 2 % larger, written in a
+# fraction of the time (the pixels are the same).
+PNG_COMPRESS_LEVEL = 1
+
+
 def _save(fig, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     # The layout is done (tight_layout); without a layout engine left on the figure,
     # savefig draws it once, not a second time to lay it out again.
     fig.set_layout_engine(None)
-    fig.savefig(path, dpi=110, metadata={"Software": None})
+    fig.savefig(path, dpi=110, metadata={"Software": None}, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
+
+
+def _cell_labels(ax, xs, ys, labels, colors, fontsize):
+    """The heatmap's cell values as one artist per panel, drawn as `ax.text(x, y, label,
+    ha="center", va="center", fontsize=fontsize, color=color)` would draw each (same glyphs,
+    same positions), without one Text artist per cell: each distinct label is laid out once
+    and every label is one renderer call. Left out of the layout (inside its cell)."""
+    from matplotlib.artist import Artist
+    from matplotlib.colors import to_rgba
+    from matplotlib.text import Text
+
+    class CellLabels(Artist):
+        zorder = 3  # as Text
+
+        def __init__(self):
+            super().__init__()
+            self.set_in_layout(False)
+            self.template = Text(0, 0, "", ha="center", va="center", fontsize=fontsize)
+
+        def draw(self, renderer):
+            if not self.get_visible() or not labels:
+                return
+            t = self.template
+            t.set_figure(self.get_figure(root=False))
+            prop = t.get_fontproperties()
+            pos = ax.transData.transform(np.column_stack([xs, ys]))
+            _, canvash = renderer.get_canvas_width_height()
+            offsets = {}
+            gcs = {}
+            renderer.open_group("cell labels", self.get_gid())
+            for (px, py), s, c in zip(pos, labels, colors):
+                if not (np.isfinite(px) and np.isfinite(py)):
+                    continue
+                if s not in offsets:
+                    t.set_text(s)
+                    _, info, _ = t._get_layout(renderer)  # Text's own alignment of the line
+                    offsets[s] = info[0][2]
+                if c not in gcs:
+                    gc = renderer.new_gc()
+                    gc.set_foreground(to_rgba(c), isRGBA=True)
+                    gc.set_antialiased(t._antialiased)
+                    gc.set_clip_rectangle(ax.bbox)  # as ax.text: clipped to the axes
+                    gcs[c] = gc
+                ox, oy = offsets[s]
+                x, y = px + ox, py + oy
+                if renderer.flipy():
+                    y = canvash - y
+                renderer.draw_text(gcs[c], x, y, s, prop, 0.0, ismath=False, mtext=None)
+            for gc in gcs.values():
+                gc.restore()
+            renderer.close_group("cell labels")
+            self.stale = False
+
+    return ax.add_artist(CellLabels())
 
 
 def plot_histograms(study, table: list[dict], path: Path) -> Path:
@@ -426,11 +512,9 @@ def plot_heatmap(study, table: list[dict], path: Path) -> Path | None:
             if len(xs) * len(ys) <= 15 * 15:
                 finite = z[np.isfinite(z)]
                 mid = (finite.min() + finite.max()) / 2 if finite.size else 0
-                for (i, j), v in np.ndenumerate(z):
-                    if np.isfinite(v):
-                        # Inside its cell: left out of tight_layout's measurements (484 texts on an 11 x 11 grid).
-                        ax.text(cx[j], cy[i], f"{v:.3g}", ha="center", va="center", fontsize=6,
-                                color="w" if v < mid else "k", in_layout=False)
+                cells = [(i, j, v) for (i, j), v in np.ndenumerate(z) if np.isfinite(v)]
+                _cell_labels(ax, [cx[j] for _, j, _ in cells], [cy[i] for i, _, _ in cells],
+                             [f"{v:.3g}" for _, _, v in cells], ["w" if v < mid else "k" for _, _, v in cells], 6)
             for cells, marker, color in ((div, "x", "r"), (fail, "+", "m")):
                 if cells:
                     ax.plot([cx[j] for _, j in cells], [cy[i] for i, _ in cells], marker, color=color, ms=9, mew=2, ls="none")

@@ -74,8 +74,10 @@ def run_study(spec, out: str | Path | None = "results", scheduler: str | None = 
     `out`: its runs are kept, the others run (ResumeError when it belongs to another study;
     nothing is written then). `run_timeout` (s) overrides the spec's time limit per run;
     `stats` (an engine.Stats) is filled. Returns (study, runs, results, paths)."""
-    from .report import CsvWriter, ResumeError, read_partial
+    from .report import CsvWriter, ResumeError, preload_figures, read_partial
 
+    if out is not None:
+        preload_figures()  # matplotlib is imported while the runs go on
     study = spec if isinstance(spec, Study) else load_spec(spec, fmu=fmu)
     runs = study.runs()
     prior, writer = [], None
