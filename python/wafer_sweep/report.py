@@ -319,60 +319,6 @@ def _save(fig, path: Path) -> None:
     fig.savefig(path, dpi=110, metadata={"Software": None}, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
 
 
-def _cell_labels(ax, xs, ys, labels, colors, fontsize):
-    """The heatmap's cell values as one artist per panel, drawn as `ax.text(x, y, label,
-    ha="center", va="center", fontsize=fontsize, color=color)` would draw each (same glyphs,
-    same positions), without one Text artist per cell: each distinct label is laid out once
-    and every label is one renderer call. Left out of the layout (inside its cell)."""
-    from matplotlib.artist import Artist
-    from matplotlib.colors import to_rgba
-    from matplotlib.text import Text
-
-    class CellLabels(Artist):
-        zorder = 3  # as Text
-
-        def __init__(self):
-            super().__init__()
-            self.set_in_layout(False)
-            self.template = Text(0, 0, "", ha="center", va="center", fontsize=fontsize)
-
-        def draw(self, renderer):
-            if not self.get_visible() or not labels:
-                return
-            t = self.template
-            t.set_figure(self.get_figure(root=False))
-            prop = t.get_fontproperties()
-            pos = ax.transData.transform(np.column_stack([xs, ys]))
-            _, canvash = renderer.get_canvas_width_height()
-            offsets = {}
-            gcs = {}
-            renderer.open_group("cell labels", self.get_gid())
-            for (px, py), s, c in zip(pos, labels, colors):
-                if not (np.isfinite(px) and np.isfinite(py)):
-                    continue
-                if s not in offsets:
-                    t.set_text(s)
-                    _, info, _ = t._get_layout(renderer)  # Text's own alignment of the line
-                    offsets[s] = info[0][2]
-                if c not in gcs:
-                    gc = renderer.new_gc()
-                    gc.set_foreground(to_rgba(c), isRGBA=True)
-                    gc.set_antialiased(t._antialiased)
-                    gc.set_clip_rectangle(ax.bbox)  # as ax.text: clipped to the axes
-                    gcs[c] = gc
-                ox, oy = offsets[s]
-                x, y = px + ox, py + oy
-                if renderer.flipy():
-                    y = canvash - y
-                renderer.draw_text(gcs[c], x, y, s, prop, 0.0, ismath=False, mtext=None)
-            for gc in gcs.values():
-                gc.restore()
-            renderer.close_group("cell labels")
-            self.stale = False
-
-    return ax.add_artist(CellLabels())
-
-
 def plot_histograms(study, table: list[dict], path: Path) -> Path:
     """RMS-error histograms, one panel per controller, on common bins."""
     plt = _plt()
@@ -512,9 +458,11 @@ def plot_heatmap(study, table: list[dict], path: Path) -> Path | None:
             if len(xs) * len(ys) <= 15 * 15:
                 finite = z[np.isfinite(z)]
                 mid = (finite.min() + finite.max()) / 2 if finite.size else 0
-                cells = [(i, j, v) for (i, j), v in np.ndenumerate(z) if np.isfinite(v)]
-                _cell_labels(ax, [cx[j] for _, j, _ in cells], [cy[i] for i, _, _ in cells],
-                             [f"{v:.3g}" for _, _, v in cells], ["w" if v < mid else "k" for _, _, v in cells], 6)
+                for (i, j), v in np.ndenumerate(z):
+                    if np.isfinite(v):
+                        # Inside its cell: left out of tight_layout's measurements (484 texts on an 11 x 11 grid).
+                        ax.text(cx[j], cy[i], f"{v:.3g}", ha="center", va="center", fontsize=6,
+                                color="w" if v < mid else "k", in_layout=False)
             for cells, marker, color in ((div, "x", "r"), (fail, "+", "m")):
                 if cells:
                     ax.plot([cx[j] for _, j in cells], [cy[i] for i, _ in cells], marker, color=color, ms=9, mew=2, ls="none")
