@@ -10,7 +10,11 @@
  * (a) the C plant fed that current over the scan: per step set the input, 10 RK4 substeps,
  * the sensor reading; (b) the testbed: one fmi2DoStep over the whole scan (instantiation
  * and initialization untimed). Medians of ns per 1 ms step and of the per-round ratio
- * (b) / (a) go to OUT.json. */
+ * (b) / (a) go to OUT.json.
+ *
+ * Built with -DBENCH_CALLGRIND (benches/callgrind.sh) and run under callgrind with
+ * --collect-atstart=no, only the timed rounds are counted: the C plant's scan and the
+ * testbed's one doStep, none of the recording pass, instantiation or initialization. */
 #include <dlfcn.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -19,6 +23,13 @@
 #include <time.h>
 
 #include "plant_rk4.h"
+
+#ifdef BENCH_CALLGRIND
+#include <valgrind/callgrind.h>
+#define COLLECT() CALLGRIND_TOGGLE_COLLECT
+#else
+#define COLLECT()
+#endif
 
 typedef void *fmi2Component;
 typedef unsigned int fmi2ValueReference;
@@ -153,18 +164,23 @@ int main(int argc, char **argv) {
                 PlantRk4 s;
                 plant_rk4_init(&s);
                 double t0 = now_ns(), y = 0.0;
+                COLLECT();
                 for (int k = 0; k < steps; k++) {
                     s.current = current[k];
                     plant_rk4_advance_to(&s, (k + 1) * T);
                     y += plant_rk4_measured_position(&s);
                 }
+                COLLECT();
                 ta = now_ns() - t0;
                 sink += y;
             } else {
                 fmi2Component d = start(stop);
                 double t0 = now_ns();
-                check(api.do_step(d, 0.0, stop, 1), "fmi2DoStep (whole scan)");
+                COLLECT();
+                int status = api.do_step(d, 0.0, stop, 1);
+                COLLECT();
                 tb = now_ns() - t0;
+                check(status, "fmi2DoStep (whole scan)");
                 api.terminate(d);
                 api.free_instance(d);
             }

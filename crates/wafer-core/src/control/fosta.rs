@@ -109,6 +109,8 @@ pub struct FostaTerms {
     pub b_unit: f64,
     next_history: ErrorHistory,
     g: f64,
+    /// `I_n` with `g` pushed (the operator's preview).
+    integral: f64,
     next_omega: f64,
 }
 
@@ -186,13 +188,14 @@ impl Fosta {
             b_unit,
             next_history,
             g,
+            integral: i_now,
             next_omega: self.omega - t * p.h2 * phi2(z),
         })
     }
 
     /// Commits what [`Fosta::evaluate`] computed (it must come from this state).
     pub fn commit(&mut self, terms: &FostaTerms) {
-        self.integral.push(terms.g);
+        self.integral.push_previewed(terms.g, terms.integral);
         self.history = terms.next_history;
         self.omega = terms.next_omega;
     }

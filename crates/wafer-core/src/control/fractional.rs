@@ -496,17 +496,29 @@ impl FractionalIntegral {
     /// Adds the sample `g_n` and returns `I_n`. O(L0 + K), allocates nothing.
     pub fn push(&mut self, g: f64) -> f64 {
         let value = self.preview(g);
+        self.push_previewed(g, value);
+        value
+    }
+
+    /// [`FractionalIntegral::push`] of `g` when `value` is what [`FractionalIntegral::preview`]
+    /// returned for `g` in this state: the head's sum is not formed a second time. Leaves
+    /// the state that `push(g)` leaves, bit for bit.
+    pub fn push_previewed(&mut self, g: f64, value: f64) {
+        debug_assert_eq!(value.to_bits(), self.preview(g).to_bits());
         let leaving = self.ring[self.pos];
         self.ring[self.pos] = g;
         self.pos = (self.pos + 1) % self.ring.len();
-        let mut next = 0.0;
+        // The modes advance independently (one loop the compiler vectorises), then their
+        // decayed values are summed in order (the same sum as one fused loop).
         for ((y, mu), inj) in self.tail.iter_mut().zip(&self.decay).zip(&self.inject) {
             *y = (*y - *mu * *y) + *inj * leaving;
+        }
+        let mut next = 0.0;
+        for (y, mu) in self.tail.iter().zip(&self.decay) {
             next += *y - *mu * *y;
         }
         self.tail_next = next;
         self.value = value;
-        value
     }
 
     /// `I_n` of the last sample pushed (0 before the first).
@@ -880,11 +892,16 @@ mod tests {
     fn preview_equals_push_and_reset_restarts() {
         let mut op = FractionalIntegral::new(0.5, 1e-3).unwrap();
         let fresh = op.clone();
+        let mut twin = op.clone();
         for n in 0..500 {
             let g = recorded_like(n * 13);
             let p = op.preview(g);
             assert_eq!(p.to_bits(), op.push(g).to_bits());
             assert_eq!(op.value(), p);
+            // push_previewed leaves the state push leaves, bit for bit.
+            twin.push_previewed(g, twin.preview(g));
+            assert_eq!(twin.tail_next.to_bits(), op.tail_next.to_bits(), "sample {n}");
+            assert_eq!(twin, op);
         }
         op.reset();
         assert_eq!(op, fresh);
