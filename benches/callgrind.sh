@@ -16,6 +16,13 @@
 #   and 3.0, with the same calls (inputs Float64_continuous_input and
 #   Float64_discrete_input, each twice; output Float64_continuous_output): its doStep
 #   integrates nothing, so the whole call is its boundary.
+#
+# and, per 1 ms step of the default scan (6796 steps), WaferStageTestbed.fmu (ANN_FSA)
+# driven from C by benches/c/bench_plant.c (one fmi2DoStep over the whole scan) against
+# the first plant in plain C (benches/c/plant_rk4.c: plant_rk4_advance_to and the sensor
+# reading), only the timed round counted (-DBENCH_CALLGRIND): the testbed's step split
+# into the plant (`<PlantModel as Model>::do_step`), the controller (`<ControllerModel as
+# Model>::do_step`) and the rest (trajectory, exchange, metrics).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -24,13 +31,14 @@ json=${2:-target/bench-results/callgrind.json}
 n=2000
 work=target/bench-callgrind
 command -v valgrind >/dev/null || { echo "callgrind.sh: valgrind is not installed" >&2; exit 1; }
-if [ ! -f "$dist/WaferStageController.fmu" ]; then
+if [ ! -f "$dist/WaferStageController.fmu" ] || [ ! -f "$dist/WaferStageTestbed.fmu" ]; then
   cargo build --release
   ./target/release/wafer-fmu export --out "$dist"
 fi
 rm -rf "$work"
-mkdir -p "$work/controller" "$(dirname "$json")"
+mkdir -p "$work/controller" "$work/testbed" "$(dirname "$json")"
 (cd "$work/controller" && unzip -q "$dist/WaferStageController.fmu")
+(cd "$work/testbed" && unzip -q "$dist/WaferStageTestbed.fmu")
 
 gcc -O2 -Wall -o "$work/exchange" benches/c/exchange.c -ldl -lm
 rf=benches/c/reference-fmus
@@ -66,11 +74,24 @@ profile wafer3 "$lib" 3 "$guid" "$vr3"
 profile feedthrough2 "$PWD/$work/Feedthrough2.so" 2 "$feedthrough" "7,9,7,9:8"
 profile feedthrough3 "$PWD/$work/Feedthrough3.so" 3 "$feedthrough" "7,9,7,9:8"
 
-python3 - "$work" "$n" "$json" <<'PY'
+scan=6796
+gcc -O2 -Wall -DBENCH_CALLGRIND -o "$work/bench_plant" benches/c/bench_plant.c benches/c/plant_rk4.c -ldl -lm
+read -r tguid tvr < <(python3 -c '
+import sys
+import xml.etree.ElementTree as ET
+root = ET.parse(sys.argv[1]).getroot()
+print(root.get("guid"), next(v.get("valueReference") for v in root.iter("ScalarVariable") if v.get("name") == "current"))
+' "$work/testbed/modelDescription.xml")
+valgrind --tool=callgrind --collect-atstart=no --dump-instr=no --callgrind-out-file="$work/testbed.out" \
+  "$work/bench_plant" "$PWD/$work/testbed" "$tguid" "$tvr" "$scan" 1 "$work/testbed.json" >/dev/null 2>"$work/testbed.log" ||
+  { cat "$work/testbed.log" >&2; exit 1; }
+callgrind_annotate --inclusive=yes --threshold=100 "$work/testbed.out" >"$work/testbed.txt"
+
+python3 - "$work" "$n" "$json" "$scan" <<'PY'
 import json, re, sys
 from pathlib import Path
 
-work, n, out = Path(sys.argv[1]), int(sys.argv[2]), Path(sys.argv[3])
+work, n, out, scan = Path(sys.argv[1]), int(sys.argv[2]), Path(sys.argv[3]), int(sys.argv[4])
 line = re.compile(r"^\s*([\d,]+)\s+\([^)]*\)\s+(?:\S*?:)?(.*?) \[[^]]*\]$")
 
 
@@ -108,5 +129,19 @@ for v, (set_, step, get) in {2: ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal"),
           f"{step} boundary {wafer['do_step_boundary']:.0f} (Feedthrough {ref['do_step']:.0f}), "
           f"{get} of 1 {wafer['get_1']:.0f} (Feedthrough {ref['get_1']:.0f}); "
           f"the model's step {model:.0f}, the law {law:.0f}")
+t = inclusive("testbed")
+testbed = {k: per_call(t, f) * n / scan for k, f in {
+    "step": "TestbedModel as wafer_fmu::fmi2::model::Model>::do_step",
+    "plant": "PlantModel as wafer_fmu::fmi2::model::Model>::do_step",
+    "controller": "ControllerModel as wafer_fmu::fmi2::model::Model>::do_step",
+    "c_plant_advance": "plant_rk4_advance_to",
+    "c_plant_reading": "plant_rk4_measured_position"}.items()}
+testbed["rest"] = testbed["step"] - testbed["plant"] - testbed["controller"]
+testbed["c_plant"] = testbed.pop("c_plant_advance") + testbed.pop("c_plant_reading")
+testbed["ratio"] = testbed["step"] / testbed["c_plant"]
+result["testbed_scan"] = testbed
+print(f"WaferStageTestbed (ANN_FSA) from C, instructions per 1 ms step: {testbed['step']:.0f} (plant "
+      f"{testbed['plant']:.0f}, controller {testbed['controller']:.0f}, the rest {testbed['rest']:.0f}); "
+      f"the first plant in C {testbed['c_plant']:.0f}; ratio {testbed['ratio']:.3f}")
 out.write_text(json.dumps(result, indent=2) + "\n")
 PY
