@@ -114,6 +114,19 @@ enum Command {
         /// Output folder.
         #[arg(long, default_value = "results/analysis")]
         out: PathBuf,
+        /// Your plant as a linear state-space model: a TOML file with a = [[...], ...]
+        /// (n x n), b = [...], c = [...] (n each), d = number (default 0), from current [A]
+        /// to position [m].
+        #[arg(long, value_name = "FILE.toml", conflicts_with = "plant")]
+        linear_model: Option<PathBuf>,
+        /// Where --plant is measured: standstill (the stage held at position 0), or
+        /// velocity=V, a constant velocity V [m/s], |V| <= 1. Default: standstill.
+        #[arg(long, value_name = "standstill|velocity=V")]
+        operating_point: Option<String>,
+        /// With --plant (your FMU, or this project's WaferStagePlant.fmu): the loops on that
+        /// plant, its frequency response measured through the FMU in the master.
+        #[command(flatten)]
+        plant: PlantArgs,
     },
     /// Write one archive per model (ScanTrajectory.fmu, WaferStagePlant.fmu,
     /// WaferStageController.fmu, ...), each with documentation/index.html.
@@ -210,6 +223,14 @@ enum Command {
         /// controller tunes); --start entries override them.
         #[arg(long)]
         start_from: Option<PathBuf>,
+        /// PID with --plant: the smallest phase margin [deg] allowed on that plant (its
+        /// measured response); without --plant, on the design model.
+        #[arg(long, value_name = "DEG", default_value_t = tune::PID_MIN_PHASE_MARGIN)]
+        min_phase_margin: f64,
+        /// PID with --plant: the largest sensitivity peak Ms = max |1/(1 + L)| allowed on
+        /// that plant.
+        #[arg(long, value_name = "MS", default_value_t = tune::PID_MAX_SENSITIVITY)]
+        max_sensitivity: f64,
         /// With --plant, the cost is the RMS error with that plant (no robustness set).
         #[command(flatten)]
         plant: PlantArgs,
@@ -513,9 +534,11 @@ fn tune_cmd(
     iterations: u64,
     start: &[String],
     start_from: Option<&PathBuf>,
+    floors: tune::Floors,
     plant: &PlantArgs,
 ) -> Result<(), String> {
     let tuned = tune::tuned_gains(controller)?;
+    floors.check()?;
     if !fmus.join("WaferStageController.fmu").is_file() {
         do_export(None, fmus, None, true)?;
     }
@@ -546,7 +569,33 @@ fn tune_cmd(
         pb2.set_message(format!("evaluation {n}: best worst-case RMS {:.4} um", best * 1e6));
         pb2.tick();
     });
-    let mut t = tune::tune(&loaded, &traj, controller, &start_gains, base, iterations, progress)?;
+    // PID on a plant of the user's: its margins are kept on that plant's measured response.
+    let pid = crate::analyze::pid_params_of(&BTreeMap::new())?;
+    let plant_response = if controller == "PID" && plant.plant.is_some() {
+        let d = loaded.plant.description();
+        eprintln!("measuring {} at standstill for the margin floors", d.model_name);
+        Some(crate::analyze::plant::measure_plant(
+            &loaded.plant,
+            &loaded.plant_map,
+            &base.plant,
+            &loaded.plant_options,
+            &pid,
+            crate::analyze::measure::OperatingPoint::default(),
+        )?)
+    } else {
+        None
+    };
+    let mut t = tune::tune_with(
+        &loaded,
+        &traj,
+        controller,
+        &start_gains,
+        base,
+        iterations,
+        floors,
+        plant_response.clone(),
+        progress,
+    )?;
     if let Some(file) = start_from {
         t.start = format!("the gains of {} ({})", file.display(), t.start);
     }
@@ -561,6 +610,19 @@ fn tune_cmd(
     for (k, v) in &t.gains {
         println!("  {k} = {v}");
     }
+    if let Some(plant) = &plant_response {
+        let fc = match t.gains.get("pid_crossover_frequency") {
+            Some(Start::Real(x)) => *x,
+            _ => pid.crossover_frequency,
+        };
+        let p = wafer_core::control::pid::PidParams { crossover_frequency: fc, ..pid };
+        println!(
+            "  margins {} (floors: PM >= {} deg, Ms <= {})",
+            tune::margins_words(&p, plant),
+            floors.min_phase_margin,
+            floors.max_sensitivity
+        );
+    }
     let text = tune::preset_toml(&t);
     Config::parse(&text, "tuned preset")?;
     if let Some(path) = out {
@@ -573,15 +635,77 @@ fn tune_cmd(
     Ok(())
 }
 
-fn analyze_cmd(config: Option<&PathBuf>, set: &[String], out: &Path) -> Result<(), String> {
+fn analyze_cmd(
+    config: Option<&PathBuf>,
+    set: &[String],
+    out: &Path,
+    linear_model: Option<&PathBuf>,
+    operating_point: Option<&str>,
+    plant: &PlantArgs,
+) -> Result<(), String> {
+    use crate::analyze::{linear::StateSpace, measure::OperatingPoint, plant, plant_report::PlantAnalysis};
     if config.is_some() && !set.is_empty() {
         return Err("analyze takes --config or --set, not both".into());
     }
     let cfg = if set.is_empty() { load_config(config)? } else { settings(set)? };
-    let params = crate::analyze::pid_params_of(&cfg.of("WaferStageController"))?;
-    let analysis = crate::analyze::report::Analysis::of_pid(params);
-    let written = analysis.write(out)?;
-    print!("{}", analysis.markdown());
+    if let Some(s) = set.iter().find(|s| !s.starts_with("controller.")) {
+        return Err(format!("--set {s}: analyze takes controller.NAME=VALUE; the plant's values go through --plant-set"));
+    }
+    let gains = cfg.of("WaferStageController");
+    let params = crate::analyze::pid_params_of(&gains)?;
+    let written = if plant.plant.is_none() && linear_model.is_none() {
+        if let Some(op) = operating_point {
+            return Err(format!("--operating-point {op}: needs --plant FILE.fmu"));
+        }
+        if let Some(first) = plant.map.first().or(plant.plant_set.first()) {
+            return Err(format!("{first}: --map and --plant-set need --plant FILE.fmu"));
+        }
+        if let Some(i) = &plant.plant_interface {
+            return Err(format!("--plant-interface {i}: needs --plant FILE.fmu"));
+        }
+        let analysis = crate::analyze::report::Analysis::of_pid(params);
+        let written = analysis.write(out)?;
+        print!("{}", analysis.markdown());
+        written
+    } else {
+        let smc = crate::analyze::smc_params_of(&gains)?;
+        let nominal = StateSpace::nominal(params.common.a_nominal, params.common.b_nominal);
+        let response = match linear_model {
+            Some(file) => {
+                if let Some(op) = operating_point {
+                    return Err(format!("--operating-point {op}: a linear model has no operating point; it goes with --plant"));
+                }
+                if let Some(first) = plant.map.first().or(plant.plant_set.first()) {
+                    return Err(format!("{first}: --map and --plant-set go with --plant FILE.fmu, not --linear-model"));
+                }
+                let text = std::fs::read_to_string(file).map_err(|e| format!("cannot read {}: {e}", file.display()))?;
+                let what = format!("--linear-model {}", file.display());
+                let model = StateSpace::from_toml(&text, &what)?;
+                let name = file.file_stem().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+                plant::PlantResponse::linear(
+                    name,
+                    model,
+                    format!("the state-space model of {}", file.display()),
+                    params.common.sample_period,
+                    nominal,
+                )
+            }
+            None => {
+                let op = operating_point.map(OperatingPoint::parse).transpose()?.unwrap_or_default();
+                let (fmu, map, options, values) = plant.request().open_plant()?;
+                let pb = ProgressBar::new_spinner();
+                pb.set_message(format!("measuring {} ({})", fmu.description().model_name, op.describe()));
+                pb.enable_steady_tick(std::time::Duration::from_millis(200));
+                let r = plant::measure_plant(&fmu, &map, &values, &options, &params, op);
+                pb.finish_and_clear();
+                r?
+            }
+        };
+        let analysis = PlantAnalysis::new(params, smc, response);
+        let written = analysis.write(out)?;
+        print!("{}", analysis.markdown());
+        written
+    };
     let names: Vec<String> =
         written.iter().filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned())).collect();
     println!("\nwrote {}/{}", out.display(), names.join(", "));
@@ -626,7 +750,14 @@ where
         Some(Command::Run { config, out, results, seeds, presets }) => {
             run(config.as_ref(), out, results, *seeds, presets)
         }
-        Some(Command::Analyze { config, set, out }) => analyze_cmd(config.as_ref(), set, out),
+        Some(Command::Analyze { config, set, out, linear_model, operating_point, plant }) => analyze_cmd(
+            config.as_ref(),
+            set,
+            out,
+            linear_model.as_ref(),
+            operating_point.as_deref(),
+            plant,
+        ),
         Some(Command::Simulate { fmus, set, step, stop, csv, plant }) => {
             simulate_cmd(fmus, set, *step, *stop, csv.as_ref(), plant)
         }
@@ -651,9 +782,26 @@ where
             presets,
             plant,
         ),
-        Some(Command::Tune { controller, out, fmus, iterations, start, start_from, plant }) => {
-            tune_cmd(controller, out.as_ref(), fmus, *iterations, start, start_from.as_ref(), plant)
-        }
+        Some(Command::Tune {
+            controller,
+            out,
+            fmus,
+            iterations,
+            start,
+            start_from,
+            min_phase_margin,
+            max_sensitivity,
+            plant,
+        }) => tune_cmd(
+            controller,
+            out.as_ref(),
+            fmus,
+            *iterations,
+            start,
+            start_from.as_ref(),
+            tune::Floors { min_phase_margin: *min_phase_margin, max_sensitivity: *max_sensitivity },
+            plant,
+        ),
     };
     let _ = std::io::stdout().flush();
     match result {

@@ -30,13 +30,21 @@
 //! with python-control's polynomial method to about 1e-12.
 //!
 //! The sliding-mode laws (SMC, FOSTA, ANN-FSA) switch, saturate and adapt: they have no
-//! transfer function, and the report says so instead of inventing margins for them.
+//! transfer function, and the report on the nominal model says so instead of inventing
+//! margins for them. The report on a plant of the user's ([`plant`]) gives the one honest
+//! linear view there is: SMC inside its boundary layer ([`smc_controller`]); FOSTA and
+//! ANN-FSA have none (see [`plant::NO_LINEAR_VIEW`]).
 
+pub mod linear;
+pub mod measure;
+pub mod plant;
+pub mod plant_report;
 pub mod report;
 
 use num_complex::Complex64;
 use std::f64::consts::PI;
 use wafer_core::control::pid::PidParams;
+use wafer_core::control::smc::SmcParams;
 
 /// A rational function of z with real coefficients in descending powers, sampled at `dt`.
 #[derive(Debug, Clone, PartialEq)]
@@ -135,6 +143,38 @@ pub fn pid_loop(p: &PidParams) -> (Tf, Tf, Tf) {
     (c, plant, l)
 }
 
+/// The controller's real start value `name`: from `overrides`, else from its description.
+fn controller_real(
+    overrides: &std::collections::BTreeMap<String, crate::description::Start>,
+    name: &str,
+) -> Result<f64, String> {
+    use crate::description::{ModelMeta, Start};
+    let meta =
+        ModelMeta::by_identifier("WaferStageController").ok_or("WaferStageController is not registered")?;
+    let value = overrides
+        .get(name)
+        .copied()
+        .or_else(|| meta.by_name(name).and_then(|v| v.start))
+        .ok_or_else(|| format!("WaferStageController has no start value for {name}"))?;
+    match value {
+        Start::Real(x) => Ok(x),
+        Start::Integer(i) => Ok(f64::from(i)),
+        Start::Boolean(b) => Err(format!("{name} = {b}; expected a number")),
+    }
+}
+
+fn common_params_of(
+    overrides: &std::collections::BTreeMap<String, crate::description::Start>,
+) -> Result<wafer_core::control::CommonParams, String> {
+    let real = |name: &str| controller_real(overrides, name);
+    Ok(wafer_core::control::CommonParams {
+        sample_period: real("sample_period")?,
+        a_nominal: real("A_nominal")?,
+        b_nominal: real("B_nominal")?,
+        current_limit: real("current_limit")?,
+    })
+}
+
 /// The PID parameters of the controller with start values `overrides` (the rest from its
 /// description), checked as the controller checks them.
 pub fn pid_params_of(
@@ -143,35 +183,57 @@ pub fn pid_params_of(
     use crate::description::{ModelMeta, Start};
     let meta =
         ModelMeta::by_identifier("WaferStageController").ok_or("WaferStageController is not registered")?;
-    let value = |name: &str| -> Result<Start, String> {
-        overrides
-            .get(name)
-            .copied()
-            .or_else(|| meta.by_name(name).and_then(|v| v.start))
-            .ok_or_else(|| format!("WaferStageController has no start value for {name}"))
-    };
-    let real = |name: &str| -> Result<f64, String> {
-        match value(name)? {
-            Start::Real(x) => Ok(x),
-            Start::Integer(i) => Ok(f64::from(i)),
-            Start::Boolean(b) => Err(format!("{name} = {b}; expected a number")),
-        }
-    };
+    let feedforward = overrides
+        .get("pid_feedforward")
+        .copied()
+        .or_else(|| meta.by_name("pid_feedforward").and_then(|v| v.start))
+        .ok_or("WaferStageController has no start value for pid_feedforward")?;
     let p = PidParams {
-        common: wafer_core::control::CommonParams {
-            sample_period: real("sample_period")?,
-            a_nominal: real("A_nominal")?,
-            b_nominal: real("B_nominal")?,
-            current_limit: real("current_limit")?,
-        },
-        crossover_frequency: real("pid_crossover_frequency")?,
-        feedforward: matches!(value("pid_feedforward")?, Start::Boolean(true)),
+        common: common_params_of(overrides)?,
+        crossover_frequency: controller_real(overrides, "pid_crossover_frequency")?,
+        feedforward: matches!(feedforward, Start::Boolean(true)),
     };
     p.validate().map_err(|e| e.to_string())?;
     if p.common.a_nominal == 0.0 {
         return Err("A_nominal = 0: the analysis needs A_nominal != 0 (a pure double integrator)".into());
     }
     Ok(p)
+}
+
+/// The SMC parameters of the controller with start values `overrides`, checked.
+pub fn smc_params_of(
+    overrides: &std::collections::BTreeMap<String, crate::description::Start>,
+) -> Result<SmcParams, String> {
+    let real = |name: &str| controller_real(overrides, name);
+    let p = SmcParams {
+        common: common_params_of(overrides)?,
+        lambda: real("smc_lambda")?,
+        gain: real("smc_gain")?,
+        boundary_layer: real("smc_boundary_layer")?,
+    };
+    p.validate().map_err(|e| e.to_string())?;
+    Ok(p)
+}
+
+/// SMC inside its boundary layer (|s| < phi, the current unsaturated) as a linear
+/// controller from the measured position to the current, u = -C(z) y at r = 0:
+///
+/// ```text
+/// e = y,  e' = v = (1 - z^-1) e / T,  s = e' + lambda e
+/// u = -(lambda + A_bar) e'/B_bar - (K/(B_bar phi)) s
+///   = -[k_p + k_d (z - 1)/(T z)] y,  k_p = K lambda/(B_bar phi),  k_d = (lambda + A_bar + K/phi)/B_bar
+/// ```
+///
+/// `None` when phi = 0 (the sign function: no linear region).
+pub fn smc_controller(p: &SmcParams) -> Option<Tf> {
+    let phi = p.boundary_layer;
+    if phi <= 0.0 {
+        return None;
+    }
+    let (t, a, b) = (p.common.sample_period, p.common.a_nominal, p.common.b_nominal);
+    let kp = p.gain * p.lambda / (b * phi);
+    let kd = (p.lambda + a + p.gain / phi) / b;
+    Some(Tf { num: vec![kp + kd / t, -kd / t], den: vec![1.0, 0.0], dt: t })
 }
 
 /// Every crossing of one kind: frequency [rad/s] and the value there.
@@ -262,13 +324,19 @@ fn golden(f: impl Fn(f64) -> f64, mut a: f64, mut b: f64) -> f64 {
 /// The margins of `l` over (0, pi/dt), scanned on 200,000 logarithmic points from
 /// 1e-4 rad/s.
 pub fn margins(l: &Tf) -> Margins {
-    let w = grid(1e-4, l.dt, 200_000);
-    let v: Vec<Complex64> = w.iter().map(|&x| l.at(x)).collect();
-    let mag1 = |x: f64| l.at(x).norm() - 1.0;
-    let imag = |x: f64| l.at(x).im;
-    let dist = |x: f64| (l.at(x) + 1.0).norm();
+    margins_on(|x| l.at(x), &grid(1e-4, l.dt, 200_000))
+}
+
+/// The margins of the frequency response `l` [rad/s -> L] over the ascending grid `w`:
+/// every crossing between two grid points, refined by bisection (golden section for the
+/// minima of |1 + L|) on `l` itself.
+pub fn margins_on(l: impl Fn(f64) -> Complex64, w: &[f64]) -> Margins {
+    let v: Vec<Complex64> = w.iter().map(|&x| l(x)).collect();
+    let mag1 = |x: f64| l(x).norm() - 1.0;
+    let imag = |x: f64| l(x).im;
+    let dist = |x: f64| (l(x) + 1.0).norm();
     let closed = |x: f64| {
-        let y = l.at(x);
+        let y = l(x);
         (y / (y + 1.0)).norm() - std::f64::consts::FRAC_1_SQRT_2
     };
     let mut m =
@@ -277,12 +345,12 @@ pub fn margins(l: &Tf) -> Margins {
         let (a, b) = (v[i - 1], v[i]);
         if (a.norm() - 1.0) * (b.norm() - 1.0) < 0.0 {
             let x = bisect(mag1, w[i - 1], w[i]);
-            let phase = l.at(x).arg().to_degrees().rem_euclid(360.0) - 180.0;
+            let phase = l(x).arg().to_degrees().rem_euclid(360.0) - 180.0;
             m.gain_crossovers.push(Crossing { w: x, value: phase });
         }
         if a.im * b.im < 0.0 && (a.re < 0.0 || b.re < 0.0) {
             let x = bisect(imag, w[i - 1], w[i]);
-            let y = l.at(x);
+            let y = l(x);
             if y.re < 0.0 {
                 m.phase_crossovers.push(Crossing { w: x, value: 1.0 / y.norm() });
             }
@@ -344,6 +412,30 @@ mod tests {
             let tk = k as f64 * t;
             let want = b / (a * a) * ((a * tk).exp() - 1.0 - a * tk);
             assert!((y - want).abs() <= 1e-10 * want.abs().max(1e-9), "k = {k}: {y} vs {want}");
+        }
+    }
+
+    #[test]
+    fn the_smc_transfer_function_is_the_law_inside_the_boundary_layer() {
+        use wafer_core::control::smc::Smc;
+        let mut p = SmcParams::default();
+        p.common.current_limit = 1e9;
+        let mut smc = Smc::new(p).unwrap();
+        let c = smc_controller(&p).unwrap();
+        // A position impulse small enough to stay inside the boundary layer: u = -C(z) y.
+        let y0 = 1e-8;
+        let h = c.impulse(5);
+        for (k, want) in h.iter().enumerate() {
+            let s = Sample {
+                position_measured: if k == 0 { y0 } else { 0.0 },
+                reference_position: 0.0,
+                reference_velocity: 0.0,
+                reference_acceleration: 0.0,
+            };
+            let got = smc.step(&s).unwrap().current;
+            // The first sample has no previous error: e' = 0 there, as the law's history starts.
+            let want = if k == 0 { -(p.gain * p.lambda / (p.common.b_nominal * p.boundary_layer)) * y0 } else { -want * y0 };
+            assert!((got - want).abs() <= 1e-9 * want.abs().max(1e-12), "k = {k}: law {got}, -C(z) y {want}");
         }
     }
 

@@ -297,19 +297,7 @@ impl Analysis {
     /// The self-contained HTML report (inline CSS, figures as data URIs).
     pub fn html(&self, bode_png: &[u8], nyquist_png: &[u8]) -> String {
         let b64 = |b: &[u8]| base64::engine::general_purpose::STANDARD.encode(b);
-        let mut s = String::from(
-            "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\" />\n\
-             <meta name=\"viewport\" content=\"width=device-width, initial-scale=1\" />\n\
-             <title>PID loop: frequency response and margins</title>\n<style>\n\
-             body { font-family: system-ui, sans-serif; margin: 2em auto; max-width: 70em; padding: 0 1em; color: #1b1b1b; line-height: 1.45; }\n\
-             table { border-collapse: collapse; margin: 0.8em 0; font-size: 0.9em; }\n\
-             th, td { border: 1px solid #ccc; padding: 0.25em 0.5em; text-align: left; vertical-align: top; }\n\
-             th { background: #f0f0f0; }\n\
-             td.num { font-family: ui-monospace, monospace; white-space: nowrap; }\n\
-             img { max-width: 100%; height: auto; display: block; margin: 1em 0; }\n\
-             pre { background: #f6f6f6; border: 1px solid #ddd; padding: 0.7em; white-space: pre-wrap; overflow-wrap: anywhere; font-family: ui-monospace, monospace; }\n\
-             </style>\n</head>\n<body>\n",
-        );
+        let mut s = html_head("PID loop: frequency response and margins");
         let p = &self.params;
         s.push_str("<h1>PID loop: frequency response and margins</h1>\n");
         let _ = writeln!(
@@ -371,10 +359,27 @@ impl Analysis {
     }
 }
 
+/// The head of a self-contained report page (inline CSS) and the opening body tag.
+pub(super) fn html_head(title: &str) -> String {
+    format!(
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\" />\n\
+         <meta name=\"viewport\" content=\"width=device-width, initial-scale=1\" />\n\
+         <title>{title}</title>\n<style>\n\
+         body {{ font-family: system-ui, sans-serif; margin: 2em auto; max-width: 70em; padding: 0 1em; color: #1b1b1b; line-height: 1.45; }}\n\
+         table {{ border-collapse: collapse; margin: 0.8em 0; font-size: 0.9em; }}\n\
+         th, td {{ border: 1px solid #ccc; padding: 0.25em 0.5em; text-align: left; vertical-align: top; }}\n\
+         th {{ background: #f0f0f0; }}\n\
+         td.num {{ font-family: ui-monospace, monospace; white-space: nowrap; }}\n\
+         img {{ max-width: 100%; height: auto; display: block; margin: 1em 0; }}\n\
+         pre {{ background: #f6f6f6; border: 1px solid #ddd; padding: 0.7em; white-space: pre-wrap; overflow-wrap: anywhere; font-family: ui-monospace, monospace; }}\n\
+         </style>\n</head>\n<body>\n"
+    )
+}
+
 /// Phase unwrapped [deg]: steps of more than 180 deg between neighbours taken out, from
 /// the lowest frequency up, the first value in (-270, 90] (so a double integrator starts near
 /// -180 deg, not +180).
-fn unwrap(raw: &[f64]) -> Vec<f64> {
+pub(super) fn unwrap(raw: &[f64]) -> Vec<f64> {
     let mut out = raw.to_vec();
     for i in 1..out.len() {
         let mut d = out[i] - out[i - 1];

@@ -12,6 +12,15 @@
 //! 30 degrees on its design model (nominal plant, 1.5 samples of dead time): without it the
 //! optimiser drives the crossover to about 100 Hz, where the margin is 6 degrees and the
 //! sensitivity peak 22 dB, a loop no one would run on a machine.
+//!
+//! With a plant of the user's (`tune --plant`) the design model says nothing about that
+//! plant's margins (a resonance near the crossover takes them away), so PID's floors are
+//! kept on the plant itself: its response is measured once through the FMU
+//! (`crate::analyze::plant::measure_plant`) and every candidate's loop `z^-1 C(z) P_d` on it
+//! must keep a phase margin of at least `--min-phase-margin` (30 deg) and a sensitivity peak
+//! Ms of at most `--max-sensitivity` (2). A candidate below the floors costs
+//! 1 m x (1 + the relative shortfall), which leads the search back above them; a result still
+//! below them is an error that gives both the plant's and the nominal model's margins.
 
 use super::metrics::{compute, MetricSettings};
 use super::CONTROLLERS;
@@ -34,6 +43,67 @@ pub const ROBUST_SET: [(f64, f64); 5] = [(0.3, -0.15), (0.1, -0.3), (0.1, 0.0), 
 
 /// Smallest phase margin [deg] a tuned PID must keep on its design model.
 pub const PID_MIN_PHASE_MARGIN: f64 = 30.0;
+
+/// Largest sensitivity peak Ms a tuned PID may have on a plant of the user's.
+pub const PID_MAX_SENSITIVITY: f64 = 2.0;
+
+/// The margin floors of a tuned PID.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Floors {
+    /// Smallest phase margin [deg].
+    pub min_phase_margin: f64,
+    /// Largest sensitivity peak Ms (with a plant of the user's).
+    pub max_sensitivity: f64,
+}
+
+impl Default for Floors {
+    fn default() -> Self {
+        Floors { min_phase_margin: PID_MIN_PHASE_MARGIN, max_sensitivity: PID_MAX_SENSITIVITY }
+    }
+}
+
+impl Floors {
+    /// Both floors in range: 0 <= PM < 90 deg, Ms > 1.
+    pub fn check(&self) -> Result<(), String> {
+        if !(self.min_phase_margin >= 0.0 && self.min_phase_margin < 90.0) {
+            return Err(format!(
+                "--min-phase-margin {}: expected a phase margin in [0, 90) degrees",
+                self.min_phase_margin
+            ));
+        }
+        if !(self.max_sensitivity > 1.0 && self.max_sensitivity.is_finite()) {
+            return Err(format!(
+                "--max-sensitivity {}: expected a finite sensitivity peak above 1 (Ms = max |1/(1 + L)| >= 1)",
+                self.max_sensitivity
+            ));
+        }
+        Ok(())
+    }
+
+    /// How far `m` falls short of the floors, relative (0: above both).
+    pub fn shortfall(&self, m: &crate::analyze::Margins) -> f64 {
+        let pm = m.phase_margin().map_or(-180.0, |c| c.value);
+        let ms = m.ms().unwrap_or(f64::INFINITY);
+        let pm_short = (self.min_phase_margin - pm).max(0.0) / self.min_phase_margin.max(1.0);
+        let ms_short = if ms.is_finite() { (ms - self.max_sensitivity).max(0.0) / self.max_sensitivity } else { 10.0 };
+        pm_short + ms_short
+    }
+}
+
+/// The PID's margins on the plant and on the nominal model, in words.
+pub fn margins_words(p: &wafer_core::control::pid::PidParams, plant: &crate::analyze::plant::PlantResponse) -> String {
+    let words = |m: &crate::analyze::Margins| {
+        format!(
+            "PM {} at {}, Ms {}",
+            m.phase_margin().map_or("none".into(), |c| format!("{:.2} deg", c.value)),
+            m.phase_margin().map_or("-".into(), |c| format!("{:.2} Hz", crate::analyze::hz(c.w))),
+            m.ms().map_or("none".into(), |x| format!("{x:.3}"))
+        )
+    };
+    let on_plant = crate::analyze::plant::pid_margins(p, plant);
+    let nominal = crate::analyze::margins(&crate::analyze::pid_loop(p).2);
+    format!("on the plant {}: {}; on the nominal model: {}", plant.plant, words(&on_plant), words(&nominal))
+}
 
 /// Largest allowed saturation duty before the penalty starts.
 pub const SATURATION_ALLOWANCE: f64 = 0.005;
@@ -79,6 +149,10 @@ pub struct Problem<'a> {
     /// The plant parameter sets whose worst RMS is the cost: the robustness set for this
     /// project's plant; the user's plant as it is set up otherwise.
     pub plants: Vec<BTreeMap<String, Start>>,
+    /// PID's margin floors, and the plant's response they are kept on (`None`: the design
+    /// model, with the phase-margin floor only).
+    pub floors: Floors,
+    pub plant_response: Option<crate::analyze::plant::PlantResponse>,
     pub evaluations: AtomicUsize,
     pub best: Mutex<(f64, Vec<f64>)>,
     pub progress: Box<dyn Fn(usize, f64) + Sync + 'a>,
@@ -98,8 +172,18 @@ impl Problem<'_> {
                 _ => 30.0,
             };
             let p = wafer_core::control::pid::PidParams { crossover_frequency: fc, ..Default::default() };
-            if p.phase_margin(1.5).is_none_or(|pm| pm < PID_MIN_PHASE_MARGIN) {
-                return 1.0;
+            match &self.plant_response {
+                Some(plant) => {
+                    let short = self.floors.shortfall(&crate::analyze::plant::pid_margins(&p, plant));
+                    if short > 0.0 {
+                        return 1.0 + short;
+                    }
+                }
+                None => {
+                    if p.phase_margin(1.5).is_none_or(|pm| pm < self.floors.min_phase_margin) {
+                        return 1.0;
+                    }
+                }
             }
         }
         let mut worst: f64 = 0.0;
@@ -161,7 +245,7 @@ pub struct Tuned {
 }
 
 /// Tunes `controller` from `start` gains (the paper's when empty) with at most
-/// `max_iters` Nelder-Mead iterations.
+/// `max_iters` Nelder-Mead iterations, PID's phase margin kept on its design model.
 pub fn tune(
     fmus: &LoopFmus,
     traj: &Trajectory,
@@ -171,6 +255,25 @@ pub fn tune(
     max_iters: u64,
     progress: Box<dyn Fn(usize, f64) + Sync + '_>,
 ) -> Result<Tuned, String> {
+    tune_with(fmus, traj, controller, start, base, max_iters, Floors::default(), None, progress)
+}
+
+/// [`tune`] with PID's margin floors, kept on `plant_response` when given (else the
+/// phase-margin floor on the design model). A PID result below the floors is an error that
+/// names the margins on the plant and on the nominal model.
+#[allow(clippy::too_many_arguments)]
+pub fn tune_with(
+    fmus: &LoopFmus,
+    traj: &Trajectory,
+    controller: &str,
+    start: &BTreeMap<String, f64>,
+    base: LoopSetup,
+    max_iters: u64,
+    floors: Floors,
+    plant_response: Option<crate::analyze::plant::PlantResponse>,
+    progress: Box<dyn Fn(usize, f64) + Sync + '_>,
+) -> Result<Tuned, String> {
+    floors.check()?;
     let gains = tuned_gains(controller)?;
     let (name, algorithm) =
         CONTROLLERS.iter().copied().find(|(n, _)| *n == controller).ok_or("unknown controller")?;
@@ -211,6 +314,8 @@ pub fn tune(
         base,
         gains,
         plants,
+        floors,
+        plant_response,
         evaluations: AtomicUsize::new(0),
         best: Mutex::new((f64::INFINITY, x0.clone())),
         progress,
@@ -231,6 +336,23 @@ pub fn tune(
     let best_x = res.state().get_best_param().cloned().unwrap_or(x0);
     let problem = res.problem.problem.as_ref().ok_or("the optimiser lost its problem")?;
     let cost = res.state().get_best_cost() * 1e-6;
+    if let (Some(plant), "PID") = (&problem.plant_response, name) {
+        let fc = match problem.gains_of(&best_x).get("pid_crossover_frequency") {
+            Some(Start::Real(x)) => *x,
+            _ => 30.0,
+        };
+        let p = wafer_core::control::pid::PidParams { crossover_frequency: fc, ..Default::default() };
+        if floors.shortfall(&crate::analyze::plant::pid_margins(&p, plant)) > 0.0 {
+            return Err(format!(
+                "PID: no gains within {} evaluations keep the floors (phase margin >= {} deg, Ms <= {}); the best, \
+                 pid_crossover_frequency = {fc} Hz, has {}",
+                problem.evaluations.load(Ordering::Relaxed),
+                floors.min_phase_margin,
+                floors.max_sensitivity,
+                margins_words(&p, plant)
+            ));
+        }
+    }
     Ok(Tuned {
         controller: name,
         plants: plants_label,

@@ -6,6 +6,7 @@
 use super::solver::Tolerances;
 use super::{LoopFmus, PlantMap, PlantOptions};
 use crate::description::{Kind, Start};
+use crate::import::any::AnyFmu;
 use crate::export::config::Config;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -88,6 +89,24 @@ impl PlantRequest {
             }
             return Ok((LoopFmus::open(dir)?, BTreeMap::new()));
         };
+        let (map, options, values) = self.checked(plant)?;
+        let loaded = LoopFmus::with_plant_options(dir, plant, map, options)?;
+        Ok((loaded, values))
+    }
+
+    /// The plant alone (`--plant` required), checked like [`PlantRequest::open`]: the archive
+    /// opened for the interface taken, its mapping, options and start values.
+    pub fn open_plant(&self) -> Result<(AnyFmu, PlantMap, PlantOptions, BTreeMap<String, Start>), String> {
+        let plant = self.plant.as_ref().ok_or("--plant FILE.fmu is needed")?;
+        let (map, options, values) = self.checked(plant)?;
+        let (_, interface) = LoopFmus::check_plant_as(plant, &map, options.interface)?;
+        let fmu = AnyFmu::open_as(plant, interface).map_err(|e| format!("--plant {}: {e}", plant.display()))?;
+        Ok((fmu, map, PlantOptions { interface: Some(interface), ..options }, values))
+    }
+
+    /// The mapping, the options and the start values of `plant`, checked against its
+    /// description.
+    fn checked(&self, plant: &Path) -> Result<(PlantMap, PlantOptions, BTreeMap<String, Start>), String> {
         let map = PlantMap::parse(&self.map)?;
         let options = self.options()?;
         let (d, _) = LoopFmus::check_plant_as(plant, &map, options.interface)?;
@@ -124,7 +143,6 @@ impl PlantRequest {
             })?;
             values.insert(name.to_string(), start);
         }
-        let loaded = LoopFmus::with_plant_options(dir, plant, map, options)?;
-        Ok((loaded, values))
+        Ok((map, options, values))
     }
 }
