@@ -163,12 +163,23 @@ pub fn bins(n: usize, lines: usize, top: f64) -> Vec<usize> {
     out
 }
 
+/// Which output of the plant is measured.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Output {
+    /// position_measured: what the controller sees (its sensor, sampled and held as it is).
+    Measured,
+    /// position: the true position (the measured one when the map has none), for the
+    /// plant's own response above the sensor's sampling.
+    True,
+}
+
 /// Measures `plant` (factors: the plant's input is current x `input_factor`, the loop's
-/// position is its output x `output_factor`) at step `h`, with the stabiliser designed on
+/// position is its `output` x `output_factor`) at step `h`, with the stabiliser designed on
 /// the nominal model (`a_bar`, `b_bar`). `what` names the plant in the errors.
 #[allow(clippy::too_many_arguments)]
 pub fn measure(
     plant: &mut dyn Plant,
+    output: Output,
     input_factor: f64,
     output_factor: f64,
     h: f64,
@@ -209,7 +220,7 @@ pub fn measure(
     for i in 0..total {
         let t = i as f64 * h;
         plant.outputs(&mut out).map_err(|e| at(t, e))?;
-        let yi = out[0] * output_factor;
+        let yi = out[if output == Output::True { 1 } else { 0 }] * output_factor;
         let dev = yi - op.velocity * t;
         excursion = excursion.max(dev.abs());
         if !(dev.abs() <= exc.max_excursion) {
@@ -297,6 +308,7 @@ pub fn measure_fmu(
     map: &PlantMap,
     params: &BTreeMap<String, Start>,
     options: &PlantOptions,
+    output: Output,
     h: f64,
     op: OperatingPoint,
     exc: &Excitation,
@@ -309,7 +321,11 @@ pub fn measure_fmu(
             MePlant::new(fmu, map, params, true, options.tolerances).map_err(|e| format!("{what}: {e}"))?,
         ),
     };
-    measure(plant.as_mut(), map.current.factor, map.position_measured.factor, h, op, exc, nominal, &what)
+    let factor = match output {
+        Output::Measured => map.position_measured.factor,
+        Output::True => map.position.as_ref().unwrap_or(&map.position_measured).factor,
+    };
+    measure(plant.as_mut(), output, map.current.factor, factor, h, op, exc, nominal, &what)
 }
 
 /// A linear model run as a plant (exact ZOH at the step asked for): the estimator's test
@@ -366,7 +382,7 @@ mod tests {
         let h = 1e-3;
         let mut plant = LinearPlant::new(model.clone());
         let exc = Excitation::default();
-        let m = measure(&mut plant, 1.0, 1.0, h, OperatingPoint::default(), &exc, (-1.092, 3.9124), "test").unwrap();
+        let m = measure(&mut plant, Output::Measured, 1.0, 1.0, h, OperatingPoint::default(), &exc, (-1.092, 3.9124), "test").unwrap();
         let d = model.zoh(h);
         assert!(m.w.len() > 100, "{} lines", m.w.len());
         for ((w, p), c) in m.w.iter().zip(&m.p).zip(&m.coherence) {
@@ -381,7 +397,7 @@ mod tests {
         let model = StateSpace::nominal(-1.42, 3.3255);
         let mut plant = LinearPlant::new(model.clone());
         let op = OperatingPoint { velocity: 0.032 };
-        let m = measure(&mut plant, 1.0, 1.0, 1e-3, op, &Excitation::default(), (-1.092, 3.9124), "test").unwrap();
+        let m = measure(&mut plant, Output::Measured, 1.0, 1.0, 1e-3, op, &Excitation::default(), (-1.092, 3.9124), "test").unwrap();
         assert!((m.mean_velocity - 0.032).abs() < 1e-3 * 0.032, "mean velocity {}", m.mean_velocity);
         let d = model.zoh(1e-3);
         for (w, p) in m.w.iter().zip(&m.p) {
@@ -393,7 +409,7 @@ mod tests {
     fn a_loop_that_does_not_settle_is_refused_with_the_range() {
         // The sign of the input reversed: the stabiliser pushes the stage away.
         let mut plant = LinearPlant::new(StateSpace::nominal(-1.092, 3.9124));
-        let e = measure(&mut plant, -1.0, 1.0, 1e-3, OperatingPoint::default(), &Excitation::default(), (-1.092, 3.9124), "P")
+        let e = measure(&mut plant, Output::Measured, -1.0, 1.0, 1e-3, OperatingPoint::default(), &Excitation::default(), (-1.092, 3.9124), "P")
             .unwrap_err();
         assert!(e.contains("does not settle") && e.contains("expected it within 0.05 m"), "{e}");
     }

@@ -7,7 +7,8 @@
 //! * **measured** ([`measure`]): two runs through the FMU, one at the controller's period T
 //!   (the sampled-data response `P_d` the loop analysis uses, lines from 1 Hz to 0.98 times
 //!   the Nyquist frequency) and one at h = T/10 (the plant's response up to 0.98 times the
-//!   Nyquist frequency of h, so that modes above 1/(2T) are seen). Between the lines the
+//!   Nyquist frequency of h, so that modes above 1/(2T) are seen; of the true position, the
+//!   measured one when the map has none: a sensor sampled at T would hide them). Between the lines the
 //!   response is interpolated relative to the nominal model N (its ZOH equivalent at the
 //!   same step), linearly in ln w:
 //!
@@ -178,7 +179,7 @@ impl PlantResponse {
 
     /// The plant's lightly damped modes: the complex eigenvalue pairs of A (linear), or, in
     /// the fine measured run, each peak of |P/N| (the plant relative to the nominal rigid-body
-    /// model) that stands 3 dB above its surroundings, its frequency and damping from a
+    /// model) that stands 1 dB above its surroundings, its frequency and damping from a
     /// second-order rational fit around it ([`fit_mode`]).
     pub fn modes(&self) -> Vec<Mode> {
         match &self.source {
@@ -204,9 +205,9 @@ impl PlantResponse {
                     if !(r[i] > r[i - 1] && r[i] >= r[i + 1]) {
                         continue;
                     }
-                    // Stands 3 dB above |P/N| half an octave either side: a mode, not a ripple.
+                    // Stands 1 dB above |P/N| a factor 1.5 either side: a mode, not a ripple.
                     let around = |f: f64| fine.ratio(d.w[i] * f).re;
-                    if r[i] - around(1.5).max(around(1.0 / 1.5)) < 0.5 * 2f64.ln() {
+                    if r[i] - around(1.5).max(around(1.0 / 1.5)) < 10f64.ln() / 20.0 {
                         continue;
                     }
                     if let Some((wn, zeta)) = fit_mode(&d.w, &fine.q, d.w[i]) {
@@ -281,7 +282,7 @@ pub fn measure_plant(
     p: &PidParams,
     op: super::measure::OperatingPoint,
 ) -> Result<PlantResponse, String> {
-    use super::measure::{measure_fmu, Excitation};
+    use super::measure::{measure_fmu, Excitation, Output};
     let d = fmu.description();
     let kind = match fmu.interface() {
         crate::import::description::Interface::CoSimulation => "Co-Simulation",
@@ -290,46 +291,82 @@ pub fn measure_plant(
     let name = format!("{}, FMI {} {kind}", d.model_name, if d.is_fmi3() { "3.0" } else { "2.0" });
     let (t, a, b) = (p.common.sample_period, p.common.a_nominal, p.common.b_nominal);
     let exc = Excitation::default();
-    let at_period = measure_fmu(fmu, map, params, options, t, op, &exc, (a, b))?;
+    let at_period = measure_fmu(fmu, map, params, options, Output::Measured, t, op, &exc, (a, b))?;
     let fine_exc = Excitation { lines: FINE_LINES, ..exc };
-    let fine = measure_fmu(fmu, map, params, options, t / FINE_STEPS_PER_PERIOD as f64, op, &fine_exc, (a, b))?;
+    let fine = measure_fmu(fmu, map, params, options, Output::True, t / FINE_STEPS_PER_PERIOD as f64, op, &fine_exc, (a, b))?;
     Ok(PlantResponse::measured(name, at_period, fine, StateSpace::nominal(a, b)))
 }
 
+/// Order of the rational function fitted around a peak: the mode's pole pair and one more
+/// pole for the smooth rest (an amplifier lag, the hold's phase).
+const FIT_ORDER: usize = 3;
+
 /// A mode near the peak `w_peak` of the ratio `exp(q)` = P/N: the rational function
-/// (b0 + b1 x + b2 x^2)/(1 + a1 x + a2 x^2), x = j w/w_peak, fitted to the lines within 20 %
-/// of the peak by linear least squares (Levy's method: minimise sum |num - H den|^2); its
-/// poles give w_n = w_peak/sqrt(a2) and zeta = a1/(2 sqrt(a2)). `None` when the fit gives no
-/// damped complex pair.
+/// H(x) = (b0 + b1 x + ... + b3 x^3)/(1 + a1 x + ... + a3 x^3), x = j w/w_peak, fitted to the
+/// lines within 20 % of the peak by linear least squares, iterated as Sanathanan and Koerner
+/// do (each row weighted by 1/|den| of the previous fit, minimising sum |num - H den|^2/|den|^2,
+/// 8 iterations); the complex pole p nearest w_peak gives w_n = |p| and zeta = -Re p/|p|.
+/// `None` when the fit gives no damped complex pole. On the StiffStage test plant (1.5 kHz,
+/// zeta = 0.03, a 30 us lag) the fit gives the mode to 1e-4 and its damping to 1e-3.
 fn fit_mode(w: &[f64], q: &[Complex64], w_peak: f64) -> Option<(f64, f64)> {
+    use nalgebra::{DMatrix, DVector};
+    let n = FIT_ORDER;
     let rows: Vec<(Complex64, Complex64)> = w
         .iter()
         .zip(q)
         .filter(|(&x, _)| x > w_peak / 1.2 && x < w_peak * 1.2)
         .map(|(&x, q)| (Complex64::new(0.0, x / w_peak), q.exp()))
         .collect();
-    if rows.len() < 4 {
+    if rows.len() < 2 * n + 2 {
         return None;
     }
-    // Unknowns [b0, b1, b2, a1, a2]: b0 + b1 x + b2 x^2 - H (a1 x + a2 x^2) = H.
-    let mut m = nalgebra::DMatrix::<f64>::zeros(2 * rows.len(), 5);
-    let mut rhs = nalgebra::DVector::<f64>::zeros(2 * rows.len());
-    for (k, (x, h)) in rows.iter().enumerate() {
-        let cols = [Complex64::new(1.0, 0.0), *x, x * x, -h * x, -h * x * x];
-        for (j, c) in cols.iter().enumerate() {
-            m[(2 * k, j)] = c.re;
-            m[(2 * k + 1, j)] = c.im;
+    let mut den = vec![1.0; rows.len()];
+    let mut a = vec![0.0; n];
+    for _ in 0..8 {
+        // Unknowns [b0..bn, a1..an]: sum b_i x^i - H sum a_i x^i = H, each row over |den|.
+        let mut m = DMatrix::<f64>::zeros(2 * rows.len(), 2 * n + 1);
+        let mut rhs = DVector::<f64>::zeros(2 * rows.len());
+        for (k, ((x, h), wt)) in rows.iter().zip(&den).enumerate() {
+            for i in 0..=n {
+                let c = x.powu(i as u32) / wt;
+                m[(2 * k, i)] = c.re;
+                m[(2 * k + 1, i)] = c.im;
+            }
+            for i in 1..=n {
+                let c = -h * x.powu(i as u32) / wt;
+                m[(2 * k, n + i)] = c.re;
+                m[(2 * k + 1, n + i)] = c.im;
+            }
+            rhs[2 * k] = (h / wt).re;
+            rhs[2 * k + 1] = (h / wt).im;
         }
-        rhs[2 * k] = h.re;
-        rhs[2 * k + 1] = h.im;
+        let sol = m.svd(true, true).solve(&rhs, 1e-300).ok()?;
+        a = (1..=n).map(|i| sol[n + i]).collect();
+        den = rows
+            .iter()
+            .map(|(x, _)| (a.iter().enumerate().fold(Complex64::new(1.0, 0.0), |acc, (i, ai)| acc + x.powu(i as u32 + 1) * ai)).norm())
+            .collect();
     }
-    let sol = m.svd(true, true).solve(&rhs, 1e-14).ok()?;
-    let (a1, a2) = (sol[3], sol[4]);
-    if !(a2 > 0.0) {
+    if a[n - 1] == 0.0 {
         return None;
     }
-    let zeta = a1 / (2.0 * a2.sqrt());
-    (zeta > 0.0 && zeta < 1.0).then(|| (w_peak / a2.sqrt(), zeta))
+    // Roots of 1 + a1 x + ... + an x^n: eigenvalues of the companion matrix of the monic form.
+    let companion = DMatrix::<f64>::from_fn(n, n, |i, j| {
+        if i == 0 {
+            -(if j + 1 < n { a[n - 2 - j] } else { 1.0 }) / a[n - 1]
+        } else if i == j + 1 {
+            1.0
+        } else {
+            0.0
+        }
+    });
+    companion
+        .complex_eigenvalues()
+        .iter()
+        .map(|x| x * w_peak)
+        .filter(|p| p.im > 0.0 && p.re < 0.0)
+        .min_by(|p, r| (p.norm() - w_peak).abs().total_cmp(&(r.norm() - w_peak).abs()))
+        .map(|p| (p.norm(), -p.re / p.norm()))
 }
 
 /// The margins of the loop `z^-1 c(z) P_d` on `plant`.
@@ -345,7 +382,7 @@ pub fn pid_margins(p: &PidParams, plant: &PlantResponse) -> Margins {
 
 #[cfg(test)]
 mod tests {
-    use super::super::measure::{measure, Excitation, LinearPlant, OperatingPoint};
+    use super::super::measure::{measure, Excitation, LinearPlant, OperatingPoint, Output};
     use super::super::{margins, pid_loop};
     use super::*;
 
@@ -354,7 +391,7 @@ mod tests {
         let nominal = StateSpace::nominal(-1.092, 3.9124);
         let run = |h: f64, exc: &Excitation| {
             let mut p = LinearPlant::new(model.clone());
-            measure(&mut p, 1.0, 1.0, h, OperatingPoint::default(), exc, (-1.092, 3.9124), "test").unwrap()
+            measure(&mut p, Output::Measured, 1.0, 1.0, h, OperatingPoint::default(), exc, (-1.092, 3.9124), "test").unwrap()
         };
         let (a, f) = (run(1e-3, &exc), run(1e-4, &Excitation { lines: FINE_LINES, ..exc }));
         PlantResponse::measured("test".into(), a, f, nominal)
@@ -420,8 +457,8 @@ mod tests {
         .unwrap();
         let modes = measured(&model).modes();
         assert_eq!(modes.len(), 1, "{modes:?}");
-        assert!((modes[0].frequency - 1500.0).abs() < 0.01 * 1500.0, "{modes:?}");
-        assert!((modes[0].damping.unwrap() - 0.03).abs() < 0.1 * 0.03, "{modes:?}");
+        assert!((modes[0].frequency - 1500.0).abs() < 1e-3 * 1500.0, "{modes:?}");
+        assert!((modes[0].damping.unwrap() - 0.03).abs() < 0.01 * 0.03, "{modes:?}");
         let exact = PlantResponse::linear("x".into(), model, "x".into(), 1e-3, StateSpace::nominal(-1.092, 3.9124));
         let lin = exact.modes();
         assert_eq!(lin.len(), 1);
