@@ -137,6 +137,19 @@ def test_the_analysis_report_renders_inside_the_window(browser, wafer_bin, tmp_p
     assert all(width >= 800 for _, width in images), images
 
 
+def test_the_analysis_report_of_a_plant_renders_inside_the_window(browser, wafer_bin, tmp_path):
+    """``wafer-fmu analyze --plant``'s report.html (the project's plant, measured through its FMU)."""
+    p = subprocess.run([str(wafer_bin), "analyze", "--plant", str(dist_dir() / "WaferStagePlant.fmu"), "--out", str(tmp_path)],
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    page = tmp_path / "report.html"
+    browser.get(page.as_uri())
+    check_page(browser, page, tmp_path, "analysis report of a plant", contents=False)
+    images = browser.execute_script("return Array.from(document.images).map(i => [i.alt, i.naturalWidth])")
+    assert sorted(alt for alt, _ in images) == ["Bode plot", "Nyquist plot"], images
+    assert "measured through the FMU" in browser.page_source
+
+
 def check_page(browser, page, folder, what, contents=True):
     """The checks of the module doc on the page loaded in `browser`; `folder` is what the
     page may link into (the unpacked archive)."""
