@@ -123,8 +123,16 @@ enum Command {
         /// velocity=V, a constant velocity V [m/s], |V| <= 1. Default: standstill.
         #[arg(long, value_name = "standstill|velocity=V")]
         operating_point: Option<String>,
+        /// Where --plant's response comes from: linearised (A, B, C, D at the operating
+        /// point by the FMU's directional derivatives, or central differences without them;
+        /// needs a Model Exchange interface) or measured (a multisine through the FMU).
+        /// Default: linearised when the archive has a Model Exchange interface that is run
+        /// (--plant-interface me, or an FMU of that interface only) or that declares
+        /// directional derivatives; else measured.
+        #[arg(long, value_name = "measured|linearised")]
+        response: Option<String>,
         /// With --plant (your FMU, or this project's WaferStagePlant.fmu): the loops on that
-        /// plant, its frequency response measured through the FMU in the master.
+        /// plant, its frequency response linearised or measured through the FMU in the master.
         #[command(flatten)]
         plant: PlantArgs,
     },
@@ -231,6 +239,10 @@ enum Command {
         /// that plant.
         #[arg(long, value_name = "MS", default_value_t = tune::PID_MAX_SENSITIVITY)]
         max_sensitivity: f64,
+        /// PID with --plant: where that plant's response for the floors comes from, at
+        /// standstill (as analyze --response; the same default).
+        #[arg(long, value_name = "measured|linearised")]
+        response: Option<String>,
         /// With --plant, the cost is the RMS error with that plant (no robustness set).
         #[command(flatten)]
         plant: PlantArgs,
@@ -535,8 +547,12 @@ fn tune_cmd(
     start: &[String],
     start_from: Option<&PathBuf>,
     floors: tune::Floors,
+    response: Option<&str>,
     plant: &PlantArgs,
 ) -> Result<(), String> {
+    if response.is_some() && (controller != "PID" || plant.plant.is_none()) {
+        return Err("--response goes with --controller PID and --plant FILE.fmu (the source of the margin floors)".into());
+    }
     let tuned = tune::tuned_gains(controller)?;
     floors.check()?;
     if !fmus.join("WaferStageController.fmu").is_file() {
@@ -569,19 +585,11 @@ fn tune_cmd(
         pb2.set_message(format!("evaluation {n}: best worst-case RMS {:.4} um", best * 1e6));
         pb2.tick();
     });
-    // PID on a plant of the user's: its margins are kept on that plant's measured response.
+    // PID on a plant of the user's: its margins are kept on that plant's response.
     let pid = crate::analyze::pid_params_of(&BTreeMap::new())?;
     let plant_response = if controller == "PID" && plant.plant.is_some() {
-        let d = loaded.plant.description();
-        eprintln!("measuring {} at standstill for the margin floors", d.model_name);
-        Some(crate::analyze::plant::measure_plant(
-            &loaded.plant,
-            &loaded.plant_map,
-            &base.plant,
-            &loaded.plant_options,
-            &pid,
-            crate::analyze::measure::OperatingPoint::default(),
-        )?)
+        let op = crate::analyze::measure::OperatingPoint::default();
+        Some(plant_response_of(plant, &pid, op, response, "for the margin floors")?)
     } else {
         None
     };
@@ -635,12 +643,53 @@ fn tune_cmd(
     Ok(())
 }
 
+/// The response of `--plant` at `op` from the source `response` asks for (default:
+/// [`ResponseSource::default_for`] the interface run); says on stderr which (`why`: what
+/// it is for).
+///
+/// [`ResponseSource::default_for`]: crate::analyze::plant::ResponseSource::default_for
+fn plant_response_of(
+    plant: &PlantArgs,
+    params: &wafer_core::control::pid::PidParams,
+    op: crate::analyze::measure::OperatingPoint,
+    response: Option<&str>,
+    why: &str,
+) -> Result<crate::analyze::plant::PlantResponse, String> {
+    use crate::analyze::plant::{self, ResponseSource};
+    let (fmu, map, options, values) = plant.request().open_plant()?;
+    let path = plant.plant.as_ref().ok_or("--plant FILE.fmu is needed")?;
+    let d = fmu.description();
+    let source = match response {
+        Some(r) => ResponseSource::parse(r)?,
+        None => ResponseSource::default_for(d, fmu.interface()),
+    };
+    let name = &d.model_name;
+    let pb = ProgressBar::new_spinner();
+    pb.enable_steady_tick(std::time::Duration::from_millis(200));
+    let r = match source {
+        ResponseSource::Measured => {
+            pb.set_message(format!("measuring {name} ({}) {why}", op.describe()));
+            plant::measure_plant(&fmu, &map, &values, &options, params, op)
+        }
+        ResponseSource::Linearised => {
+            if let Some(e) = plant::not_linearisable(d) {
+                return Err(format!("--response linearised: {e}"));
+            }
+            pb.set_message(format!("linearising {name} ({}) {why}", op.describe()));
+            plant::linearise_plant(path, &map, &values, params, op)
+        }
+    };
+    pb.finish_and_clear();
+    r
+}
+
 fn analyze_cmd(
     config: Option<&PathBuf>,
     set: &[String],
     out: &Path,
     linear_model: Option<&PathBuf>,
     operating_point: Option<&str>,
+    response: Option<&str>,
     plant: &PlantArgs,
 ) -> Result<(), String> {
     use crate::analyze::{linear::StateSpace, measure::OperatingPoint, plant, plant_report::PlantAnalysis};
@@ -663,6 +712,9 @@ fn analyze_cmd(
         if let Some(i) = &plant.plant_interface {
             return Err(format!("--plant-interface {i}: needs --plant FILE.fmu"));
         }
+        if let Some(r) = response {
+            return Err(format!("--response {r}: needs --plant FILE.fmu"));
+        }
         let analysis = crate::analyze::report::Analysis::of_pid(params);
         let written = analysis.write(out)?;
         print!("{}", analysis.markdown());
@@ -678,6 +730,9 @@ fn analyze_cmd(
                 if let Some(first) = plant.map.first().or(plant.plant_set.first()) {
                     return Err(format!("{first}: --map and --plant-set go with --plant FILE.fmu, not --linear-model"));
                 }
+                if let Some(r) = response {
+                    return Err(format!("--response {r}: goes with --plant FILE.fmu, not --linear-model"));
+                }
                 let text = std::fs::read_to_string(file).map_err(|e| format!("cannot read {}: {e}", file.display()))?;
                 let what = format!("--linear-model {}", file.display());
                 let model = StateSpace::from_toml(&text, &what)?;
@@ -692,13 +747,7 @@ fn analyze_cmd(
             }
             None => {
                 let op = operating_point.map(OperatingPoint::parse).transpose()?.unwrap_or_default();
-                let (fmu, map, options, values) = plant.request().open_plant()?;
-                let pb = ProgressBar::new_spinner();
-                pb.set_message(format!("measuring {} ({})", fmu.description().model_name, op.describe()));
-                pb.enable_steady_tick(std::time::Duration::from_millis(200));
-                let r = plant::measure_plant(&fmu, &map, &values, &options, &params, op);
-                pb.finish_and_clear();
-                r?
+                plant_response_of(plant, &params, op, response, "")?
             }
         };
         let analysis = PlantAnalysis::new(params, smc, response);
@@ -750,12 +799,13 @@ where
         Some(Command::Run { config, out, results, seeds, presets }) => {
             run(config.as_ref(), out, results, *seeds, presets)
         }
-        Some(Command::Analyze { config, set, out, linear_model, operating_point, plant }) => analyze_cmd(
+        Some(Command::Analyze { config, set, out, linear_model, operating_point, response, plant }) => analyze_cmd(
             config.as_ref(),
             set,
             out,
             linear_model.as_ref(),
             operating_point.as_deref(),
+            response.as_deref(),
             plant,
         ),
         Some(Command::Simulate { fmus, set, step, stop, csv, plant }) => {
@@ -791,6 +841,7 @@ where
             start_from,
             min_phase_margin,
             max_sensitivity,
+            response,
             plant,
         }) => tune_cmd(
             controller,
@@ -800,6 +851,7 @@ where
             start,
             start_from.as_ref(),
             tune::Floors { min_phase_margin: *min_phase_margin, max_sensitivity: *max_sensitivity },
+            response.as_deref(),
             plant,
         ),
     };

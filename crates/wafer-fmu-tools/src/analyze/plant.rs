@@ -32,6 +32,7 @@
 
 use super::linear::{Discrete, StateSpace};
 use super::measure::Measured;
+use crate::import::description::{Description, Interface};
 use super::{grid, margins_on, Margins, Tf};
 use num_complex::Complex64;
 use std::f64::consts::PI;
@@ -100,8 +101,10 @@ impl Interpolated {
 /// Where the plant's response comes from.
 #[derive(Debug, Clone)]
 pub enum Source {
-    /// A state-space model; `origin` says which (the nominal model, a file, a linearisation).
-    Linear { model: StateSpace, sampled: Discrete, origin: String },
+    /// A state-space model; `origin` says which (the nominal model, a file, a linearisation)
+    /// in a sentence, `short` in the words of the table's title, `point` its operating point
+    /// (`None`: a model of its own, valid anywhere).
+    Linear { model: StateSpace, sampled: Discrete, origin: String, short: String, point: Option<String> },
     /// Measured through the FMU: at the controller's period, and at the finer step.
     Measured { at_period: Interpolated, fine: Interpolated },
 }
@@ -129,7 +132,17 @@ pub struct PlantResponse {
 impl PlantResponse {
     pub fn linear(plant: String, model: StateSpace, origin: String, dt: f64, nominal: StateSpace) -> Self {
         let sampled = model.zoh(dt);
-        PlantResponse { plant, source: Source::Linear { model, sampled, origin }, dt, nominal }
+        let source = Source::Linear { model, sampled, origin, short: "linear model".into(), point: None };
+        PlantResponse { plant, source, dt, nominal }
+    }
+
+    /// The linearisation `model` of an FMU at the operating point `point` (in words),
+    /// obtained as `method` says.
+    pub fn linearised(plant: String, model: StateSpace, method: &str, point: String, dt: f64, nominal: StateSpace) -> Self {
+        let sampled = model.zoh(dt);
+        let short = format!("linearised by {method} at {point}");
+        let origin = format!("the FMU {short}");
+        PlantResponse { plant, source: Source::Linear { model, sampled, origin, short, point: Some(point) }, dt, nominal }
     }
 
     pub fn measured(plant: String, at_period: Measured, fine: Measured, nominal: StateSpace) -> Self {
@@ -295,6 +308,126 @@ pub fn measure_plant(
     let fine_exc = Excitation { lines: FINE_LINES, ..exc };
     let fine = measure_fmu(fmu, map, params, options, Output::True, t / FINE_STEPS_PER_PERIOD as f64, op, &fine_exc, (a, b))?;
     Ok(PlantResponse::measured(name, at_period, fine, StateSpace::nominal(a, b)))
+}
+
+/// Where an FMU plant's response comes from (`analyze --response`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ResponseSource {
+    /// Measured through the FMU ([`measure_plant`]).
+    Measured,
+    /// Linearised at the operating point ([`linearise_plant`]).
+    Linearised,
+}
+
+impl ResponseSource {
+    /// Parses `measured` or `linearised` (`linearized` also).
+    pub fn parse(text: &str) -> Result<ResponseSource, String> {
+        match text.trim() {
+            "measured" => Ok(ResponseSource::Measured),
+            "linearised" | "linearized" => Ok(ResponseSource::Linearised),
+            t => Err(format!("--response {t}: expected measured or linearised")),
+        }
+    }
+
+    /// The default for the plant described by `d`, run through `interface`: linearised when
+    /// the archive has a Model Exchange interface and either that interface is the one run or
+    /// its description declares directional derivatives for it; else measured.
+    pub fn default_for(d: &Description, interface: Interface) -> ResponseSource {
+        let me = d.model_exchange.is_some();
+        if me && (interface == Interface::ModelExchange || d.provides_directional_derivatives(Interface::ModelExchange)) {
+            ResponseSource::Linearised
+        } else {
+            ResponseSource::Measured
+        }
+    }
+}
+
+/// Why the plant described by `d` cannot be linearised (`None`: it can).
+pub fn not_linearisable(d: &Description) -> Option<String> {
+    if d.model_exchange.is_none() {
+        return Some(format!(
+            "{} has no Model Exchange interface (it has {}); the linearisation takes the derivatives of a Model \
+             Exchange FMU (A = df/dx, B = df/du); use --response measured",
+            d.model_name,
+            d.interfaces()
+        ));
+    }
+    None
+}
+
+/// The current [A] at which the plant is linearised at `op`: the nominal model's holding
+/// current `-A_bar v0 / B_bar` (0 at standstill). A plant whose force is linear in the
+/// current has the same A, B, C, D at any current.
+pub fn holding_current(p: &PidParams, op: super::measure::OperatingPoint) -> f64 {
+    -p.common.a_nominal * op.velocity / p.common.b_nominal
+}
+
+/// The plant archive `path` linearised at the operating point `op` (position 0, velocity
+/// v0, the current of [`holding_current`]) by [`crate::master::linearize::linearize`],
+/// reduced to the loop's channel: the column of B of the mapped current (times its factor),
+/// and the row of C and entry of D of the mapped position (times its factor; C = e_i when
+/// the position is a state and no output), in SI units.
+pub fn linearise_plant(
+    path: &std::path::Path,
+    map: &crate::master::PlantMap,
+    params: &std::collections::BTreeMap<String, crate::description::Start>,
+    p: &PidParams,
+    op: super::measure::OperatingPoint,
+) -> Result<PlantResponse, String> {
+    use crate::master::linearize::{linearize, Method, OperatingPoint};
+    let (d, _) = Description::read_archive(path)?;
+    if let Some(why) = not_linearisable(&d) {
+        return Err(format!("--response linearised: {why}"));
+    }
+    let current = holding_current(p, op);
+    let lin = linearize(path, map, params, &OperatingPoint { position: 0.0, velocity: op.velocity, current })?;
+    let iu = lin.inputs.iter().position(|n| *n == map.current.name).ok_or_else(|| {
+        format!(
+            "linearise {}: the mapped current {} is not a continuous Real input; its continuous inputs: {}",
+            d.model_name,
+            map.current.name,
+            lin.inputs.join(", ")
+        )
+    })?;
+    let y = map.position.as_ref().unwrap_or(&map.position_measured);
+    let n = lin.states.len();
+    let (c, dy): (Vec<f64>, f64) = if let Some(k) = lin.outputs.iter().position(|o| *o == y.name) {
+        (lin.c[k].clone(), lin.d[k][iu])
+    } else if let Some(k) = lin.states.iter().position(|x| *x == y.name) {
+        ((0..n).map(|j| if j == k { 1.0 } else { 0.0 }).collect(), 0.0)
+    } else {
+        return Err(format!(
+            "linearise {}: the mapped position {} is neither a Real output nor a state; outputs: {}; states: {}",
+            d.model_name,
+            y.name,
+            lin.outputs.join(", "),
+            lin.states.join(", ")
+        ));
+    };
+    let (fu, fy) = (map.current.factor, y.factor);
+    let b: Vec<f64> = lin.b.iter().map(|row| row[iu] * fu).collect();
+    let c: Vec<f64> = c.iter().map(|x| x * fy).collect();
+    let what = format!("the linearisation of {}", d.model_name);
+    let model = StateSpace::from_rows(&lin.a, &b, &c, dy * fu * fy, &what)?;
+    let method = match lin.method {
+        Method::DirectionalDerivatives => "directional derivatives",
+        Method::CentralDifferences => "central differences",
+    };
+    let point = if op.velocity == 0.0 {
+        "standstill at position 0".to_string()
+    } else {
+        format!("velocity {} m/s at position 0, current {current:.6} A", op.velocity)
+    };
+    let kind = if d.is_fmi3() { "3.0" } else { "2.0" };
+    let (t, a, bn) = (p.common.sample_period, p.common.a_nominal, p.common.b_nominal);
+    Ok(PlantResponse::linearised(
+        format!("{}, FMI {kind} Model Exchange", d.model_name),
+        model,
+        method,
+        point,
+        t,
+        StateSpace::nominal(a, bn),
+    ))
 }
 
 /// Order of the rational function fitted around a peak: the mode's pole pair and one more

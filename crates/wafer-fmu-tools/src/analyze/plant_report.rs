@@ -81,9 +81,9 @@ impl PlantAnalysis {
         PlantAnalysis { pid, smc, response, loops }
     }
 
-    fn source_words(&self) -> &'static str {
-        match self.response.source {
-            Source::Linear { .. } => "linear model",
+    fn source_words(&self) -> &str {
+        match &self.response.source {
+            Source::Linear { short, .. } => short,
             Source::Measured { .. } => "measured",
         }
     }
@@ -431,7 +431,8 @@ impl PlantAnalysis {
         let _ = writeln!(s, "<h1>Loops on the plant {}: frequency response and margins</h1>", esc(&self.response.plant));
         let op = match &self.response.source {
             Source::Measured { at_period, .. } => at_period.data.operating_point.describe(),
-            Source::Linear { .. } => "the linear model's (linear: any)".into(),
+            Source::Linear { point: Some(p), .. } => p.clone(),
+            Source::Linear { point: None, .. } => "the linear model's (linear: any)".into(),
         };
         let _ = writeln!(
             s,
