@@ -619,6 +619,9 @@ fn tune_cmd(
         println!("  {k} = {v}");
     }
     if let Some(plant) = &plant_response {
+        let fc0 = start_gains.get("pid_crossover_frequency").copied().unwrap_or(pid.crossover_frequency);
+        let p0 = wafer_core::control::pid::PidParams { crossover_frequency: fc0, ..pid };
+        println!("  start pid_crossover_frequency = {fc0}: margins {}", tune::margins_words(&p0, plant));
         let fc = match t.gains.get("pid_crossover_frequency") {
             Some(Start::Real(x)) => *x,
             _ => pid.crossover_frequency,

@@ -19,7 +19,9 @@
 //! [`linearize`] loads a plant archive, initializes it and sets the operating point
 //! (position `p0`, velocity `v0`, current `i0`, placed by the plant's [`PlantMap`]: the
 //! state that is the mapped true position, the state that is its derivative, and the mapped
-//! current input, each divided by its factor); [`linearize_instance`] linearises an
+//! current input, each divided by its factor; a plant whose mapped position is an output
+//! and no state is linearised at the states it starts from, at standstill only);
+//! [`linearize_instance`] linearises an
 //! instance a caller has already brought to its point in Continuous-Time Mode.
 
 use super::{instantiate_plant, PlantMap};
@@ -84,21 +86,32 @@ pub fn linearize(
     };
     let states = d.states().map_err(at)?;
     let index = |name: &str| states.iter().position(|(x, _)| x.name == name);
-    let ip = index(&position.name).ok_or_else(|| {
-        at(format!(
-            "{} is not a continuous state of {}; its states: {}",
-            position.name,
-            d.model_name,
-            states.iter().map(|(x, _)| x.name.as_str()).collect::<Vec<_>>().join(", ")
-        ))
-    })?;
-    let velocity = &states[ip].1.name;
-    let iv = index(velocity).ok_or_else(|| {
-        at(format!(
-            "the derivative of the position state {}, {velocity}, is not a continuous state; expected a second-order stage (position, velocity)",
-            position.name
-        ))
-    })?;
+    // The position and velocity states; a plant whose position is an output, not a state,
+    // is linearised at the states it starts from, which must then be the point (rest at 0).
+    let placed = match index(&position.name) {
+        Some(ip) => {
+            let velocity = &states[ip].1.name;
+            let iv = index(velocity).ok_or_else(|| {
+                at(format!(
+                    "the derivative of the position state {}, {velocity}, is not a continuous state; expected a second-order stage (position, velocity)",
+                    position.name
+                ))
+            })?;
+            Some((ip, iv))
+        }
+        None if point.position == 0.0 && point.velocity == 0.0 => None,
+        None => {
+            return Err(at(format!(
+                "{} is not a continuous state of {} (its states: {}), so the point p0 = {} m, v0 = {} m/s cannot be set; \
+                 such a plant is linearised at standstill at its start values only",
+                position.name,
+                d.model_name,
+                states.iter().map(|(x, _)| x.name.as_str()).collect::<Vec<_>>().join(", "),
+                point.position,
+                point.velocity
+            )))
+        }
+    };
     let run = || -> Result<Linearization, HostError> {
         let (mut s, _, input, input_f32) = instantiate_plant(&fmu, map, params, false)?;
         s.enter_initialization_mode(0.0, None)?;
@@ -118,9 +131,11 @@ pub fn linearize(
         }
         let mut x = vec![0.0; states.len()];
         s.get_continuous_states(&mut x)?;
-        x[ip] = point.position / position.factor;
-        x[iv] = point.velocity / position.factor;
-        s.set_continuous_states(&x)?;
+        if let Some((ip, iv)) = placed {
+            x[ip] = point.position / position.factor;
+            x[iv] = point.velocity / position.factor;
+            s.set_continuous_states(&x)?;
+        }
         linearize_instance(&mut s, d)
     };
     run().map_err(|e| at(e.0))
