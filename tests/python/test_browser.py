@@ -139,8 +139,8 @@ def test_the_analysis_report_renders_inside_the_window(browser, wafer_bin, tmp_p
 
 def test_the_analysis_report_of_a_plant_renders_inside_the_window(browser, wafer_bin, tmp_path):
     """``wafer-fmu analyze --plant``'s report.html (the project's plant, measured through its FMU)."""
-    p = subprocess.run([str(wafer_bin), "analyze", "--plant", str(dist_dir() / "WaferStagePlant.fmu"), "--out", str(tmp_path)],
-                       capture_output=True, text=True, timeout=300)
+    p = subprocess.run([str(wafer_bin), "analyze", "--plant", str(dist_dir() / "WaferStagePlant.fmu"), "--response", "measured",
+                        "--out", str(tmp_path)], capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
     page = tmp_path / "report.html"
     browser.get(page.as_uri())
