@@ -70,19 +70,17 @@ impl StateSpace {
     /// A model from its matrices as rows (`b` a column of n rows of one value or a flat
     /// list, `c` one row, `d` one value), checked for consistent, finite entries. `what`
     /// names the source in the errors.
-    pub fn from_rows(
-        a: &[Vec<f64>],
-        b: &[f64],
-        c: &[f64],
-        d: f64,
-        what: &str,
-    ) -> Result<StateSpace, String> {
+    pub fn from_rows(a: &[Vec<f64>], b: &[f64], c: &[f64], d: f64, what: &str) -> Result<StateSpace, String> {
         let n = a.len();
         if n == 0 {
             return Err(format!("{what}: a has no rows; expected an n x n matrix, n >= 1"));
         }
         if let Some((i, row)) = a.iter().enumerate().find(|(_, r)| r.len() != n) {
-            return Err(format!("{what}: row {} of a has {} entries; expected {n} (a is n x n)", i + 1, row.len()));
+            return Err(format!(
+                "{what}: row {} of a has {} entries; expected {n} (a is n x n)",
+                i + 1,
+                row.len()
+            ));
         }
         if b.len() != n {
             return Err(format!("{what}: b has {} entries; expected {n} (one input, n states)", b.len()));
@@ -115,7 +113,9 @@ impl StateSpace {
             d: f64,
         }
         let f: File = toml::from_str(text).map_err(|e| {
-            format!("{what}: {e}; expected a = [[...], ...] (n x n), b = [...] (n), c = [...] (n), d = number")
+            format!(
+                "{what}: {e}; expected a = [[...], ...] (n x n), b = [...] (n), c = [...] (n), d = number"
+            )
         })?;
         Self::from_rows(&f.a, &f.b, &f.c, f.d, what)
     }

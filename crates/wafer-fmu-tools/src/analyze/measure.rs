@@ -67,12 +67,12 @@ impl OperatingPoint {
         if t == "standstill" {
             return Ok(OperatingPoint::default());
         }
-        let expected = format!("expected standstill or velocity=V with V in [-{MAX_VELOCITY}, {MAX_VELOCITY}] m/s");
-        let v = t
-            .strip_prefix("velocity=")
-            .ok_or_else(|| format!("--operating-point {t}: {expected}"))?
-            .trim();
-        let v: f64 = v.parse().map_err(|_| format!("--operating-point {t}: {v:?} is not a number; {expected}"))?;
+        let expected =
+            format!("expected standstill or velocity=V with V in [-{MAX_VELOCITY}, {MAX_VELOCITY}] m/s");
+        let v =
+            t.strip_prefix("velocity=").ok_or_else(|| format!("--operating-point {t}: {expected}"))?.trim();
+        let v: f64 =
+            v.parse().map_err(|_| format!("--operating-point {t}: {v:?} is not a number; {expected}"))?;
         if !(v.is_finite() && v.abs() <= MAX_VELOCITY) {
             return Err(format!("--operating-point {t}: velocity {v} m/s is out of range; {expected}"));
         }
@@ -156,9 +156,8 @@ fn splitmix(state: &mut u64) -> f64 {
 /// The bins of the lines: `lines` log-spaced from 1 to `top` times N/2, distinct.
 pub fn bins(n: usize, lines: usize, top: f64) -> Vec<usize> {
     let hi = ((top * n as f64 / 2.0).floor() as usize).clamp(1, n / 2 - 1);
-    let mut out: Vec<usize> = (0..lines)
-        .map(|i| (hi as f64).powf(i as f64 / (lines.max(2) - 1) as f64).round() as usize)
-        .collect();
+    let mut out: Vec<usize> =
+        (0..lines).map(|i| (hi as f64).powf(i as f64 / (lines.max(2) - 1) as f64).round() as usize).collect();
     out.dedup();
     out
 }
@@ -213,7 +212,8 @@ pub fn measure(
     let total = (exc.settle_periods + exc.periods) * n;
     let at = |t: f64, e: crate::import::host::HostError| format!("{what} at t = {t} s: {e}");
     plant.initialize(total as f64 * h).map_err(|e| at(0.0, e))?;
-    let (mut y, mut u, mut rr) = (Vec::with_capacity(total), Vec::with_capacity(total), Vec::with_capacity(total));
+    let (mut y, mut u, mut rr) =
+        (Vec::with_capacity(total), Vec::with_capacity(total), Vec::with_capacity(total));
     let mut out = [0.0; 2];
     let mut previous = None;
     let mut excursion: f64 = 0.0;
@@ -262,7 +262,8 @@ pub fn measure(
         let (a, b) = (first, total - 1);
         op.velocity + (y[b] - y[a]) / ((b - a) as f64 * h)
     };
-    let twiddle: Vec<Complex64> = (0..n).map(|m| Complex64::from_polar(1.0, -2.0 * PI * m as f64 / n as f64)).collect();
+    let twiddle: Vec<Complex64> =
+        (0..n).map(|m| Complex64::from_polar(1.0, -2.0 * PI * m as f64 / n as f64)).collect();
     let dft = |x: &[f64], kk: usize| -> Complex64 {
         let mut acc = Complex64::new(0.0, 0.0);
         let mut m = 0usize;
@@ -288,16 +289,7 @@ pub fn measure(
         p.push(sry / sru);
         coherence.push(sry.norm_sqr() / (srr * syy));
     }
-    Ok(Measured {
-        step: h,
-        w,
-        p,
-        coherence,
-        excitation: *exc,
-        operating_point: op,
-        mean_velocity,
-        excursion,
-    })
+    Ok(Measured { step: h, w, p, coherence, excitation: *exc, operating_point: op, mean_velocity, excursion })
 }
 
 /// [`measure`] on an instance of `fmu` (as opened: Co-Simulation or Model Exchange, the
@@ -316,7 +308,9 @@ pub fn measure_fmu(
 ) -> Result<Measured, String> {
     let what = format!("--plant {}", fmu.description().model_name);
     let mut plant: Box<dyn Plant + '_> = match fmu.interface() {
-        Interface::CoSimulation => Box::new(CsPlant::new(fmu, map, params, true).map_err(|e| format!("{what}: {e}"))?),
+        Interface::CoSimulation => {
+            Box::new(CsPlant::new(fmu, map, params, true).map_err(|e| format!("{what}: {e}"))?)
+        }
         Interface::ModelExchange => Box::new(
             MePlant::new(fmu, map, params, true, options.tolerances).map_err(|e| format!("{what}: {e}"))?,
         ),
@@ -382,7 +376,18 @@ mod tests {
         let h = 1e-3;
         let mut plant = LinearPlant::new(model.clone());
         let exc = Excitation::default();
-        let m = measure(&mut plant, Output::Measured, 1.0, 1.0, h, OperatingPoint::default(), &exc, (-1.092, 3.9124), "test").unwrap();
+        let m = measure(
+            &mut plant,
+            Output::Measured,
+            1.0,
+            1.0,
+            h,
+            OperatingPoint::default(),
+            &exc,
+            (-1.092, 3.9124),
+            "test",
+        )
+        .unwrap();
         let d = model.zoh(h);
         assert!(m.w.len() > 100, "{} lines", m.w.len());
         for ((w, p), c) in m.w.iter().zip(&m.p).zip(&m.coherence) {
@@ -397,11 +402,27 @@ mod tests {
         let model = StateSpace::nominal(-1.42, 3.3255);
         let mut plant = LinearPlant::new(model.clone());
         let op = OperatingPoint { velocity: 0.032 };
-        let m = measure(&mut plant, Output::Measured, 1.0, 1.0, 1e-3, op, &Excitation::default(), (-1.092, 3.9124), "test").unwrap();
+        let m = measure(
+            &mut plant,
+            Output::Measured,
+            1.0,
+            1.0,
+            1e-3,
+            op,
+            &Excitation::default(),
+            (-1.092, 3.9124),
+            "test",
+        )
+        .unwrap();
         assert!((m.mean_velocity - 0.032).abs() < 1e-3 * 0.032, "mean velocity {}", m.mean_velocity);
         let d = model.zoh(1e-3);
         for (w, p) in m.w.iter().zip(&m.p) {
-            assert!((p - d.at(*w)).norm() <= 1e-3 * d.at(*w).norm(), "f = {} Hz: {p} vs {}", w / (2.0 * PI), d.at(*w));
+            assert!(
+                (p - d.at(*w)).norm() <= 1e-3 * d.at(*w).norm(),
+                "f = {} Hz: {p} vs {}",
+                w / (2.0 * PI),
+                d.at(*w)
+            );
         }
     }
 
@@ -409,8 +430,18 @@ mod tests {
     fn a_loop_that_does_not_settle_is_refused_with_the_range() {
         // The sign of the input reversed: the stabiliser pushes the stage away.
         let mut plant = LinearPlant::new(StateSpace::nominal(-1.092, 3.9124));
-        let e = measure(&mut plant, Output::Measured, -1.0, 1.0, 1e-3, OperatingPoint::default(), &Excitation::default(), (-1.092, 3.9124), "P")
-            .unwrap_err();
+        let e = measure(
+            &mut plant,
+            Output::Measured,
+            -1.0,
+            1.0,
+            1e-3,
+            OperatingPoint::default(),
+            &Excitation::default(),
+            (-1.092, 3.9124),
+            "P",
+        )
+        .unwrap_err();
         assert!(e.contains("does not settle") && e.contains("expected it within 0.05 m"), "{e}");
     }
 

@@ -434,7 +434,11 @@ mod tests {
             };
             let got = smc.step(&s).unwrap().current;
             // The first sample has no previous error: e' = 0 there, as the law's history starts.
-            let want = if k == 0 { -(p.gain * p.lambda / (p.common.b_nominal * p.boundary_layer)) * y0 } else { -want * y0 };
+            let want = if k == 0 {
+                -(p.gain * p.lambda / (p.common.b_nominal * p.boundary_layer)) * y0
+            } else {
+                -want * y0
+            };
             assert!((got - want).abs() <= 1e-9 * want.abs().max(1e-12), "k = {k}: law {got}, -C(z) y {want}");
         }
     }

@@ -32,8 +32,8 @@
 
 use super::linear::{Discrete, StateSpace};
 use super::measure::Measured;
-use crate::import::description::{Description, Interface};
 use super::{grid, margins_on, Margins, Tf};
+use crate::import::description::{Description, Interface};
 use num_complex::Complex64;
 use std::f64::consts::PI;
 use wafer_core::control::pid::PidParams;
@@ -58,7 +58,8 @@ impl Interpolated {
     pub fn new(data: Measured, reference: &StateSpace) -> Interpolated {
         let reference = reference.zoh(data.step);
         let ln_w: Vec<f64> = data.w.iter().map(|w| w.ln()).collect();
-        let mut q: Vec<Complex64> = data.w.iter().zip(&data.p).map(|(&w, p)| (p / reference.at(w)).ln()).collect();
+        let mut q: Vec<Complex64> =
+            data.w.iter().zip(&data.p).map(|(&w, p)| (p / reference.at(w)).ln()).collect();
         for i in 1..q.len() {
             let mut im = q[i].im;
             while im - q[i - 1].im > PI {
@@ -138,11 +139,23 @@ impl PlantResponse {
 
     /// The linearisation `model` of an FMU at the operating point `point` (in words),
     /// obtained as `method` says.
-    pub fn linearised(plant: String, model: StateSpace, method: &str, point: String, dt: f64, nominal: StateSpace) -> Self {
+    pub fn linearised(
+        plant: String,
+        model: StateSpace,
+        method: &str,
+        point: String,
+        dt: f64,
+        nominal: StateSpace,
+    ) -> Self {
         let sampled = model.zoh(dt);
         let short = format!("linearised by {method} at {point}");
         let origin = format!("the FMU {short}");
-        PlantResponse { plant, source: Source::Linear { model, sampled, origin, short, point: Some(point) }, dt, nominal }
+        PlantResponse {
+            plant,
+            source: Source::Linear { model, sampled, origin, short, point: Some(point) },
+            dt,
+            nominal,
+        }
     }
 
     pub fn measured(plant: String, at_period: Measured, fine: Measured, nominal: StateSpace) -> Self {
@@ -204,7 +217,11 @@ impl PlantResponse {
                     .filter(|l| l.im > 0.0)
                     .map(|l| {
                         let wn = l.norm();
-                        Mode { frequency: wn / (2.0 * PI), damping: Some(-l.re / wn), magnitude: model.continuous(wn).norm() }
+                        Mode {
+                            frequency: wn / (2.0 * PI),
+                            damping: Some(-l.re / wn),
+                            magnitude: model.continuous(wn).norm(),
+                        }
                     })
                     .collect();
                 v.sort_by(|a, b| a.frequency.total_cmp(&b.frequency));
@@ -224,7 +241,11 @@ impl PlantResponse {
                         continue;
                     }
                     if let Some((wn, zeta)) = fit_mode(&d.w, &fine.q, d.w[i]) {
-                        out.push(Mode { frequency: wn / (2.0 * PI), damping: Some(zeta), magnitude: self.continuous(wn).norm() });
+                        out.push(Mode {
+                            frequency: wn / (2.0 * PI),
+                            damping: Some(zeta),
+                            magnitude: self.continuous(wn).norm(),
+                        });
                     }
                 }
                 out
@@ -306,7 +327,17 @@ pub fn measure_plant(
     let exc = Excitation::default();
     let at_period = measure_fmu(fmu, map, params, options, Output::Measured, t, op, &exc, (a, b))?;
     let fine_exc = Excitation { lines: FINE_LINES, ..exc };
-    let fine = measure_fmu(fmu, map, params, options, Output::True, t / FINE_STEPS_PER_PERIOD as f64, op, &fine_exc, (a, b))?;
+    let fine = measure_fmu(
+        fmu,
+        map,
+        params,
+        options,
+        Output::True,
+        t / FINE_STEPS_PER_PERIOD as f64,
+        op,
+        &fine_exc,
+        (a, b),
+    )?;
     Ok(PlantResponse::measured(name, at_period, fine, StateSpace::nominal(a, b)))
 }
 
@@ -334,7 +365,10 @@ impl ResponseSource {
     /// its description declares directional derivatives for it; else measured.
     pub fn default_for(d: &Description, interface: Interface) -> ResponseSource {
         let me = d.model_exchange.is_some();
-        if me && (interface == Interface::ModelExchange || d.provides_directional_derivatives(Interface::ModelExchange)) {
+        if me
+            && (interface == Interface::ModelExchange
+                || d.provides_directional_derivatives(Interface::ModelExchange))
+        {
             ResponseSource::Linearised
         } else {
             ResponseSource::Measured
@@ -380,7 +414,8 @@ pub fn linearise_plant(
         return Err(format!("--response linearised: {why}"));
     }
     let current = holding_current(p, op);
-    let lin = linearize(path, map, params, &OperatingPoint { position: 0.0, velocity: op.velocity, current })?;
+    let lin =
+        linearize(path, map, params, &OperatingPoint { position: 0.0, velocity: op.velocity, current })?;
     let iu = lin.inputs.iter().position(|n| *n == map.current.name).ok_or_else(|| {
         format!(
             "linearise {}: the mapped current {} is not a continuous Real input; its continuous inputs: {}",
@@ -477,7 +512,12 @@ fn fit_mode(w: &[f64], q: &[Complex64], w_peak: f64) -> Option<(f64, f64)> {
         a = (1..=n).map(|i| sol[n + i]).collect();
         den = rows
             .iter()
-            .map(|(x, _)| (a.iter().enumerate().fold(Complex64::new(1.0, 0.0), |acc, (i, ai)| acc + x.powu(i as u32 + 1) * ai)).norm())
+            .map(|(x, _)| {
+                (a.iter()
+                    .enumerate()
+                    .fold(Complex64::new(1.0, 0.0), |acc, (i, ai)| acc + x.powu(i as u32 + 1) * ai))
+                .norm()
+            })
             .collect();
     }
     if a[n - 1] == 0.0 {
@@ -524,7 +564,18 @@ mod tests {
         let nominal = StateSpace::nominal(-1.092, 3.9124);
         let run = |h: f64, exc: &Excitation| {
             let mut p = LinearPlant::new(model.clone());
-            measure(&mut p, Output::Measured, 1.0, 1.0, h, OperatingPoint::default(), exc, (-1.092, 3.9124), "test").unwrap()
+            measure(
+                &mut p,
+                Output::Measured,
+                1.0,
+                1.0,
+                h,
+                OperatingPoint::default(),
+                exc,
+                (-1.092, 3.9124),
+                "test",
+            )
+            .unwrap()
         };
         let (a, f) = (run(1e-3, &exc), run(1e-4, &Excitation { lines: FINE_LINES, ..exc }));
         PlantResponse::measured("test".into(), a, f, nominal)
@@ -592,9 +643,14 @@ mod tests {
         assert_eq!(modes.len(), 1, "{modes:?}");
         assert!((modes[0].frequency - 1500.0).abs() < 1e-3 * 1500.0, "{modes:?}");
         assert!((modes[0].damping.unwrap() - 0.03).abs() < 0.01 * 0.03, "{modes:?}");
-        let exact = PlantResponse::linear("x".into(), model, "x".into(), 1e-3, StateSpace::nominal(-1.092, 3.9124));
+        let exact =
+            PlantResponse::linear("x".into(), model, "x".into(), 1e-3, StateSpace::nominal(-1.092, 3.9124));
         let lin = exact.modes();
         assert_eq!(lin.len(), 1);
-        assert!((lin[0].frequency - 1500.0).abs() < 1e-3 * 1500.0 && (lin[0].damping.unwrap() - 0.03).abs() < 1e-3, "{lin:?}");
+        assert!(
+            (lin[0].frequency - 1500.0).abs() < 1e-3 * 1500.0
+                && (lin[0].damping.unwrap() - 0.03).abs() < 1e-3,
+            "{lin:?}"
+        );
     }
 }

@@ -44,7 +44,12 @@ pub fn loop_figures(m: &Margins) -> Vec<(&'static str, Option<f64>, &'static str
     vec![
         ("crossover_frequency", pm.map(|c| hz(c.w)), "Hz", "where |L| = 1"),
         ("phase_margin", pm.map(|c| c.value), "deg", "180 deg + arg L at the crossover"),
-        ("gain_margin", gm.map(|c| 20.0 * c.value.log10()), "dB", "-|L| where arg L = -180 deg (nearest 0 dB)"),
+        (
+            "gain_margin",
+            gm.map(|c| 20.0 * c.value.log10()),
+            "dB",
+            "-|L| where arg L = -180 deg (nearest 0 dB)",
+        ),
         ("phase_crossover_frequency", gm.map(|c| hz(c.w)), "Hz", "where arg L = -180 deg"),
         ("sensitivity_peak_ms", m.ms(), "-", "max |1/(1 + L)|"),
         ("sensitivity_peak_frequency", sm.map(|c| hz(c.w)), "Hz", "where |1 + L| is smallest"),
@@ -96,7 +101,12 @@ impl PlantAnalysis {
         let list: Vec<String> = modes
             .iter()
             .map(|m| match m.damping {
-                Some(z) => format!("{:.2} Hz (damping {:.4}, |P| {:.1} dB)", m.frequency, z, 20.0 * m.magnitude.log10()),
+                Some(z) => format!(
+                    "{:.2} Hz (damping {:.4}, |P| {:.1} dB)",
+                    m.frequency,
+                    z,
+                    20.0 * m.magnitude.log10()
+                ),
                 None => format!("{:.2} Hz (peak of |P|, {:.1} dB)", m.frequency, 20.0 * m.magnitude.log10()),
             })
             .collect();
@@ -128,7 +138,9 @@ impl PlantAnalysis {
         );
         s.push_str("| loop | figure | plant | nominal model | unit |\n|---|---|---|---|---|\n");
         for l in &self.loops {
-            for ((name, v, unit, _), (_, n, _, _)) in loop_figures(&l.plant).into_iter().zip(loop_figures(&l.nominal)) {
+            for ((name, v, unit, _), (_, n, _, _)) in
+                loop_figures(&l.plant).into_iter().zip(loop_figures(&l.nominal))
+            {
                 let _ = writeln!(s, "| {} | {name} | {} | {} | {unit} |", l.name, fmt(v), fmt(n));
             }
         }
@@ -155,7 +167,9 @@ impl PlantAnalysis {
     pub fn csv(&self) -> String {
         let mut s = String::from("loop,name,plant,nominal,unit\n");
         for (l, key) in self.loops.iter().zip(["pid", "smc"]) {
-            for ((name, v, unit, _), (_, n, _, _)) in loop_figures(&l.plant).into_iter().zip(loop_figures(&l.nominal)) {
+            for ((name, v, unit, _), (_, n, _, _)) in
+                loop_figures(&l.plant).into_iter().zip(loop_figures(&l.nominal))
+            {
                 let e = |x: Option<f64>| x.map_or(String::new(), |x| format!("{x:e}"));
                 let _ = writeln!(s, "{key},{name},{},{},{unit}", e(v), e(n));
             }
@@ -182,7 +196,11 @@ impl PlantAnalysis {
     }
 
     fn open_loop(&self, c: &Tf, w: f64, nominal: bool) -> Complex64 {
-        let p = if nominal { self.response.nominal.zoh(self.response.dt).at(w) } else { self.response.sampled(w) };
+        let p = if nominal {
+            self.response.nominal.zoh(self.response.dt).at(w)
+        } else {
+            self.response.sampled(w)
+        };
         Complex64::from_polar(1.0, -w * c.dt) * c.at(w) * p
     }
 
@@ -247,11 +265,17 @@ impl PlantAnalysis {
             self.response.dt
         );
         for (l, key) in self.loops.iter().zip(["pid_controller", "smc_controller"]) {
-            let _ = write!(s, "\n[{key}]\nnum = [{}]\nden = [{}]\n", list(&l.controller.num), list(&l.controller.den));
+            let _ = write!(
+                s,
+                "\n[{key}]\nnum = [{}]\nden = [{}]\n",
+                list(&l.controller.num),
+                list(&l.controller.den)
+            );
         }
         if let Source::Linear { model, .. } = &self.response.source {
-            let rows: Vec<String> =
-                (0..model.order()).map(|i| format!("[{}]", list(&model.a.row(i).iter().copied().collect::<Vec<_>>()))).collect();
+            let rows: Vec<String> = (0..model.order())
+                .map(|i| format!("[{}]", list(&model.a.row(i).iter().copied().collect::<Vec<_>>())))
+                .collect();
             let _ = write!(
                 s,
                 "\n[plant]\na = [{}]\nb = [{}]\nc = [{}]\nd = {:e}\n",
@@ -271,10 +295,26 @@ impl PlantAnalysis {
         let (wp, wl) = (self.plant_grid(), self.loop_grid());
         let c = &self.loops[0].controller;
         let series: Vec<(String, &Vec<f64>, Vec<Complex64>)> = vec![
-            (format!("plant P ({})", self.source_words()), &wp, wp.iter().map(|&w| self.response.continuous(w)).collect()),
-            ("nominal model".to_string(), &wp, wp.iter().map(|&w| self.response.nominal.continuous(w)).collect()),
-            ("PID loop L on the plant".to_string(), &wl, wl.iter().map(|&w| self.open_loop(c, w, false)).collect()),
-            ("PID loop L on the nominal model".to_string(), &wl, wl.iter().map(|&w| self.open_loop(c, w, true)).collect()),
+            (
+                format!("plant P ({})", self.source_words()),
+                &wp,
+                wp.iter().map(|&w| self.response.continuous(w)).collect(),
+            ),
+            (
+                "nominal model".to_string(),
+                &wp,
+                wp.iter().map(|&w| self.response.nominal.continuous(w)).collect(),
+            ),
+            (
+                "PID loop L on the plant".to_string(),
+                &wl,
+                wl.iter().map(|&w| self.open_loop(c, w, false)).collect(),
+            ),
+            (
+                "PID loop L on the nominal model".to_string(),
+                &wl,
+                wl.iter().map(|&w| self.open_loop(c, w, true)).collect(),
+            ),
         ];
         let measured = match &self.response.source {
             Source::Measured { at_period, fine } => Some((at_period, fine)),
@@ -287,12 +327,16 @@ impl PlantAnalysis {
             .titled(&format!("Bode plot: {} and the PID loop on it", self.response.plant), (FONT, 24))
             .map_err(err)?;
         let (top, rest) = root.split_vertically(380);
-        let (middle, bottom) = if measured.is_some() { rest.split_vertically(330) } else { rest.split_vertically(height) };
+        let (middle, bottom) =
+            if measured.is_some() { rest.split_vertically(330) } else { rest.split_vertically(height) };
         let f0 = hz(wp[0].min(wl[0]));
         let f1 = hz(wp.last().expect("grid").max(*wl.last().expect("grid")));
-        let mags: Vec<Vec<f64>> = series.iter().map(|(_, _, v)| v.iter().map(|z| 20.0 * z.norm().log10()).collect()).collect();
-        let phases: Vec<Vec<f64>> =
-            series.iter().map(|(_, _, v)| unwrap(&v.iter().map(|z| z.arg().to_degrees()).collect::<Vec<_>>())).collect();
+        let mags: Vec<Vec<f64>> =
+            series.iter().map(|(_, _, v)| v.iter().map(|z| 20.0 * z.norm().log10()).collect()).collect();
+        let phases: Vec<Vec<f64>> = series
+            .iter()
+            .map(|(_, _, v)| unwrap(&v.iter().map(|z| z.arg().to_degrees()).collect::<Vec<_>>()))
+            .collect();
         let range = |v: &[Vec<f64>]| {
             let lo = v.iter().flatten().copied().filter(|x| x.is_finite()).fold(f64::INFINITY, f64::min);
             let hi = v.iter().flatten().copied().filter(|x| x.is_finite()).fold(f64::NEG_INFINITY, f64::max);
@@ -353,7 +397,10 @@ impl PlantAnalysis {
             for (i, m) in [&a.data, &f.data].into_iter().enumerate() {
                 let color = COLORS[(i + 4) % COLORS.len()];
                 chart
-                    .draw_series(LineSeries::new(m.w.iter().map(|&w| hz(w)).zip(m.coherence.iter().copied()), color.stroke_width(2)))
+                    .draw_series(LineSeries::new(
+                        m.w.iter().map(|&w| hz(w)).zip(m.coherence.iter().copied()),
+                        color.stroke_width(2),
+                    ))
                     .map_err(err)?
                     .label(format!("coherence, step {} s", m.step))
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
@@ -397,7 +444,9 @@ impl PlantAnalysis {
             (a.cos(), a.sin())
         });
         chart.draw_series(LineSeries::new(circle, BLACK.mix(0.3))).map_err(err)?;
-        for (i, (name, nominal)) in [("on the plant", false), ("on the nominal model", true)].into_iter().enumerate() {
+        for (i, (name, nominal)) in
+            [("on the plant", false), ("on the nominal model", true)].into_iter().enumerate()
+        {
             let color = COLORS[2 + i];
             let pts: Vec<(f64, f64)> = ws
                 .iter()
@@ -428,7 +477,11 @@ impl PlantAnalysis {
         let b64 = |b: &[u8]| base64::engine::general_purpose::STANDARD.encode(b);
         let esc = |t: &str| t.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;");
         let mut s = html_head("Loops on the plant: frequency response and margins");
-        let _ = writeln!(s, "<h1>Loops on the plant {}: frequency response and margins</h1>", esc(&self.response.plant));
+        let _ = writeln!(
+            s,
+            "<h1>Loops on the plant {}: frequency response and margins</h1>",
+            esc(&self.response.plant)
+        );
         let op = match &self.response.source {
             Source::Measured { at_period, .. } => at_period.data.operating_point.describe(),
             Source::Linear { point: Some(p), .. } => p.clone(),
@@ -446,7 +499,9 @@ impl PlantAnalysis {
         );
         s.push_str("<h2 id=\"figures\">Figures</h2>\n<table>\n<tr><th>loop</th><th>figure</th><th>plant</th><th>nominal model</th><th>unit</th><th>what</th></tr>\n");
         for l in &self.loops {
-            for ((name, v, unit, what), (_, n, _, _)) in loop_figures(&l.plant).into_iter().zip(loop_figures(&l.nominal)) {
+            for ((name, v, unit, what), (_, n, _, _)) in
+                loop_figures(&l.plant).into_iter().zip(loop_figures(&l.nominal))
+            {
                 let _ = writeln!(
                     s,
                     "<tr><td>{}</td><td>{name}</td><td class=\"num\">{}</td><td class=\"num\">{}</td><td>{unit}</td><td>{what}</td></tr>",
@@ -460,7 +515,11 @@ impl PlantAnalysis {
         let _ = writeln!(s, "<p>{}.</p>", esc(&self.modes_line()));
         let _ = writeln!(s, "<p>{}</p>", esc(&self.smc_caveat()));
         let _ = writeln!(s, "<p>{}.</p>", esc(NO_LINEAR_VIEW));
-        let _ = writeln!(s, "<h2 id=\"bode\">Bode plot</h2>\n<img alt=\"Bode plot\" src=\"data:image/png;base64,{}\" />", b64(bode_png));
+        let _ = writeln!(
+            s,
+            "<h2 id=\"bode\">Bode plot</h2>\n<img alt=\"Bode plot\" src=\"data:image/png;base64,{}\" />",
+            b64(bode_png)
+        );
         let _ = writeln!(
             s,
             "<h2 id=\"nyquist\">Nyquist plot</h2>\n<img alt=\"Nyquist plot\" src=\"data:image/png;base64,{}\" />",

@@ -85,13 +85,17 @@ impl Floors {
         let pm = m.phase_margin().map_or(-180.0, |c| c.value);
         let ms = m.ms().unwrap_or(f64::INFINITY);
         let pm_short = (self.min_phase_margin - pm).max(0.0) / self.min_phase_margin.max(1.0);
-        let ms_short = if ms.is_finite() { (ms - self.max_sensitivity).max(0.0) / self.max_sensitivity } else { 10.0 };
+        let ms_short =
+            if ms.is_finite() { (ms - self.max_sensitivity).max(0.0) / self.max_sensitivity } else { 10.0 };
         pm_short + ms_short
     }
 }
 
 /// The PID's margins on the plant and on the nominal model, in words.
-pub fn margins_words(p: &wafer_core::control::pid::PidParams, plant: &crate::analyze::plant::PlantResponse) -> String {
+pub fn margins_words(
+    p: &wafer_core::control::pid::PidParams,
+    plant: &crate::analyze::plant::PlantResponse,
+) -> String {
     let words = |m: &crate::analyze::Margins| {
         format!(
             "PM {} at {}, Ms {}",

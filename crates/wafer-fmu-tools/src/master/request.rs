@@ -6,8 +6,8 @@
 use super::solver::Tolerances;
 use super::{LoopFmus, PlantMap, PlantOptions};
 use crate::description::{Kind, Start};
-use crate::import::any::AnyFmu;
 use crate::export::config::Config;
+use crate::import::any::AnyFmu;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -100,7 +100,8 @@ impl PlantRequest {
         let plant = self.plant.as_ref().ok_or("--plant FILE.fmu is needed")?;
         let (map, options, values) = self.checked(plant)?;
         let (_, interface) = LoopFmus::check_plant_as(plant, &map, options.interface)?;
-        let fmu = AnyFmu::open_as(plant, interface).map_err(|e| format!("--plant {}: {e}", plant.display()))?;
+        let fmu =
+            AnyFmu::open_as(plant, interface).map_err(|e| format!("--plant {}: {e}", plant.display()))?;
         Ok((fmu, map, PlantOptions { interface: Some(interface), ..options }, values))
     }
 
