@@ -16,6 +16,7 @@ pub trait Float: Sized {
     fn powf(self, n: Self) -> Self;
     fn powi(self, n: i32) -> Self;
     fn sin(self) -> Self;
+    fn cos(self) -> Self;
     fn sin_cos(self) -> (Self, Self);
 }
 
@@ -49,6 +50,9 @@ impl Float for f64 {
     }
     fn sin(self) -> f64 {
         libm::sin(self)
+    }
+    fn cos(self) -> f64 {
+        libm::cos(self)
     }
     fn sin_cos(self) -> (f64, f64) {
         libm::sincos(self)
