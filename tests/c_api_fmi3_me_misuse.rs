@@ -348,13 +348,33 @@ fn model_exchange_misuse_is_refused_with_a_message() {
         let (acc, pos, mass) = (i.vr("acceleration"), i.vr("position"), i.vr("mass"));
         refused(
             &i,
-            (api.GetDirectionalDerivative)(c, [acc].as_ptr(), 1, [pos].as_ptr(), 1, [1.0, 0.0].as_ptr(), 2, y.as_mut_ptr(), 1),
+            (api.GetDirectionalDerivative)(
+                c,
+                [acc].as_ptr(),
+                1,
+                [pos].as_ptr(),
+                1,
+                [1.0, 0.0].as_ptr(),
+                2,
+                y.as_mut_ptr(),
+                1,
+            ),
             "fmi3GetDirectionalDerivative: nSeed = 2 and nSensitivity = 1; expected nSeed = nKnowns = 1",
         );
         at(&i, 2);
         refused(
             &i,
-            (api.GetAdjointDerivative)(c, [acc].as_ptr(), 1, [pos].as_ptr(), 1, ptr::null(), 1, y.as_mut_ptr(), 1),
+            (api.GetAdjointDerivative)(
+                c,
+                [acc].as_ptr(),
+                1,
+                [pos].as_ptr(),
+                1,
+                ptr::null(),
+                1,
+                y.as_mut_ptr(),
+                1,
+            ),
             "fmi3GetAdjointDerivative: seed[] is NULL but 1 values were announced",
         );
         at(&i, 2);
@@ -365,7 +385,17 @@ fn model_exchange_misuse_is_refused_with_a_message() {
         );
         at(&i, 2);
         assert_eq!(
-            (api.GetAdjointDerivative)(c, [acc].as_ptr(), 1, [pos].as_ptr(), 1, [1.0].as_ptr(), 1, y.as_mut_ptr(), 1),
+            (api.GetAdjointDerivative)(
+                c,
+                [acc].as_ptr(),
+                1,
+                [pos].as_ptr(),
+                1,
+                [1.0].as_ptr(),
+                1,
+                y.as_mut_ptr(),
+                1
+            ),
             fmi3OK
         );
         refused(&i, (api.EvaluateDiscreteStates)(c), "providesEvaluateDiscreteStates=\"false\"");

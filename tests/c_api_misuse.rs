@@ -612,7 +612,11 @@ fn null_pointer_cases(cases: &mut Vec<Case>) {
             st,
             fmi2Error,
             // The plant provides them: its value reference 0 (the input current) is no unknown.
-            if m == Model::Plant { "current, an input variable, not an unknown" } else { "providesDirectionalDerivative" },
+            if m == Model::Plant {
+                "current, an input variable, not an unknown"
+            } else {
+                "providesDirectionalDerivative"
+            },
             |i| {
                 let mut d = [0.0];
                 unsafe {

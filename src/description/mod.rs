@@ -472,7 +472,8 @@ impl ModelMeta {
     pub fn is_initial_unknown_at(&self, i: usize) -> bool {
         let v = &self.variables[i];
         is_initial_unknown(v)
-            || (self.is_state_or_derivative(i) && matches!(v.initial, Some(Initial::Calculated) | Some(Initial::Approx)))
+            || (self.is_state_or_derivative(i)
+                && matches!(v.initial, Some(Initial::Calculated) | Some(Initial::Approx)))
     }
 
     /// Whether the variable with declaration index `i` is a continuous state.

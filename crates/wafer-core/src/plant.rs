@@ -705,11 +705,8 @@ impl Plant {
             d_vel -= p.coulomb_friction / p.coulomb_velocity * (4.0 * e / ((1.0 + e) * (1.0 + e)));
         }
         let omega = 2.0 * PI * p.disturbance_frequency;
-        let d_time = if omega == 0.0 {
-            0.0
-        } else {
-            p.disturbance_amplitude * omega * (omega * self.time).cos()
-        };
+        let d_time =
+            if omega == 0.0 { 0.0 } else { p.disturbance_amplitude * omega * (omega * self.time).cos() };
         Partials {
             position: d_pos * inv_m,
             velocity: d_vel * inv_m,
@@ -1247,7 +1244,10 @@ mod tests {
             let exact = [d.position, d.velocity, d.current, d.external_force, d.time];
             let scale = exact.iter().chain(&fd).fold(0.0f64, |m, x| m.max(x.abs()));
             for (j, (e, f)) in exact.iter().zip(&fd).enumerate() {
-                assert!((e - f).abs() <= 1e-6 * scale, "partial {j} at p = {pos}, v = {vel}, i = {i}: {e} vs {f}");
+                assert!(
+                    (e - f).abs() <= 1e-6 * scale,
+                    "partial {j} at p = {pos}, v = {vel}, i = {i}: {e} vs {f}"
+                );
             }
             if i.abs() > p.current_limit {
                 assert_eq!(d.current, 0.0);

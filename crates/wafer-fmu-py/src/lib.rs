@@ -189,7 +189,8 @@ fn export(
 
 /// The embedded FMU library written once per process to a temporary folder (removed at exit
 /// with the folder's guard kept here).
-static LIBRARY_FILE: std::sync::OnceLock<Result<(tempfile::TempDir, PathBuf), String>> = std::sync::OnceLock::new();
+static LIBRARY_FILE: std::sync::OnceLock<Result<(tempfile::TempDir, PathBuf), String>> =
+    std::sync::OnceLock::new();
 
 fn library_file() -> Result<PathBuf, String> {
     LIBRARY_FILE

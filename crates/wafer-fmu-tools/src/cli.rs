@@ -13,13 +13,6 @@
 //!   Co-Simulation, each loaded as its description says), its trace as CSV;
 //! * `tune --controller NAME [--out preset.toml]`: optimise a controller's gains.
 
-use clap::{Args, Parser, Subcommand};
-use indicatif::{ProgressBar, ProgressStyle};
-use std::collections::BTreeMap;
-use std::ffi::OsString;
-use std::io::Write;
-use std::path::{Path, PathBuf};
-use wafer_fmu::description::{FmiVersion, Start};
 use crate::experiment::{self, plots, tune, ExperimentSpec, Row, CONTROLLERS, PAPER_TABLE1};
 use crate::export::{
     config::Config, export, export_with, find_library, find_windows_library, trajectory_of, ExportOptions,
@@ -27,6 +20,13 @@ use crate::export::{
 };
 use crate::master::request::{settings, PlantRequest};
 use crate::master::{simulate, LoopFmus, LoopSetup, PlantMap};
+use clap::{Args, Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::collections::BTreeMap;
+use std::ffi::OsString;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use wafer_fmu::description::{FmiVersion, Start};
 
 #[derive(Parser)]
 #[command(
@@ -551,7 +551,10 @@ fn tune_cmd(
     plant: &PlantArgs,
 ) -> Result<(), String> {
     if response.is_some() && (controller != "PID" || plant.plant.is_none()) {
-        return Err("--response goes with --controller PID and --plant FILE.fmu (the source of the margin floors)".into());
+        return Err(
+            "--response goes with --controller PID and --plant FILE.fmu (the source of the margin floors)"
+                .into(),
+        );
     }
     let tuned = tune::tuned_gains(controller)?;
     floors.check()?;
@@ -701,7 +704,9 @@ fn analyze_cmd(
     }
     let cfg = if set.is_empty() { load_config(config)? } else { settings(set)? };
     if let Some(s) = set.iter().find(|s| !s.starts_with("controller.")) {
-        return Err(format!("--set {s}: analyze takes controller.NAME=VALUE; the plant's values go through --plant-set"));
+        return Err(format!(
+            "--set {s}: analyze takes controller.NAME=VALUE; the plant's values go through --plant-set"
+        ));
     }
     let gains = cfg.of("WaferStageController");
     let params = crate::analyze::pid_params_of(&gains)?;
@@ -728,15 +733,20 @@ fn analyze_cmd(
         let response = match linear_model {
             Some(file) => {
                 if let Some(op) = operating_point {
-                    return Err(format!("--operating-point {op}: a linear model has no operating point; it goes with --plant"));
+                    return Err(format!(
+                        "--operating-point {op}: a linear model has no operating point; it goes with --plant"
+                    ));
                 }
                 if let Some(first) = plant.map.first().or(plant.plant_set.first()) {
-                    return Err(format!("{first}: --map and --plant-set go with --plant FILE.fmu, not --linear-model"));
+                    return Err(format!(
+                        "{first}: --map and --plant-set go with --plant FILE.fmu, not --linear-model"
+                    ));
                 }
                 if let Some(r) = response {
                     return Err(format!("--response {r}: goes with --plant FILE.fmu, not --linear-model"));
                 }
-                let text = std::fs::read_to_string(file).map_err(|e| format!("cannot read {}: {e}", file.display()))?;
+                let text = std::fs::read_to_string(file)
+                    .map_err(|e| format!("cannot read {}: {e}", file.display()))?;
                 let what = format!("--linear-model {}", file.display());
                 let model = StateSpace::from_toml(&text, &what)?;
                 let name = file.file_stem().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
@@ -802,15 +812,17 @@ where
         Some(Command::Run { config, out, results, seeds, presets }) => {
             run(config.as_ref(), out, results, *seeds, presets)
         }
-        Some(Command::Analyze { config, set, out, linear_model, operating_point, response, plant }) => analyze_cmd(
-            config.as_ref(),
-            set,
-            out,
-            linear_model.as_ref(),
-            operating_point.as_deref(),
-            response.as_deref(),
-            plant,
-        ),
+        Some(Command::Analyze { config, set, out, linear_model, operating_point, response, plant }) => {
+            analyze_cmd(
+                config.as_ref(),
+                set,
+                out,
+                linear_model.as_ref(),
+                operating_point.as_deref(),
+                response.as_deref(),
+                plant,
+            )
+        }
         Some(Command::Simulate { fmus, set, step, stop, csv, plant }) => {
             simulate_cmd(fmus, set, *step, *stop, csv.as_ref(), plant)
         }

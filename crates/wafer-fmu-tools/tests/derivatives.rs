@@ -51,7 +51,8 @@ impl Uniform {
 }
 
 /// The names of the unknowns and knowns of Model Exchange.
-const UNKNOWNS: [&str; 6] = ["velocity", "acceleration", "position_measured", "position", "velocity", "applied_current"];
+const UNKNOWNS: [&str; 6] =
+    ["velocity", "acceleration", "position_measured", "position", "velocity", "applied_current"];
 const STATES: [&str; 2] = ["position", "velocity"];
 const INPUTS: [&str; 2] = ["current", "external_force"];
 
@@ -291,7 +292,10 @@ fn linearize_gives_the_closed_form_of_the_nominal_model() {
         let check = |got: &Vec<Vec<f64>>, want: &[[f64; 2]], name: &str| {
             assert_eq!(got.len(), want.len(), "{name}");
             for (g, w) in got.iter().zip(want) {
-                assert!(close(g[0], w[0]) && close(g[1], w[1]), "FMI {version:?} {name}: {got:?} vs {want:?}");
+                assert!(
+                    close(g[0], w[0]) && close(g[1], w[1]),
+                    "FMI {version:?} {name}: {got:?} vs {want:?}"
+                );
             }
         };
         check(&l.a, &want_a, "A");
@@ -322,23 +326,44 @@ fn misuse_is_refused_with_a_message_and_the_instance_goes_on() {
         let mut out = [0.0];
         // Before initialization.
         let mut s = fmu.instantiate("plant", false).unwrap();
-        refused(s.get_directional_derivative(&[acceleration], &[position], &[1.0], &mut out), "must not be called in state Instantiated");
+        refused(
+            s.get_directional_derivative(&[acceleration], &[position], &[1.0], &mut out),
+            "must not be called in state Instantiated",
+        );
         // An FMI 3.0 instance is in Terminated after a refused call (FMI 3.0, 2.3.1).
         s.reset().unwrap();
         // Initialization Mode: the inputs are knowns, the parameters are not provided.
         s.enter_initialization_mode(0.0, None).unwrap();
         s.get_directional_derivative(&[acceleration], &[current], &[1.0], &mut out).unwrap();
         assert!(close(out[0], 33.2554 * (1.0 - 0.02 * 0.7f64.sin()) / 10.0), "{out:?}");
-        refused(s.get_directional_derivative(&[acceleration], &[mass], &[1.0], &mut out), "parameters are not provided");
+        refused(
+            s.get_directional_derivative(&[acceleration], &[mass], &[1.0], &mut out),
+            "parameters are not provided",
+        );
         drop(s);
         let mut s = running(&fmu, &BTreeMap::new());
         let bad = 999_999;
-        refused(s.get_directional_derivative(&[bad], &[position], &[1.0], &mut out), "unknown value reference");
-        refused(s.get_directional_derivative(&[acceleration], &[bad], &[1.0], &mut out), "unknown value reference");
-        refused(s.get_directional_derivative(&[current], &[position], &[1.0], &mut out), "current, an input variable, not an unknown");
-        refused(s.get_directional_derivative(&[acceleration], &[mass], &[1.0], &mut out), "mass, a parameter variable, not a known");
+        refused(
+            s.get_directional_derivative(&[bad], &[position], &[1.0], &mut out),
+            "unknown value reference",
+        );
+        refused(
+            s.get_directional_derivative(&[acceleration], &[bad], &[1.0], &mut out),
+            "unknown value reference",
+        );
+        refused(
+            s.get_directional_derivative(&[current], &[position], &[1.0], &mut out),
+            "current, an input variable, not an unknown",
+        );
+        refused(
+            s.get_directional_derivative(&[acceleration], &[mass], &[1.0], &mut out),
+            "mass, a parameter variable, not a known",
+        );
         if version == FmiVersion::V3 {
-            refused(s.get_directional_derivative(&[TIME], &[position], &[1.0], &mut out), "is time, the independent variable, a known");
+            refused(
+                s.get_directional_derivative(&[TIME], &[position], &[1.0], &mut out),
+                "is time, the independent variable, a known",
+            );
             let seed = fmu.real("noise_seed").err();
             assert!(seed.is_some(), "noise_seed is an Int32");
             // Model Exchange refused calls leave an FMI 3.0 instance in Terminated; the
@@ -356,7 +381,10 @@ fn misuse_is_refused_with_a_message_and_the_instance_goes_on() {
         // Co-Simulation: the states are no knowns.
         let cs = AnyFmu::open_as(&path, Interface::CoSimulation).unwrap();
         let mut s = running(&cs, &BTreeMap::new());
-        refused(s.get_directional_derivative(&[acceleration], &[position], &[1.0], &mut out), "a known in Model Exchange only");
+        refused(
+            s.get_directional_derivative(&[acceleration], &[position], &[1.0], &mut out),
+            "a known in Model Exchange only",
+        );
         s.get_directional_derivative(&[acceleration], &[current], &[1.0], &mut out).unwrap();
         assert!(out[0] > 3.0, "{out:?}");
     }

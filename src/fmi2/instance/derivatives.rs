@@ -195,7 +195,9 @@ impl<M: Model> Instance<M> {
         let meta = Self::meta_of();
         let state = self.s.fsm.name(self.version);
         let (_, knowns) = self.jacobian_sets();
-        let Some((i, v)) = self.derivative_ref(function, Arg::Knowns, index, r)? else { return Ok(Wrt::Time) };
+        let Some((i, v)) = self.derivative_ref(function, Arg::Knowns, index, r)? else {
+            return Ok(Wrt::Time);
+        };
         let ok = match self.equations() {
             Equations::Initialization => v.causality == Causality::Input,
             Equations::ModelExchange => v.causality == Causality::Input || meta.is_state(i),
@@ -249,7 +251,14 @@ impl<M: Model> Instance<M> {
     }
 
     /// `d unknowns[i] / d knowns[j]` (both checked).
-    fn partial(&mut self, function: &str, unknowns: &[u32], i: usize, knowns: &[u32], j: usize) -> Result<f64, Refusal> {
+    fn partial(
+        &mut self,
+        function: &str,
+        unknowns: &[u32],
+        i: usize,
+        knowns: &[u32],
+        j: usize,
+    ) -> Result<f64, Refusal> {
         let u = self.unknown(function, i, unknowns[i])?;
         let k = self.known(function, j, knowns[j])?;
         let Some(model) = self.s.model.as_mut() else {

@@ -135,7 +135,9 @@ impl Description {
         let mut in_derivatives = false;
         let mut indicators_declared = false;
         let provides = |attr: &dyn Fn(&[u8]) -> Option<String>| {
-            attr(b"providesDirectionalDerivative").or_else(|| attr(b"providesDirectionalDerivatives")).as_deref()
+            attr(b"providesDirectionalDerivative")
+                .or_else(|| attr(b"providesDirectionalDerivatives"))
+                .as_deref()
                 == Some("true")
         };
         loop {

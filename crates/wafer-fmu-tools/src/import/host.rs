@@ -644,7 +644,10 @@ impl Slave<'_> {
         assert_eq!(knowns.len(), dv_known.len());
         assert_eq!(unknowns.len(), dv_unknown.len());
         let f = self.fmu.functions.directional_derivative.ok_or_else(|| {
-            HostError(format!("{}: the binary does not export fmi2GetDirectionalDerivative", self.fmu.model_identifier))
+            HostError(format!(
+                "{}: the binary does not export fmi2GetDirectionalDerivative",
+                self.fmu.model_identifier
+            ))
         })?;
         // SAFETY: a live instance; each slice holds the length passed with it.
         let s = unsafe {

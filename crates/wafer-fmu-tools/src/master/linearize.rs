@@ -82,7 +82,9 @@ pub fn linearize(
     let fmu = AnyFmu::open_as(plant, Interface::ModelExchange).map_err(at)?;
     let d = fmu.description();
     let Some(position) = map.position.as_ref() else {
-        return Err(at("the plant map names no true position (role position); a state is needed for p0".into()));
+        return Err(at(
+            "the plant map names no true position (role position); a state is needed for p0".into()
+        ));
     };
     let states = d.states().map_err(at)?;
     let index = |name: &str| states.iter().position(|(x, _)| x.name == name);
@@ -153,8 +155,16 @@ pub fn linearize_instance(s: &mut AnySlave<'_>, d: &Description) -> Result<Linea
         d.variables.iter().filter(|v| real(v, "input") && v.variability == "continuous").collect();
     let outputs: Vec<_> = d.variables.iter().filter(|v| real(v, "output")).collect();
     let (nx, nu, ny) = (states.len(), inputs.len(), outputs.len());
-    let known: Vec<u32> = states.iter().map(|(x, _)| x.value_reference).chain(inputs.iter().map(|u| u.value_reference)).collect();
-    let unknown: Vec<u32> = states.iter().map(|(_, dx)| dx.value_reference).chain(outputs.iter().map(|y| y.value_reference)).collect();
+    let known: Vec<u32> = states
+        .iter()
+        .map(|(x, _)| x.value_reference)
+        .chain(inputs.iter().map(|u| u.value_reference))
+        .collect();
+    let unknown: Vec<u32> = states
+        .iter()
+        .map(|(_, dx)| dx.value_reference)
+        .chain(outputs.iter().map(|y| y.value_reference))
+        .collect();
     // columns[j]: d(unknowns) / d known_j.
     let mut columns = vec![vec![0.0; nx + ny]; nx + nu];
     let method = if d.provides_directional_derivatives(Interface::ModelExchange) {
