@@ -6,7 +6,7 @@
 
 use super::measure::Measured;
 use super::plant::{loop_margins, PlantResponse, Source, NO_LINEAR_VIEW};
-use super::report::{html_head, unwrap};
+use super::report::{bode_panel, html_head, padded_range, unwrap};
 use super::{hz, margins, pid_controller, pid_loop, smc_controller, Margins, Tf};
 use crate::experiment::plots::{err, font, COLORS, FONT};
 use base64::Engine as _;
@@ -337,27 +337,9 @@ impl PlantAnalysis {
             .iter()
             .map(|(_, _, v)| unwrap(&v.iter().map(|z| z.arg().to_degrees()).collect::<Vec<_>>()))
             .collect();
-        let range = |v: &[Vec<f64>]| {
-            let lo = v.iter().flatten().copied().filter(|x| x.is_finite()).fold(f64::INFINITY, f64::min);
-            let hi = v.iter().flatten().copied().filter(|x| x.is_finite()).fold(f64::NEG_INFINITY, f64::max);
-            (lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
-        };
         for (area, data, label) in [(&top, &mags, "magnitude [dB]"), (&middle, &phases, "phase [deg]")] {
-            let (lo, hi) = range(data);
-            let mut chart = ChartBuilder::on(area)
-                .margin(12)
-                .x_label_area_size(40)
-                .y_label_area_size(70)
-                .build_cartesian_2d((f0..f1).log_scale(), lo..hi)
-                .map_err(err)?;
-            chart
-                .configure_mesh()
-                .x_desc("frequency [Hz]")
-                .y_desc(label)
-                .label_style((FONT, 15))
-                .axis_desc_style((FONT, 16))
-                .draw()
-                .map_err(err)?;
+            let (lo, hi) = padded_range(data);
+            let mut chart = bode_panel(area, (f0, f1), (lo, hi), label)?;
             for (i, ((name, ws, _), y)) in series.iter().zip(data).enumerate() {
                 let color = COLORS[i % COLORS.len()];
                 let style = if i % 2 == 1 { color.mix(0.6).stroke_width(1) } else { color.stroke_width(2) };

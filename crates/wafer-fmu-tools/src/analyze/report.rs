@@ -7,6 +7,7 @@ use super::{hz, margins, pid_loop, Margins, Tf};
 use crate::experiment::plots::{err, font, COLORS, FONT};
 use base64::Engine as _;
 use num_complex::Complex64;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -184,27 +185,9 @@ impl Analysis {
                 unwrap(&raw)
             })
             .collect();
-        let range = |v: &[Vec<f64>]| {
-            let lo = v.iter().flatten().copied().fold(f64::INFINITY, f64::min);
-            let hi = v.iter().flatten().copied().fold(f64::NEG_INFINITY, f64::max);
-            (lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
-        };
         for (area, data, label) in [(&top, &mags, "magnitude [dB]"), (&bottom, &phases, "phase [deg]")] {
-            let (lo, hi) = range(data);
-            let mut chart = ChartBuilder::on(area)
-                .margin(12)
-                .x_label_area_size(40)
-                .y_label_area_size(70)
-                .build_cartesian_2d((f0..f1).log_scale(), lo..hi)
-                .map_err(err)?;
-            chart
-                .configure_mesh()
-                .x_desc("frequency [Hz]")
-                .y_desc(label)
-                .label_style((FONT, 15))
-                .axis_desc_style((FONT, 16))
-                .draw()
-                .map_err(err)?;
+            let (lo, hi) = padded_range(data);
+            let mut chart = bode_panel(area, (f0, f1), (lo, hi), label)?;
             for (i, ((name, _), y)) in series.iter().zip(data).enumerate() {
                 let color = COLORS[i % COLORS.len()];
                 chart
@@ -374,6 +357,39 @@ pub(super) fn html_head(title: &str) -> String {
          pre {{ background: #f6f6f6; border: 1px solid #ddd; padding: 0.7em; white-space: pre-wrap; overflow-wrap: anywhere; font-family: ui-monospace, monospace; }}\n\
          </style>\n</head>\n<body>\n"
     )
+}
+
+/// The vertical range of a Bode panel: the finite values of `v`, widened by 5 % of their
+/// span on each side.
+pub(super) fn padded_range(v: &[Vec<f64>]) -> (f64, f64) {
+    let lo = v.iter().flatten().copied().filter(|x| x.is_finite()).fold(f64::INFINITY, f64::min);
+    let hi = v.iter().flatten().copied().filter(|x| x.is_finite()).fold(f64::NEG_INFINITY, f64::max);
+    (lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
+}
+
+/// One panel of a Bode plot on `area`: the frequency `f0..f1` [Hz] on a logarithmic axis,
+/// `y` on a linear one labelled `label`, with the mesh drawn.
+pub(super) fn bode_panel<'a, DB: DrawingBackend>(
+    area: &'a DrawingArea<DB, plotters::coord::Shift>,
+    (f0, f1): (f64, f64),
+    (lo, hi): (f64, f64),
+    label: &str,
+) -> Result<ChartContext<'a, DB, Cartesian2d<LogCoord<f64>, RangedCoordf64>>, String> {
+    let mut chart = ChartBuilder::on(area)
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d((f0..f1).log_scale(), lo..hi)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("frequency [Hz]")
+        .y_desc(label)
+        .label_style((FONT, 15))
+        .axis_desc_style((FONT, 16))
+        .draw()
+        .map_err(err)?;
+    Ok(chart)
 }
 
 /// Phase unwrapped [deg]: steps of more than 180 deg between neighbours taken out, from
