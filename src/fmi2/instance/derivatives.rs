@@ -268,6 +268,33 @@ impl<M: Model> Instance<M> {
     }
 }
 
+impl<M: Model> Instance<M> {
+    /// `sensitivity = J seed` (`adjoint`: `J^T seed`), J the partial derivatives of the
+    /// `unknowns` with respect to the `knowns`, after the call's checks.
+    fn jacobian_product(
+        &mut self,
+        function: &str,
+        adjoint: bool,
+        unknowns: &[u32],
+        knowns: &[u32],
+        seed: &[f64],
+        sensitivity: &mut [f64],
+    ) -> CallResult {
+        self.check_jacobian_call(function, adjoint, unknowns, knowns)?;
+        for (r, out) in sensitivity.iter_mut().enumerate() {
+            let mut s = 0.0;
+            for (c, &d) in seed.iter().enumerate() {
+                if d != 0.0 {
+                    let (i, j) = if adjoint { (c, r) } else { (r, c) };
+                    s += self.partial(function, unknowns, i, knowns, j)? * d;
+                }
+            }
+            *out = s;
+        }
+        Ok(false)
+    }
+}
+
 impl<M: Model> Derivatives for Instance<M> {
     fn directional_derivative(
         &mut self,
@@ -277,17 +304,7 @@ impl<M: Model> Derivatives for Instance<M> {
         seed: &[f64],
         sensitivity: &mut [f64],
     ) -> CallResult {
-        self.check_jacobian_call(function, false, unknowns, knowns)?;
-        for i in 0..unknowns.len() {
-            let mut s = 0.0;
-            for (j, &d) in seed.iter().enumerate() {
-                if d != 0.0 {
-                    s += self.partial(function, unknowns, i, knowns, j)? * d;
-                }
-            }
-            sensitivity[i] = s;
-        }
-        Ok(false)
+        self.jacobian_product(function, false, unknowns, knowns, seed, sensitivity)
     }
 
     fn adjoint_derivative(
@@ -298,16 +315,6 @@ impl<M: Model> Derivatives for Instance<M> {
         seed: &[f64],
         sensitivity: &mut [f64],
     ) -> CallResult {
-        self.check_jacobian_call(function, true, unknowns, knowns)?;
-        for j in 0..knowns.len() {
-            let mut s = 0.0;
-            for (i, &d) in seed.iter().enumerate() {
-                if d != 0.0 {
-                    s += self.partial(function, unknowns, i, knowns, j)? * d;
-                }
-            }
-            sensitivity[j] = s;
-        }
-        Ok(false)
+        self.jacobian_product(function, true, unknowns, knowns, seed, sensitivity)
     }
 }
