@@ -6,7 +6,7 @@
 
 use super::measure::Measured;
 use super::plant::{loop_margins, PlantResponse, Source, NO_LINEAR_VIEW};
-use super::report::{bode_panel, html_head, padded_range, unwrap};
+use super::report::{bode_panel, html_head, nyquist_chart, padded_range, unwrap};
 use super::{hz, margins, pid_controller, pid_loop, smc_controller, Margins, Tf};
 use crate::experiment::plots::{err, font, COLORS, FONT};
 use base64::Engine as _;
@@ -406,21 +406,7 @@ impl PlantAnalysis {
         let ws = self.loop_grid();
         let root = BitMapBackend::new(path, (800, 800)).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
-        let mut chart = ChartBuilder::on(&root)
-            .caption("Nyquist plot of the PID loop near -1", (FONT, 24))
-            .margin(15)
-            .x_label_area_size(40)
-            .y_label_area_size(60)
-            .build_cartesian_2d(-3.0..1.0, -2.5..1.5)
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc("Re L")
-            .y_desc("Im L")
-            .label_style((FONT, 15))
-            .axis_desc_style((FONT, 16))
-            .draw()
-            .map_err(err)?;
+        let mut chart = nyquist_chart(&root, "Nyquist plot of the PID loop near -1")?;
         let circle = (0..=360).map(|k| {
             let a = f64::from(k).to_radians();
             (a.cos(), a.sin())

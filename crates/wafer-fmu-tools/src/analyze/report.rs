@@ -223,21 +223,7 @@ impl Analysis {
         let pts: Vec<(f64, f64)> = ws.iter().map(|&w| self.open_loop.at(w)).map(|z| (z.re, z.im)).collect();
         let root = BitMapBackend::new(path, (800, 800)).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
-        let mut chart = ChartBuilder::on(&root)
-            .caption("Nyquist plot of L near -1", (FONT, 24))
-            .margin(15)
-            .x_label_area_size(40)
-            .y_label_area_size(60)
-            .build_cartesian_2d(-3.0..1.0, -2.5..1.5)
-            .map_err(err)?;
-        chart
-            .configure_mesh()
-            .x_desc("Re L")
-            .y_desc("Im L")
-            .label_style((FONT, 15))
-            .axis_desc_style((FONT, 16))
-            .draw()
-            .map_err(err)?;
+        let mut chart = nyquist_chart(&root, "Nyquist plot of L near -1")?;
         let circle = |cx: f64, r: f64| {
             (0..=360).map(move |k| {
                 let a = f64::from(k).to_radians();
@@ -385,6 +371,30 @@ pub(super) fn bode_panel<'a, DB: DrawingBackend>(
         .configure_mesh()
         .x_desc("frequency [Hz]")
         .y_desc(label)
+        .label_style((FONT, 15))
+        .axis_desc_style((FONT, 16))
+        .draw()
+        .map_err(err)?;
+    Ok(chart)
+}
+
+/// The axes of a Nyquist plot near -1 on `root` (Re L in -3..1, Im L in -2.5..1.5) with
+/// its `caption` and the mesh drawn.
+pub(super) fn nyquist_chart<'a, DB: DrawingBackend>(
+    root: &'a DrawingArea<DB, plotters::coord::Shift>,
+    caption: &str,
+) -> Result<ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>, String> {
+    let mut chart = ChartBuilder::on(root)
+        .caption(caption, (FONT, 24))
+        .margin(15)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d(-3.0..1.0, -2.5..1.5)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc("Re L")
+        .y_desc("Im L")
         .label_style((FONT, 15))
         .axis_desc_style((FONT, 16))
         .draw()
