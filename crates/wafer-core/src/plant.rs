@@ -346,14 +346,20 @@ impl Forces {
         }
     }
 
-    /// The disturbance acceleration a_d sin(2 pi f_d t) (no sin when a_d = 0).
+    /// The disturbance acceleration a_d sin(2 pi f_d t) (no sin when a_d = 0: the sine is
+    /// not inlined, see [`disturbance_at_stages`]).
     #[inline(always)]
     fn disturbance(&self, t: f64) -> f64 {
         if self.dist_amplitude == 0.0 {
             0.0
         } else {
-            self.dist_amplitude * (self.dist_omega * t).sin()
+            self.disturbance_at(t)
         }
+    }
+
+    #[inline(never)]
+    fn disturbance_at(&self, t: f64) -> f64 {
+        self.dist_amplitude * (self.dist_omega * t).sin()
     }
 
     /// The ripple at `pos`, the base of a step's stages, as a polynomial in the phase
@@ -496,8 +502,17 @@ impl PhaseCache {
 fn stage_disturbance(f: &Forces, cache: &mut PhaseCache, t: f64, h: f64, nodes: &[f64], out: &mut [f64]) {
     if f.dist_amplitude == 0.0 {
         out.iter_mut().for_each(|d| *d = 0.0);
-        return;
+    } else {
+        disturbance_at_stages(f, cache, t, h, nodes, out);
     }
+}
+
+/// [`stage_disturbance`] with a disturbance. Not inlined: `sin_cos` has no side effects,
+/// so once inlined the compiler computes it before the test of the amplitude, for every
+/// step of a plant without a disturbance (as many calls as steps, a fifth of the plant's
+/// instructions in the scan).
+#[inline(never)]
+fn disturbance_at_stages(f: &Forces, cache: &mut PhaseCache, t: f64, h: f64, nodes: &[f64], out: &mut [f64]) {
     cache.update(f.dist_omega, h, nodes);
     let (s, c) = (f.dist_omega * t).sin_cos();
     for (i, d) in out.iter_mut().enumerate() {
