@@ -21,7 +21,7 @@
 # driven from C by benches/c/bench_plant.c (one fmi2DoStep over the whole scan) against
 # the first plant in plain C (benches/c/plant_rk4.c: plant_rk4_advance_to and the sensor
 # reading), only the timed round counted (-DBENCH_CALLGRIND): the testbed's step split
-# into the plant (`<PlantModel as Model>::do_step`), the controller (`<ControllerModel as
+# into the plant (`PlantModel::advance`, its step), the controller (`<ControllerModel as
 # Model>::do_step`) and the rest (trajectory, exchange, metrics).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -132,7 +132,7 @@ for v, (set_, step, get) in {2: ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal"),
 t = inclusive("testbed")
 testbed = {k: per_call(t, f) * n / scan for k, f in {
     "step": "TestbedModel as wafer_fmu::fmi2::model::Model>::do_step",
-    "plant": "PlantModel as wafer_fmu::fmi2::model::Model>::do_step",
+    "plant": "wafer_fmu::models::plant::PlantModel::advance",
     "controller": "ControllerModel as wafer_fmu::fmi2::model::Model>::do_step",
     "c_plant_advance": "plant_rk4_advance_to",
     "c_plant_reading": "plant_rk4_measured_position"}.items()}

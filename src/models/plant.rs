@@ -102,10 +102,64 @@ impl PlantModel {
 
     /// The outputs and locals that follow from the state and the inputs.
     fn write_continuous(&mut self, vars: &mut Vars) {
+        self.write_state(vars);
+        vars.acceleration = self.plant.current_acceleration();
+    }
+
+    /// [`PlantModel::write_continuous`] but the acceleration.
+    fn write_state(&self, vars: &mut Vars) {
         vars.position = self.plant.position();
         vars.velocity = self.plant.velocity();
         vars.applied_current = self.plant.applied_current();
-        vars.acceleration = self.plant.current_acceleration();
+    }
+
+    /// [`Model::do_step`]; with [`Acceleration::Unread`] the `acceleration` output keeps its
+    /// last value (the testbed, which does not read it, saves its evaluation; the state and
+    /// every other output are the same). Not inlined: the benches count its instructions.
+    #[inline(never)]
+    pub(crate) fn advance(
+        &mut self,
+        vars: &mut Vars,
+        t: f64,
+        h: f64,
+        acceleration: Acceleration,
+    ) -> Result<Option<String>, String> {
+        self.plant.set_inputs(vars.current, vars.external_force);
+        self.plant.set_disturbance(vars.disturbance_amplitude, vars.disturbance_frequency);
+        // The work is bounded from the plant's own clock (a restored state carries it).
+        let span = t + h - self.plant.time();
+        if !(span <= 1e7 * self.plant.params().integrator_step) {
+            return Err(format!(
+                "the plant's clock is at {} s, {span} s before t + h = {}: more than 10^7 integrator_step",
+                self.plant.time(),
+                t + h
+            ));
+        }
+        let end = t + h;
+        let diverged = || format!("the plant state became non-finite between t = {t} and {end}");
+        let (k, instant, at_end) = self.latest_instant(end);
+        if k >= self.next_sample {
+            // A sample is due in (t, t + h]: the latest one, where it lies.
+            if !at_end {
+                if !self.plant.advance_to_finite(instant) {
+                    return Err(diverged());
+                }
+                self.sample(vars, k, instant);
+            }
+            if !self.plant.advance_to_finite(end) {
+                return Err(diverged());
+            }
+            if at_end {
+                self.sample(vars, k, instant);
+            }
+        } else if !self.plant.advance_to_finite(end) {
+            return Err(diverged());
+        }
+        self.write_state(vars);
+        if acceleration == Acceleration::Output {
+            vars.acceleration = self.plant.current_acceleration();
+        }
+        Ok(None)
     }
 
     /// The latest sensor instant at or before `t`: (its index k, its time t_0 + k T_s,
@@ -122,6 +176,15 @@ impl PlantModel {
         vars.position_measured = self.plant.reading(instant);
         self.next_sample = k + 1.0;
     }
+}
+
+/// Whether a step evaluates the `acceleration` output ([`PlantModel::advance`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Acceleration {
+    /// Evaluated at the end of the step, as the FMU's output.
+    Output,
+    /// Not read by the caller: left as it was.
+    Unread,
 }
 
 impl Model for PlantModel {
@@ -180,39 +243,7 @@ impl Model for PlantModel {
     }
 
     fn do_step(&mut self, vars: &mut Vars, t: f64, h: f64) -> Result<Option<String>, String> {
-        self.plant.set_inputs(vars.current, vars.external_force);
-        self.plant.set_disturbance(vars.disturbance_amplitude, vars.disturbance_frequency);
-        // The work is bounded from the plant's own clock (a restored state carries it).
-        let span = t + h - self.plant.time();
-        if !(span <= 1e7 * self.plant.params().integrator_step) {
-            return Err(format!(
-                "the plant's clock is at {} s, {span} s before t + h = {}: more than 10^7 integrator_step",
-                self.plant.time(),
-                t + h
-            ));
-        }
-        let end = t + h;
-        let diverged = || format!("the plant state became non-finite between t = {t} and {end}");
-        let (k, instant, at_end) = self.latest_instant(end);
-        if k >= self.next_sample {
-            // A sample is due in (t, t + h]: the latest one, where it lies.
-            if !at_end {
-                if !self.plant.advance_to_finite(instant) {
-                    return Err(diverged());
-                }
-                self.sample(vars, k, instant);
-            }
-            if !self.plant.advance_to_finite(end) {
-                return Err(diverged());
-            }
-            if at_end {
-                self.sample(vars, k, instant);
-            }
-        } else if !self.plant.advance_to_finite(end) {
-            return Err(diverged());
-        }
-        self.write_continuous(vars);
-        Ok(None)
+        self.advance(vars, t, h, Acceleration::Output)
     }
 
     /// `applied_current` follows the current at once (the other outputs are of the state).

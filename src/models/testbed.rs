@@ -11,12 +11,15 @@
 //! ```
 //!
 //! so its error trace equals the three FMUs connected by the native master, bit for bit.
+//! (The plant's `acceleration` output, which the loop does not read, is not evaluated here:
+//! [`PlantModel::advance`] with [`Acceleration::Unread`].)
 //! Running metrics over every internal point (t_0 included): `rms_error`, `peak_error`,
 //! `current_rms`. A doStep must span a whole number of internal steps; it may span the whole
 //! scan, so one `simulate_fmu` call with a large output interval runs at native speed.
 //! When |e| exceeds `divergence_limit`, or a component fails, `diverged` becomes true, the
 //! loop stops and doStep returns fmi2Warning: a sweep records such a run instead of losing it.
 
+use super::plant::Acceleration;
 use super::{scan_trajectory, wafer_stage_controller, wafer_stage_plant, wafer_stage_testbed::Vars};
 use super::{ControllerModel, PlantModel, TrajectoryModel};
 use crate::fmi2::model::Model;
@@ -79,7 +82,10 @@ impl TestbedModel {
         pv.current = cv.current;
         self.trajectory.0.do_step(&mut self.trajectory.1, t, h).map_err(|e| format!("trajectory: {e}"))?;
         self.controller.0.do_step(&mut self.controller.1, t, h).map_err(|e| format!("controller: {e}"))?;
-        self.plant.0.do_step(&mut self.plant.1, t, h).map_err(|e| format!("plant: {e}"))?;
+        self.plant
+            .0
+            .advance(&mut self.plant.1, t, h, Acceleration::Unread)
+            .map_err(|e| format!("plant: {e}"))?;
         self.point += 1;
         Ok(())
     }
