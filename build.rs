@@ -305,8 +305,8 @@ fn generate_model(
     let mut defaults = String::new();
     let mut consts = String::new();
     let mut get: BTreeMap<&str, String> = BTreeMap::new();
-    // The body of `computed_reals_finite`: every computed Real (as `computed_reals`) tested
-    // without a branch per variable.
+    // The body of `computed_reals_finite`: the sum of every computed Real (as
+    // `computed_reals`), one addition per variable and one test at the end.
     let mut finite = String::new();
     let mut set: BTreeMap<&str, String> = BTreeMap::new();
     let mut names = std::collections::BTreeSet::new();
@@ -415,7 +415,7 @@ fn generate_model(
             f.to_uppercase()
         );
         if kind == "real" && matches!(v.causality.as_str(), "output" | "local" | "calculatedParameter") {
-            let _ = writeln!(finite, "            all &= self.{f}.is_finite();");
+            let _ = write!(finite, " + self.{f}");
         }
         let _ = writeln!(get.entry(kind).or_default(), "            {vr} => Some(self.{f}),");
         let _ = writeln!(set.entry(kind).or_default(), "            {vr} => self.{f} = value,");
@@ -549,8 +549,7 @@ pub mod {module} {{
 
         #[inline]
         fn computed_reals_finite(&self) -> bool {{
-            let mut all = true;
-{finite}            all
+            (0.0{finite}).is_finite()
         }}
 
 {accessors}    }}

@@ -542,8 +542,11 @@ pub trait VarStore: Default + Clone + Send + 'static {
     fn set_integer(&mut self, vr: u32, value: i32) -> bool;
     fn get_boolean(&self, vr: u32) -> Option<bool>;
     fn set_boolean(&mut self, vr: u32, value: bool) -> bool;
-    /// Whether every Real of [`ModelMeta::computed_reals`] is finite: one test per
-    /// variable, no lookup by value reference and no branch until the end.
+    /// A quick test that every Real of [`ModelMeta::computed_reals`] is finite: their sum
+    /// is, one addition per variable and one test at the end (an infinity or a NaN among
+    /// them makes the sum one). `true` means that all are finite; `false` that one is not
+    /// or that the sum of finite values overflowed, which a caller tells apart by testing
+    /// each variable.
     fn computed_reals_finite(&self) -> bool;
 
     /// Sets a variable by name from a start value of the matching type.

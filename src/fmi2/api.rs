@@ -110,6 +110,10 @@ fn call(
 /// The boundary of every function of FMI `version` that takes an instance: refuses an
 /// instance of the other version, checks the state, runs `f` catching panics, logs a
 /// refusal. An FMI 3.0 instance enters Terminated when a call fails (FMI 3.0, 2.3.1).
+///
+/// The success path makes no call but `f`'s and the state test (`Component::allows`,
+/// left out for [`mask::ANY`], which every state is in); the status is decided inside the
+/// unwind guard, so that only the status (not the call's result) leaves it.
 #[inline]
 pub(crate) fn call_as(
     c: fmi2Component,
@@ -123,16 +127,22 @@ pub(crate) fn call_as(
     let own = h.version == version;
     let component: &mut dyn Component = &mut *h.component;
     let result = catch_unwind(AssertUnwindSafe(|| {
-        if !own {
-            return Err(other_version(function, component));
+        let result = if !own {
+            Err(other_version(function, component))
+        } else if allowed != mask::ANY && !component.allows(allowed) {
+            Err(component.state_refusal(function, allowed))
+        } else {
+            f(component)
+        };
+        match result {
+            Ok(false) => fmi2Status::fmi2OK,
+            Ok(true) => fmi2Status::fmi2Warning,
+            Err(refusal) => refused_status(component, own, refusal),
         }
-        component.check_state(function, allowed)?;
-        f(component)
     }));
     match result {
-        Ok(Ok(false)) => fmi2Status::fmi2OK,
-        Ok(Ok(true)) => fmi2Status::fmi2Warning,
-        refused => refused_status(h, own, function, refused),
+        Ok(status) => status,
+        Err(p) => panicked_status(h, own, function, p),
     }
 }
 
@@ -152,28 +162,29 @@ fn other_version(function: &str, component: &dyn Component) -> Refusal {
     ))
 }
 
-/// The status of a call that was refused or panicked, logged; an instance of the calling
-/// version (`own`) that failed enters Terminated when its version says so.
+/// The status of a refused call, logged; an instance of the calling version (`own`) that
+/// failed enters Terminated when its version says so.
 #[cold]
 #[inline(never)]
-fn refused_status(
-    h: &mut Handle,
-    own: bool,
-    function: &str,
-    result: std::thread::Result<CallResult>,
-) -> fmi2Status {
-    let status = match result {
-        Ok(r) => status_of(r, h.component.logger()),
-        Err(p) => {
-            let msg = format!("{function}: internal error ({}); please report it", panic_text(&*p));
-            h.component.logger().log(Category::Error, &msg);
-            fmi2Status::fmi2Error
-        }
-    };
+fn refused_status(component: &mut dyn Component, own: bool, refusal: Refusal) -> fmi2Status {
+    let status = status_of(Err(refusal), component.logger());
     if status >= fmi2Status::fmi2Error && own {
-        h.component.enter_terminated();
+        component.enter_terminated();
     }
     status
+}
+
+/// The status of a call that panicked, logged; the instance of the calling version
+/// (`own`) enters Terminated when its version says so.
+#[cold]
+#[inline(never)]
+fn panicked_status(h: &mut Handle, own: bool, function: &str, p: Box<dyn Any + Send>) -> fmi2Status {
+    let msg = format!("{function}: internal error ({}); please report it", panic_text(&*p));
+    h.component.logger().log(Category::Error, &msg);
+    if own {
+        h.component.enter_terminated();
+    }
+    fmi2Status::fmi2Error
 }
 
 #[inline]
@@ -911,14 +922,9 @@ pub extern "C" fn fmi2DoStep(
     communicationStepSize: fmi2Real,
     _noSetFMUStatePriorToCurrentPoint: fmi2Boolean,
 ) -> fmi2Status {
+    // The call is logged (category Calls) by `do_step`.
     call(c, "fmi2DoStep", mask::DO_STEP, |i| {
-        if i.logger().wants(Category::Calls) {
-            i.logger().log(
-                Category::Calls,
-                &format!("fmi2DoStep(currentCommunicationPoint = {currentCommunicationPoint}, communicationStepSize = {communicationStepSize})"),
-            );
-        }
-        i.do_step(currentCommunicationPoint, communicationStepSize)
+        i.do_step(currentCommunicationPoint, communicationStepSize).map(|(warned, _)| warned)
     })
 }
 

@@ -1040,34 +1040,56 @@ pub unsafe extern "C" fn fmi3DoStep(
 ) -> fmi3Status {
     call(c, "fmi3DoStep", mask::ANY, |i| {
         let f = "fmi3DoStep";
-        co_simulation_only(i, f)?;
-        i.check_state(f, mask::DO_STEP)?;
-        for (p, what) in [
-            (eventHandlingNeeded as *const u8, "eventHandlingNeeded"),
-            (terminateSimulation as *const u8, "terminateSimulation"),
-            (earlyReturn as *const u8, "earlyReturn"),
-            (lastSuccessfulTime as *const u8, "lastSuccessfulTime"),
-        ] {
-            if p.is_null() {
-                return Err(null(f, what));
-            }
+        // One test for the usual case; the checks that word a refusal, in their order, only
+        // when it fails.
+        if !i.can_step() {
+            co_simulation_only(i, f)?;
+            i.check_state(f, mask::DO_STEP)?;
         }
-        if i.logger().wants(Category::Calls) {
-            i.logger().log(
-                Category::Calls,
-                &format!("fmi3DoStep(currentCommunicationPoint = {currentCommunicationPoint}, communicationStepSize = {communicationStepSize})"),
-            );
+        if eventHandlingNeeded.is_null()
+            | terminateSimulation.is_null()
+            | earlyReturn.is_null()
+            | lastSuccessfulTime.is_null()
+        {
+            return Err(null_step_output(
+                eventHandlingNeeded,
+                terminateSimulation,
+                earlyReturn,
+                lastSuccessfulTime,
+            ));
         }
-        let r = i.do_step(currentCommunicationPoint, communicationStepSize)?;
+        // The call is logged (category Calls) by `do_step`.
+        let (warned, time) = i.do_step(currentCommunicationPoint, communicationStepSize)?;
         // SAFETY: checked non-NULL above; the host promises writable values.
         unsafe {
             *eventHandlingNeeded = FMI3_FALSE;
             *terminateSimulation = FMI3_FALSE;
             *earlyReturn = FMI3_FALSE;
-            *lastSuccessfulTime = i.time();
+            *lastSuccessfulTime = time;
         }
-        Ok(r)
+        Ok(warned)
     })
+}
+
+/// The refusal of fmi3DoStep's first NULL output argument.
+#[cold]
+#[inline(never)]
+fn null_step_output(
+    event_handling_needed: *mut fmi3Boolean,
+    terminate_simulation: *mut fmi3Boolean,
+    early_return: *mut fmi3Boolean,
+    last_successful_time: *mut fmi3Float64,
+) -> Refusal {
+    let what = [
+        (event_handling_needed.is_null(), "eventHandlingNeeded"),
+        (terminate_simulation.is_null(), "terminateSimulation"),
+        (early_return.is_null(), "earlyReturn"),
+        (last_successful_time.is_null(), "lastSuccessfulTime"),
+    ]
+    .into_iter()
+    .find_map(|(is_null, what)| is_null.then_some(what))
+    .unwrap_or("an output argument");
+    null("fmi3DoStep", what)
 }
 
 // ---------------------------------------------------------------- Scheduled Execution

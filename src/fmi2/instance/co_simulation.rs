@@ -10,21 +10,30 @@ use crate::fmi2::model::Model;
 
 /// The Co-Simulation step of an instance, used by `api.rs` and `crate::fmi3::api`.
 pub trait CoSimulation {
-    fn do_step(&mut self, t: f64, h: f64) -> CallResult;
+    /// Logs the call (category Calls: `fmi2DoStep(...)` or `fmi3DoStep(...)`) and steps
+    /// from `t` to `t + h`: `Ok((warned, time))` with the instance's time after the step.
+    fn do_step(&mut self, t: f64, h: f64) -> Result<(bool, f64), Refusal>;
+    /// Whether `fmi3DoStep` may be called now: a Co-Simulation instance in Step Mode
+    /// (StepComplete). The refusals are worded by the caller's own checks.
+    fn can_step(&self) -> bool;
 }
 
 impl<M: Model> CoSimulation for Instance<M> {
-    fn do_step(&mut self, t: f64, h: f64) -> CallResult {
+    fn do_step(&mut self, t: f64, h: f64) -> Result<(bool, f64), Refusal> {
         // The name in messages, worked out only for one (FMI 3.0's is a look-up).
         let version = self.version;
         let f = move || super::function_name(version, "fmi2DoStep");
+        if self.logger.wants(Category::Calls) {
+            self.log_step(t, h);
+        }
         if !t.is_finite() {
             return Err(Refusal::error(format!(
                 "{}: currentCommunicationPoint = {t}; expected a finite number",
                 f()
             )));
         }
-        if !(h.is_finite() && h > 0.0) {
+        // Finite and > 0 (NaN fails both comparisons).
+        if !(h > 0.0 && h < f64::INFINITY) {
             return Err(Refusal::error(format!(
                 "{}: communicationStepSize = {h}; expected a finite number > 0",
                 f()
@@ -66,13 +75,31 @@ impl<M: Model> CoSimulation for Instance<M> {
         let result = model.do_step(&mut self.s.vars, t, h);
         if matches!(result, Ok(None)) && self.s.vars.computed_reals_finite() {
             self.s.time = end;
-            return Ok(false);
+            return Ok((false, end));
         }
-        self.step_outcome(result, t, end)
+        let warned = self.step_outcome(result, t, end)?;
+        Ok((warned, end))
+    }
+
+    fn can_step(&self) -> bool {
+        !self.model_exchange && self.s.fsm == FsmState::StepComplete
     }
 }
 
 impl<M: Model> Instance<M> {
+    /// The call in the log (category Calls).
+    #[cold]
+    #[inline(never)]
+    fn log_step(&self, t: f64, h: f64) {
+        self.logger.log(
+            Category::Calls,
+            &format!(
+                "{}(currentCommunicationPoint = {t}, communicationStepSize = {h})",
+                self.n("fmi2DoStep")
+            ),
+        );
+    }
+
     /// The outcome of a step from `t` to `end` that warned, failed or left an output that
     /// is not finite.
     #[cold]

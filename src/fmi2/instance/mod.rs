@@ -14,7 +14,8 @@
 //! other value goes through the full checks (`check_settable`, the range of a parameter),
 //! which give the refusals their words; a refused call changes nothing. After a step the
 //! computed Reals are tested for finiteness by one generated function
-//! (`VarStore::computed_reals_finite`); only a failure looks for the variable to name.
+//! (`VarStore::computed_reals_finite`: their sum is finite); only a failure looks for the
+//! variable to name (a sum of finite values can also overflow: then none is found).
 
 use super::logger::{Category, Logger};
 use super::model::Model;
@@ -214,7 +215,18 @@ pub trait Component: CoSimulation + ModelExchange + Derivatives {
     fn meta(&self) -> &'static ModelMeta;
     fn logger(&self) -> &Logger;
     fn logger_mut(&mut self) -> &mut Logger;
-    fn check_state(&self, function: &str, allowed: u8) -> Result<(), Refusal>;
+    /// Whether the current state is one of `allowed` (a mask of [`FsmState`] bits).
+    fn allows(&self, allowed: u8) -> bool;
+    /// The refusal of a call of `function` in a state outside `allowed`, with the states
+    /// it is allowed in.
+    fn state_refusal(&self, function: &str, allowed: u8) -> Refusal;
+    /// [`Component::allows`], refused with [`Component::state_refusal`]'s message.
+    fn check_state(&self, function: &str, allowed: u8) -> Result<(), Refusal> {
+        if self.allows(allowed) {
+            return Ok(());
+        }
+        Err(self.state_refusal(function, allowed))
+    }
     fn setup_experiment(&mut self, tolerance: Option<f64>, start: f64, stop: Option<f64>) -> CallResult;
     fn enter_initialization_mode(&mut self) -> CallResult;
     fn exit_initialization_mode(&mut self) -> CallResult;
@@ -267,10 +279,10 @@ pub trait Component: CoSimulation + ModelExchange + Derivatives {
 /// the test or a parameter.
 #[derive(Debug, Clone, Copy)]
 struct SetRule {
-    /// The states ([`FsmState`] bits) in which the variable may be set.
+    /// The states ([`FsmState`] bits) in which a value is stored after its plain check
+    /// alone: those in which the variable may be set, none for a parameter (the full check
+    /// tests its value against its range).
     states: u8,
-    /// A parameter: its value is checked against its range by the full check.
-    parameter: bool,
     ty: VarType,
 }
 
@@ -278,8 +290,9 @@ impl SetRule {
     /// Whether a value `x` may be stored without the full checks: settable in the state
     /// `fsm`, not a parameter, and `plain(x)` (the whole check of a value for a
     /// variable that is not a parameter: finite for a Real).
+    #[inline]
     fn passes<T>(&self, fsm: u8, x: T, plain: impl Fn(T) -> bool) -> bool {
-        self.states & fsm != 0 && !self.parameter && plain(x)
+        self.states & fsm != 0 && plain(x)
     }
 }
 
@@ -297,8 +310,30 @@ impl SetRules {
         }
     }
 
+    #[inline]
     fn get(&self, kind: Kind, vr: u32) -> Option<&SetRule> {
         self.0[Self::of(kind)].get(vr as usize)
+    }
+
+    /// The rule of the variable of type `ty` with FMI 3.0 value reference `vr` (not
+    /// `time`): the table of `ty`'s base type indexed by `vr` less the type's offset
+    /// ([`fmi3_vr::offset`]; a value reference below it wraps past every table).
+    #[inline]
+    fn get3(&self, ty: VarType, vr: u32) -> Option<&SetRule> {
+        let kind = kind_of(ty);
+        let rule = self.get(kind, vr.wrapping_sub(fmi3_vr::offset(kind)))?;
+        // Only the Integer table holds two types (Integer and Enumeration).
+        (kind != Kind::Integer || rule.ty == ty).then_some(rule)
+    }
+}
+
+/// The base type of the variables of type `ty`.
+#[inline]
+fn kind_of(ty: VarType) -> Kind {
+    match ty {
+        VarType::Real => Kind::Real,
+        VarType::Integer | VarType::Enumeration => Kind::Integer,
+        VarType::Boolean => Kind::Boolean,
     }
 }
 
@@ -357,7 +392,8 @@ impl<M: Model> Instance<M> {
                 .iter()
                 .filter(|&&fsm| self.settable_in(v, fsm))
                 .fold(0u8, |bits, &fsm| bits | fsm as u8);
-            SetRule { states, parameter: v.causality == Causality::Parameter, ty: v.ty }
+            let parameter = v.causality == Causality::Parameter;
+            SetRule { states: if parameter { 0 } else { states }, ty: v.ty }
         };
         let rules = SetRules([
             meta.reals.iter().map(|&i| rule(i)).collect(),
@@ -640,13 +676,10 @@ impl<M: Model> Instance<M> {
         }
     }
 
-    /// The rule of the variable with FMI 3.0 value reference `vr` when it is one of type
-    /// `ty` (not `time`).
-    fn rule3(&self, vr: u32, ty: VarType) -> Option<&SetRule> {
-        let (kind, r) = fmi3_vr::split(vr)?;
-        self.rules.get(kind, r).filter(|rule| rule.ty == ty)
-    }
-
+    /// The FMI 3.0 getter of the variables of type `ty` (and `time` when `ty` is Real).
+    /// When every value reference names a variable of `ty` (one test each against its
+    /// rule table), the values are loaded at once; otherwise each is resolved, which
+    /// words the refusal, and `time` is read.
     fn get3<T: Copy>(
         &mut self,
         function: &str,
@@ -657,8 +690,32 @@ impl<M: Model> Instance<M> {
         load: impl Fn(&M::Vars, u32) -> Option<T>,
     ) -> CallResult {
         self.refresh(function)?;
+        let offset = fmi3_vr::offset(kind_of(ty));
+        if !vr.iter().all(|&r| self.rules.get3(ty, r).is_some()) {
+            return self.get3_resolved(function, ty, vr, out, time, load);
+        }
+        for (o, &r) in out.iter_mut().zip(vr) {
+            if let Some(x) = load(&self.s.vars, r.wrapping_sub(offset)) {
+                *o = x;
+            }
+        }
+        Ok(false)
+    }
+
+    /// [`Instance::get3`] for value references that are not all variables of type `ty`:
+    /// `time`, or a refusal.
+    #[inline(never)]
+    fn get3_resolved<T: Copy>(
+        &self,
+        function: &str,
+        ty: VarType,
+        vr: &[u32],
+        out: &mut [T],
+        time: impl Fn(f64) -> T,
+        load: impl Fn(&M::Vars, u32) -> Option<T>,
+    ) -> CallResult {
         for &r in vr {
-            if self.rule3(r, ty).is_none() {
+            if self.rules.get3(ty, r).is_none() {
                 Self::resolve3(function, r, ty)?;
             }
         }
@@ -713,19 +770,48 @@ impl<M: Model> Instance<M> {
         // Check everything first: a refused call changes nothing.
         let fsm = self.s.fsm as u8;
         for (&r, &x) in vr.iter().zip(values) {
-            if !self.rule3(r, ty).is_some_and(|rule| rule.passes(fsm, x, &plain)) {
+            if !self.rules.get3(ty, r).is_some_and(|rule| rule.passes(fsm, x, &plain)) {
                 self.check_set3(function, ty, r, x, &check)?;
             }
         }
+        // Every value reference names a variable of type `ty` now (`check_set3` refuses
+        // the others, `time` too).
+        let offset = fmi3_vr::offset(kind_of(ty));
         for (&r, &x) in vr.iter().zip(values) {
-            if let Some((_, r2)) = fmi3_vr::split(r) {
-                store(&mut self.s.vars, r2, x);
-            }
+            store(&mut self.s.vars, r.wrapping_sub(offset), x);
         }
         self.after_set(function)
     }
 
-    /// The refusal of a call in a state its mask does not allow.
+    /// The model's notices about its parameters (ANN_FSA with gains outside Theorem 1),
+    /// each passed to the host's logger with the warning status and category. The call
+    /// that gives them still returns OK: the parameters are legal, and masters that stop
+    /// at any status but OK (container runtimes, fmusim) must run the default archives.
+    fn log_notices(&self, notices: &[String]) {
+        for w in notices {
+            self.logger.notice(w);
+        }
+    }
+}
+
+impl<M: Model> Component for Instance<M> {
+    fn meta(&self) -> &'static ModelMeta {
+        Self::meta_of()
+    }
+
+    fn logger(&self) -> &Logger {
+        &self.logger
+    }
+
+    fn logger_mut(&mut self) -> &mut Logger {
+        &mut self.logger
+    }
+
+    #[inline]
+    fn allows(&self, allowed: u8) -> bool {
+        allowed & self.s.fsm as u8 != 0
+    }
+
     #[cold]
     #[inline(never)]
     fn state_refusal(&self, function: &str, allowed: u8) -> Refusal {
@@ -759,37 +845,6 @@ impl<M: Model> Instance<M> {
                 expected.join(", ")
             }
         ))
-    }
-
-    /// The model's notices about its parameters (ANN_FSA with gains outside Theorem 1),
-    /// each passed to the host's logger with the warning status and category. The call
-    /// that gives them still returns OK: the parameters are legal, and masters that stop
-    /// at any status but OK (container runtimes, fmusim) must run the default archives.
-    fn log_notices(&self, notices: &[String]) {
-        for w in notices {
-            self.logger.notice(w);
-        }
-    }
-}
-
-impl<M: Model> Component for Instance<M> {
-    fn meta(&self) -> &'static ModelMeta {
-        Self::meta_of()
-    }
-
-    fn logger(&self) -> &Logger {
-        &self.logger
-    }
-
-    fn logger_mut(&mut self) -> &mut Logger {
-        &mut self.logger
-    }
-
-    fn check_state(&self, function: &str, allowed: u8) -> Result<(), Refusal> {
-        if allowed & self.s.fsm as u8 != 0 {
-            return Ok(());
-        }
-        Err(self.state_refusal(function, allowed))
     }
 
     fn setup_experiment(&mut self, tolerance: Option<f64>, start: f64, stop: Option<f64>) -> CallResult {
