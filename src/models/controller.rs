@@ -268,14 +268,15 @@ impl Model for ControllerModel {
     fn do_step(&mut self, vars: &mut Vars, t: f64, h: f64) -> Result<Option<String>, String> {
         let end = t + h;
         let tol = INSTANT_TOLERANCE * self.period;
+        // The instant of the next sample, worked out once per sample.
+        let mut next_at = self.instant(self.next_sample);
         // The work is bounded from the controller's own sample clock (a restored state
         // carries it), not only by h.
-        let behind = (end - self.instant(self.next_sample)) / self.period;
+        let behind = (end - next_at) / self.period;
         if !(behind <= 1e7 + 1.0) {
             return Err(format!(
-                "the controller's next sample {} is at {} s, {behind} sample periods before t + h = {end}",
+                "the controller's next sample {} is at {next_at} s, {behind} sample periods before t + h = {end}",
                 self.next_sample,
-                self.instant(self.next_sample)
             ));
         }
         let sample = Sample {
@@ -284,7 +285,7 @@ impl Model for ControllerModel {
             reference_velocity: vars.reference_velocity,
             reference_acceleration: vars.reference_acceleration,
         };
-        while self.instant(self.next_sample) < end - tol {
+        while next_at < end - tol {
             let k = self.next_sample;
             // The previous sample's command is due at t_k, inside this step: it is the
             // output from t_k on, unless a later command replaces it before t + h.
@@ -292,14 +293,24 @@ impl Model for ControllerModel {
                 Self::publish(vars, &self.pending);
                 self.has_pending = false;
             }
-            self.pending = self.controller.step(&sample).map_err(|e| format!("sample {k}: {e}"))?;
+            match self.controller.step(&sample) {
+                Ok(command) => self.pending = command,
+                Err(e) => return Err(format!("sample {k}: {e}")),
+            }
             self.pending_due = k + 1;
             self.has_pending = true;
             self.next_sample = k + 1;
+            next_at = self.instant(self.next_sample);
         }
-        if self.has_pending && self.instant(self.pending_due) <= end + tol {
-            Self::publish(vars, &self.pending);
-            self.has_pending = false;
+        if self.has_pending {
+            // Due at the next sample (as every command of a step and of a checked restored
+            // state): its instant is known.
+            let due_at =
+                if self.pending_due == self.next_sample { next_at } else { self.instant(self.pending_due) };
+            if due_at <= end + tol {
+                Self::publish(vars, &self.pending);
+                self.has_pending = false;
+            }
         }
         Ok(None)
     }
