@@ -466,7 +466,7 @@ fn generate_model(
         let s = set.get(kind).cloned().unwrap_or_default();
         let _ = write!(
             accessors,
-            "    #[inline]\n    fn get_{kind}(&self, vr: u32) -> Option<{ty}> {{\n        match vr {{\n{g}            _ => None,\n        }}\n    }}\n\n    #[inline]\n    fn set_{kind}(&mut self, vr: u32, value: {ty}) -> bool {{\n        match vr {{\n{s}            _ => return false,\n        }}\n        #[allow(unreachable_code)]\n        true\n    }}\n\n"
+            "    #[inline]\n    fn get_{kind}(&self, vr: u32) -> Option<{ty}> {{\n        match vr {{\n{g}            _ => None,\n        }}\n    }}\n\n    #[inline(always)]\n    fn set_{kind}(&mut self, vr: u32, value: {ty}) -> bool {{\n        match vr {{\n{s}            _ => return false,\n        }}\n        #[allow(unreachable_code)]\n        true\n    }}\n\n"
         );
     }
     let mut composition = String::new();

@@ -32,8 +32,7 @@ impl<M: Model> CoSimulation for Instance<M> {
                 f()
             )));
         }
-        // Finite and > 0 (NaN fails both comparisons).
-        if !(h > 0.0 && h < f64::INFINITY) {
+        if !positive_finite(h) {
             return Err(Refusal::error(format!(
                 "{}: communicationStepSize = {h}; expected a finite number > 0",
                 f()
@@ -64,7 +63,9 @@ impl<M: Model> CoSimulation for Instance<M> {
         };
         // The model advances from its own time to t + h: bound that span, not only h (at a
         // large time a communication point within the tolerance can be far from it).
-        let span = (end - now).max(h);
+        // Both finite: the larger without `f64::max`'s NaN cases.
+        let d = end - now;
+        let span = if d > h { d } else { h };
         model.check_step(span).map_err(|e| {
             Refusal::error(if span > h {
                 format!("{}: the step from the FMU's time {now} to t + h = {end} spans {span} s: {e}", f())
@@ -84,6 +85,15 @@ impl<M: Model> CoSimulation for Instance<M> {
     fn can_step(&self) -> bool {
         !self.model_exchange && self.s.fsm == FsmState::StepComplete
     }
+}
+
+/// `h.is_finite() && h > 0.0` in one comparison of the bits less one: those of the
+/// positive finite numbers run from 1 (the smallest subnormal) to `f64::MAX`'s, so less
+/// one they are below `f64::MAX`'s bits; +0 wraps to `u64::MAX`, and +infinity, a NaN or
+/// any number with the sign bit set (-0 too) stays at or above the bound.
+#[inline]
+fn positive_finite(h: f64) -> bool {
+    h.to_bits().wrapping_sub(1) < f64::MAX.to_bits()
 }
 
 impl<M: Model> Instance<M> {
@@ -135,6 +145,35 @@ impl<M: Model> Instance<M> {
                     state.name(self.version)
                 )))
             }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::positive_finite;
+
+    #[test]
+    fn positive_finite_is_finite_and_positive() {
+        let cases = [
+            0.0,
+            -0.0,
+            f64::MIN_POSITIVE,
+            f64::from_bits(1),
+            -f64::from_bits(1),
+            1e-3,
+            -1e-3,
+            f64::MAX,
+            f64::MIN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            -f64::NAN,
+            f64::from_bits(0x7ff0_0000_0000_0001),
+            f64::from_bits(u64::MAX),
+        ];
+        for h in cases {
+            assert_eq!(positive_finite(h), h.is_finite() && h > 0.0, "{h:e} ({:#x})", h.to_bits());
         }
     }
 }

@@ -10,9 +10,10 @@
 //! The setters decide each value with one test against the instance's `SetRule`s, built
 //! once from the description (in which states a variable may be set, whether it is a
 //! parameter, its type): a value of a variable that is not a parameter is stored when its
-//! state bit is set and the value passes the type's plain check (finite for a Real). Any
-//! other value goes through the full checks (`check_settable`, the range of a parameter),
-//! which give the refusals their words; a refused call changes nothing. After a step the
+//! state bit is set and the value passes the type's plain check (finite for a Real; for
+//! the whole call, one test of the values' sum, `Plain::all_plain`). Any other value goes
+//! through the full checks (`check_settable`, the range of a parameter), which give the
+//! refusals their words; a refused call changes nothing. After a step the
 //! computed Reals are tested for finiteness by one generated function
 //! (`VarStore::computed_reals_finite`: their sum is finite); only a failure looks for the
 //! variable to name (a sum of finite values can also overflow: then none is found).
@@ -288,11 +289,61 @@ struct SetRule {
 
 impl SetRule {
     /// Whether a value `x` may be stored without the full checks: settable in the state
-    /// `fsm`, not a parameter, and `plain(x)` (the whole check of a value for a
-    /// variable that is not a parameter: finite for a Real).
+    /// `fsm`, not a parameter, and [`Plain::plain`].
     #[inline]
-    fn passes<T>(&self, fsm: u8, x: T, plain: impl Fn(T) -> bool) -> bool {
-        self.states & fsm != 0 && plain(x)
+    fn passes<T: Plain>(&self, fsm: u8, x: T) -> bool {
+        self.states & fsm != 0 && x.plain()
+    }
+}
+
+/// A value type of the setters, with the whole check of a value for a variable that is
+/// not a parameter.
+trait Plain: Copy {
+    /// The value's check: finite for a Real (Float64), none for an Integer or a Boolean;
+    /// an Int64 (an Enumeration) is narrowed to 32 bits by the full check, so none passes.
+    fn plain(self) -> bool;
+
+    /// A quick test of a whole call's values: `true` only when every value is
+    /// [`Plain::plain`] (`false` can also mean that each is, and the per-value checks
+    /// then find none to refuse).
+    #[inline]
+    fn all_plain(values: &[Self]) -> bool {
+        values.iter().all(|&x| x.plain())
+    }
+}
+
+impl Plain for f64 {
+    #[inline]
+    fn plain(self) -> bool {
+        self.is_finite()
+    }
+
+    /// Their sum is finite (an infinity or a NaN among them makes it one; a sum of finite
+    /// values that overflows fails too): one addition per value, one test.
+    #[inline]
+    fn all_plain(values: &[f64]) -> bool {
+        values.iter().fold(0.0, |sum, &x| sum + x).is_finite()
+    }
+}
+
+impl Plain for i32 {
+    #[inline]
+    fn plain(self) -> bool {
+        true
+    }
+}
+
+impl Plain for u8 {
+    #[inline]
+    fn plain(self) -> bool {
+        true
+    }
+}
+
+impl Plain for i64 {
+    #[inline]
+    fn plain(self) -> bool {
+        false
     }
 }
 
@@ -561,29 +612,59 @@ impl<M: Model> Instance<M> {
         Ok(false)
     }
 
-    // The value's two checks (`plain`, `check`) and its store, each a closure of the setter.
-    #[allow(clippy::too_many_arguments)]
-    fn set_values<T: Copy>(
+    /// Whether every value of a call may be stored without the full checks: each
+    /// variable's `rule` allows the current state (a parameter's none) and the values are
+    /// [`Plain::all_plain`]. When not, the per-value checks decide (and word a refusal).
+    #[inline]
+    fn quick_set<'a, T: Plain>(
+        &'a self,
+        vr: &[u32],
+        values: &[T],
+        rule: impl Fn(&'a SetRules, u32) -> Option<&'a SetRule>,
+    ) -> bool {
+        let fsm = self.s.fsm as u8;
+        vr.iter().all(|&r| rule(&self.rules, r).is_some_and(|rule| rule.states & fsm != 0))
+            && T::all_plain(values)
+    }
+
+    // The value's full check (`check`) and its store, each a closure of the setter.
+    fn set_values<T: Plain>(
         &mut self,
         function: &str,
         kind: Kind,
         vr: &[u32],
         values: &[T],
-        plain: impl Fn(T) -> bool,
         check: impl Fn(&Self, &VarMeta, T) -> Result<(), Refusal>,
         store: impl Fn(&mut M::Vars, u32, T) -> bool,
     ) -> CallResult {
         // Check everything first: a refused call changes nothing.
-        let fsm = self.s.fsm as u8;
-        for (&r, &x) in vr.iter().zip(values) {
-            if !self.rules.get(kind, r).is_some_and(|rule| rule.passes(fsm, x, &plain)) {
-                self.check_set(function, kind, r, x, &check)?;
-            }
+        if !self.quick_set(vr, values, |rules, r| rules.get(kind, r)) {
+            self.check_values(function, kind, vr, values, check)?;
         }
         for (&r, &x) in vr.iter().zip(values) {
             store(&mut self.s.vars, r, x);
         }
         self.after_set(function)
+    }
+
+    /// Each value of a call that did not pass [`Instance::quick_set`] as a whole: its
+    /// [`SetRule`], and the full checks when it does not pass that.
+    #[inline(never)]
+    fn check_values<T: Plain>(
+        &self,
+        function: &str,
+        kind: Kind,
+        vr: &[u32],
+        values: &[T],
+        check: impl Fn(&Self, &VarMeta, T) -> Result<(), Refusal>,
+    ) -> Result<(), Refusal> {
+        let fsm = self.s.fsm as u8;
+        for (&r, &x) in vr.iter().zip(values) {
+            if !self.rules.get(kind, r).is_some_and(|rule| rule.passes(fsm, x)) {
+                self.check_set(function, kind, r, x, &check)?;
+            }
+        }
+        Ok(())
     }
 
     /// The full checks of setting the variable `kind`, `r` to `x`, for a value that does
@@ -732,6 +813,25 @@ impl<M: Model> Instance<M> {
         Ok(false)
     }
 
+    /// [`Instance::check_values`] for FMI 3.0 value references of type `ty`.
+    #[inline(never)]
+    fn check_values3<T: Plain>(
+        &self,
+        function: &str,
+        ty: VarType,
+        vr: &[u32],
+        values: &[T],
+        check: impl Fn(&Self, &VarMeta, T) -> Result<(), Refusal>,
+    ) -> Result<(), Refusal> {
+        let fsm = self.s.fsm as u8;
+        for (&r, &x) in vr.iter().zip(values) {
+            if !self.rules.get3(ty, r).is_some_and(|rule| rule.passes(fsm, x)) {
+                self.check_set3(function, ty, r, x, &check)?;
+            }
+        }
+        Ok(())
+    }
+
     /// The full checks of setting the FMI 3.0 value reference `r` of type `ty` to `x`, for
     /// a value that does not pass its [`SetRule`].
     #[inline(never)]
@@ -755,24 +855,19 @@ impl<M: Model> Instance<M> {
         check(self, v, x)
     }
 
-    // The value's two checks (`plain`, `check`) and its store, each a closure of the setter.
-    #[allow(clippy::too_many_arguments)]
-    fn set3<T: Copy>(
+    // The value's full check (`check`) and its store, each a closure of the setter.
+    fn set3<T: Plain>(
         &mut self,
         function: &str,
         ty: VarType,
         vr: &[u32],
         values: &[T],
-        plain: impl Fn(T) -> bool,
         check: impl Fn(&Self, &VarMeta, T) -> Result<(), Refusal>,
         store: impl Fn(&mut M::Vars, u32, T) -> bool,
     ) -> CallResult {
         // Check everything first: a refused call changes nothing.
-        let fsm = self.s.fsm as u8;
-        for (&r, &x) in vr.iter().zip(values) {
-            if !self.rules.get3(ty, r).is_some_and(|rule| rule.passes(fsm, x, &plain)) {
-                self.check_set3(function, ty, r, x, &check)?;
-            }
+        if !self.quick_set(vr, values, |rules, r| rules.get3(ty, r)) {
+            self.check_values3(function, ty, vr, values, check)?;
         }
         // Every value reference names a variable of type `ty` now (`check_set3` refuses
         // the others, `time` too).
@@ -936,7 +1031,6 @@ impl<M: Model> Component for Instance<M> {
             Kind::Real,
             vr,
             values,
-            |x: f64| x.is_finite(),
             |s, v, x| s.check_real_value("fmi2SetReal", v, x),
             |vars, r, x| vars.set_real(r, x),
         )
@@ -948,7 +1042,6 @@ impl<M: Model> Component for Instance<M> {
             Kind::Integer,
             vr,
             values,
-            |_| true,
             |_, v, x| {
                 if v.causality == Causality::Parameter {
                     v.check_range(f64::from(x))
@@ -967,7 +1060,6 @@ impl<M: Model> Component for Instance<M> {
             Kind::Boolean,
             vr,
             values,
-            |_| true,
             |_, _, _| Ok(()),
             |vars, r, x| vars.set_boolean(r, x != 0),
         )
@@ -993,7 +1085,6 @@ impl<M: Model> Component for Instance<M> {
             VarType::Real,
             vr,
             values,
-            |x: f64| x.is_finite(),
             |s, v, x| s.check_real_value(function, v, x),
             |vars, r, x| vars.set_real(r, x),
         )
@@ -1009,7 +1100,6 @@ impl<M: Model> Component for Instance<M> {
             VarType::Integer,
             vr,
             values,
-            |_| true,
             |_, v, x| {
                 if v.causality == Causality::Parameter {
                     v.check_range(f64::from(x)).map_err(|e| Refusal::error(format!("{function}: {e}")))?;
@@ -1030,8 +1120,6 @@ impl<M: Model> Component for Instance<M> {
             VarType::Enumeration,
             vr,
             values,
-            // Every value is narrowed to 32 bits by the full check.
-            |_| false,
             |_, v, x| {
                 // Every item value fits in 32 bits; a wider value is no item.
                 let narrow = i32::try_from(x).map_err(|_| {
@@ -1057,7 +1145,6 @@ impl<M: Model> Component for Instance<M> {
             VarType::Boolean,
             vr,
             values,
-            |_| true,
             |_, _, _| Ok(()),
             |vars, r, x| vars.set_boolean(r, x != 0),
         )
