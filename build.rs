@@ -547,7 +547,7 @@ pub mod {module} {{
             &MODEL
         }}
 
-        #[inline]
+        #[inline(always)]
         fn computed_reals_finite(&self) -> bool {{
             (0.0{finite}).is_finite()
         }}

@@ -64,13 +64,21 @@ const NO_CLOCKS: &str = "this FMU has no clocks";
 
 /// The value array of a scalar accessor: `nValues` must equal `nValueReferences` (every
 /// variable of these models is a scalar).
+#[inline]
 fn check_counts(function: &str, nvr: usize, n_values: usize) -> Result<(), Refusal> {
     if nvr != n_values {
-        return Err(Refusal::error(format!(
-            "{function}: nValues = {n_values} but the {nvr} value references name {nvr} scalar variables"
-        )));
+        return Err(count_mismatch(function, nvr, n_values));
     }
     Ok(())
+}
+
+/// The refusal of `nValues` other than `nValueReferences`.
+#[cold]
+#[inline(never)]
+fn count_mismatch(function: &str, nvr: usize, n_values: usize) -> Refusal {
+    Refusal::error(format!(
+        "{function}: nValues = {n_values} but the {nvr} value references name {nvr} scalar variables"
+    ))
 }
 
 // ---------------------------------------------------------------- inquiry, logging
