@@ -299,50 +299,98 @@ impl SetRule {
 /// A value type of the setters, with the whole check of a value for a variable that is
 /// not a parameter.
 trait Plain: Copy {
+    /// What [`Instance::quick_set`] carries over a call's values for its one test of them
+    /// ([`Plain::all_plain`]).
+    type Sum: Copy;
+    /// The `Sum` of no values.
+    const NONE: Self::Sum;
+
     /// The value's check: finite for a Real (Float64), none for an Integer or a Boolean;
     /// an Int64 (an Enumeration) is narrowed to 32 bits by the full check, so none passes.
     fn plain(self) -> bool;
 
-    /// A quick test of a whole call's values: `true` only when every value is
-    /// [`Plain::plain`] (`false` can also mean that each is, and the per-value checks
-    /// then find none to refuse).
-    #[inline]
-    fn all_plain(values: &[Self]) -> bool {
-        values.iter().all(|&x| x.plain())
-    }
+    /// `sum` with the value added.
+    fn add(sum: Self::Sum, x: Self) -> Self::Sum;
+
+    /// The quick test of a whole call's values from their `sum`: `true` only when every
+    /// value is [`Plain::plain`] (`false` can also mean that each is, and the per-value
+    /// checks then find none to refuse).
+    fn all_plain(sum: Self::Sum) -> bool;
 }
 
+/// A call's Reals are tested by their sum: it is finite only when every value is (an
+/// infinity or a NaN among them makes it one; a sum of finite values that overflows fails
+/// too). One addition per value, one test.
 impl Plain for f64 {
+    type Sum = f64;
+    const NONE: f64 = 0.0;
+
     #[inline]
     fn plain(self) -> bool {
         self.is_finite()
     }
 
-    /// Their sum is finite (an infinity or a NaN among them makes it one; a sum of finite
-    /// values that overflows fails too): one addition per value, one test.
     #[inline]
-    fn all_plain(values: &[f64]) -> bool {
-        values.iter().fold(0.0, |sum, &x| sum + x).is_finite()
+    fn add(sum: f64, x: f64) -> f64 {
+        sum + x
+    }
+
+    #[inline]
+    fn all_plain(sum: f64) -> bool {
+        sum.is_finite()
     }
 }
 
 impl Plain for i32 {
+    type Sum = ();
+    const NONE: () = ();
+
     #[inline]
     fn plain(self) -> bool {
+        true
+    }
+
+    #[inline]
+    fn add(_: (), _: i32) {}
+
+    #[inline]
+    fn all_plain(_: ()) -> bool {
         true
     }
 }
 
 impl Plain for u8 {
+    type Sum = ();
+    const NONE: () = ();
+
     #[inline]
     fn plain(self) -> bool {
+        true
+    }
+
+    #[inline]
+    fn add(_: (), _: u8) {}
+
+    #[inline]
+    fn all_plain(_: ()) -> bool {
         true
     }
 }
 
 impl Plain for i64 {
+    type Sum = ();
+    const NONE: () = ();
+
     #[inline]
     fn plain(self) -> bool {
+        false
+    }
+
+    #[inline]
+    fn add(_: (), _: i64) {}
+
+    #[inline]
+    fn all_plain(_: ()) -> bool {
         false
     }
 }
@@ -623,8 +671,14 @@ impl<M: Model> Instance<M> {
         rule: impl Fn(&'a SetRules, u32) -> Option<&'a SetRule>,
     ) -> bool {
         let fsm = self.s.fsm as u8;
-        vr.iter().all(|&r| rule(&self.rules, r).is_some_and(|rule| rule.states & fsm != 0))
-            && T::all_plain(values)
+        let mut sum = T::NONE;
+        for (&r, &x) in vr.iter().zip(values) {
+            if !rule(&self.rules, r).is_some_and(|rule| rule.states & fsm != 0) {
+                return false;
+            }
+            sum = T::add(sum, x);
+        }
+        T::all_plain(sum)
     }
 
     // The value's full check (`check`) and its store, each a closure of the setter.
@@ -694,9 +748,7 @@ impl<M: Model> Instance<M> {
         self.refresh(function)?;
         let n = self.rules.0[SetRules::of(kind)].len();
         if vr.iter().any(|&r| r as usize >= n) {
-            for &r in vr {
-                self.lookup(function, kind, r)?;
-            }
+            self.lookup_each(function, kind, vr)?;
         }
         for (o, &r) in out.iter_mut().zip(vr) {
             if let Some(x) = load(&self.s.vars, r) {
@@ -704,6 +756,17 @@ impl<M: Model> Instance<M> {
             }
         }
         Ok(false)
+    }
+
+    /// Every value reference in `vr` looked up: the refusal of the first that names no
+    /// variable of `kind`.
+    #[cold]
+    #[inline(never)]
+    fn lookup_each(&self, function: &str, kind: Kind, vr: &[u32]) -> Result<(), Refusal> {
+        for &r in vr {
+            self.lookup(function, kind, r)?;
+        }
+        Ok(())
     }
 
     fn n(&self, fmi2: &'static str) -> &'static str {
