@@ -1059,12 +1059,7 @@ pub unsafe extern "C" fn fmi3DoStep(
             | earlyReturn.is_null()
             | lastSuccessfulTime.is_null()
         {
-            return Err(null_step_output(
-                eventHandlingNeeded,
-                terminateSimulation,
-                earlyReturn,
-                lastSuccessfulTime,
-            ));
+            check_step_outputs(eventHandlingNeeded, terminateSimulation, earlyReturn, lastSuccessfulTime)?;
         }
         // The call is logged (category Calls) by `do_step`.
         let (warned, time) = i.do_step(currentCommunicationPoint, communicationStepSize)?;
@@ -1079,25 +1074,26 @@ pub unsafe extern "C" fn fmi3DoStep(
     })
 }
 
-/// The refusal of fmi3DoStep's first NULL output argument.
+/// fmi3DoStep's output arguments, one by one: the refusal of the first that is NULL.
 #[cold]
 #[inline(never)]
-fn null_step_output(
+fn check_step_outputs(
     event_handling_needed: *mut fmi3Boolean,
     terminate_simulation: *mut fmi3Boolean,
     early_return: *mut fmi3Boolean,
     last_successful_time: *mut fmi3Float64,
-) -> Refusal {
-    let what = [
+) -> Result<(), Refusal> {
+    for (is_null, what) in [
         (event_handling_needed.is_null(), "eventHandlingNeeded"),
         (terminate_simulation.is_null(), "terminateSimulation"),
         (early_return.is_null(), "earlyReturn"),
         (last_successful_time.is_null(), "lastSuccessfulTime"),
-    ]
-    .into_iter()
-    .find_map(|(is_null, what)| is_null.then_some(what))
-    .unwrap_or("an output argument");
-    null("fmi3DoStep", what)
+    ] {
+        if is_null {
+            return Err(null("fmi3DoStep", what));
+        }
+    }
+    Ok(())
 }
 
 // ---------------------------------------------------------------- Scheduled Execution
