@@ -673,7 +673,8 @@ impl<M: Model> Instance<M> {
         let fsm = self.s.fsm as u8;
         let mut sum = T::NONE;
         for (&r, &x) in vr.iter().zip(values) {
-            if !rule(&self.rules, r).is_some_and(|rule| rule.states & fsm != 0) {
+            let settable = rule(&self.rules, r).is_some_and(|rule| rule.states & fsm != 0);
+            if !settable {
                 return false;
             }
             sum = T::add(sum, x);
