@@ -341,59 +341,31 @@ impl Plain for f64 {
     }
 }
 
-impl Plain for i32 {
-    type Sum = ();
-    const NONE: () = ();
+/// The types whose values need no test of their own (`plain` true: Integer, Boolean) or
+/// always take the full check (`plain` false: Int64, narrowed there): nothing to sum.
+macro_rules! plain_without_sum {
+    ($($t:ty => $plain:literal),*) => {$(
+        impl Plain for $t {
+            type Sum = ();
+            const NONE: () = ();
 
-    #[inline]
-    fn plain(self) -> bool {
-        true
-    }
+            #[inline]
+            fn plain(self) -> bool {
+                $plain
+            }
 
-    #[inline]
-    fn add(_: (), _: i32) {}
+            #[inline]
+            fn add(_: (), _: $t) {}
 
-    #[inline]
-    fn all_plain(_: ()) -> bool {
-        true
-    }
+            #[inline]
+            fn all_plain(_: ()) -> bool {
+                $plain
+            }
+        }
+    )*};
 }
 
-impl Plain for u8 {
-    type Sum = ();
-    const NONE: () = ();
-
-    #[inline]
-    fn plain(self) -> bool {
-        true
-    }
-
-    #[inline]
-    fn add(_: (), _: u8) {}
-
-    #[inline]
-    fn all_plain(_: ()) -> bool {
-        true
-    }
-}
-
-impl Plain for i64 {
-    type Sum = ();
-    const NONE: () = ();
-
-    #[inline]
-    fn plain(self) -> bool {
-        false
-    }
-
-    #[inline]
-    fn add(_: (), _: i64) {}
-
-    #[inline]
-    fn all_plain(_: ()) -> bool {
-        false
-    }
-}
+plain_without_sum!(i32 => true, u8 => true, i64 => false);
 
 /// The [`SetRule`]s of the Real, Integer and Boolean variables, each table indexed by the
 /// FMI 2.0 value reference (as [`ModelMeta::lookup`]).
@@ -694,7 +666,12 @@ impl<M: Model> Instance<M> {
     ) -> CallResult {
         // Check everything first: a refused call changes nothing.
         if !self.quick_set(vr, values, |rules, r| rules.get(kind, r)) {
-            self.check_values(function, kind, vr, values, check)?;
+            self.check_values(
+                vr,
+                values,
+                |rules, r| rules.get(kind, r),
+                |r, x| self.check_set(function, kind, r, x, &check),
+            )?;
         }
         for (&r, &x) in vr.iter().zip(values) {
             store(&mut self.s.vars, r, x);
@@ -703,20 +680,19 @@ impl<M: Model> Instance<M> {
     }
 
     /// Each value of a call that did not pass [`Instance::quick_set`] as a whole: its
-    /// [`SetRule`], and the full checks when it does not pass that.
+    /// [`SetRule`] (`rule`), and the full checks (`full`) when it does not pass that.
     #[inline(never)]
-    fn check_values<T: Plain>(
-        &self,
-        function: &str,
-        kind: Kind,
+    fn check_values<'a, T: Plain>(
+        &'a self,
         vr: &[u32],
         values: &[T],
-        check: impl Fn(&Self, &VarMeta, T) -> Result<(), Refusal>,
+        rule: impl Fn(&'a SetRules, u32) -> Option<&'a SetRule>,
+        full: impl Fn(u32, T) -> Result<(), Refusal>,
     ) -> Result<(), Refusal> {
         let fsm = self.s.fsm as u8;
         for (&r, &x) in vr.iter().zip(values) {
-            if !self.rules.get(kind, r).is_some_and(|rule| rule.passes(fsm, x)) {
-                self.check_set(function, kind, r, x, &check)?;
+            if !rule(&self.rules, r).is_some_and(|rule| rule.passes(fsm, x)) {
+                full(r, x)?;
             }
         }
         Ok(())
@@ -877,25 +853,6 @@ impl<M: Model> Instance<M> {
         Ok(false)
     }
 
-    /// [`Instance::check_values`] for FMI 3.0 value references of type `ty`.
-    #[inline(never)]
-    fn check_values3<T: Plain>(
-        &self,
-        function: &str,
-        ty: VarType,
-        vr: &[u32],
-        values: &[T],
-        check: impl Fn(&Self, &VarMeta, T) -> Result<(), Refusal>,
-    ) -> Result<(), Refusal> {
-        let fsm = self.s.fsm as u8;
-        for (&r, &x) in vr.iter().zip(values) {
-            if !self.rules.get3(ty, r).is_some_and(|rule| rule.passes(fsm, x)) {
-                self.check_set3(function, ty, r, x, &check)?;
-            }
-        }
-        Ok(())
-    }
-
     /// The full checks of setting the FMI 3.0 value reference `r` of type `ty` to `x`, for
     /// a value that does not pass its [`SetRule`].
     #[inline(never)]
@@ -931,7 +888,12 @@ impl<M: Model> Instance<M> {
     ) -> CallResult {
         // Check everything first: a refused call changes nothing.
         if !self.quick_set(vr, values, |rules, r| rules.get3(ty, r)) {
-            self.check_values3(function, ty, vr, values, check)?;
+            self.check_values(
+                vr,
+                values,
+                |rules, r| rules.get3(ty, r),
+                |r, x| self.check_set3(function, ty, r, x, &check),
+            )?;
         }
         // Every value reference names a variable of type `ty` now (`check_set3` refuses
         // the others, `time` too).
