@@ -347,6 +347,12 @@ fn misuse_matrix() {
             at(&i, state);
             refused(&i, (api.Terminate)(i.c), "fmi3Terminate must not be called in state");
         }
+        // The allowed states are FMI 3.0's (no Error, no StepFailed: a failed call leaves
+        // the instance in Terminated).
+        at(&i, 0);
+        let status = (api.Terminate)(i.c);
+        assert!(i.log.text().ends_with("; allowed in: StepMode"), "{}", i.log.text());
+        refused(&i, status, "fmi3Terminate must not be called in state Instantiated; allowed in: StepMode");
         at(&i, 3);
         refused(
             &i,

@@ -955,8 +955,16 @@ impl<M: Model> Component for Instance<M> {
                 FsmState::Error,
             ]
         };
-        let expected: Vec<&str> =
-            interface.into_iter().filter(|s| allowed & *s as u8 != 0).map(|s| s.name(self.version)).collect();
+        // FMI 3.0 has neither an Error state (a failed call leaves the instance in
+        // Terminated) nor FMI 2.0's StepFailed: its messages name only its own states.
+        let in_version = |s: &FsmState| {
+            self.version == FmiVersion::V2 || !matches!(s, FsmState::Error | FsmState::StepFailed)
+        };
+        let expected: Vec<&str> = interface
+            .into_iter()
+            .filter(|s| allowed & *s as u8 != 0 && in_version(s))
+            .map(|s| s.name(self.version))
+            .collect();
         Refusal::error(format!(
             "{function} must not be called in state {}; allowed in: {}",
             self.s.fsm.name(self.version),
