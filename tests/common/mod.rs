@@ -6,6 +6,8 @@
 
 #![allow(dead_code, non_snake_case, clippy::missing_safety_doc, clippy::type_complexity)]
 
+mod cdylib;
+
 use libloading::Library;
 use std::ffi::{CStr, CString};
 use std::os::raw::{c_char, c_int};
@@ -177,18 +179,9 @@ impl Api {
     }
 }
 
-/// `target/<profile>/libwafer_fmu.so`: the test executable is `target/<profile>/deps/<test>-<hash>`.
+/// The cdylib the tests open ([`cdylib::beside_the_tests`]).
 pub fn lib_path() -> PathBuf {
-    let exe = std::env::current_exe().expect("current_exe");
-    let deps = exe.parent().expect("deps folder");
-    let name = if cfg!(windows) { "wafer_fmu.dll" } else { "libwafer_fmu.so" };
-    for dir in [deps.parent(), Some(deps)].into_iter().flatten() {
-        let p = dir.join(name);
-        if p.is_file() {
-            return p;
-        }
-    }
-    panic!("cannot find {name} beside {} (cargo builds the cdylib before integration tests)", exe.display())
+    cdylib::beside_the_tests(if cfg!(windows) { "wafer_fmu.dll" } else { "libwafer_fmu.so" })
 }
 
 /// The library, opened once per test process.

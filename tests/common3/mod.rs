@@ -4,6 +4,9 @@
 
 #![allow(dead_code, non_snake_case, clippy::missing_safety_doc, clippy::type_complexity)]
 
+#[path = "../common/cdylib.rs"]
+mod cdylib;
+
 use libloading::Library;
 use std::ffi::{c_void, CStr, CString};
 use std::os::raw::{c_char, c_int};
@@ -134,17 +137,9 @@ api3! {
 unsafe impl Sync for Api3 {}
 unsafe impl Send for Api3 {}
 
-/// `target/<profile>/libwafer_fmu.so`.
+/// The cdylib the tests open (`cdylib::beside_the_tests`).
 pub fn lib_path() -> PathBuf {
-    let exe = std::env::current_exe().expect("current_exe");
-    let deps = exe.parent().expect("deps folder");
-    for dir in [deps.parent(), Some(deps)].into_iter().flatten() {
-        let p = dir.join("libwafer_fmu.so");
-        if p.is_file() {
-            return p;
-        }
-    }
-    panic!("cannot find libwafer_fmu.so beside {}", exe.display())
+    cdylib::beside_the_tests("libwafer_fmu.so")
 }
 
 /// The library, opened once per test process.
