@@ -8,7 +8,7 @@ use super::measure::Measured;
 use super::plant::{loop_margins, PlantResponse, Source, NO_LINEAR_VIEW};
 use super::report::{bode_panel, html_head, nyquist_chart, padded_range, unwrap};
 use super::{hz, margins, pid_controller, pid_loop, smc_controller, Margins, Tf};
-use crate::experiment::plots::{err, font, COLORS, FONT};
+use crate::experiment::plots::{err, font, legend, COLORS, FONT};
 use base64::Engine as _;
 use num_complex::Complex64;
 use plotters::prelude::*;
@@ -352,14 +352,7 @@ impl PlantAnalysis {
                     .label(name.as_str())
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
             }
-            chart
-                .configure_series_labels()
-                .label_font((FONT, 15))
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .position(SeriesLabelPosition::LowerLeft)
-                .draw()
-                .map_err(err)?;
+            legend(&mut chart, SeriesLabelPosition::LowerLeft)?;
         }
         if let Some((a, f)) = measured {
             let mut chart = ChartBuilder::on(&bottom)
@@ -387,14 +380,7 @@ impl PlantAnalysis {
                     .label(format!("coherence, step {} s", m.step))
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
             }
-            chart
-                .configure_series_labels()
-                .label_font((FONT, 15))
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .position(SeriesLabelPosition::LowerLeft)
-                .draw()
-                .map_err(err)?;
+            legend(&mut chart, SeriesLabelPosition::LowerLeft)?;
         }
         root.present().map_err(err)
     }
@@ -429,14 +415,7 @@ impl PlantAnalysis {
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
         }
         chart.draw_series([Cross::new((-1.0, 0.0), 6, BLACK.stroke_width(2))]).map_err(err)?;
-        chart
-            .configure_series_labels()
-            .label_font((FONT, 15))
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::LowerRight)
-            .draw()
-            .map_err(err)?;
+        legend(&mut chart, SeriesLabelPosition::LowerRight)?;
         root.present().map_err(err)
     }
 

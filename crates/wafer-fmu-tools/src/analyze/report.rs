@@ -4,7 +4,7 @@
 //! the figures embedded.
 
 use super::{hz, margins, pid_loop, Margins, Tf};
-use crate::experiment::plots::{err, font, COLORS, FONT};
+use crate::experiment::plots::{err, font, legend, COLORS, FONT};
 use base64::Engine as _;
 use num_complex::Complex64;
 use plotters::coord::types::RangedCoordf64;
@@ -203,14 +203,7 @@ impl Analysis {
                 let x = hz(c.w);
                 chart.draw_series(LineSeries::new([(x, lo), (x, hi)], BLACK.mix(0.4))).map_err(err)?;
             }
-            chart
-                .configure_series_labels()
-                .label_font((FONT, 15))
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .position(SeriesLabelPosition::UpperRight)
-                .draw()
-                .map_err(err)?;
+            legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         }
         root.present().map_err(err)
     }
@@ -252,14 +245,7 @@ impl Analysis {
             .label("L(exp(j w T)), 0.5 Hz to Nyquist")
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
         chart.draw_series([Cross::new((-1.0, 0.0), 6, BLACK.stroke_width(2))]).map_err(err)?;
-        chart
-            .configure_series_labels()
-            .label_font((FONT, 15))
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::LowerRight)
-            .draw()
-            .map_err(err)?;
+        legend(&mut chart, SeriesLabelPosition::LowerRight)?;
         root.present().map_err(err)
     }
 
