@@ -6,7 +6,7 @@
 
 use super::measure::Measured;
 use super::plant::{loop_margins, PlantResponse, Source, NO_LINEAR_VIEW};
-use super::report::{bode_panel, html_head, nyquist_chart, padded_range, unwrap};
+use super::report::{bode_panel, html_head, in_nyquist_window, nyquist_chart, padded_range, unwrap};
 use super::{hz, margins, pid_controller, pid_loop, smc_controller, Margins, Tf};
 use crate::experiment::plots::{err, font, legend, COLORS, FONT};
 use base64::Engine as _;
@@ -406,7 +406,7 @@ impl PlantAnalysis {
                 .iter()
                 .map(|&w| self.open_loop(c, w, nominal))
                 .map(|z| (z.re, z.im))
-                .filter(|(x, y)| (-3.0..=1.0).contains(x) && (-2.5..=1.5).contains(y))
+                .filter(in_nyquist_window)
                 .collect();
             chart
                 .draw_series(LineSeries::new(pts, color.stroke_width(2)))

@@ -236,8 +236,7 @@ impl Analysis {
                 .label("|1 + L| = 1/Ms")
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color));
         }
-        let inside: Vec<(f64, f64)> =
-            pts.into_iter().filter(|(x, y)| (-3.0..=1.0).contains(x) && (-2.5..=1.5).contains(y)).collect();
+        let inside: Vec<(f64, f64)> = pts.into_iter().filter(in_nyquist_window).collect();
         let color = COLORS[2];
         chart
             .draw_series(LineSeries::new(inside, color.stroke_width(2)))
@@ -364,7 +363,17 @@ pub(super) fn bode_panel<'a, DB: DrawingBackend>(
     Ok(chart)
 }
 
-/// The axes of a Nyquist plot near -1 on `root` (Re L in -3..1, Im L in -2.5..1.5) with
+/// The window of a Nyquist plot near -1: Re L in -3..1, Im L in -2.5..1.5.
+const NYQUIST_RE: std::ops::RangeInclusive<f64> = -3.0..=1.0;
+const NYQUIST_IM: std::ops::RangeInclusive<f64> = -2.5..=1.5;
+
+/// Whether the point `(Re L, Im L)` lies in the window of [`nyquist_chart`] (the points
+/// outside are left out of the curves).
+pub(super) fn in_nyquist_window(&(x, y): &(f64, f64)) -> bool {
+    NYQUIST_RE.contains(&x) && NYQUIST_IM.contains(&y)
+}
+
+/// The axes of a Nyquist plot near -1 on `root` (the window of [`in_nyquist_window`]) with
 /// its `caption` and the mesh drawn.
 pub(super) fn nyquist_chart<'a, DB: DrawingBackend>(
     root: &'a DrawingArea<DB, plotters::coord::Shift>,
@@ -375,7 +384,7 @@ pub(super) fn nyquist_chart<'a, DB: DrawingBackend>(
         .margin(15)
         .x_label_area_size(40)
         .y_label_area_size(60)
-        .build_cartesian_2d(-3.0..1.0, -2.5..1.5)
+        .build_cartesian_2d(*NYQUIST_RE.start()..*NYQUIST_RE.end(), *NYQUIST_IM.start()..*NYQUIST_IM.end())
         .map_err(err)?;
     chart
         .configure_mesh()
