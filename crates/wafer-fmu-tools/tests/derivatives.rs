@@ -16,11 +16,12 @@
 //! * bad value references, variables that are neither unknowns nor knowns and calls in the
 //!   wrong state are refused with a message naming them, and the instance goes on.
 
+mod common;
+
+use common::export;
 use std::collections::BTreeMap;
 use std::path::Path;
 use wafer_fmu::description::{FmiVersion, Start};
-use wafer_fmu_tools::export::config::Config;
-use wafer_fmu_tools::export::{export_with, find_library, ExportOptions, Platform};
 use wafer_fmu_tools::import::any::{AnyFmu, AnySlave};
 use wafer_fmu_tools::import::description::Interface;
 use wafer_fmu_tools::master::linearize::{linearize, Method, OperatingPoint};
@@ -28,17 +29,6 @@ use wafer_fmu_tools::master::PlantMap;
 
 const PLANT: &str = "WaferStagePlant.fmu";
 const TIME: u32 = 0;
-
-fn export(version: FmiVersion) -> tempfile::TempDir {
-    let dir = tempfile::tempdir().unwrap();
-    let opts = ExportOptions {
-        libraries: vec![(Platform::Linux64, find_library().unwrap())],
-        versions: vec![version],
-        ..Default::default()
-    };
-    export_with(&Config::default(), &opts, dir.path()).unwrap();
-    dir
-}
 
 /// A small deterministic generator of uniform numbers in [-0.5, 0.5).
 struct Uniform(u64);

@@ -5,11 +5,12 @@
 //! both versions does too; a refused FMI 3.0 call is reported with the function, its
 //! status and the FMU's message. (FMI 3.0 plants given with `--plant`: `plant_kinds.rs`.)
 
+mod common;
+
+use common::export;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use wafer_fmu::description::{fmi3_vr, FmiVersion, Start};
-use wafer_fmu_tools::export::config::Config;
-use wafer_fmu_tools::export::{export_with, find_library, ExportOptions, Platform};
 use wafer_fmu_tools::import::any::AnyFmu;
 use wafer_fmu_tools::import::description::Description;
 use wafer_fmu_tools::master::{simulate, LoopFmus, LoopSetup, Trace};
@@ -18,17 +19,6 @@ use wafer_fmu_tools::master::{simulate, LoopFmus, LoopSetup, Trace};
 const REPO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../..");
 
 const LOOP: [&str; 3] = ["ScanTrajectory.fmu", "WaferStageController.fmu", "WaferStagePlant.fmu"];
-
-fn export(version: FmiVersion) -> tempfile::TempDir {
-    let dir = tempfile::tempdir().unwrap();
-    let opts = ExportOptions {
-        libraries: vec![(Platform::Linux64, find_library().unwrap())],
-        versions: vec![version],
-        ..Default::default()
-    };
-    export_with(&Config::default(), &opts, dir.path()).unwrap();
-    dir
-}
 
 fn setup(algorithm: i32, stop: Option<f64>) -> LoopSetup {
     let mut s = LoopSetup { stop, ..LoopSetup::default() };

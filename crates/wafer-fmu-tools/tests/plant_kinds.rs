@@ -15,6 +15,9 @@
 //!   is written, each kind with its message; `export --ssp` takes FMI 2.0 Co-Simulation
 //!   plants only and says which plants `simulate --plant` runs.
 
+mod common;
+
+use common::export;
 use std::collections::BTreeMap;
 use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
@@ -23,7 +26,6 @@ use wafer_fmu::description::{FmiVersion, Start};
 use wafer_fmu::trajectory::{Trajectory, TrajectoryParams};
 use wafer_fmu_tools::experiment::tune;
 use wafer_fmu_tools::export::config::Config;
-use wafer_fmu_tools::export::{export_with, find_library, ExportOptions, Platform};
 use wafer_fmu_tools::import::any::AnyFmu;
 use wafer_fmu_tools::import::description::Interface;
 use wafer_fmu_tools::master::solver::Tolerances;
@@ -31,17 +33,6 @@ use wafer_fmu_tools::master::{simulate, LoopFmus, LoopSetup, PlantMap, PlantOpti
 
 const REPO: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../..");
 const PLANT: &str = "WaferStagePlant.fmu";
-
-fn export(version: FmiVersion) -> tempfile::TempDir {
-    let dir = tempfile::tempdir().unwrap();
-    let opts = ExportOptions {
-        libraries: vec![(Platform::Linux64, find_library().unwrap())],
-        versions: vec![version],
-        ..Default::default()
-    };
-    export_with(&Config::default(), &opts, dir.path()).unwrap();
-    dir
-}
 
 /// The loop of `dir` with `plant` run through `interface`.
 fn with(dir: &Path, plant: &Path, interface: Interface) -> LoopFmus {
