@@ -33,6 +33,9 @@ TASK_SECONDS = 1.0  # target work per Dask task
 PROBE_BATCH = 2  # runs per task before the cost of a run is known
 MAX_BATCH = 2000
 IN_FLIGHT = 2  # tasks per worker thread
+# Up to this many runs the figures are drawn on the cluster's workers (draw_figures); for
+# more, sending the table to them would cost more than it saves.
+FIGURES_ON_WORKERS_MAX_RUNS = 100_000
 
 
 class Stats:
@@ -55,6 +58,7 @@ class Stats:
         self.reused_on = 0  # of which already held the archive's extraction
         self.children_kept = 0  # FMU children of the archive already running on them
         self.phases: dict[str, float] = {}  # the fixed costs around the execution, seconds by name
+        self.figures_on_workers: list[str] = []  # the figures drawn on the cluster's workers (Dask)
 
     @contextmanager
     def phase(self, name: str):
@@ -218,6 +222,32 @@ def upload_package(client) -> bool:
     return True
 
 
+def draw_figures(client, study, table: list[dict]) -> dict[str, bytes | None]:
+    """The sweep's figures (report.FIGURES) drawn on the cluster's workers, each on its own
+    worker at the same time, while the client waits: {kind: PNG bytes, or None for no
+    heatmap}. A figure whose task fails (e.g. a worker without matplotlib, or one that
+    left) is missing from the answer, and report.write_all draws it in this process; so
+    are both for a table of more than FIGURES_ON_WORKERS_MAX_RUNS runs."""
+    from .report import FIGURES, figure_png
+
+    if len(table) > FIGURES_ON_WORKERS_MAX_RUNS:
+        return {}
+    where = sorted(client.scheduler_info().get("workers", {}))
+    futures = {}
+    for i, kind in enumerate(FIGURES):
+        placed = {"workers": [where[i % len(where)]], "allow_other_workers": True} if where else {}
+        futures[kind] = client.submit(figure_png, kind, study, table, pure=False, **placed)
+    drawn = {}
+    for kind, f in futures.items():
+        try:
+            drawn[kind] = f.result()
+        except Exception:  # noqa: BLE001 - drawn by the client instead
+            pass
+        finally:
+            f.release()
+    return drawn
+
+
 def local_cluster(workers: int | None = None):
     """The default cluster: one single-threaded worker process per core, on loopback."""
     from dask.distributed import LocalCluster
@@ -238,13 +268,14 @@ def _threads(client) -> int:
 
 def run_dask(study, client=None, scheduler: str | None = None, workers: int | None = None,
              runs=None, chunk: int | None = None, progress: bool = True, upload: bool | None = None,
-             run_timeout: float | None = None, sink=None, stats: Stats | None = None) -> list[dict]:
+             run_timeout: float | None = None, sink=None, stats: Stats | None = None, after=None) -> list[dict]:
     """Every run on Dask: on `client` if given, else on the cluster at `scheduler`, else on
     a new LocalCluster with `workers` processes (default: one per core), closed afterwards.
 
     `upload` sends this package to the workers (default: when connecting to `scheduler`).
     `chunk` fixes the runs per task (default: sized from the measured cost of a run);
-    `run_timeout`, `sink` and `stats` as for run_serial.
+    `run_timeout`, `sink` and `stats` as for run_serial. `after(client, results)` is called
+    once every run is in, while the client is still connected (e.g. draw_figures).
     """
     from dask.distributed import Client, as_completed
 
@@ -351,7 +382,10 @@ def run_dask(study, client=None, scheduler: str | None = None, workers: int | No
         stats.fmu_s, stats.fmu_cpu_s = totals["fmu_s"], totals["fmu_cpu_s"]
         stats.task_s, stats.start_s, stats.starts = totals["wall_s"], totals["start_s"], totals["starts"]
         stats.wall_s = time.perf_counter() - t_start
-        return [results[k] for k in sorted(results)]
+        ordered = [results[k] for k in sorted(results)]
+        if after is not None:
+            after(client, ordered)
+        return ordered
     finally:
         t_end = time.perf_counter()
         if pending:  # interrupted: the cluster stops what it has not started

@@ -311,15 +311,51 @@ def _plt():
 PNG_COMPRESS_LEVEL = 1
 
 
-def _save(fig, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
+def _png(fig) -> bytes:
     # The layout is done (tight_layout); without a layout engine left on the figure,
     # savefig draws it once, not a second time to lay it out again.
     fig.set_layout_engine(None)
-    fig.savefig(path, dpi=110, metadata={"Software": None}, pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, metadata={"Software": None},
+                pil_kwargs={"compress_level": PNG_COMPRESS_LEVEL})
+    return buf.getvalue()
+
+
+def _write(path: Path, png: bytes) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(png)
+    return path
+
+
+FIGURES = {"hist": "sweep_hist.png", "heatmap": "sweep_heatmap.png"}  # kind -> file name
+
+
+def figure_png(kind: str, study, table: list[dict]) -> bytes | None:
+    """One figure of the sweep as PNG bytes: ``"hist"`` (plot_histograms) or ``"heatmap"``
+    (plot_heatmap; None when the study has no heatmap). Draws wherever it is called: in the
+    sweep's process, or on a cluster's worker (engine.draw_figures), with the same bytes
+    where matplotlib and its fonts are the same."""
+    if kind == "hist":
+        return histograms_png(study, table)
+    if kind == "heatmap":
+        return heatmap_png(study, table)
+    raise ValueError(f"figure {kind!r}: expected one of {', '.join(FIGURES)}")
 
 
 def plot_histograms(study, table: list[dict], path: Path) -> Path:
+    """RMS-error histograms, one panel per controller, on common bins, written to `path`."""
+    return _write(path, histograms_png(study, table))
+
+
+def plot_heatmap(study, table: list[dict], path: Path) -> Path | None:
+    """The heatmap (heatmap_png) written to `path`; None (nothing written) when the study
+    has none."""
+    png = heatmap_png(study, table)
+    return None if png is None else _write(path, png)
+
+
+def histograms_png(study, table: list[dict]) -> bytes:
     """RMS-error histograms, one panel per controller, on common bins."""
     plt = _plt()
     from matplotlib.lines import Line2D
@@ -370,9 +406,9 @@ def plot_histograms(study, table: list[dict], path: Path) -> Path:
     axes[-1, 0].set_xlabel("RMS tracking error [um]" + ("  (log scale)" if log else ""))
     fig.suptitle(f"{study.model_name}: RMS tracking error per controller ({study.n_runs} runs; diverged and failed runs are counted, not binned)", fontsize=9)
     fig.tight_layout()
-    _save(fig, path)
+    png = _png(fig)
     plt.close(fig)
-    return path
+    return png
 
 
 def _grid_values(study, name):
@@ -408,7 +444,7 @@ def _edges(v):
     return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
 
 
-def plot_heatmap(study, table: list[dict], path: Path) -> Path | None:
+def heatmap_png(study, table: list[dict]) -> bytes | None:
     """RMS over the two heatmap parameters, one panel per controller: the mean over the
     ok runs of each grid cell (the other dimensions, seeds and samples), with a cross on
     cells where a run diverged and a plus where one failed; a scatter when a parameter is
@@ -503,9 +539,9 @@ def plot_heatmap(study, table: list[dict], path: Path) -> Path | None:
     fig.legend(handles=legend, loc="lower center", ncol=len(legend), fontsize=9, frameon=False)
     fig.suptitle(f"{study.model_name}: RMS tracking error over {px} x {py}", fontsize=11)
     fig.tight_layout(rect=(0, 0.04, 1, 0.97))
-    _save(fig, path)
+    png = _png(fig)
     plt.close(fig)
-    return path
+    return png
 
 
 # --------------------------------------------------------------------------------------
@@ -569,23 +605,26 @@ def summary(study, table: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_all(out: str | Path, study, runs, results, stats=None) -> dict[str, Path]:
+def write_all(out: str | Path, study, runs, results, stats=None, drawn=None) -> dict[str, Path]:
     """sweep.csv, sweep_hist.png, sweep_heatmap.png (when two parameters vary), sweep_summary.md.
-    `stats` (an engine.Stats) gets the time of each as a phase."""
+    `drawn` maps a figure's kind (FIGURES) to its PNG bytes drawn elsewhere (on the
+    cluster's workers: engine.draw_figures); the others are drawn here. `stats` (an
+    engine.Stats) gets the time of each as a phase."""
     from contextlib import nullcontext
 
     def phase(name):
         return nullcontext() if stats is None else stats.phase(name)
 
     out = Path(out)
+    drawn = drawn or {}
     with phase("CSV"):
         table = rows(study, runs, results)
         paths = {"csv": write_csv(out / "sweep.csv", study, runs, results)}
     with phase("figures"):
-        paths["hist"] = plot_histograms(study, table, out / "sweep_hist.png")
-        hm = plot_heatmap(study, table, out / "sweep_heatmap.png")
-    if hm is not None:
-        paths["heatmap"] = hm
+        for kind, name in FIGURES.items():
+            png = drawn[kind] if kind in drawn else figure_png(kind, study, table)
+            if png is not None:
+                paths[kind] = _write(out / name, png)
     with phase("summary"):
         text = summary(study, table)
         (out / "sweep_summary.md").write_text(text)

@@ -33,6 +33,7 @@ import os
 import signal
 import sys
 import time
+from contextlib import nullcontext
 from pathlib import Path
 
 from .spec import SpecError, Study, load_spec
@@ -74,9 +75,9 @@ def run_study(spec, out: str | Path | None = "results", scheduler: str | None = 
     `out`: its runs are kept, the others run (ResumeError when it belongs to another study;
     nothing is written then). `run_timeout` (s) overrides the spec's time limit per run;
     `stats` (an engine.Stats) is filled. Returns (study, runs, results, paths)."""
-    from .report import CsvWriter, ResumeError, preload_figures, read_partial
+    from .report import CsvWriter, ResumeError, preload_figures, read_partial, rows
 
-    if out is not None:
+    if out is not None and serial:
         preload_figures()  # matplotlib is imported while the runs go on
     study = spec if isinstance(spec, Study) else load_spec(spec, fmu=fmu)
     runs = study.runs()
@@ -96,6 +97,16 @@ def run_study(spec, out: str | Path | None = "results", scheduler: str | None = 
         print(f"resuming: {len(prior)} of {len(runs)} runs already in {csv_path}, {len(todo)} to run", file=sys.stderr,
               flush=True)
     sink = writer.add if writer is not None else None
+    drawn = {}  # the figures drawn on the cluster's workers
+
+    def draw(client, new):
+        # On the cluster, while it is connected: each figure on its own worker, at once.
+        from .engine import draw_figures
+
+        with stats.phase("figures") if stats is not None else nullcontext():
+            drawn.update(draw_figures(client, study, rows(study, runs, prior + new)))
+        if stats is not None:
+            stats.figures_on_workers = list(drawn)
     try:
         if not todo:
             results = []
@@ -107,7 +118,8 @@ def run_study(spec, out: str | Path | None = "results", scheduler: str | None = 
             from .engine import run_dask
 
             results = run_dask(study, client=client, scheduler=scheduler, workers=workers, runs=todo, chunk=chunk,
-                               progress=progress, run_timeout=run_timeout, sink=sink, stats=stats)
+                               progress=progress, run_timeout=run_timeout, sink=sink, stats=stats,
+                               after=draw if out is not None else None)
     finally:
         if writer is not None:
             writer.close()
@@ -116,7 +128,7 @@ def run_study(spec, out: str | Path | None = "results", scheduler: str | None = 
     if out is not None:
         from .report import write_all
 
-        paths = write_all(out, study, runs, results, stats=stats)
+        paths = write_all(out, study, runs, results, stats=stats, drawn=drawn)
         writer.close(complete=True)
     return study, runs, results, paths
 
@@ -190,6 +202,8 @@ def main(argv=None) -> int:
         print(f"FMU archive {stats.archive[:16]} (SHA-256): already extracted on {stats.reused_on} of "
               f"{stats.cluster_workers} workers, {stats.children_kept} FMU children of it running; "
               f"{stats.starts} started")
+    if stats.figures_on_workers:
+        print(f"figures drawn on the cluster's workers: {', '.join(stats.figures_on_workers)}")
     if stats.phases:
         print("fixed costs: " + ", ".join(f"{k} {v:.2f} s" for k, v in stats.phases.items())
               + (f", starting {stats.starts} FMU children {stats.start_s:.2f} s" if stats.runs else ""))

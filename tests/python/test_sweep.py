@@ -2,7 +2,8 @@
 
 * a 16-run sweep (grid x Monte-Carlo) on a 2-worker LocalCluster (loopback) equals the same
   sweep run serially, row for row and byte for byte, also through the command line with
-  ``--scheduler`` and ``--serial``;
+  ``--scheduler`` and ``--serial``, whose figures, drawn on the cluster's workers, are
+  those drawn serially, byte for byte;
 * invalid specs (unknown parameter, empty range, ...) are rejected with a message naming
   the offending key, exit status 2;
 * a deliberately unstable loop (SMC with a negative B_nominal: positive feedback) is
@@ -53,6 +54,8 @@ def test_cluster_equals_serial(testbed, tmp_path):
         p = cli(["--spec", spec_file, "--fmu", testbed, "--scheduler", cluster.scheduler_address, "--out", tmp_path / "cli",
                  "--quiet"], cwd=tmp_path)
         assert p.returncode == 0, p.stdout + p.stderr
+        # The figures were drawn on the cluster's workers, each on its own.
+        assert "figures drawn on the cluster's workers: hist, heatmap" in p.stdout, p.stdout
     assert distributed == serial  # row for row, every field
     text = csv_text(study, runs, serial)
     assert csv_text(study, runs, distributed) == text
@@ -65,6 +68,10 @@ def test_cluster_equals_serial(testbed, tmp_path):
         p = cli(["--spec", spec_file, "--fmu", testbed, "--serial", "--out", tmp_path / out, "--quiet"], cwd=tmp_path)
         assert p.returncode == 0, p.stdout + p.stderr
         assert (tmp_path / out / "sweep.csv").read_bytes() == text.encode()
+    # The figures drawn on the workers are those drawn in the serial process, byte for byte
+    # (the same matplotlib and fonts on this machine).
+    for name in ("sweep_hist.png", "sweep_heatmap.png", "sweep_summary.md"):
+        assert (tmp_path / "cli" / name).read_bytes() == (tmp_path / "serial1" / name).read_bytes(), name
 
     header = text.splitlines()[0].split(",")
     assert header == ["run", "controller", "delta_A", "delta_B", "plant.viscous_friction", "plant.force_constant", "seed",
