@@ -444,6 +444,40 @@ def _edges(v):
     return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
 
 
+def _cell_labels(fig, ax, cells, fontsize: float) -> None:
+    """Each cell's value written at its centre, (x, y) in data coordinates, in its colour:
+    one collection of the labels' outlines (matplotlib's own text-to-path conversion,
+    centred on their ink) per panel, drawn at once, instead of one Text per cell (484 on an
+    11 x 11 grid of 4 panels: most of the figure's drawing). Left out of tight_layout's
+    measurements: the labels are inside their cells."""
+    from matplotlib.collections import PathCollection
+    from matplotlib.font_manager import FontProperties
+    from matplotlib.path import Path as MplPath
+    from matplotlib.textpath import text_to_path
+    from matplotlib.transforms import Affine2D
+
+    if not cells:
+        return
+    prop = FontProperties(size=fontsize)
+    scale = fontsize / text_to_path.FONT_SCALE  # the outlines come at FONT_SCALE points
+    outlines: dict[str, MplPath] = {}
+    paths = []
+    for _, text, _ in cells:
+        path = outlines.get(text)
+        if path is None:
+            verts, codes = text_to_path.get_text_path(prop, text)
+            verts = np.asarray(verts, float) * scale
+            lo, hi = verts.min(axis=0), verts.max(axis=0)
+            path = outlines[text] = MplPath(verts - (lo + hi) / 2, codes)
+        paths.append(path)
+    # Points -> inches -> pixels at the dpi the figure is saved with.
+    points = Affine2D().scale(1 / 72) + fig.dpi_scale_trans
+    labels = PathCollection(paths, offsets=[xy for xy, _, _ in cells], offset_transform=ax.transData,
+                            transform=points, facecolors=[c for _, _, c in cells], edgecolors="none",
+                            linewidths=0, in_layout=False)
+    ax.add_collection(labels, autolim=False)
+
+
 def heatmap_png(study, table: list[dict]) -> bytes | None:
     """RMS over the two heatmap parameters, one panel per controller: the mean over the
     ok runs of each grid cell (the other dimensions, seeds and samples), with a cross on
@@ -494,11 +528,9 @@ def heatmap_png(study, table: list[dict]) -> bytes | None:
             if len(xs) * len(ys) <= 15 * 15:
                 finite = z[np.isfinite(z)]
                 mid = (finite.min() + finite.max()) / 2 if finite.size else 0
-                for (i, j), v in np.ndenumerate(z):
-                    if np.isfinite(v):
-                        # Inside its cell: left out of tight_layout's measurements (484 texts on an 11 x 11 grid).
-                        ax.text(cx[j], cy[i], f"{v:.3g}", ha="center", va="center", fontsize=6,
-                                color="w" if v < mid else "k", in_layout=False)
+                cells = [((cx[j], cy[i]), f"{v:.3g}", "w" if v < mid else "k")
+                         for (i, j), v in np.ndenumerate(z) if np.isfinite(v)]
+                _cell_labels(fig, ax, cells, fontsize=6)
             for cells, marker, color in ((div, "x", "r"), (fail, "+", "m")):
                 if cells:
                     ax.plot([cx[j] for _, j in cells], [cy[i] for i, _ in cells], marker, color=color, ms=9, mew=2, ls="none")
