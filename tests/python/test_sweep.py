@@ -22,9 +22,11 @@ from conftest import REPO, dist_dir
 
 from sweep_support import PYTHON_DIR, SPEC16, cli, spec_of, testbed  # noqa: F401
 
-from wafer_sweep.engine import run_dask, run_serial  # noqa: E402
+from wafer_sweep.engine import Stats, run_dask, run_serial  # noqa: E402
 from wafer_sweep.report import csv_text  # noqa: E402
 from wafer_sweep.spec import SpecError, parse_spec  # noqa: E402
+from wafer_sweep.sweep import run_study  # noqa: E402  (here: a cluster's scheduler in this process, given a
+# package by `Client.upload_file`, imports it from there; a module first imported later would be looked up there)
 
 
 
@@ -76,6 +78,26 @@ def test_cluster_equals_serial(testbed, tmp_path):
     header = text.splitlines()[0].split(",")
     assert header == ["run", "controller", "delta_A", "delta_B", "plant.viscous_friction", "plant.force_constant", "seed",
                       "status", "rms_error", "peak_error", "current_rms", "diverged_at", "message"]
+
+
+def _without_matplotlib():
+    sys.modules["matplotlib"] = None  # `import matplotlib` raises ImportError in this process from now on
+
+
+def test_figures_are_drawn_by_the_client_when_the_workers_cannot(testbed, tmp_path):
+    from dask.distributed import Client, LocalCluster
+
+    study = spec_of(SPEC16, testbed)
+    run_study(study, out=tmp_path / "serial", serial=True, progress=False)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster, \
+            Client(cluster) as client:
+        client.wait_for_workers(2)
+        client.run(_without_matplotlib)
+        stats = Stats()
+        run_study(study, out=tmp_path / "cluster", client=client, progress=False, stats=stats)
+    assert stats.figures_on_workers == []  # both figure tasks failed: ImportError on the workers
+    for name in ("sweep.csv", "sweep_hist.png", "sweep_heatmap.png", "sweep_summary.md"):
+        assert (tmp_path / "cluster" / name).read_bytes() == (tmp_path / "serial" / name).read_bytes(), name
 
 
 @pytest.mark.parametrize(
