@@ -100,6 +100,18 @@ def test_figures_are_drawn_by_the_client_when_the_workers_cannot(testbed, tmp_pa
         assert (tmp_path / "cluster" / name).read_bytes() == (tmp_path / "serial" / name).read_bytes(), name
 
 
+def test_a_table_too_large_to_send_is_drawn_by_the_client(testbed):
+    from wafer_sweep import engine
+
+    class Unreachable:
+        def __getattr__(self, name):
+            raise AssertionError(f"the cluster was asked ({name}) for a table of more than "
+                                 f"{engine.FIGURES_ON_WORKERS_MAX_RUNS} runs")
+
+    study = spec_of(SPEC16, testbed)
+    assert engine.draw_figures(Unreachable(), study, [{}] * (engine.FIGURES_ON_WORKERS_MAX_RUNS + 1)) == {}
+
+
 @pytest.mark.parametrize(
     "body, named",
     [
