@@ -495,8 +495,7 @@ def heatmap_png(study, table: list[dict]) -> bytes | None:
     fig, axes = plt.subplots(nrows, ncols, figsize=(6.4 * ncols, 5.0 * nrows), squeeze=False)
     xs, ys = _grid_values(study, px), _grid_values(study, py)
     gridded = xs is not None and ys is not None
-    cmap = plt.get_cmap("viridis").copy()
-    cmap.set_bad("0.85")
+    cmap = plt.get_cmap("viridis").with_extremes(bad="0.85")
     show_default = (px, py) == ("delta_A", "delta_B") and not any(n in study.fixed for n in DEFAULT_PLANT)
     legend = []
     shown_default = False
