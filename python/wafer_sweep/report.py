@@ -332,8 +332,8 @@ FIGURES = {"hist": "sweep_hist.png", "heatmap": "sweep_heatmap.png"}  # kind -> 
 
 
 def figure_png(kind: str, study, table: list[dict]) -> bytes | None:
-    """One figure of the sweep as PNG bytes: ``"hist"`` (plot_histograms) or ``"heatmap"``
-    (plot_heatmap; None when the study has no heatmap). Draws wherever it is called: in the
+    """One figure of the sweep as PNG bytes: ``"hist"`` (histograms_png) or ``"heatmap"``
+    (heatmap_png; None when the study has no heatmap). Draws wherever it is called: in the
     sweep's process, or on a cluster's worker (engine.draw_figures), with the same bytes
     where matplotlib and its fonts are the same."""
     if kind == "hist":
@@ -341,18 +341,6 @@ def figure_png(kind: str, study, table: list[dict]) -> bytes | None:
     if kind == "heatmap":
         return heatmap_png(study, table)
     raise ValueError(f"figure {kind!r}: expected one of {', '.join(FIGURES)}")
-
-
-def plot_histograms(study, table: list[dict], path: Path) -> Path:
-    """RMS-error histograms, one panel per controller, on common bins, written to `path`."""
-    return _write(path, histograms_png(study, table))
-
-
-def plot_heatmap(study, table: list[dict], path: Path) -> Path | None:
-    """The heatmap (heatmap_png) written to `path`; None (nothing written) when the study
-    has none."""
-    png = heatmap_png(study, table)
-    return None if png is None else _write(path, png)
 
 
 def histograms_png(study, table: list[dict]) -> bytes:
