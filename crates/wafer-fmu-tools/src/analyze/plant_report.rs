@@ -355,20 +355,7 @@ impl PlantAnalysis {
             legend(&mut chart, SeriesLabelPosition::LowerLeft)?;
         }
         if let Some((a, f)) = measured {
-            let mut chart = ChartBuilder::on(&bottom)
-                .margin(12)
-                .x_label_area_size(40)
-                .y_label_area_size(70)
-                .build_cartesian_2d((f0..f1).log_scale(), 0.0..1.05)
-                .map_err(err)?;
-            chart
-                .configure_mesh()
-                .x_desc("frequency [Hz]")
-                .y_desc("coherence")
-                .label_style((FONT, 15))
-                .axis_desc_style((FONT, 16))
-                .draw()
-                .map_err(err)?;
+            let mut chart = bode_panel(&bottom, (f0, f1), (0.0, 1.05), "coherence")?;
             for (i, m) in [&a.data, &f.data].into_iter().enumerate() {
                 let color = COLORS[(i + 4) % COLORS.len()];
                 chart
