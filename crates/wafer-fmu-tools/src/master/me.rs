@@ -13,7 +13,9 @@
 //!   and (when the FMU needs it) completedIntegratorStep, whose enterEventMode is a step
 //!   event; a sign change of an event indicator is a state event at its root, located by
 //!   the solver;
-//! * after every event the solver restarts from the FMU's states (and nominals);
+//! * after every event the solver restarts from the FMU's states (and nominals), keeping
+//!   its step size (and, for Radau IIA, its Jacobian: from the FMU's directional
+//!   derivatives when it provides them, else from differences of its derivatives);
 //! * terminateSimulation, from an event iteration or completedIntegratorStep, ends the run
 //!   with the FMU's messages.
 //!
@@ -25,6 +27,7 @@ use super::solver::{self, Reached, Solver, System, Tolerances};
 use super::{instantiate_plant, Plant, PlantMap};
 use crate::description::Start;
 use crate::import::any::{AnyFmu, AnySlave};
+use crate::import::description::Interface;
 use crate::import::host::HostError;
 use std::collections::BTreeMap;
 
@@ -50,12 +53,24 @@ pub struct MePlant<'a> {
     input: u32,
     input_f32: bool,
     last_input: Option<u64>,
+    /// The Jacobian through the FMU's directional derivatives, when it provides them.
+    jacobian: Option<Directional>,
+}
+
+/// What the FMU's directional derivatives need for df/dx: the states' and the
+/// derivatives' value references, and a seed and a column to compute in.
+struct Directional {
+    states: Vec<u32>,
+    derivatives: Vec<u32>,
+    seed: Vec<f64>,
+    column: Vec<f64>,
 }
 
 /// The FMU's continuous part as the solver sees it.
 struct Continuous<'s, 'a> {
     s: &'s mut AnySlave<'a>,
     nx: usize,
+    jacobian: Option<&'s mut Directional>,
 }
 
 impl Continuous<'_, '_> {
@@ -83,6 +98,25 @@ impl System for Continuous<'_, '_> {
         self.at(t, x)?;
         self.s.get_event_indicators(z)
     }
+
+    /// df/dx column by column: `J e_j` from fmi2/fmi3GetDirectionalDerivative.
+    fn jacobian(&mut self, t: f64, x: &[f64], jac: &mut [f64]) -> Result<bool, HostError> {
+        if self.jacobian.as_ref().is_none_or(|d| d.states.len() != self.nx) {
+            return Ok(false);
+        }
+        self.at(t, x)?;
+        let n = self.nx;
+        let Some(d) = self.jacobian.as_deref_mut() else { return Ok(false) };
+        for j in 0..n {
+            d.seed.fill(0.0);
+            d.seed[j] = 1.0;
+            self.s.get_directional_derivative(&d.derivatives, &d.states, &d.seed, &mut d.column)?;
+            for i in 0..n {
+                jac[i * n + j] = d.column[i];
+            }
+        }
+        Ok(true)
+    }
 }
 
 impl<'a> MePlant<'a> {
@@ -95,6 +129,16 @@ impl<'a> MePlant<'a> {
         tolerances: Tolerances,
     ) -> Result<Self, HostError> {
         let (s, out, input, input_f32) = instantiate_plant(fmu, map, params, logging)?;
+        let d = fmu.description();
+        let jacobian = match d.states() {
+            Ok(states) if d.provides_directional_derivatives(Interface::ModelExchange) => Some(Directional {
+                states: states.iter().map(|(x, _)| x.value_reference).collect(),
+                derivatives: states.iter().map(|(_, dx)| dx.value_reference).collect(),
+                seed: vec![0.0; states.len()],
+                column: vec![0.0; states.len()],
+            }),
+            _ => None,
+        };
         Ok(MePlant {
             s,
             id: fmu.model_identifier().to_string(),
@@ -111,6 +155,7 @@ impl<'a> MePlant<'a> {
             input,
             input_f32,
             last_input: None,
+            jacobian,
         })
     }
 
@@ -170,10 +215,10 @@ impl<'a> MePlant<'a> {
     fn step(&mut self, stop: f64) -> Result<Reached, HostError> {
         let solver =
             self.solver.as_mut().ok_or_else(|| HostError(format!("{}: not initialized", self.id)))?;
-        let mut system = Continuous { s: &mut self.s, nx: self.nx };
+        let mut system = Continuous { s: &mut self.s, nx: self.nx, jacobian: self.jacobian.as_mut() };
         let r = solver.step(&mut system, stop, &mut self.x)?;
         self.time = r.t;
-        Continuous { s: &mut self.s, nx: self.nx }.at(r.t, &self.x)?;
+        system.at(r.t, &self.x)?;
         Ok(r)
     }
 }

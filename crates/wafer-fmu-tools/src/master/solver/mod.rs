@@ -5,13 +5,41 @@
 //! first sign change of an event indicator (located to the event instant). After every
 //! event the master restarts it from the FMU's states ([`Solver::reset`]).
 //!
-//! Another solver is one more file here implementing [`Solver`]; today's is SUNDIALS
-//! CVODE's BDF ([`cvode`]).
+//! The solver, in pure Rust, is [`Integrator`]: two one-step methods that keep their order
+//! and their step size across the restarts (the controller's current is piecewise constant,
+//! so a restart comes at every communication point where it changes):
+//!
+//! * [`dopri5`]: the explicit Dormand-Prince 5(4) pair, for non-stiff plants, with its
+//!   continuous extension and Hairer's stiffness test;
+//! * [`radau5`]: the implicit Radau IIA method of order 5, for stiff plants, with its
+//!   Jacobian from the FMU's directional derivatives (or differences), kept across steps
+//!   and restarts while the Newton iteration converges fast.
+//!
+//! A run starts with DOPRI5; once its stiffness test fires (h |lambda| above its stability
+//! boundary in 15 steps), the run goes on with Radau IIA. Both control the local error of
+//! each step in the root-mean-square norm
+//!
+//! ```text
+//! || e || = sqrt(1/n sum_i (e_i / sc_i)^2),  sc_i = rtol max(|x_i|, |x1_i|) + atol nominal_i,
+//! ```
+//!
+//! accepting a step when it is at most 1. Events: the indicators are evaluated at the end of
+//! every accepted step; an indicator that changed sign (from non-zero to zero or to the
+//! other sign) is located on the step's continuous extension by the Illinois variant of
+//! regula falsi, to 100 eps (|t| + |h|), and the step ends at the side of the root where the
+//! sign has changed (as CVODE does), with the state interpolated there.
+//!
+//! Hand-written rather than a crate (the measurements are in `docs/benchmarks.md`): the
+//! master needs one accepted step at a time, a stop time landed on exactly, roots of the
+//! FMU's indicators, and a restart that keeps the step size and the factorised Newton
+//! matrices, all without allocating; SUNDIALS needs cmake and a C binding generator to build.
 
-#[cfg(feature = "model-exchange")]
-pub mod cvode;
+pub mod dopri5;
+pub mod radau5;
 
 use crate::import::host::HostError;
+use dopri5::{Dopri5, Stiffness};
+use radau5::Radau5;
 
 /// The continuous part of a Model Exchange FMU, as the solver sees it.
 pub trait System {
@@ -19,6 +47,12 @@ pub trait System {
     fn derivatives(&mut self, t: f64, x: &[f64], dx: &mut [f64]) -> Result<(), HostError>;
     /// The event indicators at (t, x); a sign change between two points is a state event.
     fn indicators(&mut self, t: f64, x: &[f64], z: &mut [f64]) -> Result<(), HostError>;
+    /// The Jacobian df/dx at (t, x) into `jac` (row-major, n x n), when the system can give
+    /// it exactly; false (the default) lets the solver take differences of `derivatives`.
+    fn jacobian(&mut self, t: f64, x: &[f64], jac: &mut [f64]) -> Result<bool, HostError> {
+        let _ = (t, x, jac);
+        Ok(false)
+    }
 }
 
 /// Where one solver step ended.
@@ -61,9 +95,30 @@ impl Tolerances {
     }
 }
 
+/// What an integrator has done since it was made.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Work {
+    /// Evaluations of the derivatives.
+    pub evaluations: u64,
+    /// Accepted steps.
+    pub steps: u64,
+    /// Rejected trial steps (error test or Newton failure).
+    pub rejected: u64,
+    /// Evaluations of the Jacobian (Radau IIA).
+    pub jacobians: u64,
+    /// Factorisations of the Newton matrices (Radau IIA).
+    pub factorizations: u64,
+    /// Evaluations of the event indicators.
+    pub indicator_evaluations: u64,
+    /// Restarts (after events).
+    pub restarts: u64,
+    /// Steps taken by Radau IIA (the rest by DOPRI5).
+    pub implicit_steps: u64,
+}
+
 /// An error-controlled integrator with root finding.
 pub trait Solver {
-    /// The method, for messages (e.g. "CVODE BDF").
+    /// The method, for messages (e.g. "DOPRI5 / Radau IIA").
     fn name(&self) -> &'static str;
     /// Starts (or restarts, after an event) at time `t` from state `x`; `nominal` scales
     /// the absolute tolerance of each state.
@@ -71,30 +126,380 @@ pub trait Solver {
     /// One accepted step towards `stop`, never past it; `x` is the state at the time
     /// reached. Stops earlier at a root of the event indicators.
     fn step(&mut self, system: &mut dyn System, stop: f64, x: &mut [f64]) -> Result<Reached, HostError>;
+    /// What it has done so far.
+    fn work(&self) -> Work {
+        Work::default()
+    }
 }
+
+/// The name of [`default_solver`]'s method.
+pub const DEFAULT_SOLVER: &str = "DOPRI5 / Radau IIA";
 
 /// The solver the master integrates Model Exchange plants with, for `nx` states and `nz`
 /// event indicators.
-#[cfg(feature = "model-exchange")]
 pub fn default_solver(nx: usize, nz: usize, tolerances: Tolerances) -> Result<Box<dyn Solver>, HostError> {
-    Ok(Box::new(cvode::Cvode::new(nx, nz, tolerances)?))
+    Ok(Box::new(Integrator::new(nx, nz, tolerances)?))
 }
 
-/// Without the `model-exchange` feature there is no integrator: a Model Exchange plant is
-/// refused with a message.
-#[cfg(not(feature = "model-exchange"))]
-pub fn default_solver(nx: usize, nz: usize, tolerances: Tolerances) -> Result<Box<dyn Solver>, HostError> {
-    let _ = (nx, nz, tolerances);
-    Err(HostError(
-        "this build of the tools has no Model Exchange integrator (built without the feature \
-         model-exchange); run the plant as Co-Simulation or rebuild with the default features"
-            .into(),
-    ))
+/// The root-mean-square norm of `n` values.
+fn norm(n: usize, value: impl Fn(usize) -> f64) -> f64 {
+    let mut s = 0.0;
+    for i in 0..n {
+        let v = value(i);
+        s += v * v;
+    }
+    (s / n as f64).sqrt()
 }
 
-/// The name of [`default_solver`]'s method.
-#[cfg(feature = "model-exchange")]
-pub const DEFAULT_SOLVER: &str = cvode::NAME;
-/// The name of [`default_solver`]'s method.
-#[cfg(not(feature = "model-exchange"))]
-pub const DEFAULT_SOLVER: &str = "no integrator (built without the model-exchange feature)";
+/// The error weights sc_i = rtol max(|x_i|, |x1_i|) + atol nominal_i.
+pub(crate) struct Scale {
+    rtol: f64,
+    atol: Vec<f64>,
+    nominal: Vec<f64>,
+    sc: Vec<f64>,
+}
+
+impl Scale {
+    fn new(n: usize, tolerances: Tolerances) -> Self {
+        Scale {
+            rtol: tolerances.rtol,
+            atol: vec![tolerances.atol; n],
+            nominal: vec![1.0; n],
+            sc: vec![1.0; n],
+        }
+    }
+
+    fn set_nominal(&mut self, nominal: &[f64], atol: f64) {
+        for (i, a) in self.atol.iter_mut().enumerate() {
+            let n = nominal.get(i).copied().unwrap_or(1.0);
+            let n = if n.is_finite() && n > 0.0 { n } else { 1.0 };
+            self.nominal[i] = n;
+            *a = atol * n;
+        }
+    }
+
+    fn update(&mut self, x0: &[f64], x1: &[f64]) {
+        for i in 0..self.sc.len() {
+            self.sc[i] = self.rtol * x0[i].abs().max(x1[i].abs()) + self.atol[i];
+        }
+    }
+
+    fn get(&self, i: usize) -> f64 {
+        self.sc[i]
+    }
+
+    fn nominal(&self) -> &[f64] {
+        &self.nominal
+    }
+}
+
+/// The trial step from t for the proposal `h` within `h_max`: (step, lands on t + h_max).
+/// A proposal within 1 % of the rest is stretched to it.
+fn trial(t: f64, h: f64, h_max: f64) -> Result<(f64, bool), HostError> {
+    if h * 1.01 >= h_max {
+        return Ok((h_max, true));
+    }
+    // Ten units in the last place of t: below that, t + h cannot be told from t.
+    let min = 10.0 * (t.abs() * f64::EPSILON).max(f64::MIN_POSITIVE);
+    if !(h > min) {
+        return Err(HostError(format!(
+            "{DEFAULT_SOLVER}: the step size {h:e} s at t = {t} s is below the resolution of t \
+             (the tolerances cannot be met, or the derivatives are not smooth here)"
+        )));
+    }
+    Ok((h, false))
+}
+
+/// Which method takes the steps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Method {
+    Explicit,
+    Implicit,
+}
+
+/// DOPRI5 until the system proves stiff, then Radau IIA; roots of the event indicators
+/// on the step's continuous extension.
+pub struct Integrator {
+    nx: usize,
+    nz: usize,
+    tolerances: Tolerances,
+    scale: Scale,
+    method: Method,
+    explicit: Dopri5,
+    implicit: Radau5,
+    /// The current point, its derivative and indicators.
+    t: f64,
+    x: Vec<f64>,
+    f: Vec<f64>,
+    z: Vec<f64>,
+    /// f and z are to be evaluated at the current point (after a reset).
+    fresh: bool,
+    started: bool,
+    /// The next step's proposal.
+    h: f64,
+    /// The start of the last accepted step (for the interpolation).
+    t_old: f64,
+    x_old: Vec<f64>,
+    /// Scratch: the indicators at the end of a step and at a trial point, a trial state.
+    z_new: Vec<f64>,
+    z_try: Vec<f64>,
+    z_lo: Vec<f64>,
+    z_hi: Vec<f64>,
+    x_try: Vec<f64>,
+    work: Work,
+}
+
+/// At most this many trials to locate a root (the bracket shrinks by 5 % or more each).
+const MAX_ROOT_ITERATIONS: usize = 2000;
+
+impl Integrator {
+    /// An integrator for `nx` states (at least 1) and `nz` event indicators.
+    pub fn new(nx: usize, nz: usize, tolerances: Tolerances) -> Result<Self, HostError> {
+        if nx == 0 {
+            return Err(HostError(format!("{DEFAULT_SOLVER}: no continuous states to integrate")));
+        }
+        let v = |n: usize| vec![0.0; n];
+        Ok(Integrator {
+            nx,
+            nz,
+            tolerances,
+            scale: Scale::new(nx, tolerances),
+            method: Method::Explicit,
+            explicit: Dopri5::new(nx),
+            implicit: Radau5::new(nx, tolerances.rtol),
+            t: 0.0,
+            x: v(nx),
+            f: v(nx),
+            z: v(nz),
+            fresh: true,
+            started: false,
+            h: 0.0,
+            t_old: 0.0,
+            x_old: v(nx),
+            z_new: v(nz),
+            z_try: v(nz),
+            z_lo: v(nz),
+            z_hi: v(nz),
+            x_try: v(nx),
+            work: Work::default(),
+        })
+    }
+
+    /// Whether the run has gone over to Radau IIA.
+    pub fn is_implicit(&self) -> bool {
+        self.method == Method::Implicit
+    }
+
+    /// Hairer's starting step (Solving ODEs I, II.4) for a method of order 5.
+    fn initial_step(&mut self, system: &mut dyn System, h_max: f64) -> Result<f64, HostError> {
+        let n = self.nx;
+        self.scale.update(&self.x, &self.x);
+        let d0 = norm(n, |i| self.x[i] / self.scale.get(i));
+        let d1 = norm(n, |i| self.f[i] / self.scale.get(i));
+        let h0 = if d0 < 1e-5 || d1 < 1e-5 { 1e-6 } else { 0.01 * d0 / d1 };
+        let h0 = h0.min(h_max);
+        for i in 0..n {
+            self.x_try[i] = self.x[i] + h0 * self.f[i];
+        }
+        system.derivatives(self.t + h0, &self.x_try, &mut self.x_old)?;
+        self.work.evaluations += 1;
+        let d2 = norm(n, |i| (self.x_old[i] - self.f[i]) / self.scale.get(i)) / h0;
+        let h1 = if d1.max(d2) <= 1e-15 { (h0 * 1e-3).max(1e-6) } else { (0.01 / d1.max(d2)).powf(0.2) };
+        Ok((100.0 * h0).min(h1).min(h_max))
+    }
+
+    /// The state at `t` in the last accepted step [t_old, t1], into `out`.
+    fn interpolate(&self, t: f64, t1: f64, out: &mut [f64]) {
+        if t == t1 {
+            out.copy_from_slice(&self.x);
+            return;
+        }
+        let theta = (t - self.t_old) / (t1 - self.t_old);
+        match self.method {
+            Method::Explicit => self.explicit.interpolate(&self.x_old, theta, out),
+            Method::Implicit => self.implicit.interpolate(&self.x_old, theta, out),
+        }
+    }
+
+    /// Whether indicator values `a` then `b` are a crossing: from non-zero to zero or to
+    /// the other sign.
+    fn crosses(a: f64, b: f64) -> bool {
+        a != 0.0 && (b == 0.0 || (a < 0.0) != (b < 0.0))
+    }
+
+    /// The first root of the indicators in the last accepted step [t_old, t1] (z at t_old in
+    /// `self.z`, at t1 in `self.z_new`), by the Illinois method on the continuous extension:
+    /// the secant of the component whose crossing comes first, the weight of an end kept
+    /// twice in a row halved (doubled for the other), each trial at least 5 % of the bracket
+    /// from its ends.
+    fn locate(&mut self, system: &mut dyn System, t1: f64) -> Result<f64, HostError> {
+        let (mut lo, mut hi) = (self.t_old, t1);
+        let tol = 100.0 * f64::EPSILON * (t1.abs() + (t1 - self.t_old).abs());
+        self.z_lo.copy_from_slice(&self.z);
+        self.z_hi.copy_from_slice(&self.z_new);
+        let mut alpha = 1.0;
+        // Which end the last trial replaced: 1 the upper, -1 the lower.
+        let mut last = 0i8;
+        for _ in 0..MAX_ROOT_ITERATIONS {
+            if hi - lo <= tol {
+                break;
+            }
+            let mut tm = hi;
+            for i in 0..self.nz {
+                let (a, b) = (self.z_lo[i], self.z_hi[i]);
+                if Self::crosses(a, b) {
+                    tm = tm.min(hi - (hi - lo) * b / (b - alpha * a));
+                }
+            }
+            let margin = (0.05 * (hi - lo)).max(0.5 * tol);
+            let tm = tm.clamp(lo + margin, hi - margin);
+            let mut at = std::mem::take(&mut self.x_try);
+            self.interpolate(tm, t1, &mut at);
+            let evaluated = system.indicators(tm, &at, &mut self.z_try);
+            self.x_try = at;
+            evaluated?;
+            self.work.indicator_evaluations += 1;
+            if (0..self.nz).any(|i| Self::crosses(self.z_lo[i], self.z_try[i])) {
+                hi = tm;
+                self.z_hi.copy_from_slice(&self.z_try);
+                alpha = if last == 1 { alpha * 0.5 } else { 1.0 };
+                last = 1;
+            } else {
+                lo = tm;
+                for i in 0..self.nz {
+                    if self.z_try[i] != 0.0 {
+                        self.z_lo[i] = self.z_try[i];
+                    }
+                }
+                alpha = if last == -1 { alpha * 2.0 } else { 1.0 };
+                last = -1;
+            }
+        }
+        Ok(hi)
+    }
+}
+
+impl Solver for Integrator {
+    fn name(&self) -> &'static str {
+        DEFAULT_SOLVER
+    }
+
+    fn reset(&mut self, t: f64, x: &[f64], nominal: &[f64]) -> Result<(), HostError> {
+        if x.len() != self.nx {
+            return Err(HostError(format!(
+                "{DEFAULT_SOLVER}: {} states given to an integrator of {}",
+                x.len(),
+                self.nx
+            )));
+        }
+        self.t = t;
+        self.x.copy_from_slice(x);
+        self.scale.set_nominal(nominal, self.tolerances.atol);
+        self.fresh = true;
+        if self.started {
+            self.work.restarts += 1;
+        }
+        self.started = true;
+        self.implicit.restart();
+        Ok(())
+    }
+
+    fn step(&mut self, system: &mut dyn System, stop: f64, x: &mut [f64]) -> Result<Reached, HostError> {
+        let h_max = stop - self.t;
+        if !(h_max > 0.0) {
+            return Err(HostError(format!(
+                "{DEFAULT_SOLVER}: the stop time {stop} s is not after the time reached, {} s",
+                self.t
+            )));
+        }
+        if self.fresh {
+            system.derivatives(self.t, &self.x, &mut self.f)?;
+            self.work.evaluations += 1;
+            if self.nz > 0 {
+                system.indicators(self.t, &self.x, &mut self.z)?;
+                self.work.indicator_evaluations += 1;
+            }
+            if self.h == 0.0 {
+                self.h = self.initial_step(system, h_max)?;
+            }
+            self.fresh = false;
+        }
+        self.t_old = self.t;
+        self.x_old.copy_from_slice(&self.x);
+        // The step's continuous extension is the method's that took it; a switch to Radau
+        // IIA applies from the next step.
+        let mut switch = false;
+        let taken = match self.method {
+            Method::Explicit => {
+                let (taken, stiffness) = self.explicit.step(
+                    system,
+                    self.t,
+                    &mut self.x,
+                    &mut self.f,
+                    &mut self.h,
+                    h_max,
+                    &mut self.scale,
+                    &mut self.work,
+                )?;
+                switch = matches!(stiffness, Stiffness::Stiff);
+                taken
+            }
+            Method::Implicit => {
+                self.work.implicit_steps += 1;
+                self.implicit.step(
+                    system,
+                    self.t,
+                    &mut self.x,
+                    &mut self.f,
+                    &mut self.h,
+                    h_max,
+                    &mut self.scale,
+                    &mut self.work,
+                )?
+            }
+        };
+        // A step that reaches the stop time lands on it exactly.
+        let t1 = if taken >= h_max { stop } else { self.t + taken };
+        if !self.x.iter().all(|v| v.is_finite()) {
+            return Err(HostError(format!(
+                "{DEFAULT_SOLVER}: the state {:?} at t = {t1} s is not finite",
+                self.x
+            )));
+        }
+        let mut reached = Reached { t: t1, root: false };
+        if self.nz > 0 {
+            system.indicators(t1, &self.x, &mut self.z_new)?;
+            self.work.indicator_evaluations += 1;
+            if (0..self.nz).any(|i| Self::crosses(self.z[i], self.z_new[i])) {
+                let root = self.locate(system, t1)?;
+                if root < t1 {
+                    let mut at = std::mem::take(&mut self.x_try);
+                    self.interpolate(root, t1, &mut at);
+                    self.x.copy_from_slice(&at);
+                    self.x_try = at;
+                }
+                // Continued from the root (the master restarts there after the event).
+                self.fresh = true;
+                self.implicit.restart();
+                reached = Reached { t: root, root: true };
+            } else {
+                // An indicator at zero keeps its last non-zero sign.
+                for i in 0..self.nz {
+                    if self.z_new[i] != 0.0 {
+                        self.z[i] = self.z_new[i];
+                    }
+                }
+            }
+        }
+        if switch {
+            self.method = Method::Implicit;
+        }
+        self.t = reached.t;
+        x.copy_from_slice(&self.x);
+        Ok(reached)
+    }
+
+    fn work(&self) -> Work {
+        self.work
+    }
+}

@@ -1,0 +1,201 @@
+//! The explicit method: the Dormand-Prince 5(4) pair with local extrapolation (the
+//! coefficients of the co-simulation plant, [`wafer_core::plant::dopri5`]), its
+//! continuous extension of order 4 and Hairer's stiffness test (Hairer, Norsett, Wanner,
+//! *Solving ODEs I*, II.6 and IV.2; the code DOPRI5):
+//!
+//! ```text
+//! k_1 = f(t, x),  k_i = f(t + c_i h, x + h sum_j a_ij k_j)  (i = 2..6),
+//! x_1 = x + h sum_i b_i k_i,  k_7 = f(t + h, x_1)  (the next step's k_1: FSAL),
+//! err = || h sum_i e_i k_i ||  (e = b - b*: the 4th-order companion),
+//! x(t + theta h) = x + theta (r_1 + (1 - theta) (r_2 + theta (r_3 + (1 - theta) r_4))),
+//!   r_1 = x_1 - x,  r_2 = h k_1 - r_1,  r_3 = r_1 - h k_7 - r_2,  r_4 = h sum_i d_i k_i,
+//! stiffness: h |lambda| ~ h ||k_7 - k_6|| / ||x_1 - x_6||  (stages 6 and 7 both at t + h).
+//! ```
+//!
+//! The step size follows the PI controller of DOPRI5 (`h_new = h / fac`, `fac = err^0.17 /
+//! err_prev^0.04 / 0.9` within [1/10, 5]; no growth right after a rejection). A step with
+//! `h |lambda|` above 3.25 (the boundary of the method's stability region along the negative
+//! axis) in 15 accepted steps without 6 below it in between marks the system stiff.
+
+use super::{norm, Scale, Work};
+use crate::import::host::HostError;
+use crate::master::solver::System;
+use wafer_core::plant::dopri5::{A2, A3, A4, A5, A6, B, C, E};
+
+/// The dense output's weights d_i (DOPRI5's `contd5`; d_2 = 0).
+const D: [f64; 7] = [
+    -12715105075.0 / 11282082432.0,
+    0.0,
+    87487479700.0 / 32700410799.0,
+    -10690763975.0 / 1880347072.0,
+    701980252875.0 / 199316789632.0,
+    -1453857185.0 / 822651844.0,
+    69997945.0 / 29380423.0,
+];
+
+/// h |lambda| above this counts as a stiff step (DOPRI5: 3.25).
+const STIFF_H_LAMBDA: f64 = 3.25;
+/// Stiff steps, without [`NONSTIFF_RESET`] non-stiff ones between, that mark the system stiff.
+const STIFF_STEPS: u32 = 15;
+/// Non-stiff steps in a row that clear the count of stiff ones.
+const NONSTIFF_RESET: u32 = 6;
+
+/// The explicit method's stages, continuous extension and controller memory.
+pub(super) struct Dopri5 {
+    k: [Vec<f64>; 7],
+    stage: Vec<f64>,
+    /// The stage-6 point x_6 (for the stiffness test).
+    x6: Vec<f64>,
+    x1: Vec<f64>,
+    /// r_1 .. r_4 of the continuous extension, over the last accepted step.
+    r: [Vec<f64>; 4],
+    /// The last accepted error (the controller's memory), at least 1e-4.
+    err_prev: f64,
+    stiff_steps: u32,
+    nonstiff_steps: u32,
+}
+
+/// What one accepted step found about stiffness.
+pub(super) enum Stiffness {
+    Unknown,
+    Stiff,
+}
+
+impl Dopri5 {
+    pub(super) fn new(n: usize) -> Self {
+        let v = || vec![0.0; n];
+        Dopri5 {
+            k: std::array::from_fn(|_| v()),
+            stage: v(),
+            x6: v(),
+            x1: v(),
+            r: std::array::from_fn(|_| v()),
+            err_prev: 1e-4,
+            stiff_steps: 0,
+            nonstiff_steps: 0,
+        }
+    }
+
+    /// One accepted step from (t, x) with f = f(t, x), of at most `h_max` (landing on it when
+    /// the proposal `h` reaches it); `x`, `f` are then the new point and its derivative, `h`
+    /// the next proposal. Returns the step taken and what the stiffness test found.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn step(
+        &mut self,
+        system: &mut dyn System,
+        t: f64,
+        x: &mut [f64],
+        f: &mut [f64],
+        h: &mut f64,
+        h_max: f64,
+        scale: &mut Scale,
+        work: &mut Work,
+    ) -> Result<(f64, Stiffness), HostError> {
+        let n = x.len();
+        let mut rejected = false;
+        self.k[0].copy_from_slice(f);
+        loop {
+            let (step, last) = super::trial(t, *h, h_max)?;
+            macro_rules! stage {
+                ($i:expr, $a:expr) => {{
+                    for m in 0..n {
+                        let mut s = 0.0;
+                        for (j, a) in $a.iter().enumerate() {
+                            s += a * self.k[j][m];
+                        }
+                        self.stage[m] = x[m] + step * s;
+                    }
+                    let (head, tail) = self.k.split_at_mut($i);
+                    let _ = head;
+                    system.derivatives(t + C[$i] * step, &self.stage, &mut tail[0])?;
+                }};
+            }
+            stage!(1, A2);
+            stage!(2, A3);
+            stage!(3, A4);
+            stage!(4, A5);
+            stage!(5, A6);
+            self.x6.copy_from_slice(&self.stage);
+            for m in 0..n {
+                let mut s = 0.0;
+                for (j, b) in B.iter().enumerate() {
+                    s += b * self.k[j][m];
+                }
+                self.x1[m] = x[m] + step * s;
+            }
+            let t1 = if last { t + h_max } else { t + step };
+            {
+                let (head, tail) = self.k.split_at_mut(6);
+                let _ = head;
+                system.derivatives(t1, &self.x1, &mut tail[0])?;
+            }
+            work.evaluations += 6;
+            scale.update(x, &self.x1);
+            let err = norm(n, |m| {
+                let mut s = 0.0;
+                for (j, e) in E.iter().enumerate() {
+                    s += e * self.k[j][m];
+                }
+                step * s / scale.get(m)
+            });
+            let fac11 = err.powf(0.17);
+            if err <= 1.0 {
+                let mut fac = (fac11 / self.err_prev.powf(0.04) / 0.9).clamp(0.1, 5.0);
+                if rejected {
+                    fac = fac.max(1.0);
+                }
+                self.err_prev = err.max(1e-4);
+                work.steps += 1;
+                // The continuous extension over [t, t + step].
+                for m in 0..n {
+                    let dx = self.x1[m] - x[m];
+                    let b = step * self.k[0][m] - dx;
+                    self.r[0][m] = dx;
+                    self.r[1][m] = b;
+                    self.r[2][m] = dx - step * self.k[6][m] - b;
+                    let mut s = 0.0;
+                    for (j, d) in D.iter().enumerate() {
+                        s += d * self.k[j][m];
+                    }
+                    self.r[3][m] = step * s;
+                }
+                // The stiffness test.
+                let (mut num, mut den) = (0.0, 0.0);
+                for m in 0..n {
+                    num += (self.k[6][m] - self.k[5][m]).powi(2);
+                    den += (self.x1[m] - self.x6[m]).powi(2);
+                }
+                let mut stiffness = Stiffness::Unknown;
+                if den > 0.0 && step * (num / den).sqrt() > STIFF_H_LAMBDA {
+                    self.nonstiff_steps = 0;
+                    self.stiff_steps += 1;
+                    if self.stiff_steps >= STIFF_STEPS {
+                        stiffness = Stiffness::Stiff;
+                    }
+                } else {
+                    self.nonstiff_steps += 1;
+                    if self.nonstiff_steps >= NONSTIFF_RESET {
+                        self.stiff_steps = 0;
+                    }
+                }
+                x.copy_from_slice(&self.x1);
+                f.copy_from_slice(&self.k[6]);
+                // A step cut to land on the stop time says little about the next one.
+                *h = if last { (step / fac).max(*h) } else { step / fac };
+                return Ok((step, stiffness));
+            }
+            work.rejected += 1;
+            rejected = true;
+            *h = step / (fac11 / 0.9).min(5.0);
+        }
+    }
+
+    /// The continuous extension at theta in [0, 1] of the last accepted step from `x0`.
+    pub(super) fn interpolate(&self, x0: &[f64], theta: f64, out: &mut [f64]) {
+        let s = 1.0 - theta;
+        for m in 0..out.len() {
+            out[m] = x0[m]
+                + theta * (self.r[0][m] + s * (self.r[1][m] + theta * (self.r[2][m] + s * self.r[3][m])));
+        }
+    }
+}
