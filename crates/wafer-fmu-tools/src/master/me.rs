@@ -55,6 +55,7 @@ pub struct MePlant<'a> {
     last_input: Option<u64>,
     /// The Jacobian through the FMU's directional derivatives, when it provides them.
     jacobian: Option<Directional>,
+    point: Point,
 }
 
 /// What the FMU's directional derivatives need for df/dx: the states' and the
@@ -66,18 +67,48 @@ struct Directional {
     column: Vec<f64>,
 }
 
+/// The time and states last set on the FMU in Continuous-Time Mode (forgotten at every
+/// event, where the FMU may change them): setting the same again is skipped.
+#[derive(Default)]
+struct Point {
+    t: Option<u64>,
+    x: Vec<f64>,
+    x_set: bool,
+}
+
+impl Point {
+    fn forget(&mut self) {
+        self.t = None;
+        self.x_set = false;
+    }
+}
+
 /// The FMU's continuous part as the solver sees it.
 struct Continuous<'s, 'a> {
     s: &'s mut AnySlave<'a>,
     nx: usize,
     jacobian: Option<&'s mut Directional>,
+    point: &'s mut Point,
 }
 
 impl Continuous<'_, '_> {
     fn at(&mut self, t: f64, x: &[f64]) -> Result<(), HostError> {
-        self.s.set_time(t)?;
+        if self.point.t != Some(t.to_bits()) {
+            self.point.t = None;
+            self.s.set_time(t)?;
+            self.point.t = Some(t.to_bits());
+        }
         if self.nx > 0 {
-            self.s.set_continuous_states(&x[..self.nx])?;
+            let x = &x[..self.nx];
+            let same =
+                self.point.x_set && self.point.x.iter().zip(x).all(|(a, b)| a.to_bits() == b.to_bits());
+            if !same {
+                self.point.x_set = false;
+                self.s.set_continuous_states(x)?;
+                self.point.x.clear();
+                self.point.x.extend_from_slice(x);
+                self.point.x_set = true;
+            }
         }
         Ok(())
     }
@@ -156,6 +187,7 @@ impl<'a> MePlant<'a> {
             input_f32,
             last_input: None,
             jacobian,
+            point: Point::default(),
         })
     }
 
@@ -205,6 +237,7 @@ impl<'a> MePlant<'a> {
     /// An event at the current time: Event Mode, the iteration, Continuous-Time Mode, the
     /// solver restarted.
     fn event(&mut self) -> Result<(), HostError> {
+        self.point.forget();
         self.s.enter_event_mode()?;
         self.iterate()?;
         self.s.enter_continuous_time_mode()?;
@@ -215,7 +248,12 @@ impl<'a> MePlant<'a> {
     fn step(&mut self, stop: f64) -> Result<Reached, HostError> {
         let solver =
             self.solver.as_mut().ok_or_else(|| HostError(format!("{}: not initialized", self.id)))?;
-        let mut system = Continuous { s: &mut self.s, nx: self.nx, jacobian: self.jacobian.as_mut() };
+        let mut system = Continuous {
+            s: &mut self.s,
+            nx: self.nx,
+            jacobian: self.jacobian.as_mut(),
+            point: &mut self.point,
+        };
         let r = solver.step(&mut system, stop, &mut self.x)?;
         self.time = r.t;
         system.at(r.t, &self.x)?;
@@ -247,6 +285,7 @@ impl Plant for MePlant<'_> {
             return Ok(());
         }
         // The input jumps at this communication point: an event.
+        self.point.forget();
         self.s.enter_event_mode()?;
         if self.input_f32 {
             self.s.set_float32(&[self.input], &[value as f32])?;

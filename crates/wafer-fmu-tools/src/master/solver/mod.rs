@@ -503,3 +503,6 @@ impl Solver for Integrator {
         self.work
     }
 }
+
+#[cfg(test)]
+mod tests;
