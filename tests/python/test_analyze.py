@@ -98,7 +98,7 @@ def test_bad_settings_are_refused_with_the_range(wafer_bin, tmp_path):
 
 
 def test_the_committed_analysis_is_what_analyze_writes(wafer_bin, tmp_path):
-    """``results/analysis/`` and the README's table are those of one ``wafer-fmu analyze`` run."""
+    """``results/analysis/`` and the table of docs/analysis.md are those of one ``wafer-fmu analyze`` run."""
     from conftest import REPO
 
     p = subprocess.run([str(wafer_bin), "analyze", "--out", str(tmp_path)], capture_output=True, text=True, timeout=120)
@@ -110,4 +110,4 @@ def test_the_committed_analysis_is_what_analyze_writes(wafer_bin, tmp_path):
         assert (tmp_path / name).read_bytes() == (committed / name).read_bytes(), (
             f"results/analysis/{name} differs from what `wafer-fmu analyze` writes: rerun it and commit")
     table = (tmp_path / "analysis.md").read_text()
-    assert table in (REPO / "README.md").read_text(), "README.md shows the analysis table of another run"
+    assert table in (REPO / "docs" / "analysis.md").read_text(), "docs/analysis.md shows the analysis table of another run"

@@ -199,14 +199,14 @@ def test_tune_keeps_the_floors_on_a_plant_whose_mode_breaks_the_nominal_margins(
 
 
 def test_the_committed_plant_analysis_is_what_the_readme_command_writes(wafer_bin, tmp_path):
-    """``results/analysis_plant/analysis.md`` and the README's table are those of the README's
+    """``results/analysis_plant/analysis.md`` and the table of docs/analysis.md are those of its
     command on the exported WaferStagePlant.fmu."""
     from conftest import REPO
 
     printed = run(wafer_bin, "--plant", dist_dir() / "WaferStagePlant.fmu", "--response", "measured", "--out", tmp_path)
     table = (tmp_path / "analysis.md").read_text()
     assert table == (REPO / "results" / "analysis_plant" / "analysis.md").read_text(), (
-        "results/analysis_plant/analysis.md differs from what the README's analyze --plant writes: rerun it and commit")
-    readme = (REPO / "README.md").read_text()
+        "results/analysis_plant/analysis.md differs from what docs/analysis.md's analyze --plant writes: rerun it and commit")
+    readme = (REPO / "docs" / "analysis.md").read_text()
     assert "wafer-fmu analyze --plant dist/WaferStagePlant.fmu --response measured --out results/analysis_plant" in readme
-    assert table in readme and printed.startswith(table), "README.md shows the table of another run"
+    assert table in readme and printed.startswith(table), "docs/analysis.md shows the table of another run"

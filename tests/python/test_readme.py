@@ -1,4 +1,5 @@
-"""Every Python block of README.md runs as written (against the archives under test)."""
+"""Every Python block of README.md and of the guides in docs/ runs as written (against the
+archives under test)."""
 
 from __future__ import annotations
 
@@ -10,13 +11,20 @@ import sys
 from conftest import REPO, dist_dir
 
 
+def documentation() -> str:
+    """README.md and every page of docs/, in one text."""
+    pages = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
+    return "\n".join(p.read_text() for p in pages)
+
+
 def python_blocks() -> list[str]:
-    text = (REPO / "README.md").read_text()
-    return re.findall(r"```python\n(.*?)```", text, flags=re.S)
+    return re.findall(r"```python\n(.*?)```", documentation(), flags=re.S)
 
 
 def test_readme_has_python_examples():
-    assert python_blocks(), "README.md lost its fmpy example"
+    assert re.findall(r"```python\n(.*?)```", (REPO / "README.md").read_text(), flags=re.S), (
+        "README.md lost its fmpy example")
+    assert len(python_blocks()) >= 2, "docs/python.md lost its closed_loop example"
 
 
 def test_readme_python_examples_run(tmp_path):

@@ -74,7 +74,7 @@ pub struct Tolerances {
 
 impl Default for Tolerances {
     /// rtol 1e-11, atol 1e-13: the Model Exchange plant follows the co-simulation plant
-    /// (DOPRI5 at 1e-13 m) to 6e-12 m over the whole scan (PID, SMC).
+    /// (DOPRI5 at 1e-13 m) to 7e-16 m over the whole scan (PID, SMC).
     fn default() -> Self {
         Tolerances { rtol: 1e-11, atol: 1e-13 }
     }
