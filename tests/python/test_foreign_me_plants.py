@@ -55,7 +55,7 @@ ME_TOLERANCE = {"StiffStage": 1e-14, "StickSlipStage": 1e-11}  # m
 # state events located by bisection): measured 1.2e-17 m and 1.2e-13 m.
 CS_TOLERANCE = {"StiffStage": 1e-13, "StickSlipStage": 1e-12}  # m
 # The master's accuracy target for the closed loop against the reference loop. Measured
-# with its defaults (CVODE BDF, rtol 1e-11, atol 1e-13 x nominal), PID and SMC: position
+# with its defaults (then CVODE BDF, rtol 1e-11, atol 1e-13 x nominal), PID and SMC: position
 # within 5.7e-16 m (StiffStage) and 1.3e-13 m (StickSlipStage), RMS within 4.3e-10
 # relative; the Co-Simulation archives within 1.9e-15 m and 1.2e-11 relative.
 LOOP_RMS_RELATIVE = 1e-6
