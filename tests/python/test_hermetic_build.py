@@ -53,4 +53,4 @@ def test_builds_and_runs_without_cmake_or_libclang(tmp_path):
     assert "the main job printed the README's block" in out
     assert "FMI 2.0 Model Exchange (integrated by DOPRI5 / Radau IIA" in out
     assert "closed_loop() with the plant equals the command's" in out
-    assert out.rstrip().endswith("hermetic build: passed")
+    assert p.stdout.rstrip().endswith("hermetic build: passed"), out[-6000:]
