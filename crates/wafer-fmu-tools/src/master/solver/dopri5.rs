@@ -17,7 +17,7 @@
 //! `h |lambda|` above 3.25 (the boundary of the method's stability region along the negative
 //! axis) in 15 accepted steps without 6 below it in between marks the system stiff.
 
-use super::{norm, Scale, Work};
+use super::{norm, Stepping};
 use crate::import::host::HostError;
 use crate::master::solver::System;
 use wafer_core::plant::dopri5::{A2, A3, A4, A5, A6, B, C, E};
@@ -43,8 +43,7 @@ const NONSTIFF_RESET: u32 = 6;
 /// The explicit method's stages, continuous extension and controller memory.
 pub(super) struct Dopri5 {
     k: [Vec<f64>; 7],
-    stage: Vec<f64>,
-    /// The stage-6 point x_6 (for the stiffness test).
+    /// The stage points x_2 .. x_6 in turn; after a step x_6 (for the stiffness test).
     x6: Vec<f64>,
     x1: Vec<f64>,
     /// r_1 .. r_4 of the continuous extension, over the last accepted step.
@@ -66,7 +65,6 @@ impl Dopri5 {
         let v = || vec![0.0; n];
         Dopri5 {
             k: std::array::from_fn(|_| v()),
-            stage: v(),
             x6: v(),
             x1: v(),
             r: std::array::from_fn(|_| v()),
@@ -76,59 +74,26 @@ impl Dopri5 {
         }
     }
 
-    /// One accepted step from (t, x) with f = f(t, x), of at most `h_max` (landing on it when
-    /// the proposal `h` reaches it); `x`, `f` are then the new point and its derivative, `h`
-    /// the next proposal. Returns the step taken and what the stiffness test found.
-    #[allow(clippy::too_many_arguments)]
+    /// One accepted step ([`Stepping`]). Returns the step taken and what the stiffness
+    /// test found.
     pub(super) fn step(
         &mut self,
         system: &mut dyn System,
-        t: f64,
-        x: &mut [f64],
-        f: &mut [f64],
-        h: &mut f64,
-        h_max: f64,
-        scale: &mut Scale,
-        work: &mut Work,
+        s: Stepping<'_>,
     ) -> Result<(f64, Stiffness), HostError> {
+        let Stepping { t, x, f, h, h_max, scale, work } = s;
         let n = x.len();
         let mut rejected = false;
         self.k[0].copy_from_slice(f);
         loop {
             let (step, last) = super::trial(t, *h, h_max)?;
-            macro_rules! stage {
-                ($i:expr, $a:expr) => {{
-                    for m in 0..n {
-                        let mut s = 0.0;
-                        for (j, a) in $a.iter().enumerate() {
-                            s += a * self.k[j][m];
-                        }
-                        self.stage[m] = x[m] + step * s;
-                    }
-                    let (head, tail) = self.k.split_at_mut($i);
-                    let _ = head;
-                    system.derivatives(t + C[$i] * step, &self.stage, &mut tail[0])?;
-                }};
+            for (i, a) in [&A2[..], &A3, &A4, &A5, &A6].into_iter().enumerate() {
+                combine(&self.k, a, x, step, &mut self.x6);
+                system.derivatives(t + C[i + 1] * step, &self.x6, &mut self.k[i + 1])?;
             }
-            stage!(1, A2);
-            stage!(2, A3);
-            stage!(3, A4);
-            stage!(4, A5);
-            stage!(5, A6);
-            self.x6.copy_from_slice(&self.stage);
-            for m in 0..n {
-                let mut s = 0.0;
-                for (j, b) in B.iter().enumerate() {
-                    s += b * self.k[j][m];
-                }
-                self.x1[m] = x[m] + step * s;
-            }
+            combine(&self.k, &B, x, step, &mut self.x1);
             let t1 = if last { t + h_max } else { t + step };
-            {
-                let (head, tail) = self.k.split_at_mut(6);
-                let _ = head;
-                system.derivatives(t1, &self.x1, &mut tail[0])?;
-            }
+            system.derivatives(t1, &self.x1, &mut self.k[6])?;
             work.evaluations += 6;
             scale.update(x, &self.x1);
             let err = norm(n, |m| {
@@ -197,5 +162,16 @@ impl Dopri5 {
             out[m] = x0[m]
                 + theta * (self.r[0][m] + s * (self.r[1][m] + theta * (self.r[2][m] + s * self.r[3][m])));
         }
+    }
+}
+
+/// `out = x + step * sum_j a_j k_j`: a stage point, or the solution with the weights b.
+fn combine(k: &[Vec<f64>; 7], a: &[f64], x: &[f64], step: f64, out: &mut [f64]) {
+    for m in 0..out.len() {
+        let mut s = 0.0;
+        for (j, a) in a.iter().enumerate() {
+            s += a * k[j][m];
+        }
+        out[m] = x[m] + step * s;
     }
 }

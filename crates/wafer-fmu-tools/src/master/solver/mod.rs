@@ -127,9 +127,7 @@ pub trait Solver {
     /// reached. Stops earlier at a root of the event indicators.
     fn step(&mut self, system: &mut dyn System, stop: f64, x: &mut [f64]) -> Result<Reached, HostError>;
     /// What it has done so far.
-    fn work(&self) -> Work {
-        Work::default()
-    }
+    fn work(&self) -> Work;
 }
 
 /// The name of [`default_solver`]'s method.
@@ -191,6 +189,19 @@ impl Scale {
     fn nominal(&self) -> &[f64] {
         &self.nominal
     }
+}
+
+/// What a method's step starts from and leaves: from (t, x) with f = f(t, x), at most
+/// `h_max` (landing on it when the proposal `h` reaches it); afterwards `x`, `f` are the
+/// new point and its derivative and `h` the next proposal.
+pub(crate) struct Stepping<'a> {
+    t: f64,
+    x: &'a mut [f64],
+    f: &'a mut [f64],
+    h: &'a mut f64,
+    h_max: f64,
+    scale: &'a mut Scale,
+    work: &'a mut Work,
 }
 
 /// The trial step from t for the proposal `h` within `h_max`: (step, lands on t + h_max).
@@ -428,35 +439,26 @@ impl Solver for Integrator {
         self.x_old.copy_from_slice(&self.x);
         // The step's continuous extension is the method's that took it; a switch to Radau
         // IIA applies from the next step.
+        if self.method == Method::Implicit {
+            self.work.implicit_steps += 1;
+        }
+        let stepping = Stepping {
+            t: self.t,
+            x: &mut self.x,
+            f: &mut self.f,
+            h: &mut self.h,
+            h_max,
+            scale: &mut self.scale,
+            work: &mut self.work,
+        };
         let mut switch = false;
         let taken = match self.method {
             Method::Explicit => {
-                let (taken, stiffness) = self.explicit.step(
-                    system,
-                    self.t,
-                    &mut self.x,
-                    &mut self.f,
-                    &mut self.h,
-                    h_max,
-                    &mut self.scale,
-                    &mut self.work,
-                )?;
+                let (taken, stiffness) = self.explicit.step(system, stepping)?;
                 switch = matches!(stiffness, Stiffness::Stiff);
                 taken
             }
-            Method::Implicit => {
-                self.work.implicit_steps += 1;
-                self.implicit.step(
-                    system,
-                    self.t,
-                    &mut self.x,
-                    &mut self.f,
-                    &mut self.h,
-                    h_max,
-                    &mut self.scale,
-                    &mut self.work,
-                )?
-            }
+            Method::Implicit => self.implicit.step(system, stepping)?,
         };
         // A step that reaches the stop time lands on it exactly.
         let t1 = if taken >= h_max { stop } else { self.t + taken };

@@ -24,7 +24,7 @@
 //! does not. The linear systems are factorised in place (LU with partial pivoting, in
 //! `n x n` buffers allocated once): a step allocates nothing.
 
-use super::{norm, Scale, Work};
+use super::{norm, Scale, Stepping, Work};
 use crate::import::host::HostError;
 use crate::master::solver::System;
 use num_complex::Complex64;
@@ -348,21 +348,9 @@ impl Radau5 {
         Ok((false, NEWTON_MAXITER, rate))
     }
 
-    /// One accepted step from (t, x) with f = f(t, x), of at most `h_max` (landing on it
-    /// when the proposal `h` reaches it); `x`, `f` are then the new point and its
-    /// derivative, `h` the next proposal. Returns the step taken.
-    #[allow(clippy::too_many_arguments)]
-    pub(super) fn step(
-        &mut self,
-        system: &mut dyn System,
-        t: f64,
-        x: &mut [f64],
-        f: &mut [f64],
-        h: &mut f64,
-        h_max: f64,
-        scale: &mut Scale,
-        work: &mut Work,
-    ) -> Result<f64, HostError> {
+    /// One accepted step ([`Stepping`]). Returns the step taken.
+    pub(super) fn step(&mut self, system: &mut dyn System, s: Stepping<'_>) -> Result<f64, HostError> {
+        let Stepping { t, x, f, h, h_max, scale, work } = s;
         let n = self.n;
         if !self.have_jac {
             self.jacobian(system, t, x, f, scale.nominal(), work)?;
