@@ -68,18 +68,34 @@ struct Directional {
 }
 
 /// The time and states last set on the FMU in Continuous-Time Mode (forgotten at every
-/// event, where the FMU may change them): setting the same again is skipped.
+/// event, where the FMU may change them; no states: none set): setting the same again is
+/// skipped.
 #[derive(Default)]
 struct Point {
     t: Option<u64>,
     x: Vec<f64>,
-    x_set: bool,
 }
 
 impl Point {
     fn forget(&mut self) {
         self.t = None;
-        self.x_set = false;
+        self.x.clear();
+    }
+
+    /// Sets t and x on the FMU, each unless it is what was set last.
+    fn set(&mut self, s: &mut AnySlave<'_>, t: f64, x: &[f64]) -> Result<(), HostError> {
+        if self.t != Some(t.to_bits()) {
+            self.t = None;
+            s.set_time(t)?;
+            self.t = Some(t.to_bits());
+        }
+        let same = self.x.len() == x.len() && self.x.iter().zip(x).all(|(a, b)| a.to_bits() == b.to_bits());
+        if !x.is_empty() && !same {
+            self.x.clear();
+            s.set_continuous_states(x)?;
+            self.x.extend_from_slice(x);
+        }
+        Ok(())
     }
 }
 
@@ -93,24 +109,7 @@ struct Continuous<'s, 'a> {
 
 impl Continuous<'_, '_> {
     fn at(&mut self, t: f64, x: &[f64]) -> Result<(), HostError> {
-        if self.point.t != Some(t.to_bits()) {
-            self.point.t = None;
-            self.s.set_time(t)?;
-            self.point.t = Some(t.to_bits());
-        }
-        if self.nx > 0 {
-            let x = &x[..self.nx];
-            let same =
-                self.point.x_set && self.point.x.iter().zip(x).all(|(a, b)| a.to_bits() == b.to_bits());
-            if !same {
-                self.point.x_set = false;
-                self.s.set_continuous_states(x)?;
-                self.point.x.clear();
-                self.point.x.extend_from_slice(x);
-                self.point.x_set = true;
-            }
-        }
-        Ok(())
+        self.point.set(self.s, t, &x[..self.nx])
     }
 }
 
@@ -132,12 +131,9 @@ impl System for Continuous<'_, '_> {
 
     /// df/dx column by column: `J e_j` from fmi2/fmi3GetDirectionalDerivative.
     fn jacobian(&mut self, t: f64, x: &[f64], jac: &mut [f64]) -> Result<bool, HostError> {
-        if self.jacobian.as_ref().is_none_or(|d| d.states.len() != self.nx) {
-            return Ok(false);
-        }
-        self.at(t, x)?;
         let n = self.nx;
-        let Some(d) = self.jacobian.as_deref_mut() else { return Ok(false) };
+        let Some(d) = self.jacobian.as_deref_mut().filter(|d| d.states.len() == n) else { return Ok(false) };
+        self.point.set(self.s, t, &x[..n])?;
         for j in 0..n {
             d.seed.fill(0.0);
             d.seed[j] = 1.0;
