@@ -22,23 +22,23 @@ export WORK="$work" PLANT="$plant" MAP="$*"
 
 unshare -m bash -euo pipefail <<'INSIDE'
 mount --make-rprivate /
+# Each tool by every name it is reached through (PATH, versioned names), and each libclang,
+# resolved to its file: /dev/null is bound over each file once.
+files=$(
+  for name in cmake ctest cpack llvm-config clang clang++ bindgen pkg-config pkgconf; do
+    for dir in ${PATH//:/ } /usr/bin /usr/local/bin; do
+      for f in "$dir/$name" "$dir/$name"-[0-9]*; do
+        [ -e "$f" ] && readlink -f "$f"
+      done
+    done
+  done
+  find /usr/lib /usr/local/lib -name 'libclang*.so*' -type f 2>/dev/null
+  true
+)
 hidden=()
-for name in cmake ctest cpack llvm-config clang clang++ bindgen pkg-config pkgconf; do
-  for dir in ${PATH//:/ } /usr/bin /usr/local/bin; do
-    f="$dir/$name"
-    [ -e "$f" ] || continue
-    target=$(readlink -f "$f")
-    mount --bind /dev/null "$target"
-    hidden+=("$f")
-  done
-  for f in /usr/bin/$name-[0-9]*; do
-    [ -e "$f" ] || continue
-    mount --bind /dev/null "$(readlink -f "$f")"
-    hidden+=("$f")
-  done
-done
-for lib in $(find /usr/lib /usr/local/lib /lib -name 'libclang*.so*' 2>/dev/null | sort -u); do
-  [ -e "$lib" ] && [ ! -L "$lib" ] && mount --bind /dev/null "$lib" && hidden+=("$lib")
+for f in $(sort -u <<<"$files"); do
+  mount --bind /dev/null "$f"
+  hidden+=("$f")
 done
 for d in /usr/lib/llvm-* /usr/local/lib/llvm*; do
   [ -d "$d" ] || continue
