@@ -206,7 +206,7 @@ def test_the_committed_plant_analysis_is_what_the_readme_command_writes(wafer_bi
     printed = run(wafer_bin, "--plant", dist_dir() / "WaferStagePlant.fmu", "--response", "measured", "--out", tmp_path)
     table = (tmp_path / "analysis.md").read_text()
     assert table == (REPO / "results" / "analysis_plant" / "analysis.md").read_text(), (
-        "results/analysis_plant/analysis.md differs from what docs/analysis.md's analyze --plant writes: rerun it and commit")
-    readme = (REPO / "docs" / "analysis.md").read_text()
-    assert "wafer-fmu analyze --plant dist/WaferStagePlant.fmu --response measured --out results/analysis_plant" in readme
-    assert table in readme and printed.startswith(table), "docs/analysis.md shows the table of another run"
+        "results/analysis_plant/analysis.md differs from what the analyze --plant of docs/analysis.md writes: rerun it and commit")
+    page = (REPO / "docs" / "analysis.md").read_text()
+    assert "wafer-fmu analyze --plant dist/WaferStagePlant.fmu --response measured --out results/analysis_plant" in page
+    assert table in page and printed.startswith(table), "docs/analysis.md shows the table of another run"

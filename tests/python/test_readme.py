@@ -17,13 +17,13 @@ def documentation() -> str:
     return "\n".join(p.read_text() for p in pages)
 
 
-def python_blocks() -> list[str]:
-    return re.findall(r"```python\n(.*?)```", documentation(), flags=re.S)
+def python_blocks(text: str | None = None) -> list[str]:
+    """The Python blocks of ``text`` (default: the whole documentation)."""
+    return re.findall(r"```python\n(.*?)```", documentation() if text is None else text, flags=re.S)
 
 
 def test_readme_has_python_examples():
-    assert re.findall(r"```python\n(.*?)```", (REPO / "README.md").read_text(), flags=re.S), (
-        "README.md lost its fmpy example")
+    assert python_blocks((REPO / "README.md").read_text()), "README.md lost its fmpy example"
     assert len(python_blocks()) >= 2, "docs/python.md lost its closed_loop example"
 
 
