@@ -315,11 +315,19 @@ impl AnySlave<'_> {
         }
     }
 
-    /// Messages the FMU logged so far.
+    /// The last messages the FMU logged ([`super::Log`]).
     pub fn messages(&self) -> Vec<String> {
         match self {
             AnySlave::V2(s) => s.messages(),
             AnySlave::V3(s) => s.messages(),
+        }
+    }
+
+    /// The same, joined for an error message.
+    pub fn log_text(&self) -> String {
+        match self {
+            AnySlave::V2(s) => s.log_text(),
+            AnySlave::V3(s) => s.log_text(),
         }
     }
 }

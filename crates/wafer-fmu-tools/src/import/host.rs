@@ -12,7 +12,9 @@
 #![allow(unsafe_code)] // loads and calls a foreign binary: every unsafe block states its SAFETY argument
 
 use super::description::{Description, Interface};
+use super::Log;
 use crate::description::Kind;
+use std::borrow::Cow;
 use std::cell::RefCell;
 use std::collections::HashMap;
 use std::ffi::{CStr, CString};
@@ -295,7 +297,7 @@ impl Fmu {
     /// Instantiates the interface the archive was opened for: a co-simulation slave, or a
     /// Model Exchange instance (fmi2ModelExchange).
     pub fn instantiate(&self, instance_name: &str, logging_on: bool) -> Result<Slave<'_>, HostError> {
-        let messages = Box::new(RefCell::new(Vec::new()));
+        let messages = Box::new(RefCell::new(Log::default()));
         let callbacks = Box::new(fmi2CallbackFunctions {
             // SAFETY: see the module doc: the FMU calls it as logger(env, name, status,
             // category, "%s", text), which passes the same arguments as this signature.
@@ -303,7 +305,7 @@ impl Fmu {
             allocateMemory: None,
             freeMemory: None,
             stepFinished: None,
-            componentEnvironment: &*messages as *const RefCell<Vec<String>> as *mut _,
+            componentEnvironment: &*messages as *const RefCell<Log> as *mut _,
         });
         let name = CString::new(instance_name).map_err(|e| HostError(e.to_string()))?;
         // SAFETY: every pointer is valid for the call; `callbacks` and `messages` outlive
@@ -326,7 +328,7 @@ impl Fmu {
             return Err(HostError(format!(
                 "fmi2Instantiate of {} returned NULL: {}",
                 self.model_identifier,
-                messages.borrow().join("; ")
+                messages.borrow().joined()
             )));
         }
         Ok(Slave { fmu: self, c, _callbacks: callbacks, messages })
@@ -347,10 +349,10 @@ unsafe extern "C" fn collect_log(
 ) {
     let read = |p: fmi2String| {
         if p.is_null() {
-            String::new()
+            Cow::Borrowed("")
         } else {
             // SAFETY: the FMU passes NUL-terminated strings valid during the call.
-            unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
+            unsafe { CStr::from_ptr(p) }.to_string_lossy()
         }
     };
     if env.is_null() {
@@ -360,9 +362,9 @@ unsafe extern "C" fn collect_log(
     // Only "%s" says that a sixth argument, a string, was passed.
     let text = if format == "%s" { read(text) } else { format };
     // SAFETY: env is the RefCell we passed as componentEnvironment.
-    let sink = unsafe { &*(env as *const RefCell<Vec<String>>) };
-    if let Ok(mut v) = sink.try_borrow_mut() {
-        v.push(format!("[{}:{}] {}", status, read(category), text));
+    let sink = unsafe { &*(env as *const RefCell<Log>) };
+    if let Ok(mut log) = sink.try_borrow_mut() {
+        log.push(status, &read(category), &text);
     }
 }
 
@@ -416,7 +418,7 @@ pub struct Slave<'a> {
     fmu: &'a Fmu,
     c: fmi2Component,
     _callbacks: Box<fmi2CallbackFunctions>,
-    messages: Box<RefCell<Vec<String>>>,
+    messages: Box<RefCell<Log>>,
 }
 
 impl Slave<'_> {
@@ -435,9 +437,14 @@ impl Slave<'_> {
         Ok(if s == 0 { fmi2Status::fmi2OK } else { fmi2Status::fmi2Warning })
     }
 
-    /// Messages the FMU logged so far.
+    /// The last messages the FMU logged ([`Log`]).
     pub fn messages(&self) -> Vec<String> {
-        self.messages.borrow().clone()
+        self.messages.borrow().to_vec()
+    }
+
+    /// The same, joined for an error message ([`Log::joined`]).
+    pub fn log_text(&self) -> String {
+        self.messages.borrow().joined()
     }
 
     /// The FMU this slave belongs to.

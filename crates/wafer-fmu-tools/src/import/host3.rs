@@ -20,7 +20,9 @@
 
 use super::description::{Description, Interface};
 use super::host::{library_extension, sym, unpack_and_load, HostError};
+use super::Log;
 use crate::description::{Kind, Start};
+use std::borrow::Cow;
 use std::cell::RefCell;
 use std::collections::HashMap;
 use std::ffi::{CStr, CString};
@@ -328,9 +330,9 @@ impl Fmu {
     /// (fmi3InstantiateCoSimulation, without event mode, early return or intermediate
     /// variables), or a Model Exchange one (fmi3InstantiateModelExchange).
     pub fn instantiate(&self, instance_name: &str, logging_on: bool) -> Result<Slave<'_>, HostError> {
-        let messages = Box::new(RefCell::new(Vec::new()));
+        let messages = Box::new(RefCell::new(Log::default()));
         let name = CString::new(instance_name).map_err(|e| HostError(e.to_string()))?;
-        let env = &*messages as *const RefCell<Vec<String>> as *mut _;
+        let env = &*messages as *const RefCell<Log> as *mut _;
         if let Some(me) = &self.functions.me {
             // SAFETY: every pointer is valid for the call; `messages`, the instance
             // environment, outlives the instance (it is freed after fmi3FreeInstance).
@@ -349,7 +351,7 @@ impl Fmu {
                 return Err(HostError(format!(
                     "fmi3InstantiateModelExchange of {} returned NULL: {}",
                     self.model_identifier,
-                    messages.borrow().join("; ")
+                    messages.borrow().joined()
                 )));
             }
             return Ok(Slave { fmu: self, c, messages });
@@ -379,7 +381,7 @@ impl Fmu {
             return Err(HostError(format!(
                 "fmi3InstantiateCoSimulation of {} returned NULL: {}",
                 self.model_identifier,
-                messages.borrow().join("; ")
+                messages.borrow().joined()
             )));
         }
         Ok(Slave { fmu: self, c, messages })
@@ -394,19 +396,19 @@ unsafe extern "C" fn collect_log(
 ) {
     let read = |p: fmi3String| {
         if p.is_null() {
-            String::new()
+            Cow::Borrowed("")
         } else {
             // SAFETY: the FMU passes NUL-terminated strings valid during the call.
-            unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
+            unsafe { CStr::from_ptr(p) }.to_string_lossy()
         }
     };
     if env.is_null() {
         return;
     }
     // SAFETY: env is the RefCell we passed as instanceEnvironment.
-    let sink = unsafe { &*(env as *const RefCell<Vec<String>>) };
-    if let Ok(mut v) = sink.try_borrow_mut() {
-        v.push(format!("[{}:{}] {}", status, read(category), read(message)));
+    let sink = unsafe { &*(env as *const RefCell<Log>) };
+    if let Ok(mut log) = sink.try_borrow_mut() {
+        log.push(status, &read(category), &read(message));
     }
 }
 
@@ -414,7 +416,7 @@ unsafe extern "C" fn collect_log(
 pub struct Slave<'a> {
     fmu: &'a Fmu,
     c: fmi3Instance,
-    messages: Box<RefCell<Vec<String>>>,
+    messages: Box<RefCell<Log>>,
 }
 
 impl Slave<'_> {
@@ -426,9 +428,14 @@ impl Slave<'_> {
             .map(|_| ())
     }
 
-    /// Messages the FMU logged so far.
+    /// The last messages the FMU logged ([`Log`]).
     pub fn messages(&self) -> Vec<String> {
-        self.messages.borrow().clone()
+        self.messages.borrow().to_vec()
+    }
+
+    /// The same, joined for an error message ([`Log::joined`]).
+    pub fn log_text(&self) -> String {
+        self.messages.borrow().joined()
     }
 
     /// The FMU this instance belongs to.
@@ -606,7 +613,7 @@ impl Slave<'_> {
             return Err(HostError(format!(
                 "{}: fmi3DoStep(t = {t}, h = {h}) set terminateSimulation: {}",
                 self.fmu.model_identifier,
-                self.messages.borrow().join("; ")
+                self.messages.borrow().joined()
             )));
         }
         if early != FMI3_FALSE {

@@ -192,7 +192,7 @@ impl<'a> MePlant<'a> {
             "{}: {call} set terminateSimulation at t = {} s: {}",
             self.id,
             self.time,
-            self.s.messages().join("; ")
+            self.s.log_text()
         ))
     }
 
