@@ -13,7 +13,7 @@
 //!   1 kHz, three FMUs, Jacobi), instantiation and termination included.
 //! * `closed_loop_plant/model_exchange` and `closed_loop_plant/co_simulation`: the native
 //!   loop of the full scan with WaferStagePlant.fmu given as `--plant`, run as Model
-//!   Exchange (integrated by the master with DOPRI5 / Radau IIA) and as co-simulation.
+//!   Exchange (integrated by the master with DOPRI5 / DOP853 / Radau IIA) and as co-simulation.
 //! * `closed_loop/testbed_scan`: the same loop inside WaferStageTestbed.fmu, one fmi2DoStep
 //!   over the whole scan (when that archive is there).
 //!
@@ -436,7 +436,7 @@ fn closed_loop(c: &mut Criterion, dir: &Path, scan_len: usize) {
     group.finish();
 
     // The plant given as --plant: its Model Exchange interface integrated by the master
-    // (DOPRI5 / Radau IIA at the default tolerances, events at every input change and sensor
+    // (DOPRI5 / DOP853 / Radau IIA at the default tolerances, events at every input change and sensor
     // sample) against its co-simulation (DOPRI5 inside each doStep), both with the FMU's
     // logging on as for any --plant.
     let plant = dir.join("WaferStagePlant.fmu");

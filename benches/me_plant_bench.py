@@ -4,7 +4,7 @@ For each test plant of ``tests/plants`` (built here by ``tests/python/foreign_pl
 as FMI 2.0 Model Exchange:
 
 * ``native``: the closed loop (trajectory, controller and the plant integrated by the native
-  master, DOPRI5 / Radau IIA) run by ``wafer_fmu.closed_loop`` in this process, the best of
+  master, DOPRI5 / DOP853 / Radau IIA) run by ``wafer_fmu.closed_loop`` in this process, the best of
   ``--repeat`` runs; ``of which the plant``: minus the same loop with the project's own
   WaferStagePlant (Co-Simulation), timed alternately, so what remains is the Model Exchange
   plant's integration and event handling;

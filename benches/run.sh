@@ -180,7 +180,7 @@ sim_time = steps * 1e-3
 row("native closed loop, full scan (3 FMUs, master::simulate)",
     f"{t(scan)} per scan, {scan / steps:.0f} ns per step, real-time factor {sim_time / (scan * 1e-9):.0f}")
 me, cs = ns("closed_loop_plant/model_exchange"), ns("closed_loop_plant/co_simulation")
-row("native closed loop, full scan, plant as Model Exchange (FMI 2.0, DOPRI5 / Radau IIA, rtol 1e-11) / the same plant as co-simulation",
+row("native closed loop, full scan, plant as Model Exchange (FMI 2.0, DOPRI5 / DOP853 / Radau IIA, rtol 1e-11) / the same plant as co-simulation",
     f"{t(me)} / {t(cs)} = {me / cs:.2f}x")
 testbed = crit / "closed_loop" / "testbed_scan"
 if testbed.is_dir():

@@ -427,7 +427,7 @@ def closed_loop(controller: PathLike = "dist/WaferStageController.fmu", plant: P
         package's). ``plant`` may be an FMI 2.0 or 3.0 FMU, Co-Simulation or Model
         Exchange (the project's ``WaferStagePlant``, a pythonfmu plant, a Modelica tool's
         Model Exchange export, ...); it runs in the native master inside this process,
-        which integrates a Model Exchange plant itself (DOPRI5 / Radau IIA, with the standard's event
+        which integrates a Model Exchange plant itself (DOPRI5 / DOP853 / Radau IIA, with the standard's event
         handling). Without the built extension (the source folder on ``PYTHONPATH``) an FMI
         2.0 Co-Simulation plant runs in :func:`fmpy_loop` and the other kinds in the
         ``wafer-fmu simulate --plant`` command.

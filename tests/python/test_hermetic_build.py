@@ -51,6 +51,6 @@ def test_builds_and_runs_without_cmake_or_libclang(tmp_path):
     assert p.returncode == 0, out[-6000:]
     assert "checked: cmake does not run, no libclang loads" in out
     assert "the main job printed the README's block" in out
-    assert "FMI 2.0 Model Exchange (integrated by DOPRI5 / Radau IIA" in out
+    assert "FMI 2.0 Model Exchange (integrated by DOPRI5 / DOP853 / Radau IIA" in out
     assert "closed_loop() with the plant equals the command's" in out
     assert p.stdout.rstrip().endswith("hermetic build: passed"), out[-6000:]

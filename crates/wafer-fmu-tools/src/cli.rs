@@ -47,8 +47,8 @@ struct PlantArgs {
     #[arg(long)]
     plant: Option<PathBuf>,
     /// The interface of --plant to run: cs (Co-Simulation: the FMU steps itself) or me
-    /// (Model Exchange: the master integrates it with DOPRI5, or Radau IIA once it proves
-    /// stiff, and handles its events).
+    /// (Model Exchange: the master integrates it with DOPRI5, DOP853 where that costs less,
+    /// or Radau IIA once it proves stiff, and handles its events).
     /// Default: cs when the archive has a Co-Simulation interface, else me; the one taken
     /// is printed to stderr.
     #[arg(long, value_name = "cs|me")]

@@ -3,7 +3,7 @@
 //! * An FMI 3.0 Co-Simulation plant gives the FMI 2.0 Co-Simulation plant's traces bit for
 //!   bit (library and CLI).
 //! * Our `WaferStagePlant` run as Model Exchange (FMI 2.0 and 3.0; integrated by the
-//!   master with DOPRI5 / Radau IIA at the default tolerances, its sensor sampled by time events),
+//!   master with DOPRI5 / DOP853 / Radau IIA at the default tolerances, its sensor sampled by time events),
 //!   with noise and quantization off, follows the co-simulation of the same plant (DOPRI5
 //!   at 1e-13 m inside the FMU): position within 1e-10 m at every point and RMS error
 //!   within 1e-6 relative, over the whole scan for PID and SMC and over the first 0.5 s for
@@ -103,7 +103,7 @@ fn a_model_exchange_plant_follows_the_co_simulation_of_the_same_plant() {
     assert_eq!(me2.plant_options.tolerances, Tolerances { rtol: 1e-11, atol: 1e-13 });
     assert_eq!(
         me3.plant_summary(),
-        "WaferStagePlant, FMI 3.0 Model Exchange (integrated by DOPRI5 / Radau IIA, rtol 1e-11, atol 1e-13)"
+        "WaferStagePlant, FMI 3.0 Model Exchange (integrated by DOPRI5 / DOP853 / Radau IIA, rtol 1e-11, atol 1e-13)"
     );
     let mut cases: Vec<(i32, Option<f64>)> = vec![(1, None), (2, None)];
     cases.extend((1..=4).map(|a| (a, Some(0.5))));
@@ -227,14 +227,16 @@ fn the_simulate_command_says_which_interface_it_took_and_runs_model_exchange_onl
     let (e, me) = run(&me_only, &[], "me.csv");
     assert!(
         e.contains(
-            "plant: StageME.fmu, FMI 3.0 Model Exchange (integrated by DOPRI5 / Radau IIA, rtol 1e-11, atol 1e-13)"
+            "plant: StageME.fmu, FMI 3.0 Model Exchange (integrated by DOPRI5 / DOP853 / Radau IIA, rtol 1e-11, atol 1e-13)"
         ),
         "{e}"
     );
     let (e, me2) =
         run(&d2.path().join(PLANT), &["--plant-interface", "me", "--plant-rtol", "1e-9"], "me2.csv");
     assert!(
-        e.contains("FMI 2.0 Model Exchange (integrated by DOPRI5 / Radau IIA, rtol 1e-9, atol 1e-13)"),
+        e.contains(
+            "FMI 2.0 Model Exchange (integrated by DOPRI5 / DOP853 / Radau IIA, rtol 1e-9, atol 1e-13)"
+        ),
         "{e}"
     );
     assert_eq!(cs.lines().count(), 302);
@@ -396,7 +398,7 @@ fn tune_runs_with_model_exchange_and_fmi3_plants() {
         (
             d2.path().join(PLANT),
             Interface::ModelExchange,
-            "WaferStagePlant, FMI 2.0 Model Exchange (integrated by DOPRI5 / Radau IIA",
+            "WaferStagePlant, FMI 2.0 Model Exchange (integrated by DOPRI5 / DOP853 / Radau IIA",
         ),
         (d3.path().join(PLANT), Interface::CoSimulation, "WaferStagePlant, FMI 3.0 Co-Simulation as set up"),
         (d3.path().join(PLANT), Interface::ModelExchange, "WaferStagePlant, FMI 3.0 Model Exchange"),

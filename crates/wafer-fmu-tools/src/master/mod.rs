@@ -363,7 +363,7 @@ impl LoopFmus {
     }
 
     /// What runs the plant, in words: "WaferStagePlant, FMI 3.0 Model Exchange (integrated
-    /// by DOPRI5 / Radau IIA, rtol 1e-10, atol 1e-12)".
+    /// by DOPRI5 / DOP853 / Radau IIA, rtol 1e-10, atol 1e-12)".
     pub fn plant_summary(&self) -> String {
         let d = self.plant.description();
         let version = if d.is_fmi3() { "3.0" } else { "2.0" };

@@ -165,13 +165,17 @@ impl Dopri5 {
     }
 }
 
-/// `out = x + step * sum_j a_j k_j`: a stage point, or the solution with the weights b.
+/// `out = x + step * sum_j a_j k_j` (the sum in the order of j; zero coefficients skipped).
 fn combine(k: &[Vec<f64>; 7], a: &[f64], x: &[f64], step: f64, out: &mut [f64]) {
-    for m in 0..out.len() {
-        let mut s = 0.0;
-        for (j, a) in a.iter().enumerate() {
-            s += a * k[j][m];
+    out.fill(0.0);
+    for (kj, &aj) in k.iter().zip(a) {
+        if aj != 0.0 {
+            for (o, v) in out.iter_mut().zip(kj) {
+                *o += aj * v;
+            }
         }
-        out[m] = x[m] + step * s;
+    }
+    for (o, xm) in out.iter_mut().zip(x) {
+        *o = xm + step * *o;
     }
 }

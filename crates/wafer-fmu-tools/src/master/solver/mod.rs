@@ -5,25 +5,31 @@
 //! first sign change of an event indicator (located to the event instant). After every
 //! event the master restarts it from the FMU's states ([`Solver::reset`]).
 //!
-//! The solver, in pure Rust, is [`Integrator`]: two one-step methods that keep their order
+//! The solver, in pure Rust, is [`Integrator`]: three one-step methods that keep their order
 //! and their step size across the restarts (the controller's current is piecewise constant,
 //! so a restart comes at every communication point where it changes):
 //!
 //! * [`dopri5`]: the explicit Dormand-Prince 5(4) pair, for non-stiff plants, with its
 //!   continuous extension and Hairer's stiffness test;
+//! * [`dop853`]: the explicit Dormand-Prince 8(5,3) pair, for non-stiff plants whose steps
+//!   are bounded by accuracy far within each communication interval;
 //! * [`radau5`]: the implicit Radau IIA method of order 5, for stiff plants, with its
 //!   Jacobian from the FMU's directional derivatives (or differences), kept across steps
 //!   and restarts while the Newton iteration converges fast.
 //!
-//! A run starts with DOPRI5; once its stiffness test fires (h |lambda| above its stability
-//! boundary in 15 steps), the run goes on with Radau IIA. Both control the local error of
-//! each step in the root-mean-square norm
+//! A run starts with DOPRI5. The explicit order is chosen by measurement ([`OrderChoice`]):
+//! when a window of 100 communication intervals costs DOPRI5 more than 28 evaluations per
+//! interval, the next window is tried with DOP853 and the cheaper order kept. Once an
+//! explicit method's stiffness test fires (h |lambda| above its stability boundary in 15
+//! steps), the run goes on with Radau IIA. Each controls the local error of each step in
+//! the root-mean-square norm
 //!
 //! ```text
 //! || e || = sqrt(1/n sum_i (e_i / sc_i)^2),  sc_i = rtol max(|x_i|, |x1_i|) + atol nominal_i,
 //! ```
 //!
-//! accepting a step when it is at most 1. Events: the indicators are evaluated at the end of
+//! accepting a step when it is at most 1 (DOP853: its combined 5th/3rd-order estimate in
+//! the same weights). Events: the indicators are evaluated at the end of
 //! every accepted step; an indicator that changed sign (from non-zero to zero or to the
 //! other sign) is located on the step's continuous extension by the Illinois variant of
 //! regula falsi, to 100 eps (|t| + |h|), and the step ends at the side of the root where the
@@ -34,10 +40,12 @@
 //! FMU's indicators, and a restart that keeps the step size and the factorised Newton
 //! matrices, all without allocating; SUNDIALS needs cmake and a C binding generator to build.
 
+pub mod dop853;
 pub mod dopri5;
 pub mod radau5;
 
 use crate::import::host::HostError;
+use dop853::Dop853;
 use dopri5::{Dopri5, Stiffness};
 use radau5::Radau5;
 
@@ -112,13 +120,15 @@ pub struct Work {
     pub indicator_evaluations: u64,
     /// Restarts (after events).
     pub restarts: u64,
-    /// Steps taken by Radau IIA (the rest by DOPRI5).
+    /// Steps taken by DOP853.
+    pub dop853_steps: u64,
+    /// Steps taken by Radau IIA (the rest by DOPRI5 and DOP853).
     pub implicit_steps: u64,
 }
 
 /// An error-controlled integrator with root finding.
 pub trait Solver {
-    /// The method, for messages (e.g. "DOPRI5 / Radau IIA").
+    /// The method, for messages (e.g. "DOPRI5 / DOP853 / Radau IIA").
     fn name(&self) -> &'static str;
     /// Starts (or restarts, after an event) at time `t` from state `x`; `nominal` scales
     /// the absolute tolerance of each state.
@@ -131,7 +141,7 @@ pub trait Solver {
 }
 
 /// The name of [`default_solver`]'s method.
-pub const DEFAULT_SOLVER: &str = "DOPRI5 / Radau IIA";
+pub const DEFAULT_SOLVER: &str = "DOPRI5 / DOP853 / Radau IIA";
 
 /// The solver the master integrates Model Exchange plants with, for `nx` states and `nz`
 /// event indicators.
@@ -224,20 +234,101 @@ fn trial(t: f64, h: f64, h_max: f64) -> Result<(f64, bool), HostError> {
 /// Which method takes the steps.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Method {
-    Explicit,
-    Implicit,
+    Dopri5,
+    Dop853,
+    Radau5,
 }
 
-/// DOPRI5 until the system proves stiff, then Radau IIA; roots of the event indicators
-/// on the step's continuous extension.
+/// Steps that land on the stop time (communication points, time events) per window of
+/// the explicit order's choice ([`OrderChoice`]).
+const ORDER_WINDOW: u64 = 100;
+/// DOPRI5's evaluations per landing at or below which the higher order is not tried: up to
+/// 4 steps per communication interval (the project's plant: about 5 evaluations per landing
+/// over a scan with PID, 9 with FOSTA), DOPRI5 is the cheaper.
+const PROBE_ABOVE: f64 = 28.0;
+/// The wait after the first try, and the longest wait between two tries, in windows.
+const FIRST_WAIT: u32 = 8;
+const MAX_WAIT: u32 = 64;
+
+/// The explicit order chosen by measurement: a run starts with DOPRI5; once a window of
+/// [`ORDER_WINDOW`] landings costs it more than [`PROBE_ABOVE`] evaluations per landing, the
+/// next window is tried with DOP853, and the order of the cheaper of the two windows is
+/// kept. After each try the wait before the next one doubles ([`FIRST_WAIT`], twice that ...
+/// [`MAX_WAIT`] windows), from either order, so that a plant whose cost changes is followed and one
+/// whose orders cost alike does not switch at every window.
+#[derive(Debug, Clone, Copy)]
+struct OrderChoice {
+    /// The evaluations at the window's start, and its landings so far.
+    start: u64,
+    landings: u64,
+    /// The last window's evaluations per landing of DOPRI5 and of DOP853.
+    cost: [f64; 2],
+    /// The window under way is a try of its order.
+    trying: bool,
+    /// Windows to go before the next try, and the wait after the next.
+    wait: u32,
+    backoff: u32,
+}
+
+impl OrderChoice {
+    fn new() -> Self {
+        OrderChoice {
+            start: 0,
+            landings: 0,
+            cost: [f64::NAN; 2],
+            trying: false,
+            wait: 0,
+            backoff: FIRST_WAIT,
+        }
+    }
+
+    /// After a step of `method` (DOPRI5 or DOP853) that `landed` on the stop time, with
+    /// `evaluations` so far: the explicit method of the next step.
+    fn next(&mut self, method: Method, landed: bool, evaluations: u64) -> Method {
+        if !landed {
+            return method;
+        }
+        self.landings += 1;
+        if self.landings < ORDER_WINDOW {
+            return method;
+        }
+        let (current, other) = match method {
+            Method::Dop853 => (1, Method::Dopri5),
+            _ => (0, Method::Dop853),
+        };
+        self.cost[current] = (evaluations - self.start) as f64 / self.landings as f64;
+        (self.start, self.landings) = (evaluations, 0);
+        if self.trying {
+            self.trying = false;
+            self.wait = self.backoff;
+            self.backoff = (2 * self.backoff).min(MAX_WAIT);
+            // Kept when it was the cheaper (the other's cost is the window before).
+            return if self.cost[current] < self.cost[1 - current] { method } else { other };
+        }
+        if self.wait > 0 {
+            self.wait -= 1;
+            return method;
+        }
+        if method == Method::Dopri5 && !(self.cost[0] > PROBE_ABOVE) {
+            return method;
+        }
+        self.trying = true;
+        other
+    }
+}
+
+/// DOPRI5 or DOP853 ([`OrderChoice`]), Radau IIA once the system proves stiff; roots of
+/// the event indicators on the step's continuous extension.
 pub struct Integrator {
     nx: usize,
     nz: usize,
     tolerances: Tolerances,
     scale: Scale,
     method: Method,
-    explicit: Dopri5,
-    implicit: Radau5,
+    dopri5: Dopri5,
+    dop853: Dop853,
+    radau5: Radau5,
+    order: OrderChoice,
     /// The current point, its derivative and indicators.
     t: f64,
     x: Vec<f64>,
@@ -275,9 +366,11 @@ impl Integrator {
             nz,
             tolerances,
             scale: Scale::new(nx, tolerances),
-            method: Method::Explicit,
-            explicit: Dopri5::new(nx),
-            implicit: Radau5::new(nx, tolerances.rtol),
+            method: Method::Dopri5,
+            dopri5: Dopri5::new(nx),
+            dop853: Dop853::new(nx),
+            radau5: Radau5::new(nx, tolerances.rtol),
+            order: OrderChoice::new(),
             t: 0.0,
             x: v(nx),
             f: v(nx),
@@ -298,7 +391,7 @@ impl Integrator {
 
     /// Whether the run has gone over to Radau IIA.
     pub fn is_implicit(&self) -> bool {
-        self.method == Method::Implicit
+        self.method == Method::Radau5
     }
 
     /// Hairer's starting step (Solving ODEs I, II.4) for a method of order 5.
@@ -327,8 +420,9 @@ impl Integrator {
         }
         let theta = (t - self.t_old) / (t1 - self.t_old);
         match self.method {
-            Method::Explicit => self.explicit.interpolate(&self.x_old, theta, out),
-            Method::Implicit => self.implicit.interpolate(&self.x_old, theta, out),
+            Method::Dopri5 => self.dopri5.interpolate(&self.x_old, theta, out),
+            Method::Dop853 => self.dop853.interpolate(&self.x_old, theta, out),
+            Method::Radau5 => self.radau5.interpolate(&self.x_old, theta, out),
         }
     }
 
@@ -344,6 +438,9 @@ impl Integrator {
     /// twice in a row halved (doubled for the other), each trial at least 5 % of the bracket
     /// from its ends.
     fn locate(&mut self, system: &mut dyn System, t1: f64) -> Result<f64, HostError> {
+        if self.method == Method::Dop853 {
+            self.dop853.prepare(system, self.t_old, &self.x_old, &mut self.work)?;
+        }
         let (mut lo, mut hi) = (self.t_old, t1);
         let tol = 100.0 * f64::EPSILON * (t1.abs() + (t1 - self.t_old).abs());
         self.z_lo.copy_from_slice(&self.z);
@@ -411,7 +508,7 @@ impl Solver for Integrator {
             self.work.restarts += 1;
         }
         self.started = true;
-        self.implicit.restart();
+        self.radau5.restart();
         Ok(())
     }
 
@@ -437,10 +534,12 @@ impl Solver for Integrator {
         }
         self.t_old = self.t;
         self.x_old.copy_from_slice(&self.x);
-        // The step's continuous extension is the method's that took it; a switch to Radau
-        // IIA applies from the next step.
-        if self.method == Method::Implicit {
-            self.work.implicit_steps += 1;
+        // The step's continuous extension is the method's that took it; a switch applies
+        // from the next step.
+        match self.method {
+            Method::Dopri5 => {}
+            Method::Dop853 => self.work.dop853_steps += 1,
+            Method::Radau5 => self.work.implicit_steps += 1,
         }
         let stepping = Stepping {
             t: self.t,
@@ -451,14 +550,21 @@ impl Solver for Integrator {
             scale: &mut self.scale,
             work: &mut self.work,
         };
-        let mut switch = false;
+        let mut next = self.method;
         let taken = match self.method {
-            Method::Explicit => {
-                let (taken, stiffness) = self.explicit.step(system, stepping)?;
-                switch = matches!(stiffness, Stiffness::Stiff);
+            Method::Dopri5 | Method::Dop853 => {
+                let (taken, stiffness) = if self.method == Method::Dopri5 {
+                    self.dopri5.step(system, stepping)?
+                } else {
+                    self.dop853.step(system, stepping)?
+                };
+                next = self.order.next(self.method, taken >= h_max, self.work.evaluations);
+                if matches!(stiffness, Stiffness::Stiff) {
+                    next = Method::Radau5;
+                }
                 taken
             }
-            Method::Implicit => self.implicit.step(system, stepping)?,
+            Method::Radau5 => self.radau5.step(system, stepping)?,
         };
         // A step that reaches the stop time lands on it exactly.
         let t1 = if taken >= h_max { stop } else { self.t + taken };
@@ -482,7 +588,7 @@ impl Solver for Integrator {
                 }
                 // Continued from the root (the master restarts there after the event).
                 self.fresh = true;
-                self.implicit.restart();
+                self.radau5.restart();
                 reached = Reached { t: root, root: true };
             } else {
                 // An indicator at zero keeps its last non-zero sign.
@@ -493,9 +599,7 @@ impl Solver for Integrator {
                 }
             }
         }
-        if switch {
-            self.method = Method::Implicit;
-        }
+        self.method = next;
         self.t = reached.t;
         x.copy_from_slice(&self.x);
         Ok(reached)

@@ -237,5 +237,69 @@ fn bad_input_is_refused_with_a_message() {
         }
     }
     let e = failed.expect("the blow-up is reported");
-    assert!(e.0.contains("DOPRI5 / Radau IIA"), "{e}");
+    assert!(e.0.contains("DOPRI5 / DOP853 / Radau IIA"), "{e}");
+}
+
+/// A lightly damped 1.5 kHz mode at a tight tolerance, stopped at every 1 ms: DOPRI5 takes
+/// hundreds of evaluations per interval, so the run goes on with DOP853; the solution and
+/// the roots located on DOP853's continuous extension are those of the closed form
+/// x(t) = e^(-zeta w t) (cos(w_d t) + a sin(w_d t)), a = zeta w / w_d, whose zeros are
+/// t_k = (pi - atan(1 / a) + k pi) / w_d.
+#[test]
+fn a_lightly_damped_mode_goes_over_to_dop853_and_its_roots_are_exact() {
+    let (w, zeta): (f64, f64) = (2.0 * std::f64::consts::PI * 1500.0, 0.002);
+    let wd = w * (1.0 - zeta * zeta).sqrt();
+    let a = zeta * w / wd;
+    let exact = |t: f64| (-zeta * w * t).exp() * ((wd * t).cos() + a * (wd * t).sin());
+    let mut system = Sys {
+        f: move |_: f64, x: &[f64], dx: &mut [f64]| {
+            dx[0] = x[1];
+            dx[1] = -w * w * x[0] - 2.0 * zeta * w * x[1];
+        },
+        g: |_: f64, x: &[f64], z: &mut [f64]| z[0] = x[0],
+        jac: None,
+        jacobian_calls: 0,
+    };
+    let mut s = Integrator::new(2, 1, Tolerances::new(1e-10, 1e-14).unwrap()).unwrap();
+    let mut x = [1.0, 0.0];
+    s.reset(0.0, &x, &[1.0, 1e3]).unwrap();
+    let (mut worst_x, mut worst_root, mut roots_dop853) = (0.0f64, 0.0f64, 0);
+    let mut first_window = Work::default();
+    for n in 1..=400 {
+        let stop = n as f64 * 1e-3;
+        loop {
+            let r = s.step(&mut system, stop, &mut x).unwrap();
+            if r.root {
+                let k = ((wd * r.t - std::f64::consts::PI + (1.0 / a).atan()) / std::f64::consts::PI).round();
+                let t_k = (std::f64::consts::PI - (1.0 / a).atan() + k * std::f64::consts::PI) / wd;
+                if s.work().dop853_steps > 0 {
+                    worst_root = worst_root.max((r.t - t_k).abs());
+                    roots_dop853 += 1;
+                }
+                s.reset(r.t, &x, &[1.0, 1e3]).unwrap();
+            }
+            if r.t == stop {
+                break;
+            }
+        }
+        worst_x = worst_x.max((x[0] - exact(stop)).abs());
+        if n == 100 {
+            first_window = s.work();
+        }
+    }
+    let work = s.work();
+    assert!(first_window.dop853_steps == 0 && work.dop853_steps > 0, "{first_window:?} {work:?}");
+    assert!(!s.is_implicit(), "{work:?}");
+    assert!(roots_dop853 > 100, "{roots_dop853} roots after the switch");
+    // Per communication interval, DOP853's evaluations against DOPRI5's in the first 100.
+    let (before, after) = (
+        first_window.evaluations as f64 / 100.0,
+        (work.evaluations - first_window.evaluations) as f64 / 300.0,
+    );
+    println!("evaluations per interval: DOPRI5 {before}, then {after}; position within {worst_x:e}, roots within {worst_root:e} s; {work:?}");
+    assert!(after < 0.7 * before, "{after} evaluations per interval after the first 100, {before} in them");
+    // 400 ms of 600 periods at rtol 1e-10: the global error of some 10^4 steps (measured
+    // 1.6e-9 of an amplitude of 1).
+    assert!(worst_x < 1e-8, "{worst_x:e}");
+    assert!(worst_root < 1e-12, "{worst_root:e} s");
 }
