@@ -14,7 +14,7 @@ as FMI 2.0 Model Exchange:
   over each 1 ms step), the archive extracted beforehand; the best of ``--repeat`` runs.
 
 ``ratio (loop)`` compares fmpy's plant alone with the whole native loop (it understates
-the native integrator), ``ratio (plant)`` with the plant's share (target: at least 10x).
+the native integrator), ``ratio (plant)`` with the plant's share (target: at least 30x).
 Prints one Markdown row per plant; ``--json`` writes the figures.
 
 Run with the project's virtualenv (the package installed)::

@@ -181,7 +181,7 @@ row("native closed loop, full scan (3 FMUs, master::simulate)",
     f"{t(scan)} per scan, {scan / steps:.0f} ns per step, real-time factor {sim_time / (scan * 1e-9):.0f}")
 me, cs = ns("closed_loop_plant/model_exchange"), ns("closed_loop_plant/co_simulation")
 row("native closed loop, full scan, plant as Model Exchange (FMI 2.0, DOPRI5 / DOP853 / Radau IIA, rtol 1e-11) / the same plant as co-simulation",
-    f"{t(me)} / {t(cs)} = {me / cs:.2f}x")
+    f"{t(me)} / {t(cs)} = {me / cs:.2f}x", "<= 3x", me / cs <= 3)
 testbed = crit / "closed_loop" / "testbed_scan"
 if testbed.is_dir():
     tb = ns("closed_loop/testbed_scan")
@@ -209,7 +209,7 @@ for plant_id, f in mp["plants"].items():
     row(f"foreign Model Exchange plant {plant_id} (tests/plants), {mp['stop_s']:g} s of the loop at rtol "
         f"{mp['rtol']:g}: fmpy's CVode of the plant alone / the native loop's plant share (the whole loop)",
         f"{t(f['fmpy_s'] * 1e9)} / {t(f['plant_s'] * 1e9)} = {f['ratio_plant']:.1f}x "
-        f"(whole loop {t(f['native_s'] * 1e9)}: {f['ratio_loop']:.1f}x)", ">= 10x", f["ratio_plant"] >= 10)
+        f"(whole loop {t(f['native_s'] * 1e9)}: {f['ratio_loop']:.1f}x)", ">= 30x", f["ratio_plant"] >= 30)
 
 s = foot["state_size"]
 for m in s["models"]:
