@@ -19,8 +19,7 @@
 //! A step with `h |lambda|` above 6.1 (the method's stability boundary along the negative
 //! axis) in 15 accepted steps without 6 below it in between marks the system stiff.
 
-use super::dopri5::Stiffness;
-use super::{Stepping, Work};
+use super::{Stepping, Stiffness, StiffnessTest, Work};
 use crate::import::host::HostError;
 use crate::master::solver::System;
 
@@ -279,12 +278,9 @@ const D: [[f64; 16]; 4] = [
     ],
 ];
 
-/// h |lambda| above this counts as a stiff step (DOP853: 6.1).
+/// The stability boundary along the negative axis, for the stiffness test
+/// ([`StiffnessTest`]).
 const STIFF_H_LAMBDA: f64 = 6.1;
-/// Stiff steps, without [`NONSTIFF_RESET`] non-stiff ones between, that mark the system stiff.
-const STIFF_STEPS: u32 = 15;
-/// Non-stiff steps in a row that clear the count of stiff ones.
-const NONSTIFF_RESET: u32 = 6;
 
 /// The method's stages, continuous extension and stiffness count.
 pub(super) struct Dop853 {
@@ -297,8 +293,7 @@ pub(super) struct Dop853 {
     /// The last accepted step, and whether its extension is made.
     h_last: f64,
     dense: bool,
-    stiff_steps: u32,
-    nonstiff_steps: u32,
+    stiffness: StiffnessTest,
 }
 
 impl Dop853 {
@@ -311,8 +306,7 @@ impl Dop853 {
             f: std::array::from_fn(|_| v()),
             h_last: 0.0,
             dense: false,
-            stiff_steps: 0,
-            nonstiff_steps: 0,
+            stiffness: StiffnessTest::default(),
         }
     }
 
@@ -331,10 +325,10 @@ impl Dop853 {
         loop {
             let (step, last) = super::trial(t, *h, h_max)?;
             for i in 1..12 {
-                combine(&self.k, A[i], x, step, &mut self.stage);
+                super::combine(&self.k, A[i], x, step, &mut self.stage);
                 system.derivatives(t + C[i] * step, &self.stage, &mut self.k[i])?;
             }
-            combine(&self.k, A[12], x, step, &mut self.x1);
+            super::combine(&self.k, A[12], x, step, &mut self.x1);
             let t1 = if last { t + h_max } else { t + step };
             system.derivatives(t1, &self.x1, &mut self.k[12])?;
             work.evaluations += 12;
@@ -357,25 +351,12 @@ impl Dop853 {
                     fac = fac.min(1.0);
                 }
                 work.steps += 1;
-                // The stiffness test.
-                let (mut num, mut den) = (0.0, 0.0);
-                for m in 0..n {
-                    num += (self.k[12][m] - self.k[11][m]).powi(2);
-                    den += (self.x1[m] - self.stage[m]).powi(2);
-                }
-                let mut stiffness = Stiffness::Unknown;
-                if den > 0.0 && step * (num / den).sqrt() > STIFF_H_LAMBDA {
-                    self.nonstiff_steps = 0;
-                    self.stiff_steps += 1;
-                    if self.stiff_steps >= STIFF_STEPS {
-                        stiffness = Stiffness::Stiff;
-                    }
-                } else {
-                    self.nonstiff_steps += 1;
-                    if self.nonstiff_steps >= NONSTIFF_RESET {
-                        self.stiff_steps = 0;
-                    }
-                }
+                let stiffness = self.stiffness.record(
+                    step,
+                    (&self.k[12], &self.k[11]),
+                    (&self.x1, &self.stage),
+                    STIFF_H_LAMBDA,
+                );
                 self.h_last = step;
                 x.copy_from_slice(&self.x1);
                 f.copy_from_slice(&self.k[12]);
@@ -403,7 +384,7 @@ impl Dop853 {
         }
         let h = self.h_last;
         for s in 13..16 {
-            combine(&self.k, A[s], x0, h, &mut self.stage);
+            super::combine(&self.k, A[s], x0, h, &mut self.stage);
             system.derivatives(t0 + C[s] * h, &self.stage, &mut self.k[s])?;
         }
         work.evaluations += 3;
@@ -435,20 +416,5 @@ impl Dop853 {
             }
             *o = x0[m] + y;
         }
-    }
-}
-
-/// `out = x + step * sum_j a_j k_j` (the sum in the order of j; zero coefficients skipped).
-fn combine(k: &[Vec<f64>; 16], a: &[f64], x: &[f64], step: f64, out: &mut [f64]) {
-    out.fill(0.0);
-    for (kj, &aj) in k.iter().zip(a) {
-        if aj != 0.0 {
-            for (o, v) in out.iter_mut().zip(kj) {
-                *o += aj * v;
-            }
-        }
-    }
-    for (o, xm) in out.iter_mut().zip(x) {
-        *o = xm + step * *o;
     }
 }

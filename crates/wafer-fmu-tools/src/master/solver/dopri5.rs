@@ -17,7 +17,7 @@
 //! `h |lambda|` above 3.25 (the boundary of the method's stability region along the negative
 //! axis) in 15 accepted steps without 6 below it in between marks the system stiff.
 
-use super::{norm, Stepping};
+use super::{norm, Stepping, Stiffness, StiffnessTest};
 use crate::import::host::HostError;
 use crate::master::solver::System;
 use wafer_core::plant::dopri5::{A2, A3, A4, A5, A6, B, C, E};
@@ -33,12 +33,9 @@ const D: [f64; 7] = [
     69997945.0 / 29380423.0,
 ];
 
-/// h |lambda| above this counts as a stiff step (DOPRI5: 3.25).
+/// The stability boundary along the negative axis, for the stiffness test
+/// ([`StiffnessTest`]).
 const STIFF_H_LAMBDA: f64 = 3.25;
-/// Stiff steps, without [`NONSTIFF_RESET`] non-stiff ones between, that mark the system stiff.
-const STIFF_STEPS: u32 = 15;
-/// Non-stiff steps in a row that clear the count of stiff ones.
-const NONSTIFF_RESET: u32 = 6;
 
 /// The explicit method's stages, continuous extension and controller memory.
 pub(super) struct Dopri5 {
@@ -50,14 +47,7 @@ pub(super) struct Dopri5 {
     r: [Vec<f64>; 4],
     /// The last accepted error (the controller's memory), at least 1e-4.
     err_prev: f64,
-    stiff_steps: u32,
-    nonstiff_steps: u32,
-}
-
-/// What one accepted step found about stiffness.
-pub(super) enum Stiffness {
-    Unknown,
-    Stiff,
+    stiffness: StiffnessTest,
 }
 
 impl Dopri5 {
@@ -69,8 +59,7 @@ impl Dopri5 {
             x1: v(),
             r: std::array::from_fn(|_| v()),
             err_prev: 1e-4,
-            stiff_steps: 0,
-            nonstiff_steps: 0,
+            stiffness: StiffnessTest::default(),
         }
     }
 
@@ -88,10 +77,10 @@ impl Dopri5 {
         loop {
             let (step, last) = super::trial(t, *h, h_max)?;
             for (i, a) in [&A2[..], &A3, &A4, &A5, &A6].into_iter().enumerate() {
-                combine(&self.k, a, x, step, &mut self.x6);
+                super::combine(&self.k, a, x, step, &mut self.x6);
                 system.derivatives(t + C[i + 1] * step, &self.x6, &mut self.k[i + 1])?;
             }
-            combine(&self.k, &B, x, step, &mut self.x1);
+            super::combine(&self.k, &B, x, step, &mut self.x1);
             let t1 = if last { t + h_max } else { t + step };
             system.derivatives(t1, &self.x1, &mut self.k[6])?;
             work.evaluations += 6;
@@ -124,25 +113,12 @@ impl Dopri5 {
                     }
                     self.r[3][m] = step * s;
                 }
-                // The stiffness test.
-                let (mut num, mut den) = (0.0, 0.0);
-                for m in 0..n {
-                    num += (self.k[6][m] - self.k[5][m]).powi(2);
-                    den += (self.x1[m] - self.x6[m]).powi(2);
-                }
-                let mut stiffness = Stiffness::Unknown;
-                if den > 0.0 && step * (num / den).sqrt() > STIFF_H_LAMBDA {
-                    self.nonstiff_steps = 0;
-                    self.stiff_steps += 1;
-                    if self.stiff_steps >= STIFF_STEPS {
-                        stiffness = Stiffness::Stiff;
-                    }
-                } else {
-                    self.nonstiff_steps += 1;
-                    if self.nonstiff_steps >= NONSTIFF_RESET {
-                        self.stiff_steps = 0;
-                    }
-                }
+                let stiffness = self.stiffness.record(
+                    step,
+                    (&self.k[6], &self.k[5]),
+                    (&self.x1, &self.x6),
+                    STIFF_H_LAMBDA,
+                );
                 x.copy_from_slice(&self.x1);
                 f.copy_from_slice(&self.k[6]);
                 // A step cut to land on the stop time says little about the next one.
@@ -162,20 +138,5 @@ impl Dopri5 {
             out[m] = x0[m]
                 + theta * (self.r[0][m] + s * (self.r[1][m] + theta * (self.r[2][m] + s * self.r[3][m])));
         }
-    }
-}
-
-/// `out = x + step * sum_j a_j k_j` (the sum in the order of j; zero coefficients skipped).
-fn combine(k: &[Vec<f64>; 7], a: &[f64], x: &[f64], step: f64, out: &mut [f64]) {
-    out.fill(0.0);
-    for (kj, &aj) in k.iter().zip(a) {
-        if aj != 0.0 {
-            for (o, v) in out.iter_mut().zip(kj) {
-                *o += aj * v;
-            }
-        }
-    }
-    for (o, xm) in out.iter_mut().zip(x) {
-        *o = xm + step * *o;
     }
 }

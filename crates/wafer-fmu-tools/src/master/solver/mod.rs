@@ -46,7 +46,7 @@ pub mod radau5;
 
 use crate::import::host::HostError;
 use dop853::Dop853;
-use dopri5::{Dopri5, Stiffness};
+use dopri5::Dopri5;
 use radau5::Radau5;
 
 /// The continuous part of a Model Exchange FMU, as the solver sees it.
@@ -212,6 +212,70 @@ pub(crate) struct Stepping<'a> {
     h_max: f64,
     scale: &'a mut Scale,
     work: &'a mut Work,
+}
+
+/// What an explicit method's stiffness test found after a step.
+pub(crate) enum Stiffness {
+    Unknown,
+    Stiff,
+}
+
+/// Hairer's stiffness test of an explicit pair (Hairer, Wanner, *Solving ODEs II*, IV.2):
+/// h |lambda| ~ h ||f(t + h, x_1) - f(t + h, x_s)|| / ||x_1 - x_s|| from two points at the
+/// step's end (the solution and the last stage's point); a step above the method's
+/// stability boundary along the negative axis is stiff, and 15 stiff steps without 6
+/// non-stiff ones in a row between mark the system stiff.
+#[derive(Debug, Default)]
+pub(crate) struct StiffnessTest {
+    stiff_steps: u32,
+    nonstiff_steps: u32,
+}
+
+impl StiffnessTest {
+    /// Records an accepted step of size `step` with the derivatives `k1`, `ks` at the points
+    /// `x1`, `xs`; `boundary` is the method's stability boundary.
+    fn record(
+        &mut self,
+        step: f64,
+        (k1, ks): (&[f64], &[f64]),
+        (x1, xs): (&[f64], &[f64]),
+        boundary: f64,
+    ) -> Stiffness {
+        let (mut num, mut den) = (0.0, 0.0);
+        for m in 0..x1.len() {
+            num += (k1[m] - ks[m]).powi(2);
+            den += (x1[m] - xs[m]).powi(2);
+        }
+        if den > 0.0 && step * (num / den).sqrt() > boundary {
+            self.nonstiff_steps = 0;
+            self.stiff_steps += 1;
+            if self.stiff_steps >= 15 {
+                return Stiffness::Stiff;
+            }
+        } else {
+            self.nonstiff_steps += 1;
+            if self.nonstiff_steps >= 6 {
+                self.stiff_steps = 0;
+            }
+        }
+        Stiffness::Unknown
+    }
+}
+
+/// `out = x + step * sum_j a_j k_j`: an explicit method's stage point or solution (the sum
+/// in the order of j; zero coefficients skipped).
+fn combine(k: &[Vec<f64>], a: &[f64], x: &[f64], step: f64, out: &mut [f64]) {
+    out.fill(0.0);
+    for (kj, &aj) in k.iter().zip(a) {
+        if aj != 0.0 {
+            for (o, v) in out.iter_mut().zip(kj) {
+                *o += aj * v;
+            }
+        }
+    }
+    for (o, xm) in out.iter_mut().zip(x) {
+        *o = xm + step * *o;
+    }
 }
 
 /// The trial step from t for the proposal `h` within `h_max`: (step, lands on t + h_max).
