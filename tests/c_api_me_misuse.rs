@@ -633,3 +633,45 @@ fn the_reading_is_the_held_sample_of_the_sensor_grid_in_both_interfaces() {
         }
     }
 }
+
+#[test]
+fn the_outputs_of_a_new_time_are_computed_when_read() {
+    // fmi2SetTime stores the time; the acceleration (with the disturbance a_d sin(2 pi f_d t))
+    // and the derivatives are computed by the call that reads them, at that time.
+    let me = me2();
+    let i = me_instance();
+    let vr = |n: &str| Model::Plant.var(n).vr;
+    let (a_d, f_d) = (0.25, 40.0);
+    let start = [
+        vr("sensor_noise"),
+        vr("sensor_resolution"),
+        vr("disturbance_amplitude"),
+        vr("disturbance_frequency"),
+    ];
+    i.ok(i.set_real(&start, &[0.0, 0.0, a_d, f_d]), "fmi2SetReal");
+    i.ok(i.setup(0.0, None), "fmi2SetupExperiment");
+    i.ok(i.enter(), "fmi2EnterInitializationMode");
+    i.ok(i.exit(), "fmi2ExitInitializationMode");
+    let disturbance = |t: f64| a_d * (2.0 * std::f64::consts::PI * f_d * t).sin();
+    // SAFETY: a live instance; the arrays have the stated lengths.
+    unsafe {
+        let mut info = event_info();
+        i.ok((me.NewDiscreteStates)(i.c, &mut info), "fmi2NewDiscreteStates");
+        i.ok((me.EnterContinuousTimeMode)(i.c), "fmi2EnterContinuousTimeMode");
+        let x = [1e-3, 0.02];
+        i.ok((me.SetTime)(i.c, 1e-3), "fmi2SetTime");
+        i.ok((me.SetContinuousStates)(i.c, x.as_ptr(), 2), "fmi2SetContinuousStates");
+        let a1 = i.real(vr("acceleration"));
+        for t in [3.7e-3, 6.25e-3, 1e-3] {
+            // The time alone: the states as they were.
+            i.ok((me.SetTime)(i.c, t), "fmi2SetTime");
+            let mut dx = [f64::NAN; 2];
+            i.ok((me.GetDerivatives)(i.c, dx.as_mut_ptr(), 2), "fmi2GetDerivatives");
+            let a = i.real(vr("acceleration"));
+            assert_eq!(dx, [0.02, a], "t = {t}: der(velocity) is the acceleration output");
+            let expected = disturbance(t) - disturbance(1e-3);
+            assert!(((a - a1) - expected).abs() < 1e-12, "t = {t}: {a} - {a1} against {expected}");
+        }
+        assert_eq!(i.real(vr("acceleration")), a1, "back at t = 1 ms, the first value");
+    }
+}

@@ -72,7 +72,9 @@ pub trait Model: Sized + Clone + Debug + PartialEq + Send + Serialize + Deserial
     }
 
     /// Model Exchange: the derivatives of the states at the current time and states with
-    /// the inputs in `vars`.
+    /// the inputs in `vars`. The framework calls it after [`Model::set_states`] (or
+    /// [`Model::initialize`]) has written the outputs and locals of that time, states and
+    /// inputs into `vars`, so a derivative that is one of them may be read from there.
     fn derivatives(&mut self, vars: &Self::Vars, dx: &mut [f64]) -> Result<(), String> {
         let _ = (vars, dx);
         Err("this model has no continuous states (Co-Simulation only)".into())

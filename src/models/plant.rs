@@ -258,20 +258,22 @@ impl Model for PlantModel {
         Ok(())
     }
 
+    /// The state and the outputs at `t`; the acceleration by [`Plant::near_acceleration`]
+    /// (within 1e-18 m/s^2 of the co-simulation's output).
     fn set_states(&mut self, vars: &mut Vars, t: f64, x: &[f64]) -> Result<(), String> {
         self.plant.set_inputs(vars.current, vars.external_force);
         self.plant.set_disturbance(vars.disturbance_amplitude, vars.disturbance_frequency);
         self.plant.set_state(t, x[0], x[1]);
-        self.write_continuous(vars);
+        self.write_state(vars);
+        vars.acceleration = self.plant.near_acceleration();
         Ok(())
     }
 
     /// [der(position), der(velocity)] = [velocity, acceleration]: the equations the
-    /// co-simulation integrates.
+    /// co-simulation integrates, as [`Model::set_states`] wrote them into `vars` (the
+    /// framework calls this after it, at the same time, states and inputs).
     fn derivatives(&mut self, vars: &Vars, dx: &mut [f64]) -> Result<(), String> {
-        self.plant.set_inputs(vars.current, vars.external_force);
-        self.plant.set_disturbance(vars.disturbance_amplitude, vars.disturbance_frequency);
-        dx.copy_from_slice(&[self.plant.velocity(), self.plant.current_acceleration()]);
+        dx.copy_from_slice(&[vars.velocity, vars.acceleration]);
         Ok(())
     }
 

@@ -595,6 +595,24 @@ pub struct Plant {
     phases: PhaseCache,
     #[serde(skip)]
     phase: PhaseMemo,
+    #[serde(skip)]
+    near: NearMemo,
+}
+
+/// What [`Plant::near_acceleration`] keeps between evaluations: the forces of the inputs
+/// and disturbance they were made for (their bits), and the ripple's base. Like
+/// [`PhaseMemo`], not part of the state.
+#[derive(Debug, Clone, Copy, Default)]
+struct NearMemo {
+    at: Option<(NearKey, Forces, Base)>,
+}
+
+type NearKey = [u64; 4];
+
+impl PartialEq for NearMemo {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
 }
 
 impl Plant {
@@ -612,6 +630,7 @@ impl Plant {
             work: Work::default(),
             phases: PhaseCache::default(),
             phase: PhaseMemo::default(),
+            near: NearMemo::default(),
         })
     }
 
@@ -678,6 +697,37 @@ impl Plant {
         let f = self.forces();
         let base = self.base(&f, self.x[0]);
         f.accel(self.x[0], self.x[1], f.disturbance(self.time), &base)
+    }
+
+    /// [`Plant::current_acceleration`] by the polynomial of the co-simulation's steps
+    /// ([`Forces::accel`]: its remainder below 1e-18 m/s^2, the two within a few units of
+    /// the last place of the forces), for Model Exchange, which evaluates the
+    /// same inputs at many nearby states: the forces are kept while the inputs and the
+    /// disturbance are, and the ripple's base while the position is within
+    /// `RIPPLE_OFFSET` of its phase (one sin_cos per about 60 um of travel at the default
+    /// magnet pitch instead of one per evaluation).
+    pub fn near_acceleration(&mut self) -> f64 {
+        let key = [
+            self.current.to_bits(),
+            self.external_force.to_bits(),
+            self.params.disturbance_amplitude.to_bits(),
+            self.params.disturbance_frequency.to_bits(),
+        ];
+        let pos = self.x[0];
+        let (f, base) = match self.near.at {
+            Some((k, f, base))
+                if k == key && (!f.ripple || (f.wavenumber * (pos - base.pos)).abs() <= RIPPLE_OFFSET) =>
+            {
+                (f, base)
+            }
+            Some((k, f, _)) if k == key => (f, self.base(&f, pos)),
+            _ => {
+                let f = self.forces();
+                (f, self.base(&f, pos))
+            }
+        };
+        self.near.at = Some((key, f, base));
+        f.accel(pos, self.x[1], f.disturbance(self.time), &base)
     }
 
     /// [`Forces::base`] at `pos`, the phase's sin and cos remembered.
@@ -1150,6 +1200,33 @@ mod tests {
             worst = worst.max((f.accel(x, 0.0, 0.0, &base) - written).abs());
         }
         assert!(worst < 2e-15, "{worst:e}");
+    }
+
+    /// Model Exchange's acceleration against the exact one along a scan-like path, the
+    /// inputs and the disturbance changing on the way (each change makes new forces).
+    #[test]
+    fn the_near_acceleration_is_the_acceleration() {
+        let params =
+            PlantParams { disturbance_amplitude: 0.3, disturbance_frequency: 37.0, ..Default::default() };
+        let mut plant = Plant::new(params, 0.0).unwrap();
+        let mut rng = SampleRng::new(5, 6);
+        let (mut worst, mut scale): (f64, f64) = (0.0, 0.0);
+        let mut pos = 0.0;
+        for k in 0..20000 {
+            let u = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+            pos += u * 2e-5;
+            if k % 97 == 0 {
+                plant.set_inputs(u * 8.0, u);
+            }
+            if k % 1000 == 0 {
+                plant.set_disturbance(0.3 + u, 37.0);
+            }
+            plant.set_state(k as f64 * 1e-5, pos, u * 0.3);
+            let exact = plant.current_acceleration();
+            worst = worst.max((plant.near_acceleration() - exact).abs());
+            scale = scale.max(exact.abs());
+        }
+        assert!(worst <= 8.0 * f64::EPSILON * scale, "{worst:e} at |a| up to {scale}");
     }
 
     #[test]

@@ -410,3 +410,33 @@ fn tune_runs_with_model_exchange_and_fmi3_plants() {
         Config::parse(&tune::preset_toml(&t), "preset").unwrap();
     }
 }
+
+/// With logging on, a host asks an FMU that declares the standard's status categories for
+/// those only, once it is instantiated: the plant's lifecycle and call traces (logEvents,
+/// logCalls) from then on are neither formatted nor kept, and a refusal still comes with
+/// the FMU's message.
+#[test]
+fn logging_on_asks_for_the_status_categories_only() {
+    for version in [FmiVersion::V2, FmiVersion::V3] {
+        let dir = export(version);
+        let fmu = AnyFmu::open_as(&dir.path().join(PLANT), Interface::ModelExchange).unwrap();
+        assert_eq!(
+            fmu.description().status_log_categories(),
+            ["logStatusError", "logStatusWarning"],
+            "{version:?}: {:?}",
+            fmu.description().log_categories
+        );
+        let mut s = fmu.instantiate("plant", true).unwrap();
+        let instantiated = s.messages();
+        assert_eq!(instantiated.len(), 1, "{version:?}: {instantiated:?}");
+        assert!(instantiated[0].contains("instantiated"), "{version:?}: {instantiated:?}");
+        s.enter_initialization_mode(0.0, Some(1.0)).unwrap();
+        s.exit_initialization_mode().unwrap();
+        s.update_discrete_states().unwrap();
+        s.enter_continuous_time_mode().unwrap();
+        assert_eq!(s.messages(), instantiated, "{version:?}: no traces after instantiation");
+        let e = s.set_time(f64::NAN).unwrap_err().0;
+        assert!(e.contains("time = NaN; expected a finite number"), "{version:?}: {e}");
+        assert_eq!(s.messages().len(), 2, "{version:?}: {:?}", s.messages());
+    }
+}

@@ -527,13 +527,26 @@ impl<M: Model> Instance<M> {
         }
     }
 
-    /// In initialization mode, outputs and calculated parameters are computed on demand.
+    /// Outputs computed on demand: in Initialization Mode the outputs and calculated
+    /// parameters after a variable was set; in Model Exchange's Event and Continuous-Time
+    /// Modes the continuous outputs after a new time (fmi2SetTime).
     #[inline]
     fn refresh(&mut self, function: &str) -> CallResult {
-        if self.s.fsm == FsmState::InitializationMode && self.s.dirty {
-            return self.recompute(function);
+        if self.s.dirty {
+            return self.refresh_dirty(function);
         }
         Ok(false)
+    }
+
+    #[inline(never)]
+    fn refresh_dirty(&mut self, function: &str) -> CallResult {
+        match self.s.fsm {
+            FsmState::InitializationMode => self.recompute(function),
+            FsmState::EventMode | FsmState::ContinuousTimeMode if self.model_exchange => {
+                self.me_refresh(function)
+            }
+            _ => Ok(false),
+        }
     }
 
     /// The initial values computed from the variables as they are set now.

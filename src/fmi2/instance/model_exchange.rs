@@ -88,8 +88,6 @@ impl<M: Model> Instance<M> {
         Ok(())
     }
 
-    /// Model Exchange: recomputes the continuous outputs and locals from the states at the
-    /// current time and the current inputs.
     /// Model Exchange: hands the model the continuous states held in the variable store
     /// (there a set input leaves them as they were, and fmi2SetReal may have set one) and
     /// recomputes the continuous outputs and locals.
@@ -106,9 +104,13 @@ impl<M: Model> Instance<M> {
         if let Some((name, x)) = Self::non_finite(&self.s.vars) {
             return Err(Refusal::error(format!("{function}: {name} = {x} is not finite")));
         }
+        self.s.dirty = false;
         Ok(false)
     }
 
+    /// Model Exchange: recomputes the continuous outputs and locals from the model's states
+    /// at the current time and the current inputs; the outputs are then fresh (`dirty`
+    /// false) until the time changes.
     pub(super) fn me_refresh(&mut self, function: &str) -> CallResult {
         let t = self.s.time;
         let n = Self::meta_of().states.len();
@@ -117,9 +119,25 @@ impl<M: Model> Instance<M> {
         model.states(&mut x[..n]).map_err(|e| Refusal::error(format!("{function}: {e}")))?;
         model.set_states(vars, t, &x[..n]).map_err(|e| Refusal::error(format!("{function}: {e}")))?;
         if let Some((name, x)) = Self::non_finite(&self.s.vars) {
-            return Err(Refusal::error(format!("{function}: {name} = {x} is not finite")));
+            return Err(Refusal::error(format!("{function}: {name} = {x} is not finite at t = {t}")));
         }
+        self.s.dirty = false;
         Ok(false)
+    }
+
+    /// fmi2SetContinuousStates refused with `e`: the states `before` set again at time `t`
+    /// (the outputs as they were), the refusal worded.
+    #[cold]
+    #[inline(never)]
+    fn refuse_states(&mut self, f: &str, t: f64, before: &[f64], e: String) -> CallResult {
+        if let Some(model) = self.s.model.as_mut() {
+            if model.set_states(&mut self.s.vars, t, before).is_ok()
+                && Self::non_finite(&self.s.vars).is_none()
+            {
+                self.s.dirty = false;
+            }
+        }
+        Err(Refusal::error(format!("{f}: {e}; the states are unchanged")))
     }
 }
 
@@ -135,15 +153,14 @@ impl<M: Model> ModelExchange for Instance<M> {
             return Err(Refusal::error(format!("{f}: time = {t}; expected a finite number")));
         }
         // No stop-time check: a variable-step solver evaluates past the stop time and
-        // interpolates back.
-        let before = self.s.time;
-        self.s.time = t;
-        let r = self.me_refresh(f);
-        if r.is_err() {
-            self.s.time = before;
-            let _ = self.me_refresh(f);
+        // interpolates back. The outputs of the new time are computed when read (a solver
+        // sets the states next, which computes them anyway): a time that makes one
+        // non-finite is refused by the call that reads it.
+        if t != self.s.time {
+            self.s.time = t;
+            self.s.dirty = true;
         }
-        r
+        Ok(false)
     }
 
     fn set_continuous_states(&mut self, x: &[f64]) -> CallResult {
@@ -160,21 +177,22 @@ impl<M: Model> ModelExchange for Instance<M> {
             }
         }
         let t = self.s.time;
+        let n = x.len();
         let (model, vars) = self.me_model(f)?;
-        let before = model.clone();
+        // The states held, set again should the new ones be refused (the outputs
+        // [`Model::set_states`] writes follow from the time, the states and the inputs).
+        let mut before = [0.0; MAX_STATES];
+        model.states(&mut before[..n]).map_err(|e| Refusal::error(format!("{f}: {e}")))?;
         let r = model.set_states(vars, t, x);
         match r.map_err(|e| e.to_string()).and_then(|()| match Self::non_finite(&self.s.vars) {
             Some((name, v)) => Err(format!("{name} = {v} is not finite")),
             None => Ok(()),
         }) {
-            Ok(()) => Ok(false),
-            Err(e) => {
-                if let Some(m) = self.s.model.as_mut() {
-                    *m = before;
-                }
-                let _ = self.me_refresh(f);
-                Err(Refusal::error(format!("{f}: {e}; the states are unchanged")))
+            Ok(()) => {
+                self.s.dirty = false;
+                Ok(false)
             }
+            Err(e) => self.refuse_states(f, t, &before[..n], e),
         }
     }
 
@@ -194,10 +212,9 @@ impl<M: Model> ModelExchange for Instance<M> {
         let f = self.n("fmi2GetDerivatives");
         self.check_model_exchange(f)?;
         self.check_count(f, dx.len())?;
-        // FMI 3.0 also asks for the derivatives in Initialization Mode.
-        if self.s.fsm == FsmState::InitializationMode {
-            self.refresh(f)?;
-        }
+        // FMI 3.0 also asks for the derivatives in Initialization Mode; after a new time
+        // the outputs they are made of are computed first.
+        self.refresh(f)?;
         let (model, vars) = self.me_model(f)?;
         let mut out = [0.0; MAX_STATES];
         let out = &mut out[..dx.len()];
@@ -245,13 +262,17 @@ impl<M: Model> ModelExchange for Instance<M> {
     }
 
     fn enter_event_mode(&mut self) -> CallResult {
-        self.me_model(self.n("fmi2EnterEventMode"))?;
+        let f = self.n("fmi2EnterEventMode");
+        self.me_model(f)?;
+        self.refresh(f)?;
         self.s.fsm = FsmState::EventMode;
         Ok(false)
     }
 
     fn new_discrete_states(&mut self) -> Result<Option<f64>, Refusal> {
         let f = self.n("fmi2NewDiscreteStates");
+        self.me_model(f)?;
+        self.refresh(f)?;
         let (model, vars) = self.me_model(f)?;
         let before = vars.clone();
         model.update_discrete(vars).map_err(|e| Refusal::error(format!("{f}: {e}")))?;

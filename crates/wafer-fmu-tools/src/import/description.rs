@@ -86,9 +86,22 @@ pub struct Description {
     pub default_step: Option<f64>,
     /// `UnitDefinitions`: each unit's name and its `BaseUnit` attributes as written.
     pub units: Vec<(String, Vec<(String, String)>)>,
+    /// The `name`s of the `LogCategories`.
+    pub log_categories: Vec<String>,
 }
 
+/// The log categories the standard names for the statuses a call returns (FMI 2.0,
+/// section 2.2.4; FMI 3.0, section 2.4.5): what a host asks an FMU for when it wants its
+/// warnings and errors, not its traces.
+pub const STATUS_LOG_CATEGORIES: [&str; 5] =
+    ["logStatusWarning", "logStatusDiscard", "logStatusError", "logStatusFatal", "logStatusPending"];
+
 impl Description {
+    /// The description's log categories among [`STATUS_LOG_CATEGORIES`], in its order.
+    pub fn status_log_categories(&self) -> Vec<&str> {
+        self.log_categories.iter().map(String::as_str).filter(|c| STATUS_LOG_CATEGORIES.contains(c)).collect()
+    }
+
     /// The Real (Float64) variable with value reference `vr`.
     pub fn real_by_reference(&self, vr: u32) -> Option<&Variable> {
         self.variables.iter().find(|v| v.kind == Some(Kind::Real) && v.value_reference == vr)
@@ -133,6 +146,7 @@ impl Description {
         let mut root_seen = false;
         let mut in_variables = false;
         let mut in_derivatives = false;
+        let mut in_log_categories = false;
         let mut indicators_declared = false;
         let provides = |attr: &dyn Fn(&[u8]) -> Option<String>| {
             attr(b"providesDirectionalDerivative")
@@ -215,6 +229,12 @@ impl Description {
                             };
                         }
                         b"Derivatives" => in_derivatives = matches!(event, Event::Start(_)),
+                        b"LogCategories" => in_log_categories = matches!(event, Event::Start(_)),
+                        b"Category" if in_log_categories => {
+                            if let Some(name) = attr(b"name") {
+                                d.log_categories.push(name);
+                            }
+                        }
                         b"Unknown" if in_derivatives => {
                             d.number_of_continuous_states += 1;
                             let index: Option<usize> = attr(b"index").and_then(|i| i.parse().ok());
@@ -277,6 +297,7 @@ impl Description {
                 }
                 Event::End(ref e) if e.name().as_ref() == b"ModelVariables" => in_variables = false,
                 Event::End(ref e) if e.name().as_ref() == b"Derivatives" => in_derivatives = false,
+                Event::End(ref e) if e.name().as_ref() == b"LogCategories" => in_log_categories = false,
                 Event::End(ref e) if d.is_fmi3() && in_variables => {
                     if let Some(v) = current.take_if(|v| v.type_name.as_bytes() == e.name().as_ref()) {
                         d.variables.push(v);

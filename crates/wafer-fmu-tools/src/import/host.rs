@@ -34,6 +34,7 @@ type Instantiate = unsafe extern "C" fn(
 ) -> fmi2Component;
 type NoArg = unsafe extern "C" fn(fmi2Component) -> c_int;
 type Free = unsafe extern "C" fn(fmi2Component);
+type SetDebugLogging = unsafe extern "C" fn(fmi2Component, fmi2Boolean, usize, *const fmi2String) -> c_int;
 type Setup = unsafe extern "C" fn(fmi2Component, fmi2Boolean, f64, f64, fmi2Boolean, f64) -> c_int;
 type GetR = unsafe extern "C" fn(fmi2Component, *const u32, usize, *mut f64) -> c_int;
 type SetR = unsafe extern "C" fn(fmi2Component, *const u32, usize, *const f64) -> c_int;
@@ -96,6 +97,7 @@ struct Functions {
     /// `None` when the binary does not export it (an FMU that does not provide it may
     /// leave it out).
     directional_derivative: Option<DirectionalDerivative>,
+    set_debug_logging: Option<SetDebugLogging>,
 }
 
 /// An error from the FMU: the call, its status and what the FMU logged.
@@ -247,6 +249,7 @@ impl Fmu {
                 serialize: sym(&library, "fmi2SerializeFMUstate")?,
                 deserialize: sym(&library, "fmi2DeSerializeFMUstate")?,
                 directional_derivative: sym(&library, "fmi2GetDirectionalDerivative").ok(),
+                set_debug_logging: sym(&library, "fmi2SetDebugLogging").ok(),
             }
         };
         let uri = resource_uri(&dir.path().join("resources"));
@@ -295,7 +298,10 @@ impl Fmu {
     }
 
     /// Instantiates the interface the archive was opened for: a co-simulation slave, or a
-    /// Model Exchange instance (fmi2ModelExchange).
+    /// Model Exchange instance (fmi2ModelExchange). With `logging_on`, an FMU that declares
+    /// any of the standard's status categories ([`super::description::STATUS_LOG_CATEGORIES`]) is asked for
+    /// those only (fmi2SetDebugLogging), so that its traces are neither formatted nor kept;
+    /// one that declares none logs what it logs with logging on.
     pub fn instantiate(&self, instance_name: &str, logging_on: bool) -> Result<Slave<'_>, HostError> {
         let messages = Box::new(RefCell::new(Log::default()));
         let callbacks = Box::new(fmi2CallbackFunctions {
@@ -331,7 +337,11 @@ impl Fmu {
                 messages.borrow().joined()
             )));
         }
-        Ok(Slave { fmu: self, c, _callbacks: callbacks, messages })
+        let slave = Slave { fmu: self, c, _callbacks: callbacks, messages };
+        if logging_on {
+            slave.log_status_only();
+        }
+        Ok(slave)
     }
 }
 
@@ -424,7 +434,19 @@ pub struct Slave<'a> {
 impl Slave<'_> {
     /// Ok for fmi2OK and fmi2Warning (which it returns); otherwise the model, the call, its
     /// status and what the FMU logged ([`super::check_status`]).
+    #[inline]
     fn check(&self, call: &str, status: c_int) -> Result<fmi2Status, HostError> {
+        match status {
+            0 => return Ok(fmi2Status::fmi2OK),
+            1 => return Ok(fmi2Status::fmi2Warning),
+            _ => {}
+        }
+        self.failed(call, status)
+    }
+
+    #[cold]
+    #[inline(never)]
+    fn failed(&self, call: &str, status: c_int) -> Result<fmi2Status, HostError> {
         const NAMES: [&str; 6] =
             ["fmi2OK", "fmi2Warning", "fmi2Discard", "fmi2Error", "fmi2Fatal", "fmi2Pending"];
         let s = super::check_status(
@@ -435,6 +457,22 @@ impl Slave<'_> {
             &self.messages.borrow(),
         )?;
         Ok(if s == 0 { fmi2Status::fmi2OK } else { fmi2Status::fmi2Warning })
+    }
+
+    /// Asks the FMU for the log categories of its statuses only, where its description
+    /// declares any ([`super::description::STATUS_LOG_CATEGORIES`]). A refusal leaves logging as instantiated
+    /// (every category) and its message in the log.
+    fn log_status_only(&self) {
+        let Some(set) = self.fmu.functions.set_debug_logging else { return };
+        let names = self.fmu.description.status_log_categories();
+        if names.is_empty() {
+            return;
+        }
+        let names: Vec<CString> = names.iter().filter_map(|n| CString::new(*n).ok()).collect();
+        let pointers: Vec<fmi2String> = names.iter().map(|n| n.as_ptr()).collect();
+        // SAFETY: `pointers` holds `pointers.len()` NUL-terminated strings that outlive the
+        // call.
+        let _ = unsafe { set(self.c, FMI2_TRUE, pointers.len(), pointers.as_ptr()) };
     }
 
     /// The last messages the FMU logged ([`Log`]).

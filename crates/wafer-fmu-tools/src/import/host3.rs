@@ -48,6 +48,7 @@ type Instantiate = unsafe extern "C" fn(
 // Statuses are taken as `c_int` and checked: a foreign binary may return any integer.
 type NoArg = unsafe extern "C" fn(fmi3Instance) -> c_int;
 type Free = unsafe extern "C" fn(fmi3Instance);
+type SetDebugLogging = unsafe extern "C" fn(fmi3Instance, fmi3Boolean, usize, *const fmi3String) -> c_int;
 type EnterInit = unsafe extern "C" fn(fmi3Instance, fmi3Boolean, f64, f64, fmi3Boolean, f64) -> c_int;
 type Get<T> = unsafe extern "C" fn(fmi3Instance, *const fmi3ValueReference, usize, *mut T, usize) -> c_int;
 type Set<T> = unsafe extern "C" fn(fmi3Instance, *const fmi3ValueReference, usize, *const T, usize) -> c_int;
@@ -152,6 +153,7 @@ struct Functions {
     /// `None` when the binary does not export them.
     directional_derivative: Option<Derivative>,
     adjoint_derivative: Option<Derivative>,
+    set_debug_logging: Option<SetDebugLogging>,
 }
 
 /// How a variable is read and written.
@@ -267,6 +269,7 @@ impl Fmu {
                     Interface::ModelExchange => None,
                 },
                 directional_derivative: sym(&library, "fmi3GetDirectionalDerivative").ok(),
+                set_debug_logging: sym(&library, "fmi3SetDebugLogging").ok(),
                 adjoint_derivative: sym(&library, "fmi3GetAdjointDerivative").ok(),
             }
         };
@@ -328,7 +331,9 @@ impl Fmu {
 
     /// Instantiates the interface the archive was opened for: a co-simulation instance
     /// (fmi3InstantiateCoSimulation, without event mode, early return or intermediate
-    /// variables), or a Model Exchange one (fmi3InstantiateModelExchange).
+    /// variables), or a Model Exchange one (fmi3InstantiateModelExchange). With
+    /// `logging_on`, an FMU that declares any of the standard's status categories
+    /// ([`super::description::STATUS_LOG_CATEGORIES`]) is asked for those only (fmi3SetDebugLogging).
     pub fn instantiate(&self, instance_name: &str, logging_on: bool) -> Result<Slave<'_>, HostError> {
         let messages = Box::new(RefCell::new(Log::default()));
         let name = CString::new(instance_name).map_err(|e| HostError(e.to_string()))?;
@@ -354,7 +359,11 @@ impl Fmu {
                     messages.borrow().joined()
                 )));
             }
-            return Ok(Slave { fmu: self, c, messages });
+            let slave = Slave { fmu: self, c, messages };
+            if logging_on {
+                slave.log_status_only();
+            }
+            return Ok(slave);
         }
         let instantiate = self.functions.instantiate.ok_or_else(|| {
             HostError(format!("{}: fmi3InstantiateCoSimulation is not available", self.model_identifier))
@@ -384,7 +393,11 @@ impl Fmu {
                 messages.borrow().joined()
             )));
         }
-        Ok(Slave { fmu: self, c, messages })
+        let slave = Slave { fmu: self, c, messages };
+        if logging_on {
+            slave.log_status_only();
+        }
+        Ok(slave)
     }
 }
 
@@ -422,10 +435,36 @@ pub struct Slave<'a> {
 impl Slave<'_> {
     /// Ok for fmi3OK and fmi3Warning; otherwise the model, the call, its status and what
     /// the FMU logged ([`super::check_status`]).
+    #[inline]
     fn check(&self, call: &str, status: c_int) -> Result<(), HostError> {
+        if status == 0 || status == 1 {
+            return Ok(());
+        }
+        self.failed(call, status)
+    }
+
+    #[cold]
+    #[inline(never)]
+    fn failed(&self, call: &str, status: c_int) -> Result<(), HostError> {
         const NAMES: [&str; 5] = ["fmi3OK", "fmi3Warning", "fmi3Discard", "fmi3Error", "fmi3Fatal"];
         super::check_status(&self.fmu.model_identifier, call, status, &NAMES, &self.messages.borrow())
             .map(|_| ())
+    }
+
+    /// Asks the FMU for the log categories of its statuses only, where its description
+    /// declares any ([`super::description::STATUS_LOG_CATEGORIES`]). A refusal leaves logging as instantiated
+    /// (every category) and its message in the log.
+    fn log_status_only(&self) {
+        let Some(set) = self.fmu.functions.set_debug_logging else { return };
+        let names = self.fmu.description.status_log_categories();
+        if names.is_empty() {
+            return;
+        }
+        let names: Vec<CString> = names.iter().filter_map(|n| CString::new(*n).ok()).collect();
+        let pointers: Vec<fmi3String> = names.iter().map(|n| n.as_ptr()).collect();
+        // SAFETY: `pointers` holds `pointers.len()` NUL-terminated strings that outlive the
+        // call.
+        let _ = unsafe { set(self.c, FMI3_TRUE, pointers.len(), pointers.as_ptr()) };
     }
 
     /// The last messages the FMU logged ([`Log`]).

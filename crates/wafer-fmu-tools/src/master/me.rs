@@ -7,7 +7,9 @@
 //!   until no further update is needed), then Continuous-Time Mode;
 //! * at every communication point t_n where the input changes (the controller's current
 //!   is piecewise constant, a discontinuity): Event Mode, the input set, the iteration,
-//!   back to Continuous-Time Mode;
+//!   back to Continuous-Time Mode; an event that ended the interval at t_n (a time event
+//!   there) leaves the FMU in its Event Mode, where the outputs are read and the input is
+//!   set, so that t_n costs one event, not two;
 //! * over [t_n, t_n+1]: integration to min(t_n+1, nextEventTime), stopping exactly at the
 //!   next time event; each accepted solver step is followed by setTime, setContinuousStates
 //!   and (when the FMU needs it) completedIntegratorStep, whose enterEventMode is a step
@@ -56,6 +58,10 @@ pub struct MePlant<'a> {
     /// The Jacobian through the FMU's directional derivatives, when it provides them.
     jacobian: Option<Directional>,
     point: Point,
+    /// After an event at the end of an interval the instance stays in Event Mode: the
+    /// outputs are read there and the next input is set in the same Event Mode, one event
+    /// per communication point rather than one for the time event and one for the input.
+    in_event_mode: bool,
 }
 
 /// What the FMU's directional derivatives need for df/dx: the states' and the
@@ -73,13 +79,15 @@ struct Directional {
 #[derive(Default)]
 struct Point {
     t: Option<u64>,
+    /// The states set, when `x_set`.
     x: Vec<f64>,
+    x_set: bool,
 }
 
 impl Point {
     fn forget(&mut self) {
         self.t = None;
-        self.x.clear();
+        self.x_set = false;
     }
 
     /// Sets t and x on the FMU, each unless it is what was set last.
@@ -89,12 +97,22 @@ impl Point {
             s.set_time(t)?;
             self.t = Some(t.to_bits());
         }
-        let same = self.x.len() == x.len() && self.x.iter().zip(x).all(|(a, b)| a.to_bits() == b.to_bits());
-        if !x.is_empty() && !same {
-            self.x.clear();
-            s.set_continuous_states(x)?;
-            self.x.extend_from_slice(x);
+        if x.is_empty()
+            || (self.x_set
+                && self.x.len() == x.len()
+                && self.x.iter().zip(x).all(|(a, b)| a.to_bits() == b.to_bits()))
+        {
+            return Ok(());
         }
+        self.x_set = false;
+        s.set_continuous_states(x)?;
+        if self.x.len() != x.len() {
+            self.x.resize(x.len(), 0.0);
+        }
+        for (a, &b) in self.x.iter_mut().zip(x) {
+            *a = b;
+        }
+        self.x_set = true;
         Ok(())
     }
 }
@@ -184,6 +202,7 @@ impl<'a> MePlant<'a> {
             last_input: None,
             jacobian,
             point: Point::default(),
+            in_event_mode: false,
         })
     }
 
@@ -232,11 +251,21 @@ impl<'a> MePlant<'a> {
 
     /// An event at the current time: Event Mode, the iteration, Continuous-Time Mode, the
     /// solver restarted.
-    fn event(&mut self) -> Result<(), HostError> {
+    /// Event Mode and the event iteration.
+    fn enter_event(&mut self) -> Result<(), HostError> {
         self.point.forget();
         self.s.enter_event_mode()?;
-        self.iterate()?;
+        self.in_event_mode = true;
+        self.iterate()
+    }
+
+    /// Back to Continuous-Time Mode, the solver restarted, if in Event Mode.
+    fn leave_event(&mut self) -> Result<(), HostError> {
+        if !self.in_event_mode {
+            return Ok(());
+        }
         self.s.enter_continuous_time_mode()?;
+        self.in_event_mode = false;
         self.restart()
     }
 
@@ -278,11 +307,15 @@ impl Plant for MePlant<'_> {
 
     fn set_input(&mut self, _t: f64, value: f64) -> Result<(), HostError> {
         if self.last_input == Some(value.to_bits()) {
-            return Ok(());
+            return self.leave_event();
         }
-        // The input jumps at this communication point: an event.
-        self.point.forget();
-        self.s.enter_event_mode()?;
+        // The input jumps at this communication point: an event (in the Event Mode of one
+        // that ended the interval, if any).
+        if !self.in_event_mode {
+            self.point.forget();
+            self.s.enter_event_mode()?;
+            self.in_event_mode = true;
+        }
         if self.input_f32 {
             self.s.set_float32(&[self.input], &[value as f32])?;
         } else {
@@ -290,11 +323,11 @@ impl Plant for MePlant<'_> {
         }
         self.last_input = Some(value.to_bits());
         self.iterate()?;
-        self.s.enter_continuous_time_mode()?;
-        self.restart()
+        self.leave_event()
     }
 
     fn advance(&mut self, t: f64, h: f64) -> Result<(), HostError> {
+        self.leave_event()?;
         let end = t + h;
         let close = 1e-9 * h;
         let mut events_here = 0usize;
@@ -327,7 +360,10 @@ impl Plant for MePlant<'_> {
                         self.id, self.time
                     )));
                 }
-                self.event()?;
+                self.enter_event()?;
+                if end - self.time > close {
+                    self.leave_event()?;
+                }
             }
         }
         Ok(())

@@ -43,10 +43,12 @@ pub(super) struct Dopri5 {
     /// The stage points x_2 .. x_6 in turn; after a step x_6 (for the stiffness test).
     x6: Vec<f64>,
     x1: Vec<f64>,
-    /// r_1 .. r_4 of the continuous extension, over the last accepted step.
-    r: [Vec<f64>; 4],
-    /// The last accepted error (the controller's memory), at least 1e-4.
-    err_prev: f64,
+    /// The last accepted step's size: its continuous extension is made from it, `k` and
+    /// `x1` when it is asked for (root finding), not after every step.
+    h_last: f64,
+    /// `err_prev^0.04`, of the last accepted error `err_prev` (at least 1e-4): the
+    /// controller's memory.
+    err_prev_pow: f64,
     stiffness: StiffnessTest,
 }
 
@@ -57,8 +59,8 @@ impl Dopri5 {
             k: std::array::from_fn(|_| v()),
             x6: v(),
             x1: v(),
-            r: std::array::from_fn(|_| v()),
-            err_prev: 1e-4,
+            h_last: 0.0,
+            err_prev_pow: 1e-4f64.powf(0.04),
             stiffness: StiffnessTest::default(),
         }
     }
@@ -94,25 +96,13 @@ impl Dopri5 {
             });
             let fac11 = err.powf(0.17);
             if err <= 1.0 {
-                let mut fac = (fac11 / self.err_prev.powf(0.04) / 0.9).clamp(0.1, 5.0);
+                let mut fac = (fac11 / self.err_prev_pow / 0.9).clamp(0.1, 5.0);
                 if rejected {
                     fac = fac.max(1.0);
                 }
-                self.err_prev = err.max(1e-4);
+                self.err_prev_pow = err.max(1e-4).powf(0.04);
+                self.h_last = step;
                 work.steps += 1;
-                // The continuous extension over [t, t + step].
-                for m in 0..n {
-                    let dx = self.x1[m] - x[m];
-                    let b = step * self.k[0][m] - dx;
-                    self.r[0][m] = dx;
-                    self.r[1][m] = b;
-                    self.r[2][m] = dx - step * self.k[6][m] - b;
-                    let mut s = 0.0;
-                    for (j, d) in D.iter().enumerate() {
-                        s += d * self.k[j][m];
-                    }
-                    self.r[3][m] = step * s;
-                }
                 let stiffness = self.stiffness.record(
                     step,
                     (&self.k[6], &self.k[5]),
@@ -133,10 +123,17 @@ impl Dopri5 {
 
     /// The continuous extension at theta in [0, 1] of the last accepted step from `x0`.
     pub(super) fn interpolate(&self, x0: &[f64], theta: f64, out: &mut [f64]) {
-        let s = 1.0 - theta;
+        let (step, s) = (self.h_last, 1.0 - theta);
         for m in 0..out.len() {
-            out[m] = x0[m]
-                + theta * (self.r[0][m] + s * (self.r[1][m] + theta * (self.r[2][m] + s * self.r[3][m])));
+            let r1 = self.x1[m] - x0[m];
+            let r2 = step * self.k[0][m] - r1;
+            let r3 = r1 - step * self.k[6][m] - r2;
+            let mut sum = 0.0;
+            for (j, d) in D.iter().enumerate() {
+                sum += d * self.k[j][m];
+            }
+            let r4 = step * sum;
+            out[m] = x0[m] + theta * (r1 + s * (r2 + theta * (r3 + s * r4)));
         }
     }
 }

@@ -265,16 +265,14 @@ impl StiffnessTest {
 /// `out = x + step * sum_j a_j k_j`: an explicit method's stage point or solution (the sum
 /// in the order of j; zero coefficients skipped).
 fn combine(k: &[Vec<f64>], a: &[f64], x: &[f64], step: f64, out: &mut [f64]) {
-    out.fill(0.0);
-    for (kj, &aj) in k.iter().zip(a) {
-        if aj != 0.0 {
-            for (o, v) in out.iter_mut().zip(kj) {
-                *o += aj * v;
+    for (m, (o, xm)) in out.iter_mut().zip(x).enumerate() {
+        let mut s = 0.0;
+        for (kj, &aj) in k.iter().zip(a) {
+            if aj != 0.0 {
+                s += aj * kj[m];
             }
         }
-    }
-    for (o, xm) in out.iter_mut().zip(x) {
-        *o = xm + step * *o;
+        *o = xm + step * s;
     }
 }
 
