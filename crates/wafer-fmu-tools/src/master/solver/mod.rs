@@ -17,12 +17,15 @@
 //!   Jacobian from the FMU's directional derivatives (or differences), kept across steps
 //!   and restarts while the Newton iteration converges fast.
 //!
-//! A run starts with DOPRI5. The explicit order is chosen by measurement ([`OrderChoice`]):
-//! when a window of 100 communication intervals costs DOPRI5 more than 28 evaluations per
-//! interval, the next window is tried with DOP853 and the cheaper order kept. Once an
-//! explicit method's stiffness test fires (h |lambda| above its stability boundary in 15
-//! steps), the run goes on with Radau IIA. Each controls the local error of each step in
-//! the root-mean-square norm
+//! A run starts with DOPRI5; the method is chosen by measurement ([`Choice`]), in windows
+//! of 100 communication intervals, by the evaluations per interval. When a window costs
+//! DOPRI5 more than 28, the next window is tried with DOP853 and the cheaper order kept.
+//! Once an explicit method's stiffness test fires (h |lambda| above its stability boundary
+//! in 15 steps), the next window is tried with Radau IIA, kept only when it costs fewer
+//! evaluations than the explicit method (a mildly stiff plant followed at a tight
+//! tolerance is often cheaper explicit: its steps are bounded by accuracy anyway), and
+//! while Radau IIA runs the explicit method is tried again from time to time. Each
+//! controls the local error of each step in the root-mean-square norm
 //!
 //! ```text
 //! || e || = sqrt(1/n sum_i (e_i / sc_i)^2),  sc_i = rtol max(|x_i|, |x1_i|) + atol nominal_i,
@@ -302,84 +305,172 @@ enum Method {
 }
 
 /// Steps that land on the stop time (communication points, time events) per window of
-/// the explicit order's choice ([`OrderChoice`]).
-const ORDER_WINDOW: u64 = 100;
+/// the method's choice ([`Choice`]).
+const WINDOW: u64 = 100;
 /// DOPRI5's evaluations per landing at or below which the higher order is not tried: up to
 /// 4 steps per communication interval (the project's plant: about 5 evaluations per landing
 /// over a scan with PID, 9 with FOSTA), DOPRI5 is the cheaper.
 const PROBE_ABOVE: f64 = 28.0;
-/// The wait after the first try, and the longest wait between two tries, in windows.
+/// The landings of a window after which its evaluations per landing stand for the method
+/// when a try begins before the window is complete.
+const PARTIAL_WINDOW: u64 = 10;
+/// The wait after the first try of a kind, and the longest wait between two, in windows.
 const FIRST_WAIT: u32 = 8;
 const MAX_WAIT: u32 = 64;
 
-/// The explicit order chosen by measurement: a run starts with DOPRI5; once a window of
-/// [`ORDER_WINDOW`] landings costs it more than [`PROBE_ABOVE`] evaluations per landing, the
-/// next window is tried with DOP853, and the order of the cheaper of the two windows is
-/// kept. After each try the wait before the next one doubles ([`FIRST_WAIT`], twice that ...
-/// [`MAX_WAIT`] windows), from either order, so that a plant whose cost changes is followed and one
-/// whose orders cost alike does not switch at every window.
+/// The factor by which a window of the method in use (explicit or implicit) may cost more
+/// than the other kind's last window before the other is tried, whatever the wait.
+const FALL_BACK: f64 = 2.0;
+
+/// The two kinds of try: the explicit order, and explicit against implicit.
+const ORDER: usize = 0;
+const IMPLICIT: usize = 1;
+
+/// The method chosen by measurement, in windows of [`WINDOW`] landings, a method's cost
+/// being the evaluations per landing of its last window:
+///
+/// * the explicit order: a run starts with DOPRI5; once a window costs it more than
+///   [`PROBE_ABOVE`] evaluations per landing, the next window is tried with DOP853, and the
+///   order of the cheaper of the two windows is kept;
+/// * explicit or implicit: once an explicit method's stiffness test fires, the next window
+///   is tried with Radau IIA (the explicit method's cost taken from its window so far, if
+///   it has [`PARTIAL_WINDOW`] landings; else the explicit method's window follows), and
+///   Radau IIA is kept when it costs fewer evaluations per landing (its linear algebra
+///   comes on top: a tie goes to the explicit method); while it runs, the explicit method
+///   is tried again the same way.
+///
+/// A window of the method in use, explicit or implicit, that has spent [`FALL_BACK`] times
+/// the other kind's last window is followed by a try of the other at once (the plant's
+/// behaviour has changed). A try that spends more evaluations than the method it is
+/// compared with spends on a whole window ends there, and loses (an explicit method on a stiff plant would take
+/// thousands of steps per landing). After each try of a kind the wait before the next one
+/// of that kind doubles ([`FIRST_WAIT`], twice that ... [`MAX_WAIT`] windows), so that a
+/// plant whose cost changes is followed and one whose methods cost alike does not switch
+/// at every window.
 #[derive(Debug, Clone, Copy)]
-struct OrderChoice {
+struct Choice {
     /// The evaluations at the window's start, and its landings so far.
     start: u64,
     landings: u64,
-    /// The last window's evaluations per landing of DOPRI5 and of DOP853.
-    cost: [f64; 2],
-    /// The window under way is a try of its order.
-    trying: bool,
-    /// Windows to go before the next try, and the wait after the next.
-    wait: u32,
-    backoff: u32,
+    /// The last window's evaluations per landing of DOPRI5, DOP853 and Radau IIA.
+    cost: [f64; 3],
+    /// The window under way is a try of its method against this one.
+    trying: Option<Method>,
+    /// Windows to go before the next try of each kind, and the wait after the next.
+    wait: [u32; 2],
+    backoff: [u32; 2],
+    /// The explicit order in use, or last used.
+    explicit: Method,
 }
 
-impl OrderChoice {
+impl Choice {
     fn new() -> Self {
-        OrderChoice {
+        Choice {
             start: 0,
             landings: 0,
-            cost: [f64::NAN; 2],
-            trying: false,
-            wait: 0,
-            backoff: FIRST_WAIT,
+            cost: [f64::NAN; 3],
+            trying: None,
+            wait: [0; 2],
+            backoff: [FIRST_WAIT; 2],
+            explicit: Method::Dopri5,
         }
     }
 
-    /// After a step of `method` (DOPRI5 or DOP853) that `landed` on the stop time, with
-    /// `evaluations` so far: the explicit method of the next step.
-    fn next(&mut self, method: Method, landed: bool, evaluations: u64) -> Method {
+    fn begin_window(&mut self, evaluations: u64) {
+        (self.start, self.landings) = (evaluations, 0);
+    }
+
+    /// Explicit or implicit: the other kind, when the window of `method` under way has spent
+    /// [`FALL_BACK`] times the other's last window.
+    fn costlier_than(&self, method: Method, spent: f64) -> Option<Method> {
+        let other = if method == Method::Radau5 { self.explicit } else { Method::Radau5 };
+        (spent > FALL_BACK * self.cost[other as usize] * WINDOW as f64).then_some(other)
+    }
+
+    /// The try of `method` against `against` ends: `method` when `keep`, else `against`.
+    fn end_try(&mut self, method: Method, against: Method, keep: bool, evaluations: u64) -> Method {
+        let kind = if method == Method::Radau5 || against == Method::Radau5 { IMPLICIT } else { ORDER };
+        self.trying = None;
+        self.wait[kind] = self.backoff[kind];
+        self.backoff[kind] = (2 * self.backoff[kind]).min(MAX_WAIT);
+        self.begin_window(evaluations);
+        let next = if keep { method } else { against };
+        if next != Method::Radau5 {
+            self.explicit = next;
+        }
+        next
+    }
+
+    /// After a step of `method` that `landed` on the stop time, with `evaluations` so far
+    /// and whether an explicit method's stiffness test fired: the method of the next step.
+    fn next(&mut self, method: Method, landed: bool, evaluations: u64, stiff: bool) -> Method {
+        let spent = (evaluations - self.start) as f64;
+        let landings = self.landings + u64::from(landed);
+        if let Some(against) = self.trying {
+            // A try that has spent a whole window of the other (no limit before the other
+            // has a cost): lost.
+            if spent > self.cost[against as usize] * WINDOW as f64 {
+                self.cost[method as usize] = spent / landings.max(1) as f64;
+                return self.end_try(method, against, false, evaluations);
+            }
+        } else if let Some(other) = self.costlier_than(method, spent) {
+            // The plant has changed: the other is tried at once.
+            self.cost[method as usize] = spent / landings.max(1) as f64;
+            self.trying = Some(method);
+            self.begin_window(evaluations);
+            return other;
+        } else if stiff && method != Method::Radau5 && self.wait[IMPLICIT] == 0 {
+            if landings >= PARTIAL_WINDOW {
+                self.cost[method as usize] = spent / landings as f64;
+            }
+            self.explicit = method;
+            self.trying = Some(method);
+            self.begin_window(evaluations);
+            return Method::Radau5;
+        }
         if !landed {
             return method;
         }
-        self.landings += 1;
-        if self.landings < ORDER_WINDOW {
+        self.landings = landings;
+        if landings < WINDOW {
             return method;
         }
-        let (current, other) = match method {
-            Method::Dop853 => (1, Method::Dopri5),
-            _ => (0, Method::Dop853),
-        };
-        self.cost[current] = (evaluations - self.start) as f64 / self.landings as f64;
-        (self.start, self.landings) = (evaluations, 0);
-        if self.trying {
-            self.trying = false;
-            self.wait = self.backoff;
-            self.backoff = (2 * self.backoff).min(MAX_WAIT);
-            // Kept when it was the cheaper (the other's cost is the window before).
-            return if self.cost[current] < self.cost[1 - current] { method } else { other };
+        self.cost[method as usize] = spent / landings as f64;
+        self.begin_window(evaluations);
+        if let Some(against) = self.trying {
+            let (mine, theirs) = (self.cost[method as usize], self.cost[against as usize]);
+            if theirs.is_nan() {
+                // Nothing to compare with yet: a window of the other, tried against this one.
+                self.trying = Some(method);
+                return against;
+            }
+            // Ties go to the explicit method, and between the orders to the one tried against.
+            let keep = if against == Method::Radau5 { mine <= theirs } else { mine < theirs };
+            return self.end_try(method, against, keep, evaluations);
         }
-        if self.wait > 0 {
-            self.wait -= 1;
+        self.wait[IMPLICIT] = self.wait[IMPLICIT].saturating_sub(1);
+        if method == Method::Radau5 {
+            if self.wait[IMPLICIT] > 0 {
+                return method;
+            }
+            self.trying = Some(method);
+            return self.explicit;
+        }
+        if self.wait[ORDER] > 0 {
+            self.wait[ORDER] -= 1;
             return method;
         }
-        if method == Method::Dopri5 && !(self.cost[0] > PROBE_ABOVE) {
+        if method == Method::Dopri5 && !(self.cost[Method::Dopri5 as usize] > PROBE_ABOVE) {
             return method;
         }
-        self.trying = true;
+        self.trying = Some(method);
+        let other = if method == Method::Dop853 { Method::Dopri5 } else { Method::Dop853 };
+        self.explicit = other;
         other
     }
 }
 
-/// DOPRI5 or DOP853 ([`OrderChoice`]), Radau IIA once the system proves stiff; roots of
+/// DOPRI5, DOP853 or Radau IIA, chosen by measurement ([`Choice`]); roots of
 /// the event indicators on the step's continuous extension.
 pub struct Integrator {
     nx: usize,
@@ -390,7 +481,7 @@ pub struct Integrator {
     dopri5: Dopri5,
     dop853: Dop853,
     radau5: Radau5,
-    order: OrderChoice,
+    choice: Choice,
     /// The current point, its derivative and indicators.
     t: f64,
     x: Vec<f64>,
@@ -432,7 +523,7 @@ impl Integrator {
             dopri5: Dopri5::new(nx),
             dop853: Dop853::new(nx),
             radau5: Radau5::new(nx, tolerances.rtol),
-            order: OrderChoice::new(),
+            choice: Choice::new(),
             t: 0.0,
             x: v(nx),
             f: v(nx),
@@ -612,22 +703,17 @@ impl Solver for Integrator {
             scale: &mut self.scale,
             work: &mut self.work,
         };
-        let mut next = self.method;
-        let taken = match self.method {
-            Method::Dopri5 | Method::Dop853 => {
-                let (taken, stiffness) = if self.method == Method::Dopri5 {
-                    self.dopri5.step(system, stepping)?
-                } else {
-                    self.dop853.step(system, stepping)?
-                };
-                next = self.order.next(self.method, taken >= h_max, self.work.evaluations);
-                if matches!(stiffness, Stiffness::Stiff) {
-                    next = Method::Radau5;
-                }
-                taken
-            }
-            Method::Radau5 => self.radau5.step(system, stepping)?,
+        let (taken, stiffness) = match self.method {
+            Method::Dopri5 => self.dopri5.step(system, stepping)?,
+            Method::Dop853 => self.dop853.step(system, stepping)?,
+            Method::Radau5 => (self.radau5.step(system, stepping)?, Stiffness::Unknown),
         };
+        let stiff = matches!(stiffness, Stiffness::Stiff);
+        let next = self.choice.next(self.method, taken >= h_max, self.work.evaluations, stiff);
+        if next == Method::Radau5 && self.method != Method::Radau5 {
+            // Its prediction of the stages is of its own last step, long ago.
+            self.radau5.restart();
+        }
         // A step that reaches the stop time lands on it exactly.
         let t1 = if taken >= h_max { stop } else { self.t + taken };
         if !self.x.iter().all(|v| v.is_finite()) {

@@ -82,7 +82,9 @@ fn an_oscillator_over_ten_periods() {
 }
 
 /// Prothero and Robinson's x' = lambda (x - cos t) - sin t, x(0) = 1: x = cos t for any
-/// lambda; with lambda = -1e6 an explicit method would need h < 3.3e-6 s.
+/// lambda; with lambda = -1e6 an explicit method would need h < 3.3e-6 s. After a window
+/// of Radau IIA the explicit method is tried against it, and loses within the evaluations
+/// of that window.
 #[test]
 fn a_stiff_system_goes_over_to_radau_and_stays_accurate() {
     let lambda = -1e6;
@@ -91,17 +93,27 @@ fn a_stiff_system_goes_over_to_radau_and_stays_accurate() {
     let mut x = [1.0];
     s.reset(0.0, &x, &[1.0]).unwrap();
     let mut worst = 0.0f64;
-    for k in 1..=100 {
+    let mut radau_window = None;
+    for k in 1..=300 {
         let stop = 0.1 * k as f64;
         run_to(&mut s, &mut system, stop, &mut x);
         worst = worst.max((x[0] - stop.cos()).abs());
+        if !s.is_implicit() && radau_window.is_none() && k > 1 {
+            radau_window = Some(s.work());
+        }
     }
     let w = s.work();
     assert!(s.is_implicit());
     assert!(worst < 1e-9, "{worst:e}");
-    // 10 s at the explicit method's stability limit would be 3e6 steps.
+    // 30 s at the explicit method's stability limit would be 9e6 steps.
     assert!(w.steps < 20_000, "{w:?}");
     assert!(w.implicit_steps > w.steps / 2, "{w:?}");
+    // The try of the explicit method: it began after about 100 landings of Radau IIA and
+    // cost less than 100 landings of it more.
+    let at_try = radau_window.expect("the explicit method was tried again");
+    assert!(w.steps > w.implicit_steps, "{w:?}");
+    let explicit_evaluations = 6 * (w.steps - w.implicit_steps);
+    assert!(explicit_evaluations < 2 * at_try.evaluations, "{at_try:?} {w:?}");
 }
 
 #[test]
@@ -302,4 +314,70 @@ fn a_lightly_damped_mode_goes_over_to_dop853_and_its_roots_are_exact() {
     // 1.6e-9 of an amplitude of 1).
     assert!(worst_x < 1e-8, "{worst_x:e}");
     assert!(worst_root < 1e-12, "{worst_root:e} s");
+}
+
+/// A carriage behind a 30 us amplifier lag with a lightly damped 1.5 kHz mode (the
+/// StiffStage test plant's equations, x = [x1, v1, x2, v2, F]), its input held for 50 ms
+/// at a time and the integrator restarted at every 1 ms as the master does: between the
+/// jumps the modes decay, the explicit steps reach the lag's stability limit, the
+/// stiffness test fires and Radau IIA, cheaper there, takes over; after a jump the
+/// transients bound every method's steps by accuracy, Radau IIA's window costs more than
+/// twice the explicit method's and the explicit method comes back. Against the exact
+/// solution of each interval (the matrix exponential of the augmented system).
+#[test]
+fn a_mildly_stiff_plant_goes_between_explicit_and_implicit_by_cost() {
+    use nalgebra::{SMatrix, SVector};
+    let (m1, m2, c, kf, tau) = (9.5, 0.5, 14.196, 33.2554, 30e-6);
+    let w = 2.0 * std::f64::consts::PI * 1500.0;
+    let mu = m1 * m2 / (m1 + m2);
+    let (k, d) = (mu * w * w, 2.0 * 0.03 * w * mu);
+    // x' = A x + b u, u the current command [A].
+    #[rustfmt::skip]
+    let a = SMatrix::<f64, 5, 5>::from_row_slice(&[
+        0.0, 1.0, 0.0, 0.0, 0.0,
+        -k / m1, -(c + d) / m1, k / m1, d / m1, 1.0 / m1,
+        0.0, 0.0, 0.0, 1.0, 0.0,
+        k / m2, d / m2, -k / m2, -d / m2, 0.0,
+        0.0, 0.0, 0.0, 0.0, -1.0 / tau,
+    ]);
+    let b = SVector::<f64, 5>::new(0.0, 0.0, 0.0, 0.0, kf / tau);
+    let h = 1e-3;
+    // exp([[A, b], [0, 0]] h) by scaling and squaring: the interval's transition.
+    let mut m = SMatrix::<f64, 6, 6>::zeros();
+    m.fixed_view_mut::<5, 5>(0, 0).copy_from(&(a * h));
+    m.fixed_view_mut::<5, 1>(0, 5).copy_from(&(b * h));
+    let m = m / 1024.0;
+    let (mut e, mut term) = (SMatrix::<f64, 6, 6>::identity(), SMatrix::<f64, 6, 6>::identity());
+    for j in 1..=24 {
+        term = term * m / j as f64;
+        e += term;
+    }
+    for _ in 0..10 {
+        e = e * e;
+    }
+    let u = std::cell::Cell::new(0.0);
+    let mut system = sys(|_, x, dx| {
+        let dxv = a * SVector::<f64, 5>::from_column_slice(x) + b * u.get();
+        dx.copy_from_slice(dxv.as_slice());
+    });
+    let nominal = [1e-3, 1e-2, 1e-3, 1e-2, 1.0];
+    let mut s = Integrator::new(5, 0, Tolerances::new(1e-10, 1e-13).unwrap()).unwrap();
+    let mut x = [0.0; 5];
+    let mut exact = SVector::<f64, 6>::zeros();
+    let mut worst: f64 = 0.0;
+    for n in 0..1200 {
+        let t = n as f64 * h;
+        // A smooth command, held over each interval.
+        u.set(2.0 * (2.0 * std::f64::consts::PI * 3.0 * (t / 0.05).floor() * 0.05).sin());
+        s.reset(t, &x, &nominal).unwrap();
+        run_to(&mut s, &mut system, (n + 1) as f64 * h, &mut x);
+        exact[5] = u.get();
+        exact = e * exact;
+        worst = worst.max((x[0] - exact[0]).abs());
+    }
+    let w = s.work();
+    // The run's end is the largest excursion (0.19 m): within 1e-9 of it.
+    assert!(worst < 2e-10, "carriage position within {worst:e} m of the exact solution");
+    assert!(w.implicit_steps * 10 > w.steps, "Radau IIA between the jumps: {w:?}");
+    assert!(w.dop853_steps * 3 > w.steps, "DOP853 after them: {w:?}");
 }
