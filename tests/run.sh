@@ -6,6 +6,11 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+# CI's run (CI=true, as .ci/run sets it, or CI=1): a tool that .ci/run installs and the
+# tests miss is a failure, not a skip (the same test in tests/python/conftest.py and
+# tests/memcheck).
+in_ci() { case "${CI:-}" in true|TRUE|True|1) return 0 ;; *) return 1 ;; esac; }
+
 echo "== Export before the tests (the archives must not depend on which cargo command ran last)"
 cargo build --release --bins --lib
 ./target/release/wafer-fmu export --ssp --out target/export-before >/dev/null
@@ -27,7 +32,7 @@ echo "identical: $(ls target/export-before | tr '\n' ' ')"
 if rustup target list --installed 2>/dev/null | grep -q x86_64-pc-windows-gnu && command -v x86_64-w64-mingw32-gcc >/dev/null; then
   echo "== The win64 library and host (cross-compiled)"
   cargo build --release -p wafer-fmu --lib --example loop_trace --target x86_64-pc-windows-gnu
-elif [ "${CI:-}" = "true" ]; then
+elif in_ci; then
   echo "error: CI installs the x86_64-pc-windows-gnu target and mingw-w64 (.ci/run), but they are missing" >&2
   exit 1
 else
@@ -49,7 +54,7 @@ if cargo clippy --version >/dev/null 2>&1; then
   echo "== Every unsafe block of the libraries and the tool states its SAFETY argument (clippy)"
   cargo clippy --release -p wafer-fmu -p wafer-core -p wafer-fmu-tools --lib --bins -- \
     -A clippy::all -D clippy::undocumented_unsafe_blocks
-elif [ "${CI:-}" = "true" ]; then
+elif in_ci; then
   echo "error: CI installs clippy (.ci/run), but cargo clippy is missing" >&2
   exit 1
 else
@@ -59,7 +64,7 @@ fi
 if rustup target list --installed 2>/dev/null | grep -q thumbv7em-none-eabihf; then
   echo "== The no_std core for a real-time target (thumbv7em-none-eabihf)"
   cargo build --release -p wafer-core --no-default-features --target thumbv7em-none-eabihf
-elif [ "${CI:-}" = "true" ]; then
+elif in_ci; then
   echo "error: CI installs the thumbv7em-none-eabihf target (.ci/run), but it is missing" >&2
   exit 1
 else

@@ -1,12 +1,14 @@
 //! valgrind's memcheck over one test of the running test binary, shared by the FMI 2.0
 //! (`tests/memory.rs`) and FMI 3.0 (`tests/memory_fmi3.rs`) memory tests.
 
+use std::io::Write;
 use std::process::Command;
 use std::time::Instant;
 
-/// Whether the tests run in CI, where a missing tool is a failure.
+/// Whether the tests run in CI (`CI` is `true`, as `.ci/run` sets it, or `1`: the same test
+/// as `tests/run.sh` and `tests/python/conftest.py`), where a missing tool is a failure.
 pub fn under_ci() -> bool {
-    std::env::var("CI").is_ok_and(|v| v == "true" || v == "1")
+    std::env::var("CI").is_ok_and(|v| matches!(v.trim().to_ascii_lowercase().as_str(), "true" | "1"))
 }
 
 fn valgrind_installed() -> bool {
@@ -20,7 +22,12 @@ fn valgrind_installed() -> bool {
 pub fn run_clean(test: &str, env: &str, marker: &str, cycles: usize) {
     if !valgrind_installed() {
         assert!(!under_ci(), "valgrind is not installed: .ci/run must `apt-get install -y valgrind`");
-        eprintln!("SKIPPED: valgrind is not installed (under CI=true this test fails)");
+        // Straight to the process's stderr: the test harness captures eprintln!, and a skip
+        // must be seen.
+        let _ = writeln!(
+            std::io::stderr(),
+            "SKIPPED {test}: valgrind is not installed (apt-get install valgrind; under CI this test fails)"
+        );
         return;
     }
     let me = std::env::current_exe().expect("current_exe");

@@ -8,7 +8,9 @@
   master on the FMI 3.0 archives with ``FMU3Slave`` (``WAFER_FMU_DIST3``; fallback the
   ``fmi3`` folder of the FMI 2.0 archives' folder).
 
-Nothing here skips: a missing archive, binary or tool is a test failure.
+Nothing here skips: a missing archive, binary or tool is a test failure. A test that needs
+a tool only ``.ci/run`` installs calls :func:`missing`: a failure under CI (:func:`in_ci`),
+a skip with its reason elsewhere.
 """
 
 from __future__ import annotations
@@ -30,6 +32,20 @@ from fmpy.fmi3 import FMU3Slave
 
 REPO = Path(__file__).resolve().parents[2]
 VENV_BIN = Path(sys.executable).parent
+
+
+def in_ci() -> bool:
+    """Whether this is CI's run: ``CI`` is ``true`` (``.ci/run`` sets it) or ``1``, as for
+    ``tests/run.sh`` and the Rust tests (``tests/memcheck``)."""
+    return os.environ.get("CI", "").strip().lower() in ("true", "1")
+
+
+def missing(reason: str) -> None:
+    """A tool or permission that ``.ci/run`` provides is missing: a failure under CI, a skip
+    with its reason elsewhere."""
+    if in_ci():
+        pytest.fail(f"{reason}; .ci/run provides it, so under CI this is a failure")
+    pytest.skip(reason)
 
 MODELS = ("ScanTrajectory", "WaferStagePlant", "WaferStageController")
 # Every archive of the export: the three loop FMUs and the testbed that composes them.

@@ -64,7 +64,7 @@ def test_margins_and_crossovers_equal_python_control(wafer_bin, tmp_path, settin
     best = minimize_scalar(lambda x: abs(1 + L(np.exp(1j * x * dt))), bounds=(w[k - 1], w[k + 1]),
                            method="bounded", options={"xatol": 1e-12})
     assert ours["sensitivity_peak_ms"] == pytest.approx(1 / best.fun, rel=1e-6)
-    assert ours["sensitivity_peak_frequency"] == pytest.approx(best.x / (2 * np.pi), rel=1e-4)
+    assert ours["sensitivity_peak_frequency"] == pytest.approx(best.x / (2 * np.pi), rel=1e-6)
     # The closed-loop bandwidth: |T| = -3 dB there, and above -3 dB everywhere below it.
     T = control.feedback(L, 1)
     w_bw = 2 * np.pi * ours["closed_loop_bandwidth"]

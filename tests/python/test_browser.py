@@ -1,8 +1,9 @@
 """Every archive's documentation page as a reader sees it: rendered by headless Chromium (the
 distribution's package, driven through its ChromeDriver) in a 1280 x 900 window.
 
-* nothing is wider than the window: no element's box reaches past its right edge, and the
-  page does not scroll sideways;
+* nothing is wider than the window: no element's box reaches past its right edge, the
+  page does not scroll sideways, and no box inside it does either (a table in a box with
+  ``overflow-x: auto`` fits it: no horizontal scroll bar);
 * no raw Markdown: headings, the contents and the text outside code blocks carry no
   backticks, ``**`` or leading ``#``;
 * equations are readable: the equation blocks are preformatted monospace text that wraps
@@ -27,14 +28,14 @@ import zipfile
 from pathlib import Path
 
 import pytest
-from conftest import ARCHIVES, dist3_dir, dist_dir
+from conftest import ARCHIVES, dist3_dir, dist_dir, in_ci
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMEDRIVER = Path("/usr/bin/chromedriver")
 WIDTH, HEIGHT = 1280, 900
 
 if not (CHROMIUM.is_file() and CHROMEDRIVER.is_file()):
-    if os.environ.get("CI") == "true":
+    if in_ci():
         raise RuntimeError(f"CI installs chromium and chromium-driver (.ci/run), but {CHROMIUM} or {CHROMEDRIVER} is missing")
     pytest.skip(f"no {CHROMIUM} or {CHROMEDRIVER} (apt-get install chromium chromium-driver; .ci/run installs them)",
                 allow_module_level=True)
@@ -85,6 +86,17 @@ for (const e of document.querySelectorAll('body *')) {
              + e.textContent.trim().slice(0, 60));
 }
 return [w, document.documentElement.scrollWidth, out.slice(0, 5)];
+"""
+
+SCROLL_BOXES = """
+const out = [];
+for (const e of document.querySelectorAll('body *')) {
+  const o = getComputedStyle(e).overflowX;
+  if ((o === 'auto' || o === 'scroll') && e.scrollWidth > e.clientWidth)
+    out.push(`${e.tagName.toLowerCase()}${e.id ? '#' + e.id : ''}${e.className ? '.' + e.className : ''}: `
+             + `${e.scrollWidth} px of content in a ${e.clientWidth} px box`);
+}
+return out.slice(0, 5);
 """
 
 RAW_MARKDOWN = """
@@ -157,6 +169,8 @@ def check_page(browser, page, folder, what, contents=True):
     assert width == WIDTH
     assert not wide, f"{what}: elements wider than the {WIDTH} px window: {wide}"
     assert scroll_width <= width, f"{what}: the page scrolls sideways ({scroll_width} px)"
+    boxes = browser.execute_script(SCROLL_BOXES)
+    assert not boxes, f"{what}: boxes that scroll sideways: {boxes}"
 
     raw = browser.execute_script(RAW_MARKDOWN)
     assert not raw, f"{what}: raw Markdown in the rendered text: {raw}"
@@ -186,7 +200,8 @@ def check_page(browser, page, folder, what, contents=True):
 
 
 def test_the_browser_sees_a_page_that_overflows(browser, tmp_path):
-    """The check itself: a table wider than the window and a heading with backticks are caught."""
+    """The check itself: a table wider than the window, the box that scrolls to show it and a
+    heading with backticks are caught."""
     page = tmp_path / "wide.html"
     page.write_text("<!DOCTYPE html><html><body><nav><a href='#x'>4. The `Thing`</a></nav><h2 id='x'>4. The `Thing`</h2>"
                     "<div style='overflow-x:auto'><table><tr>" + "<td>wide&nbsp;cell&nbsp;text</td>" * 80 + "</tr></table></div>"
@@ -194,5 +209,7 @@ def test_the_browser_sees_a_page_that_overflows(browser, tmp_path):
     browser.get(page.as_uri())
     _, _, wide = browser.execute_script(OVERFLOW)
     assert any(w.startswith("table") for w in wide), wide
+    boxes = browser.execute_script(SCROLL_BOXES)
+    assert len(boxes) == 1 and boxes[0].startswith("div: "), boxes
     assert browser.execute_script(RAW_MARKDOWN), "backticks outside code are found"
     shutil.rmtree(tmp_path, ignore_errors=True)

@@ -1,9 +1,8 @@
 """The closed loop: the hand-written fmpy Jacobi master (conftest.jacobi_loop) against the
 native master (`wafer-fmu simulate`), and a variable communication step.
 
-Agreement criterion, fmpy vs native: absolute, 1e-12 m on reference, measured, position and
-error (metres), and 1e-12 x the largest |current| on the current. Both masters follow the
-same scheme through the same binary, so the measured deviation is 0 (bit-identical).
+Agreement criterion, fmpy vs native: bit for bit, every column. Both masters follow the
+same scheme through the same binary, so every value is the same double.
 """
 
 import numpy as np
@@ -19,13 +18,12 @@ def settings(algorithm):
 
 
 def assert_same_trace(fmpy_trace, native):
-    assert np.array_equal(fmpy_trace["time"], native["time"])
-    for col in ("reference", "measured", "position", "error"):
-        dev = np.max(np.abs(fmpy_trace[col] - native[col]))
-        assert dev <= 1e-12, f"{col}: fmpy vs native differ by {dev} m"
-    scale = max(np.max(np.abs(native["current"])), 1e-12)
-    dev = np.max(np.abs(fmpy_trace["current"] - native["current"]))
-    assert dev <= 1e-12 * scale, f"current: fmpy vs native differ by {dev} A (scale {scale} A)"
+    for col in COLUMNS:
+        same = fmpy_trace[col] == native[col]
+        if not same.all():
+            k = int(np.argmin(same))
+            raise AssertionError(f"{col}: fmpy {fmpy_trace[col][k]!r} vs native {native[col][k]!r} "
+                                 f"at t = {native['time'][k]} s ({int((~same).sum())} values differ)")
 
 
 def assert_plausible(trace, n_expected):

@@ -330,16 +330,32 @@ def test_sensor_samples_on_the_communication_points(wafer_bin, fmus, plants, tmp
     assert abs(rms(got["error"]) - rms(ref["error"])) <= LOOP_RMS_RELATIVE * rms(ref["error"])
 
 
+@lru_cache(maxsize=None)
+def _crash_time(fmus_key) -> float:
+    """When the reference loop's carriage passes the 2 mm crash limit (PID)."""
+    with pytest.raises(fp.PlantTerminated) as info:
+        fp.reference_loop(dict(fmus_key), "StickSlipStage", "PID", STOP, plant_params={"x_crash_mm": 2.0})
+    return info.value.time
+
+
 @pytest.mark.parametrize("kind", ("me2", "me3", "cs3", "cs2"))
 def test_simulate_reports_the_plants_termination(wafer_bin, fmus, plants, tmp_path, kind):
     """StickSlipStage beyond its crash limit (2 mm, reached at about 0.4 s) ends the run with
-    the plant's message; a master may stop with an error or end the trace early."""
-    p, csv = simulate(wafer_bin, fmus, plants["StickSlipStage", kind], "StickSlipStage", kind, "PID", tmp_path,
-                      extra=("--plant-set", "x_crash_mm=2"), check=False)
+    an error (exit status 1) that gives the communication point and the plant's message, at
+    the instant the reference loop crosses the limit: within the plant's own step past it
+    (Model Exchange: the integrator step whose completedIntegratorStep found it; Co-Simulation:
+    one RK4 substep, 1e-5 s)."""
+    t_ref = _crash_time(tuple(sorted(fmus.items())))
+    p, _ = simulate(wafer_bin, fmus, plants["StickSlipStage", kind], "StickSlipStage", kind, "PID", tmp_path,
+                    extra=("--plant-set", "x_crash_mm=2"), check=False)
     out = p.stdout + p.stderr
-    assert "crash limit" in out, out
-    if p.returncode == 0:
-        assert load_csv(csv)["time"][-1] < STOP, out
+    assert p.returncode == 1, out
+    assert "beyond the crash limit x_crash_mm = 2 mm" in out, out
+    at = float(re.search(r"error: at t = (\S+) s", out).group(1))
+    assert at == pytest.approx(np.floor(t_ref / 1e-3) * 1e-3, abs=1e-9), f"reference crossing at {t_ref} s:\n{out}"
+    ended = float(re.search(r"terminateSimulation at t = (\S+) s", out).group(1))
+    print(f"{kind}: the reference crosses at {t_ref} s, the plant ended at {ended} s")
+    assert t_ref - 1e-9 <= ended <= t_ref + 1e-5, f"reference crossing at {t_ref} s:\n{out}"
 
 
 @pytest.mark.parametrize("kind", ("me2", "me3", "cs3", "cs2"))
@@ -358,7 +374,9 @@ def test_tune_with_a_foreign_plant(wafer_bin, fmus, plants, tmp_path, kind):
     found = re.search(r"RMS over the plant StiffStage.*?([0-9.]+) um -> ([0-9.]+) um", text)
     assert found, text
     start, tuned = map(float, found.groups())
-    assert tuned <= start, text
+    # Nelder-Mead's simplex holds its start, so "not worse" would pass a tuner that never
+    # moves: it must find a tenth less at least (measured: about half).
+    assert tuned < 0.9 * start, text
 
 
 @pytest.mark.parametrize("kind", ("me2", "me3", "cs3", "cs2"))

@@ -3,12 +3,14 @@ exported by another tool (pythonfmu, ``foreign_stage.py``): a force input F [N],
 in millimetres, other names, Coulomb friction.
 
 The reference is an fmpy loop written here, with the unit conversions spelled out. It must
-equal, to 1e-9 of each signal's range:
+equal, bit for bit:
 
 * ``wafer-fmu simulate --plant ... --map current=F*33.2554 --map position_measured=x_meas_mm*0.001``,
-* the Python API ``wafer_fmu.closed_loop`` with the same mapping,
-* the SSP package ``wafer-fmu export --ssp --plant ...`` run by libcosim (its linear
-  transformations do the unit conversions).
+* the Python API ``wafer_fmu.closed_loop`` with the same mapping;
+
+and to 1e-9 of each signal's range the SSP package ``wafer-fmu export --ssp --plant ...`` run
+by libcosim (its linear transformations do the unit conversions in their own order of
+operations: measured 4e-10 of the current's range, 2e-14 of the position's).
 
 ``tune --plant`` finds gains better than its start, and every bad mapping or plant gets
 a message that names it, before anything runs or is written.
@@ -96,11 +98,14 @@ def reference_loop(fmus, stage, algorithm, stop=STOP, plant_values=None):
     return {c: a[:, i] for i, c in enumerate(("time", "reference", "measured", "position", "error", "current"))}
 
 
-def close(got, want, what, tol=1e-9):
+def close(got, want, what, tol=0.0):
+    """Every signal of `got` equals `want`'s, bit for bit (`tol` 0) or within `tol` of its range."""
     for name in ("reference", "measured", "position", "error", "current"):
         scale = np.max(np.abs(want[name]))
         assert scale > 0, f"{what}: {name} is zero"
         dev = np.max(np.abs(np.asarray(got[name]) - want[name]))
+        if tol == 0.0:
+            assert np.array_equal(np.asarray(got[name]), want[name]), f"{what}: {name} deviates by {dev:.3e}"
         assert dev <= tol * scale, f"{what}: {name} deviates by {dev:.3e} (range {scale:.3e})"
 
 
@@ -182,7 +187,7 @@ def test_the_ssp_with_the_foreign_plant_runs_in_libcosim(wafer_bin, fmus, stage,
     got = {"reference": lc["trajectory.position"], "measured": lc["plant.x_meas_mm"] * 0.001,
            "position": lc["plant.x_mm"] * 0.001, "current": lc["controller.current"]}
     got["error"] = got["measured"] - got["reference"]
-    close(got, reference_loop(fmus, stage, "ANN_FSA"), "libcosim SSP with the foreign plant")
+    close(got, reference_loop(fmus, stage, "ANN_FSA"), "libcosim SSP with the foreign plant", tol=1e-9)
 
 
 def test_fmpy_simulate_ssp_ignores_linear_transformations(wafer_bin, fmus, stage, tmp_path):

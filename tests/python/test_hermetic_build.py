@@ -21,6 +21,7 @@ from pathlib import Path
 import pytest
 
 import foreign_plants as fp
+from conftest import missing
 
 REPO = Path(__file__).resolve().parents[2]
 SCRIPT = REPO / "tests" / "hermetic_build.sh"
@@ -40,9 +41,7 @@ def _unavailable() -> str | None:
 def test_builds_and_runs_without_cmake_or_libclang(tmp_path):
     why = _unavailable()
     if why:
-        if os.environ.get("CI") == "true":
-            raise RuntimeError(f"CI runs this test as root with util-linux, but {why}")
-        pytest.skip(why)
+        missing(f"{why} (CI runs this test as root with util-linux)")
     plant = fp.build("StickSlipStage", "me2", tmp_path)
     p = subprocess.run(["bash", str(SCRIPT), str(plant), *fp.map_args("StickSlipStage")],
                        capture_output=True, text=True, timeout=3000)

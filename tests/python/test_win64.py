@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import ALGORITHMS, COLUMNS, MODELS, REPO, load_csv, rms
+from conftest import ALGORITHMS, COLUMNS, MODELS, REPO, load_csv, missing, rms
 
 HERE = Path(__file__).resolve().parent
 TARGET = "x86_64-pc-windows-gnu"
@@ -70,13 +70,6 @@ def windows_target_installed() -> bool:
     p = run(["rustc", "--print", "sysroot"])
     assert p.returncode == 0, p.stderr
     return (Path(p.stdout.strip()) / "lib" / "rustlib" / TARGET / "lib").is_dir()
-
-
-def missing(reason: str):
-    """A tool that .ci/run installs is missing: a failure under CI, a skip with its reason elsewhere."""
-    if os.environ.get("CI") == "true":
-        pytest.fail(f"{reason}; .ci/run installs it, so under CI this is a failure")
-    pytest.skip(reason)
 
 
 @pytest.fixture(scope="module")
@@ -213,9 +206,12 @@ def test_closed_loop_under_wine_equals_linux64(algorithm, win_archives, wine_hos
         assert scale > 0, col
         devs[col] = (np.max(np.abs(win[col] - lin[col])), scale)
     print(f"\n{algorithm}: max |win64 - linux64| " + ", ".join(f"{c} {d:.3e} (of {s:.3e})" for c, (d, s) in devs.items()))
-    for col, (dev, scale) in devs.items():
-        assert dev <= 1e-12 * scale, f"{algorithm} {col}: win64 deviates by {dev:.3e} (scale {scale:.3e})"
-    assert abs(rms(win["error"]) / rms(lin["error"]) - 1) <= 1e-12
+    # docs/exporting.md: time, reference, reading, error and current bit for bit; the true
+    # position (the plant's ripple through each platform's sin and cos) within 2e-15 m.
+    for col in ("reference", "measured", "error", "current"):
+        assert np.array_equal(win[col], lin[col]), f"{algorithm} {col}: win64 differs from linux64 by {devs[col][0]:.3e}"
+    assert devs["position"][0] <= 2e-15, f"{algorithm} position: win64 deviates by {devs['position'][0]:.3e} m"
+    assert rms(win["error"]) == rms(lin["error"])
 
 
 @pytest.fixture(scope="module")

@@ -6,6 +6,7 @@
 //! * [`plant`]: the stage, its disturbances, sensor and integrators (`docs/model.md` §2).
 //! * [`trajectory`]: the scan reference in closed form (`docs/model.md` §3).
 //! * [`grid`]: how a time instant is read on a sample grid (`docs/model.md` §1.4).
+//! * [`shown`]: numbers in messages as people write them.
 //!
 //! No FMI type appears here. With the default feature `std` the math is the standard
 //! library's (the FMUs' results); without it (e.g. `thumbv7em-none-eabihf`) the same code
@@ -23,4 +24,5 @@ pub mod grid;
 #[cfg(not(feature = "std"))]
 mod math;
 pub mod plant;
+pub mod shown;
 pub mod trajectory;

@@ -19,6 +19,7 @@ use crate::export::{
     Platform,
 };
 use crate::master::request::{settings, PlantRequest};
+use crate::master::solver::Tolerances;
 use crate::master::{simulate, LoopFmus, LoopSetup, PlantMap};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -27,6 +28,24 @@ use std::ffi::OsString;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use wafer_fmu::description::{FmiVersion, Start};
+
+/// A number of the command line read as `f64` and shown as written, so that `--help` prints
+/// a default `1e-11`, not `0.00000000001` ([`wafer_core::shown::Shown`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Written(f64);
+
+impl std::str::FromStr for Written {
+    type Err = std::num::ParseFloatError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        s.trim().parse().map(Written)
+    }
+}
+
+impl std::fmt::Display for Written {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}", wafer_core::shown::Shown(self.0))
+    }
+}
 
 #[derive(Parser)]
 #[command(
@@ -54,12 +73,12 @@ struct PlantArgs {
     #[arg(long, value_name = "cs|me")]
     plant_interface: Option<String>,
     /// Model Exchange plants: the integrator's relative tolerance (0 < RTOL < 1).
-    #[arg(long, value_name = "RTOL", default_value_t = 1e-11)]
-    plant_rtol: f64,
+    #[arg(long, value_name = "RTOL", default_value_t = Written(Tolerances::DEFAULT.rtol))]
+    plant_rtol: Written,
     /// Model Exchange plants: the integrator's absolute tolerance (> 0), times each state's
     /// nominal value.
-    #[arg(long, value_name = "ATOL", default_value_t = 1e-13)]
-    plant_atol: f64,
+    #[arg(long, value_name = "ATOL", default_value_t = Written(Tolerances::DEFAULT.atol))]
+    plant_atol: Written,
     /// Binds a role of the loop to a variable of --plant: current (the plant's input
     /// receives current x FACTOR, e.g. current=F*33.2554 for a force input),
     /// position_measured (the controller receives the output x FACTOR [m], e.g.
@@ -78,8 +97,8 @@ impl PlantArgs {
         PlantRequest {
             plant: self.plant.clone(),
             interface: self.plant_interface.clone(),
-            rtol: self.plant_rtol,
-            atol: self.plant_atol,
+            rtol: self.plant_rtol.0,
+            atol: self.plant_atol.0,
             map: self.map.clone(),
             plant_set: self.plant_set.clone(),
         }

@@ -74,6 +74,7 @@ use super::{
 };
 #[cfg(not(feature = "std"))]
 use crate::math::Float;
+use crate::shown::Shown;
 use alloc::{format, string::String, vec, vec::Vec};
 use core::f64::consts::PI;
 use nalgebra::SVector;
@@ -208,15 +209,15 @@ impl AnnFsaParams {
         if !self.h2_satisfies_theorem() {
             parts.push(format!(
                 "h2 = {} differs from Theorem 1's h2 = rho^2 + rho (1 + h1) = {}",
-                self.fosta.h2,
-                self.theorem_h2()
+                Shown(self.fosta.h2),
+                Shown(self.theorem_h2())
             ));
         }
         if !self.h1_satisfies_theorem() {
             parts.push(format!(
                 "h1 = {} is below Theorem 1's bound {}",
-                self.fosta.h1,
-                theorem_h1_min(self.rho)
+                Shown(self.fosta.h1),
+                Shown(theorem_h1_min(self.rho))
             ));
         }
         (!parts.is_empty())
@@ -525,7 +526,10 @@ mod tests {
         assert!((p.theorem_h2() - 100.24).abs() < 1e-12);
         assert!(!p.h2_satisfies_theorem());
         assert!(p.h1_satisfies_theorem());
-        assert!(p.theorem_warning().unwrap().contains("100.24"));
+        assert!(p
+            .theorem_warning()
+            .unwrap()
+            .contains("h2 = 30 differs from Theorem 1's h2 = rho^2 + rho (1 + h1) = 100.24:"));
         let t = AnnFsaParams::theorem();
         assert!(t.h2_satisfies_theorem() && t.theorem_warning().is_none());
         assert!((theorem_h1_min(0.2) - 0.82).abs() < 1e-15);

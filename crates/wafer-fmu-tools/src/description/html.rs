@@ -100,6 +100,7 @@ div.wide { overflow-x: auto; }
 #variable-table { font-size: 0.82em; width: 100%; }
 #variable-table code { overflow-wrap: anywhere; }
 #variable-table td.start { white-space: normal; }
+#variable-table td.num { white-space: normal; overflow-wrap: anywhere; }
 tr.override td.start { background: #fff4d6; }
 code, pre { font-family: ui-monospace, Consolas, 'DejaVu Sans Mono', monospace; font-size: 0.92em; }
 pre { background: #f6f6f6; border: 1px solid #ddd; padding: 0.7em; white-space: pre-wrap; overflow-wrap: anywhere; }

@@ -83,11 +83,16 @@ pub struct Tolerances {
     pub atol: f64,
 }
 
-impl Default for Tolerances {
+impl Tolerances {
     /// rtol 1e-11, atol 1e-13: the Model Exchange plant follows the co-simulation plant
     /// (DOPRI5 at 1e-13 m) to 7e-16 m over the whole scan (PID, SMC).
+    pub const DEFAULT: Tolerances = Tolerances { rtol: 1e-11, atol: 1e-13 };
+}
+
+impl Default for Tolerances {
+    /// [`Tolerances::DEFAULT`].
     fn default() -> Self {
-        Tolerances { rtol: 1e-11, atol: 1e-13 }
+        Tolerances::DEFAULT
     }
 }
 
