@@ -27,9 +27,11 @@
 //! currents of the FMU (same parameters: the FMU's start values).
 //!
 //! After criterion, `interleaved:` lines: each controller in pure Rust and through the C
-//! API timed in alternating bursts of 1000 samples (2000 rounds, medians), the ratio that
-//! benches/run.sh checks: other load on the machine shifts both sides alike there, while
-//! criterion measures them seconds apart. Written to `$WAFER_BENCH_OUT/paired_fmi.json`.
+//! API timed in alternating bursts of 1000 samples (2000 rounds, medians), and the full scan
+//! with the project's plant as Model Exchange and as co-simulation, one scan of each per
+//! round (61 rounds): the ratios that benches/run.sh checks, since other load on the
+//! machine shifts both sides alike there, while criterion measures them seconds apart.
+//! Written to `$WAFER_BENCH_OUT/paired_fmi.json`.
 //!
 //! Archives: `$WAFER_FMU_DIST` when it holds the three `.fmu` (benches/run.sh exports
 //! them there, for the Python loop too), otherwise exported to a temporary folder with
@@ -521,6 +523,33 @@ fn paired_controllers(dir: &Path, samples: &[Sample], rounds: usize, burst: u64)
     format!("{{{}}}", rows.join(", "))
 }
 
+/// The full scan with the project's plant as Model Exchange and as co-simulation (both
+/// through `--plant`, logging on), one scan of each per round, interleaved. Returns the
+/// JSON object {me_ns, cs_ns, ratio} (ns per scan, the median ratio me / cs).
+fn paired_plant_kinds(dir: &Path, rounds: usize) -> String {
+    let setup = LoopSetup::default();
+    let plant = dir.join("WaferStagePlant.fmu");
+    let kind = |interface| {
+        let options = PlantOptions { interface: Some(interface), ..Default::default() };
+        LoopFmus::with_plant_options(dir, &plant, PlantMap::ours(), options).unwrap()
+    };
+    let (cs, me) = (kind(Interface::CoSimulation), kind(Interface::ModelExchange));
+    let scan = |fmus: &LoopFmus| {
+        let t0 = Instant::now();
+        black_box(simulate(fmus, &setup).unwrap());
+        (t0.elapsed(), 1)
+    };
+    let r = paired(rounds, || scan(&cs), || scan(&me));
+    println!(
+        "interleaved: full scan, the plant as Model Exchange {:.2} ms, as co-simulation {:.2} ms: ratio {:.3} \
+         (median of {rounds} rounds)",
+        r[1] * 1e-6,
+        r[0] * 1e-6,
+        r[2]
+    );
+    format!("{{\"me_ns\": {}, \"cs_ns\": {}, \"ratio\": {}}}", r[1], r[0], r[2])
+}
+
 // ------------------------------------------------------------------ main
 
 fn bench(c: &mut Criterion, dir: &Path, samples: &[Sample]) {
@@ -544,11 +573,13 @@ fn main() {
     if filters.iter().any(|f| !"paired".contains(f.as_str())) {
         return;
     }
-    let json = if bench_mode {
-        paired_controllers(&dir, &samples, 2000, 1000)
+    let (controllers, kinds) = if bench_mode {
+        (paired_controllers(&dir, &samples, 2000, 1000), paired_plant_kinds(&dir, 61))
     } else {
-        paired_controllers(&dir, &samples, 2, 10)
+        (paired_controllers(&dir, &samples, 2, 10), paired_plant_kinds(&dir, 2))
     };
+    // The controllers by name, and the plant's two interfaces under "plant_kinds".
+    let json = format!("{}, \"plant_kinds\": {kinds}}}", controllers.trim_end_matches('}'));
     if let (true, Some(out)) = (bench_mode, std::env::var_os("WAFER_BENCH_OUT")) {
         std::fs::write(Path::new(&out).join("paired_fmi.json"), json).unwrap();
     }

@@ -28,7 +28,8 @@
 #
 # Criterion's figures are the medians of target/bench-results/criterion/*/new/estimates.json.
 # The ratios with a target for two sides of one process (fractional flatness, full GL vs
-# compressed, C API vs pure Rust) are decided on interleaved measurements that alternate
+# compressed, C API vs pure Rust, Model Exchange vs co-simulation) are decided on interleaved
+# measurements that alternate
 # the two sides in short bursts (printed at the end of the fractional and fmi benches):
 # other load on this 2-core machine (a build) then shifts both sides alike. Takes about
 # 3 minutes.
@@ -180,8 +181,10 @@ sim_time = steps * 1e-3
 row("native closed loop, full scan (3 FMUs, master::simulate)",
     f"{t(scan)} per scan, {scan / steps:.0f} ns per step, real-time factor {sim_time / (scan * 1e-9):.0f}")
 me, cs = ns("closed_loop_plant/model_exchange"), ns("closed_loop_plant/co_simulation")
+pk = pc["plant_kinds"]
 row("native closed loop, full scan, plant as Model Exchange (FMI 2.0, DOPRI5 / DOP853 / Radau IIA, rtol 1e-11) / the same plant as co-simulation",
-    f"{t(me)} / {t(cs)} = {me / cs:.2f}x", "<= 3x", me / cs <= 3)
+    f"{t(me)} / {t(cs)} = {me / cs:.2f}x (interleaved: {t(pk['me_ns'])} / {t(pk['cs_ns'])} = {pk['ratio']:.2f}x)",
+    "<= 3x", pk["ratio"] <= 3)
 testbed = crit / "closed_loop" / "testbed_scan"
 if testbed.is_dir():
     tb = ns("closed_loop/testbed_scan")

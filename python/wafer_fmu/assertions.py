@@ -91,6 +91,7 @@ def assert_rms_below(trace: Trace, limit_um: float, start: float | None = None, 
     """Fails unless the RMS tracking error is at most ``limit_um`` [um]; returns the figures.
 
     ``AssertionError: RMS 2.31 um > 2.00 um allowed, peak at t = 0.412 s in the acceleration phase``"""
+    __tracebackhide__ = True  # pytest: the report points at the test's line
     f = figures(trace, start, stop)
     if not f.rms_error * 1e6 <= limit_um:
         raise AssertionError(
@@ -103,6 +104,7 @@ def assert_peak_below(trace: Trace, limit_um: float, start: float | None = None,
     """Fails unless the largest |tracking error| is at most ``limit_um`` [um].
 
     ``AssertionError: peak 5.12 um > 4.00 um allowed at t = 0.412 s in the acceleration phase (RMS 1.81 um)``"""
+    __tracebackhide__ = True  # pytest: the report points at the test's line
     f = figures(trace, start, stop)
     if not f.peak_error * 1e6 <= limit_um:
         raise AssertionError(
@@ -113,6 +115,7 @@ def assert_peak_below(trace: Trace, limit_um: float, start: float | None = None,
 
 def assert_current_below(trace: Trace, limit_a: float) -> Figures:
     """Fails unless the controller's current stays within ``limit_a`` [A] in magnitude."""
+    __tracebackhide__ = True  # pytest: the report points at the test's line
     f = figures(trace)
     if not f.peak_current <= limit_a:
         i = int(np.argmax(np.abs(np.asarray(trace["current"]))))
@@ -125,6 +128,7 @@ def assert_current_below(trace: Trace, limit_a: float) -> Figures:
 def assert_traces_equal(got: Trace, want: Trace, columns=("time", "reference", "measured", "position", "error",
                                                           "current")) -> None:
     """Fails unless both traces are equal bit for bit, naming the first sample that differs."""
+    __tracebackhide__ = True  # pytest: the report points at the test's line
     for c in columns:
         a, b = np.asarray(got[c]), np.asarray(want[c])
         if a.shape != b.shape:

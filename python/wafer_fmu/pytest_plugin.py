@@ -62,14 +62,23 @@ def _number(text: str) -> Any:
         return text
 
 
-@dataclass
+@dataclass(repr=False)
 class LoopRun:
-    """One closed-loop run: its settings, its trace (SI units) and its figures."""
+    """One closed-loop run: its settings, its trace (SI units) and its figures. Its repr is
+    one line (``LoopRun(ANN_FSA, Case 1, 6797 samples, RMS 1.79 um, peak 4.61 um)``), so a
+    failing assertion's report shows the run, not its arrays; the ``assert_*`` methods hide
+    their own frames (``__tracebackhide__``), so the report points at the test's line."""
 
     algorithm: str
     case: int
     trace: dict[str, np.ndarray]
     start_values: dict[str, Any] = field(default_factory=dict)
+
+    def __repr__(self) -> str:
+        n = len(self.trace.get("time", ()))
+        f = self.figures
+        return (f"LoopRun({self.algorithm}, Case {self.case}, {n} samples, RMS {f.rms_error * 1e6:.3g} um, "
+                f"peak {f.peak_error * 1e6:.3g} um)")
 
     @property
     def figures(self) -> assertions.Figures:
@@ -90,6 +99,7 @@ class LoopRun:
 
     def assert_rms_below(self, limit_um: float, start: float | None = None, stop: float | None = None):
         """Fails unless the RMS error is at most ``limit_um`` [um] (over ``[start, stop]`` [s])."""
+        __tracebackhide__ = True
         try:
             return assertions.assert_rms_below(self.trace, limit_um, start, stop)
         except AssertionError as e:
@@ -97,6 +107,7 @@ class LoopRun:
 
     def assert_peak_below(self, limit_um: float, start: float | None = None, stop: float | None = None):
         """Fails unless the largest |error| is at most ``limit_um`` [um]."""
+        __tracebackhide__ = True
         try:
             return assertions.assert_peak_below(self.trace, limit_um, start, stop)
         except AssertionError as e:
@@ -104,6 +115,7 @@ class LoopRun:
 
     def assert_current_below(self, limit_a: float):
         """Fails unless |current| stays within ``limit_a`` [A]."""
+        __tracebackhide__ = True
         try:
             return assertions.assert_current_below(self.trace, limit_a)
         except AssertionError as e:

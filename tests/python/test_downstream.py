@@ -86,3 +86,7 @@ def test_the_downstream_suite_fails_when_a_tolerance_is_tightened(team_venv):
     assert re.search(r"2 failed, \d+ passed", p.stdout), p.stdout
     assert re.search(r"ANN_FSA, Case 2: RMS \d\.\d\d um > 0\.50 um allowed, peak at t = \d+\.\d{3} s in the "
                      r"(acceleration|deceleration) phase", p.stdout), p.stdout
+    # The report is the engineer's: the test's own line, not the plugin's frames, and a run
+    # in one line, not its arrays.
+    assert "wafer_fmu/pytest_plugin.py" not in p.stdout and "wafer_fmu/assertions.py" not in p.stdout, p.stdout
+    assert "array(" not in p.stdout and max(map(len, p.stdout.splitlines())) < 400, p.stdout

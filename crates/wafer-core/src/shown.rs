@@ -1,7 +1,8 @@
 //! Numbers in messages as people write them: a value computed from others, such as
 //! `rho^2 + rho (1 + h1) = 100.24`, is shown to 12 significant digits in its shortest form,
 //! not with the binary rounding of the sum (`100.24000000000001`); very small and very large
-//! magnitudes in exponent form (`1e-11`, not `0.00000000001`).
+//! magnitudes in exponent form (`1e-11`, not `0.00000000001`). A value a user gave is echoed
+//! as it is ([`Exact`]), only the form chosen the same way.
 
 use core::fmt;
 
@@ -30,6 +31,22 @@ impl fmt::Display for Shown {
     }
 }
 
+/// `x` itself, in the shortest form that reads back to it, exponent form below 1e-4 and from
+/// 1e15 on: a value a user gave, echoed in a message (`-1e-9`, not `-0.000000001`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Exact(pub f64);
+
+impl fmt::Display for Exact {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let x = self.0;
+        if !x.is_finite() || x == 0.0 || (1e-4..1e15).contains(&x.abs()) {
+            write!(f, "{x}")
+        } else {
+            write!(f, "{x:e}")
+        }
+    }
+}
+
 /// A stack buffer for the rounding (no allocation: the crate is `no_std`).
 struct Buf {
     bytes: [u8; 32],
@@ -50,7 +67,7 @@ impl fmt::Write for Buf {
 
 #[cfg(test)]
 mod tests {
-    use super::Shown;
+    use super::{Exact, Shown};
     use alloc::format;
 
     #[test]
@@ -72,5 +89,8 @@ mod tests {
         ] {
             assert_eq!(format!("{}", Shown(x)), text, "{x:e}");
         }
+        assert_eq!(format!("{}", Exact(0.1 + 0.2)), "0.30000000000000004");
+        assert_eq!(format!("{}", Exact(-1e-9)), "-1e-9");
+        assert_eq!(format!("{}", Exact(1.0000000000000002)), "1.0000000000000002");
     }
 }

@@ -56,6 +56,11 @@ impl std::fmt::Display for Written {
 struct Cli {
     #[command(subcommand)]
     command: Option<Command>,
+    /// The most an FMU archive that is opened may unpack to, in all and per entry: TOTAL or
+    /// TOTAL,ENTRY in bytes or with a suffix K, M or G (default 1G,256M, or
+    /// WAFER_FMU_MAX_UNPACKED); an archive beyond it is refused before anything is unpacked.
+    #[arg(long, global = true, value_name = "TOTAL[,ENTRY]")]
+    max_unpacked: Option<String>,
 }
 
 /// A plant of the user's in place of WaferStagePlant.
@@ -827,6 +832,15 @@ where
             return u8::try_from(e.exit_code()).unwrap_or(2);
         }
     };
+    if let Some(text) = &cli.max_unpacked {
+        match crate::import::unpack::Limits::parse(text) {
+            Ok(limits) => crate::import::unpack::set_limits(limits),
+            Err(e) => {
+                eprintln!("error: --max-unpacked {e}");
+                return 2;
+            }
+        }
+    }
     let result = match &cli.command {
         None => run(None, Path::new("dist"), Path::new("results"), 10, Path::new("presets/tuned")),
         Some(Command::Run { config, out, results, seeds, presets }) => {

@@ -324,7 +324,7 @@ fn bad_plants_interfaces_mappings_and_tolerances_are_refused_before_anything_run
         (&p3, vec!["--plant-rtol", "0"], vec!["--plant-rtol 0: expected a finite number greater than 0 and less than 1"]),
         (&p3, vec!["--plant-rtol", "1"], vec!["--plant-rtol 1: expected a finite number greater than 0 and less than 1"]),
         (&p3, vec!["--plant-rtol", "NaN"], vec!["--plant-rtol NaN: expected"]),
-        (&p3, vec!["--plant-atol=-1e-9"], vec!["--plant-atol -0.000000001: expected a finite number greater than 0"]),
+        (&p3, vec!["--plant-atol=-1e-9"], vec!["--plant-atol -1e-9: expected a finite number greater than 0"]),
         (&p3, vec!["--plant-atol", "inf"], vec!["--plant-atol inf: expected a finite number greater than 0"]),
         (
             &p3,
@@ -439,4 +439,51 @@ fn logging_on_asks_for_the_status_categories_only() {
         assert!(e.contains("time = NaN; expected a finite number"), "{version:?}: {e}");
         assert_eq!(s.messages().len(), 2, "{version:?}: {:?}", s.messages());
     }
+}
+
+/// A plant archive of a few hundred kB that would unpack to 300 MiB (a resource of zeros) is
+/// refused before anything is unpacked or run, with the sizes and how to raise the limits;
+/// with `--max-unpacked` raised it runs.
+#[test]
+fn an_archive_that_would_unpack_beyond_the_limits_is_refused() {
+    let dist = export(FmiVersion::V2);
+    let tmp = tempfile::tempdir().unwrap();
+    let bomb = tmp.path().join("Bomb.fmu");
+    {
+        let mut src = zip::ZipArchive::new(std::fs::File::open(dist.path().join(PLANT)).unwrap()).unwrap();
+        let mut dst = zip::ZipWriter::new(std::fs::File::create(&bomb).unwrap());
+        for i in 0..src.len() {
+            let f = src.by_index_raw(i).unwrap();
+            dst.raw_copy_file(f).unwrap();
+        }
+        let opts =
+            zip::write::SimpleFileOptions::default().compression_method(zip::CompressionMethod::Deflated);
+        dst.start_file("resources/zeros.bin", opts).unwrap();
+        let chunk = vec![0u8; 1 << 20];
+        for _ in 0..300 {
+            dst.write_all(&chunk).unwrap();
+        }
+        dst.finish().unwrap();
+    }
+    let size = std::fs::metadata(&bomb).unwrap().len();
+    assert!(size < 4 << 20, "{size} bytes");
+    let csv = tmp.path().join("trace.csv");
+    let args = ["simulate", "--stop", "0.01", "--fmus"];
+    let out = wafer(&args, &[dist.path(), Path::new("--plant"), &bomb, Path::new("--csv"), &csv]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(
+        err.contains("entry \"resources/zeros.bin\" unpacks to 300.0 MiB (314572800 bytes), above the limit of 256.0 MiB"),
+        "{err}"
+    );
+    assert!(err.contains("nothing was unpacked") && err.contains("--max-unpacked"), "{err}");
+    assert!(!csv.exists(), "nothing written");
+    let raised = ["--max-unpacked", "1G,512M", "simulate", "--stop", "0.01", "--fmus"];
+    let out = wafer(&raised, &[dist.path(), Path::new("--plant"), &bomb, Path::new("--csv"), &csv]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let bad = wafer(&["--max-unpacked", "lots", "simulate"], &[]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(
+        String::from_utf8_lossy(&bad.stderr).contains("--max-unpacked \"lots\": expected a number of bytes")
+    );
 }

@@ -342,9 +342,15 @@ impl Description {
             .map(|n| n.map(|n| n.into_owned()))
             .collect::<Result<_, _>>()
             .map_err(|e| format!("{}: unreadable entry name: {e}", archive.display()))?;
+        super::unpack::check(&mut zip, archive, super::unpack::limits()?)?;
         let mut xml = String::new();
-        zip.by_name("modelDescription.xml")
-            .map_err(|_| format!("{} is not an FMU: it has no modelDescription.xml", archive.display()))?
+        let entry = zip
+            .by_name("modelDescription.xml")
+            .map_err(|_| format!("{} is not an FMU: it has no modelDescription.xml", archive.display()))?;
+        // No more than its header declares (checked against the limits above).
+        let declared = entry.size();
+        entry
+            .take(declared)
             .read_to_string(&mut xml)
             .map_err(|e| format!("{}: cannot read modelDescription.xml: {e}", archive.display()))?;
         let d = Self::parse(&xml).map_err(|e| format!("{}: {e}", archive.display()))?;

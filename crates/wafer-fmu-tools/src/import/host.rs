@@ -128,13 +128,6 @@ pub struct Fmu {
     _dir: tempfile::TempDir,
 }
 
-fn unzip(archive: &Path, dir: &Path) -> Result<(), String> {
-    let file = std::fs::File::open(archive).map_err(|e| format!("cannot open {}: {e}", archive.display()))?;
-    let mut zip =
-        zip::ZipArchive::new(file).map_err(|e| format!("{} is not a zip archive: {e}", archive.display()))?;
-    zip.extract(dir).map_err(|e| format!("cannot unpack {}: {e}", archive.display()))
-}
-
 /// Unpacks `archive` into a new temporary folder and loads its binary
 /// `binaries/<folder>/<id>.<so|dll>` (shared by the FMI 2.0 and FMI 3.0 hosts). The folder
 /// must outlive the library: keep both, and drop the library first.
@@ -144,7 +137,7 @@ pub(super) fn unpack_and_load(
     id: &str,
 ) -> Result<(tempfile::TempDir, libloading::Library), String> {
     let dir = tempfile::Builder::new().prefix("wafer-fmu-").tempdir().map_err(|e| e.to_string())?;
-    unzip(archive, dir.path())?;
+    super::unpack::unzip(archive, dir.path(), super::unpack::limits()?)?;
     let lib_path: PathBuf =
         dir.path().join("binaries").join(folder).join(format!("{id}.{}", library_extension()));
     // SAFETY: loading the FMU's binary runs its initialisers, as in any FMI host.

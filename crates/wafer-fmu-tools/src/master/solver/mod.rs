@@ -101,11 +101,15 @@ impl Tolerances {
     pub fn new(rtol: f64, atol: f64) -> Result<Self, String> {
         if !(rtol.is_finite() && rtol > 0.0 && rtol < 1.0) {
             return Err(format!(
-                "--plant-rtol {rtol}: expected a finite number greater than 0 and less than 1"
+                "--plant-rtol {}: expected a finite number greater than 0 and less than 1",
+                wafer_core::shown::Exact(rtol)
             ));
         }
         if !(atol.is_finite() && atol > 0.0) {
-            return Err(format!("--plant-atol {atol}: expected a finite number greater than 0"));
+            return Err(format!(
+                "--plant-atol {}: expected a finite number greater than 0",
+                wafer_core::shown::Exact(atol)
+            ));
         }
         Ok(Tolerances { rtol, atol })
     }
