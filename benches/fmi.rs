@@ -579,7 +579,8 @@ fn main() {
         (paired_controllers(&dir, &samples, 2, 10), paired_plant_kinds(&dir, 2))
     };
     // The controllers by name, and the plant's two interfaces under "plant_kinds".
-    let json = format!("{}, \"plant_kinds\": {kinds}}}", controllers.trim_end_matches('}'));
+    let json =
+        format!("{}, \"plant_kinds\": {kinds}}}", controllers.strip_suffix('}').unwrap_or(&controllers));
     if let (true, Some(out)) = (bench_mode, std::env::var_os("WAFER_BENCH_OUT")) {
         std::fs::write(Path::new(&out).join("paired_fmi.json"), json).unwrap();
     }

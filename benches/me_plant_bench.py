@@ -5,9 +5,12 @@ as FMI 2.0 Model Exchange:
 
 * ``native``: the closed loop (trajectory, controller and the plant integrated by the native
   master, DOPRI5 / DOP853 / Radau IIA) run by ``wafer_fmu.closed_loop`` in this process, the best of
-  ``--repeat`` runs; ``of which the plant``: minus the same loop with the project's own
-  WaferStagePlant (Co-Simulation), timed alternately, so what remains is the Model Exchange
-  plant's integration and event handling;
+  ``--repeat`` runs; ``of which the plant``: the median over ``--repeat`` rounds of its time
+  minus that of the same loop with the project's own WaferStagePlant (Co-Simulation), the two
+  timed one after the other in each round, so what remains is the Model Exchange plant's
+  integration and event handling (less the project's plant's own 0.3 us per step), and the
+  load of the machine shifts both alike; over the whole scan by default, so that the share
+  stands well above the archives' loading, which both runs pay;
 * ``fmpy``: ``fmpy.simulate_fmu(fmi_type="ModelExchange", solver="CVode")`` of the plant
   alone over the same span, at the same relative tolerance, with the plant's input taken
   from the native run's trace (the controller's current through the same mapping, held
@@ -19,7 +22,7 @@ Prints one Markdown row per plant; ``--json`` writes the figures.
 
 Run with the project's virtualenv (the package installed)::
 
-    .venv/bin/python benches/me_plant_bench.py [--fmus DIR] [--stop 2.0] [--rtol 1e-10] [--repeat 3]
+    .venv/bin/python benches/me_plant_bench.py [--fmus DIR] [--stop 6.796] [--rtol 1e-10] [--repeat 5]
         [--json FILE]
 
 DIR defaults to ``$WAFER_FMU_DIST`` or ``target/test-fmus``.
@@ -56,10 +59,10 @@ def best_of(repeat: int, fn) -> tuple[float, object]:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--fmus", default=os.environ.get("WAFER_FMU_DIST", str(REPO / "target/test-fmus")))
-    ap.add_argument("--stop", type=float, default=2.0)
+    ap.add_argument("--stop", type=float, default=6.796, help="the loop's span [s] (default: the scan)")
     ap.add_argument("--rtol", type=float, default=1e-10, help="relative tolerance of both integrators")
     ap.add_argument("--algorithm", default="PID")
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--json", help="write the figures here")
     args = ap.parse_args()
     from wafer_fmu import closed_loop
@@ -87,10 +90,12 @@ def main() -> int:
         # Alternately, so that a change of the machine's load hits both alike.
         t_native = t_base = float("inf")
         trace = None
+        shares = []
         for _ in range(args.repeat):
             dt, trace = best_of(1, native)
-            t_native = min(t_native, dt)
-            t_base = min(t_base, best_of(1, baseline)[0])
+            db = best_of(1, baseline)[0]
+            t_native, t_base = min(t_native, dt), min(t_base, db)
+            shares.append(dt - db)
 
         # The recorded input: the controller's current through the mapping, held per step.
         name, factor = fp.port(fp.MAPS[plant_id]["current"])
@@ -108,7 +113,7 @@ def main() -> int:
         # The two runs are of the same plant under the same input.
         pos = np.interp(trace["time"], res["time"], res["x_mm"] * 1e-3)
         dev = float(np.max(np.abs(pos - trace["position"])))
-        t_plant = t_native - t_base
+        t_plant = float(np.median(shares))
         ratio_plant = t_fmpy / t_plant if t_plant > 0 else float("nan")
         print(f"| {plant_id} | {1e3 * t_native:.1f} | {1e3 * t_plant:.1f} | {1e3 * t_fmpy:.1f} "
               f"| {t_fmpy / t_native:.1f}x | {ratio_plant:.1f}x |")

@@ -635,6 +635,7 @@ impl Plant {
     }
 
     /// The parameters.
+    #[inline]
     pub fn params(&self) -> &PlantParams {
         &self.params
     }
@@ -645,33 +646,39 @@ impl Plant {
     }
 
     /// Changes the tunable disturbance (a_d [m/s^2], f_d [Hz]).
+    #[inline]
     pub fn set_disturbance(&mut self, amplitude: f64, frequency: f64) {
         self.params.disturbance_amplitude = amplitude;
         self.params.disturbance_frequency = frequency;
     }
 
     /// Sets the inputs held during the next [`Plant::advance_to`].
+    #[inline]
     pub fn set_inputs(&mut self, current: f64, external_force: f64) {
         self.current = current;
         self.external_force = external_force;
     }
 
     /// True position p [m].
+    #[inline]
     pub fn position(&self) -> f64 {
         self.x[0]
     }
 
     /// True velocity p' [m/s].
+    #[inline]
     pub fn velocity(&self) -> f64 {
         self.x[1]
     }
 
     /// Time of the state [s].
+    #[inline]
     pub fn time(&self) -> f64 {
         self.time
     }
 
     /// The current after saturation [A].
+    #[inline]
     pub fn applied_current(&self) -> f64 {
         self.current.clamp(-self.params.current_limit, self.params.current_limit)
     }
@@ -681,11 +688,13 @@ impl Plant {
     }
 
     /// The start time t_0 (the integrator grid and the sensor instants start there).
+    #[inline]
     pub fn start_time(&self) -> f64 {
         self.start_time
     }
 
     /// Sets the state [p, p'] at time `t` (Model Exchange: the solver owns the state).
+    #[inline]
     pub fn set_state(&mut self, t: f64, position: f64, velocity: f64) {
         self.x = Vector2::new(position, velocity);
         self.time = t;
@@ -714,20 +723,26 @@ impl Plant {
             self.params.disturbance_frequency.to_bits(),
         ];
         let pos = self.x[0];
-        let (f, base) = match self.near.at {
-            Some((k, f, base))
-                if k == key && (!f.ripple || (f.wavenumber * (pos - base.pos)).abs() <= RIPPLE_OFFSET) =>
-            {
-                (f, base)
-            }
-            Some((k, f, _)) if k == key => (f, self.base(&f, pos)),
-            _ => {
-                let f = self.forces();
-                (f, self.base(&f, pos))
-            }
+        let kept = matches!(&self.near.at, Some((k, f, base))
+            if *k == key && (!f.ripple || (f.wavenumber * (pos - base.pos)).abs() <= RIPPLE_OFFSET));
+        if !kept {
+            self.renew_near(key, pos);
+        }
+        match &self.near.at {
+            Some((_, f, base)) => f.accel(pos, self.x[1], f.disturbance(self.time), base),
+            None => self.current_acceleration(),
+        }
+    }
+
+    /// [`Plant::near_acceleration`]'s forces (for new inputs) and ripple base (at `pos`).
+    #[inline(never)]
+    fn renew_near(&mut self, key: NearKey, pos: f64) {
+        let f = match self.near.at {
+            Some((k, f, _)) if k == key => f,
+            _ => self.forces(),
         };
+        let base = self.base(&f, pos);
         self.near.at = Some((key, f, base));
-        f.accel(pos, self.x[1], f.disturbance(self.time), &base)
     }
 
     /// [`Forces::base`] at `pos`, the phase's sin and cos remembered.
