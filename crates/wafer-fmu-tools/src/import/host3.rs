@@ -456,15 +456,11 @@ impl Slave<'_> {
     /// (every category) and its message in the log.
     fn log_status_only(&self) {
         let Some(set) = self.fmu.functions.set_debug_logging else { return };
-        let names = self.fmu.description.status_log_categories();
-        if names.is_empty() {
-            return;
+        let names = super::StatusCategories::of(&self.fmu.description);
+        if let Some((n, pointers)) = names.pointers() {
+            // SAFETY: `pointers` holds `n` NUL-terminated strings that outlive the call.
+            let _ = unsafe { set(self.c, FMI3_TRUE, n, pointers) };
         }
-        let names: Vec<CString> = names.iter().filter_map(|n| CString::new(*n).ok()).collect();
-        let pointers: Vec<fmi3String> = names.iter().map(|n| n.as_ptr()).collect();
-        // SAFETY: `pointers` holds `pointers.len()` NUL-terminated strings that outlive the
-        // call.
-        let _ = unsafe { set(self.c, FMI3_TRUE, pointers.len(), pointers.as_ptr()) };
     }
 
     /// The last messages the FMU logged ([`Log`]).

@@ -15,6 +15,29 @@ use std::collections::VecDeque;
 use std::fmt::Write;
 use std::os::raw::c_int;
 
+/// The standard's status categories an FMU declares
+/// ([`description::STATUS_LOG_CATEGORIES`]), as the C strings of its `SetDebugLogging`.
+pub(crate) struct StatusCategories {
+    names: Vec<std::ffi::CString>,
+    pointers: Vec<*const std::os::raw::c_char>,
+}
+
+impl StatusCategories {
+    pub(crate) fn of(d: &description::Description) -> Self {
+        let names: Vec<std::ffi::CString> =
+            d.status_log_categories().iter().filter_map(|n| std::ffi::CString::new(*n).ok()).collect();
+        let pointers = names.iter().map(|n| n.as_ptr()).collect();
+        StatusCategories { names, pointers }
+    }
+
+    /// Their number and the array of pointers, valid while `self` is; none when the FMU
+    /// declares none.
+    pub(crate) fn pointers(&self) -> Option<(usize, *const *const std::os::raw::c_char)> {
+        debug_assert_eq!(self.names.len(), self.pointers.len());
+        (!self.pointers.is_empty()).then(|| (self.pointers.len(), self.pointers.as_ptr()))
+    }
+}
+
 /// What an FMU instance logged, as `[status:category] text` lines: the last [`Log::KEPT`]
 /// of them. Once it is full a new line takes the buffer of the oldest, so that an FMU that
 /// logs at every call (with logging on, as the master runs any `--plant`) costs no
