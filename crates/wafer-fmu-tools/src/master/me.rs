@@ -249,14 +249,14 @@ impl<'a> MePlant<'a> {
         }
     }
 
-    /// An event at the current time: Event Mode, the iteration, Continuous-Time Mode, the
-    /// solver restarted.
-    /// Event Mode and the event iteration.
-    fn enter_event(&mut self) -> Result<(), HostError> {
-        self.point.forget();
-        self.s.enter_event_mode()?;
-        self.in_event_mode = true;
-        self.iterate()
+    /// Event Mode, unless the instance is in it (after an event that ended the interval).
+    fn enter_event_mode(&mut self) -> Result<(), HostError> {
+        if !self.in_event_mode {
+            self.point.forget();
+            self.s.enter_event_mode()?;
+            self.in_event_mode = true;
+        }
+        Ok(())
     }
 
     /// Back to Continuous-Time Mode, the solver restarted, if in Event Mode.
@@ -311,11 +311,7 @@ impl Plant for MePlant<'_> {
         }
         // The input jumps at this communication point: an event (in the Event Mode of one
         // that ended the interval, if any).
-        if !self.in_event_mode {
-            self.point.forget();
-            self.s.enter_event_mode()?;
-            self.in_event_mode = true;
-        }
+        self.enter_event_mode()?;
         if self.input_f32 {
             self.s.set_float32(&[self.input], &[value as f32])?;
         } else {
@@ -360,7 +356,8 @@ impl Plant for MePlant<'_> {
                         self.id, self.time
                     )));
                 }
-                self.enter_event()?;
+                self.enter_event_mode()?;
+                self.iterate()?;
                 if end - self.time > close {
                     self.leave_event()?;
                 }
