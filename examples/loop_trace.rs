@@ -62,6 +62,8 @@ fn main() -> Result<(), String> {
         ("samples", trace.time.len().to_string()),
         ("rms_error_m", format!("{:e}", s.rms_error)),
         ("peak_error_m", format!("{:e}", s.peak_error)),
+        ("rms_true_error_m", format!("{:e}", s.rms_true_error)),
+        ("peak_true_error_m", format!("{:e}", s.peak_true_error)),
         ("rms_current_a", format!("{:e}", s.rms_current)),
     ]
     .into();

@@ -12,8 +12,10 @@ archives and settings:
   inputs are set from the outputs at t_n (Jacobi), and every FMU steps from t_n to t_n + h;
 * the plant's variables are bound to the loop's roles by a mapping, each with a factor to
   SI units: the plant receives ``current x factor``; the controller receives
-  ``position_measured x factor`` [m]; the metrics use ``position x factor`` [m] (default:
-  the measured position).
+  ``position_measured x factor`` [m]; ``position x factor`` [m] is the stage's true
+  position (default: the measured position). The result has both errors, named apart:
+  ``error``, measured - reference (the sensor's error, Table 1's) and ``true_error``, true
+  position - reference (the stage's error).
 
 Every name and factor is checked before anything runs; a failure raises ``ValueError``
 naming the thing and what was expected. An FMU that fails raises :class:`WaferFmuError`
@@ -44,14 +46,14 @@ from fmpy.fmi2 import FMU2Slave
 ROLES = (
     ("current", "input", "the controller's output [A]; the plant receives current x factor"),
     ("position_measured", "output", "the controller receives this output x factor [m]"),
-    ("position", "output", "the true position x factor [m] for the metrics (optional)"),
+    ("position", "output", "the true position x factor [m], for the true error (optional)"),
 )
 
 #: The mapping of the project's own WaferStagePlant.
 OUR_MAP = {"current": "current", "position_measured": "position_measured", "position": "position"}
 
 #: The columns of the result, as in ``wafer-fmu simulate --csv``.
-COLUMNS = ("time", "reference", "measured", "position", "error", "current")
+COLUMNS = ("time", "reference", "measured", "position", "error", "true_error", "current")
 
 
 #: A path of an archive.
@@ -455,7 +457,9 @@ def closed_loop(controller: PathLike = "dist/WaferStageController.fmu", plant: P
     Returns
     -------
     dict with the columns ``time`` [s], ``reference``, ``measured``, ``position``,
-    ``error`` (measured - reference) [m] and ``current`` [A], one row per communication
+    ``error`` (measured - reference: the error as the sensor reads it, Table 1's),
+    ``true_error`` (position - reference: the stage's true error; the same as ``error``
+    without a ``position`` mapping) [m] and ``current`` [A], one row per communication
     point, in SI units after the mapping: the same as ``wafer-fmu simulate --csv``.
 
     Raises
@@ -473,6 +477,7 @@ def closed_loop(controller: PathLike = "dist/WaferStageController.fmu", plant: P
     >>> r = closed_loop(controller=archive("WaferStageController"), plant="Stage.fmu",
     ...                 map={"current": "F*33.2554", "position_measured": "x_mm*0.001"})
     >>> float((r["error"] ** 2).mean() ** 0.5)                      # RMS error [m]
+    >>> float(abs(r["true_error"]).max())                           # peak true error [m]
     """
     prep = _prepare(controller, plant, trajectory, map, start_values, step, stop, plant_interface,
                     plant_rtol, plant_atol)
@@ -546,7 +551,7 @@ def fmpy_loop(controller: PathLike = "dist/WaferStageController.fmu", plant: Pat
                     raise WaferFmuError(f"at t = {t} s, the plant's output {name} = {x} is not finite", t)
             y = (y_raw[0] * y_f[0], y_raw[1] * y_f[1])
             u = ctrl.fmu.getReal(u_vr)
-            rows[n] = (t, r[0], y[0], y[1], y[0] - r[0], u[0])
+            rows[n] = (t, r[0], y[0], y[1], y[0] - r[0], y[1] - r[0], u[0])
             if n == n_steps:
                 break
             ctrl.fmu.setReal(c_in, [y[0], r[0], r[1], r[2]])

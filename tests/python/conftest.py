@@ -51,7 +51,7 @@ MODELS = ("ScanTrajectory", "WaferStagePlant", "WaferStageController")
 # Every archive of the export: the three loop FMUs and the testbed that composes them.
 ARCHIVES = MODELS + ("WaferStageTestbed",)
 ALGORITHMS = ("PID", "SMC", "FOSTA", "ANN_FSA")
-COLUMNS = ("time", "reference", "measured", "position", "error", "current")
+COLUMNS = ("time", "reference", "measured", "position", "error", "true_error", "current")
 
 # The plant's "linear" configuration: M p'' = Ke sat(i) - Kv p' (saturation far away).
 LINEAR_PLANT = {
@@ -329,7 +329,7 @@ def jacobi_loop(
             r = traj.read(r_vr)
             y = plnt.read(y_vr)
             u = ctrl.read(u_vr)
-            rows[n] = (t, r[0], y[0], y[1], y[0] - r[0], u[0])
+            rows[n] = (t, r[0], y[0], y[1], y[0] - r[0], y[1] - r[0], u[0])
             if n == n_steps:
                 break
             ctrl.write(ctrl_in, [y[0], r[0], r[1], r[2]])

@@ -567,7 +567,7 @@ def piecewise_input(name: str, breaks, values, stop: float) -> np.ndarray:
 # The reference closed loop
 # --------------------------------------------------------------------------------------
 
-COLUMNS = ("time", "reference", "measured", "position", "error", "current")
+COLUMNS = ("time", "reference", "measured", "position", "error", "true_error", "current")
 
 
 def port(target: str) -> tuple[str, float]:
@@ -604,7 +604,7 @@ def reference_loop(fmus: dict[str, Path], plant_id: str, algorithm: str, stop: f
             y = out[ports["position_measured"][0]] * ports["position_measured"][1]
             x = out[ports["position"][0]] * ports["position"][1]
             u = ctrl.read(u_vr)[0]
-            rows[n] = (t, r[0], y, x, y - r[0], u)
+            rows[n] = (t, r[0], y, x, y - r[0], x - r[0], u)
             if n == n_steps:
                 break
             ctrl.write(c_in, [y, r[0], r[1], r[2]])

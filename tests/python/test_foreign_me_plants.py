@@ -309,6 +309,38 @@ def test_simulate_matches_the_reference_loop(wafer_bin, fmus, plants, tmp_path, 
     assert np.max(np.abs(got["reference"] - ref["reference"])) == 0.0
 
 
+@pytest.mark.parametrize("algorithm", ("PID", "ANN_FSA"))
+@pytest.mark.parametrize("kind", ("me2", "me3", "cs3", "cs2"))
+def test_the_true_error_is_the_stages_and_the_error_the_sensors(wafer_bin, fmus, plants, tmp_path, kind, algorithm):
+    """StickSlipStage's sensor is sampled every 0.5 ms at 0.25 ms + k 0.5 ms and held: at each
+    1 ms point it reads the carriage 0.25 ms late. The command reports both errors, named
+    apart: ``error`` (measured - reference) and ``true_error`` (the mapped true position -
+    reference), each equal to the reference loop's, which computes both from its own
+    integration of the same equations."""
+    interface_args(wafer_bin, kind)
+    ref = reference_loop(fmus, "StickSlipStage", algorithm)
+    p, csv = simulate(wafer_bin, fmus, plants["StickSlipStage", kind], "StickSlipStage", kind, algorithm, tmp_path)
+    got = load_csv(csv)
+    for col in ("error", "true_error"):
+        dev = np.max(np.abs(got[col] - ref[col]))
+        assert dev <= LOOP_POSITION, f"{kind} {algorithm}: {col} deviates from the reference loop's by {dev:.3e} m"
+        assert abs(rms(got[col]) - rms(ref[col])) <= LOOP_RMS_RELATIVE * rms(ref[col]), col
+    assert np.array_equal(got["error"], got["measured"] - got["reference"])
+    assert np.array_equal(got["true_error"], got["position"] - got["reference"])
+    # The two differ by the sensor's lag: x(t) - x(t - 0.25 ms), about a quarter of the
+    # carriage's travel per 1 ms step (micrometres once the scan moves).
+    lag = got["true_error"] - got["error"]
+    quarter_step = np.abs(np.diff(got["position"])) / 4
+    assert np.max(np.abs(lag)) > 1e-7, f"{kind}: the sensor's lag {np.max(np.abs(lag)):.3e} m is not seen"
+    assert abs(np.max(np.abs(lag)) / np.max(quarter_step) - 1) <= 0.05, (np.max(np.abs(lag)), np.max(quarter_step))
+    printed = dict(kv.split("=") for kv in p.stdout.split())
+    assert float(printed["rms_true_error_m"]) == pytest.approx(rms(got["true_error"]), rel=1e-12)
+    assert float(printed["peak_true_error_m"]) == np.max(np.abs(got["true_error"]))
+    assert float(printed["rms_error_m"]) == pytest.approx(rms(got["error"]), rel=1e-12)
+    print(f"StickSlipStage {kind} {algorithm}: RMS error {float(printed['rms_error_m']):.4e} m, "
+          f"true error {float(printed['rms_true_error_m']):.4e} m, the sensor's lag up to {np.max(np.abs(lag)):.3e} m")
+
+
 @pytest.mark.parametrize("kind", ("me2", "me3", "cs3", "cs2"))
 def test_sensor_samples_on_the_communication_points(wafer_bin, fmus, plants, tmp_path, kind):
     """StickSlipStage with t_phase_s = 0: a sample (time event) at every communication
@@ -370,8 +402,9 @@ def test_tune_with_a_foreign_plant(wafer_bin, fmus, plants, tmp_path, kind):
     assert p.returncode == 0, f"{' '.join(cmd)}:\n{text}"
     assert out.is_file() and "[controller]" in out.read_text(), text
     print(text)
-    # "PID: worst-case RMS over the plant StiffStage as set up (Case 1) 11.5429 um -> 5.0641 um"
-    found = re.search(r"RMS over the plant StiffStage.*?([0-9.]+) um -> ([0-9.]+) um", text)
+    # "PID: worst-case RMS of the measured error over the plant StiffStage as set up (Case 1)
+    # 11.5429 um -> 5.0641 um"
+    found = re.search(r"RMS of the measured error over the plant StiffStage.*?([0-9.]+) um -> ([0-9.]+) um", text)
     assert found, text
     start, tuned = map(float, found.groups())
     # Nelder-Mead's simplex holds its start, so "not worse" would pass a tuner that never

@@ -83,7 +83,7 @@ def reference_loop(fmus, stage, algorithm, stop=STOP, plant_values=None):
             y = plnt.get("x_meas_mm") * 0.001  # mm -> m
             p = plnt.get("x_mm") * 0.001
             u = ctrl.get("current")
-            rows.append((t, r, y, p, y - r, u))
+            rows.append((t, r, y, p, y - r, p - r, u))
             if k == n:
                 break
             ctrl.fmu.setReal([ctrl.vr(x) for x in ("position_measured", "reference_position", "reference_velocity",
@@ -95,12 +95,12 @@ def reference_loop(fmus, stage, algorithm, stop=STOP, plant_values=None):
         for s in (traj, ctrl, plnt):
             s.close()
     a = np.array(rows)
-    return {c: a[:, i] for i, c in enumerate(("time", "reference", "measured", "position", "error", "current"))}
+    return {c: a[:, i] for i, c in enumerate(("time", "reference", "measured", "position", "error", "true_error", "current"))}
 
 
 def close(got, want, what, tol=0.0):
     """Every signal of `got` equals `want`'s, bit for bit (`tol` 0) or within `tol` of its range."""
-    for name in ("reference", "measured", "position", "error", "current"):
+    for name in ("reference", "measured", "position", "error", "true_error", "current"):
         scale = np.max(np.abs(want[name]))
         assert scale > 0, f"{what}: {name} is zero"
         dev = np.max(np.abs(np.asarray(got[name]) - want[name]))
@@ -142,7 +142,7 @@ def test_python_api_equals_the_hand_written_loop_and_the_cli(wafer_bin, fmus, st
                                "--plant-set", "m_kg=12", "--set", f"controller.algorithm={algorithm}",
                                "--stop", str(STOP), "--csv", str(csv)], tmp_path)
     cli = load_csv(csv)
-    for c in ("time", "reference", "measured", "position", "error", "current"):
+    for c in ("time", "reference", "measured", "position", "error", "true_error", "current"):
         assert np.array_equal(cli[c], got[c]), f"{c}: wafer-fmu simulate and closed_loop differ"
 
 
@@ -215,7 +215,7 @@ def test_tune_with_the_foreign_plant_improves_on_its_start(wafer_bin, fmus, stag
            "--out", str(preset)]
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=python_host_env())
     assert p.returncode == 0, p.stdout + p.stderr
-    m = re.search(r"worst-case RMS over the plant ForeignStage as set up \(Case 1\) (\S+) um -> (\S+) um", p.stdout)
+    m = re.search(r"worst-case RMS of the measured error over the plant ForeignStage as set up \(Case 1\) (\S+) um -> (\S+) um", p.stdout)
     assert m, p.stdout
     start, best = float(m.group(1)), float(m.group(2))
     assert best < 0.9 * start, f"tuning against the foreign plant: {start} um -> {best} um"

@@ -20,7 +20,7 @@ from conftest import ALGORITHMS, jacobi_loop, rms
 N = 6796
 H = 1e-3
 SETTINGS = dict(plant={"noise_seed": 3, "disturbance_amplitude": 0.03}, stop=N * H)
-TRACES = ("reference", "measured", "position", "error", "current")
+TRACES = ("reference", "measured", "position", "error", "true_error", "current")
 
 
 def accumulated(n_points: int, h: float) -> list[float]:

@@ -210,7 +210,8 @@ def test_closed_loop_under_wine_equals_linux64(algorithm, win_archives, wine_hos
     # position (the plant's ripple through each platform's sin and cos) within 2e-15 m.
     for col in ("reference", "measured", "error", "current"):
         assert np.array_equal(win[col], lin[col]), f"{algorithm} {col}: win64 differs from linux64 by {devs[col][0]:.3e}"
-    assert devs["position"][0] <= 2e-15, f"{algorithm} position: win64 deviates by {devs['position'][0]:.3e} m"
+    for col in ("position", "true_error"):
+        assert devs[col][0] <= 2e-15, f"{algorithm} {col}: win64 deviates by {devs[col][0]:.3e} m"
     assert rms(win["error"]) == rms(lin["error"])
 
 

@@ -124,25 +124,19 @@ fn simulate<'py>(
         Err(Failure::Python(e)) => return Err(e),
     };
     let out = PyDict::new(py);
-    let s = trace.summary();
     // The command's summary line and CSV, byte for byte.
-    out.set_item(
-        "summary",
-        format!(
-            "rms_error_m={:e} peak_error_m={:e} rms_current_a={:e}",
-            s.rms_error, s.peak_error, s.rms_current
-        ),
-    )?;
+    out.set_item("summary", trace.summary().line())?;
     if let Some(path) = csv {
         std::fs::write(&path, trace.to_csv())
             .map_err(|e| WaferFmuError::new_err(format!("cannot write {}: {e}", path.display())))?;
     }
-    let columns: [(&str, &Vec<f64>); 6] = [
+    let columns: [(&str, &Vec<f64>); 7] = [
         ("time", &trace.time),
         ("reference", &trace.reference),
         ("measured", &trace.measured),
         ("position", &trace.position),
         ("error", &trace.error),
+        ("true_error", &trace.true_error),
         ("current", &trace.current),
     ];
     for (name, v) in columns {

@@ -87,8 +87,9 @@ struct PlantArgs {
     /// Binds a role of the loop to a variable of --plant: current (the plant's input
     /// receives current x FACTOR, e.g. current=F*33.2554 for a force input),
     /// position_measured (the controller receives the output x FACTOR [m], e.g.
-    /// position_measured=x_mm*0.001), position (the true position x FACTOR [m] for the
-    /// metrics; default: the measured one). FACTOR defaults to 1.
+    /// position_measured=x_mm*0.001), position (the true position x FACTOR [m], whose
+    /// error beside the measured one is the true error; default: the measured one). FACTOR
+    /// defaults to 1.
     #[arg(long = "map", value_name = "ROLE=NAME[*FACTOR]")]
     map: Vec<String>,
     /// A parameter or start value of --plant.
@@ -268,6 +269,10 @@ enum Command {
         /// standstill (as analyze --response; the same default).
         #[arg(long, value_name = "measured|linearised")]
         response: Option<String>,
+        /// The error whose worst-case RMS is minimised: measured (measured position -
+        /// reference, as Table 1) or true (the true position - reference: --map position=...).
+        #[arg(long, value_name = "measured|true", default_value = "measured")]
+        objective: String,
         /// With --plant, the cost is the RMS error with that plant (no robustness set).
         #[command(flatten)]
         plant: PlantArgs,
@@ -481,6 +486,7 @@ fn run(
         traj.duration()
     ));
     let mut csv = String::new();
+    let mut both_errors = vec![];
     let sets: Vec<(&str, BTreeMap<String, BTreeMap<String, Start>>)> = if tuned.is_empty() {
         vec![("paper", BTreeMap::new())]
     } else {
@@ -508,6 +514,7 @@ fn run(
         println!("{text}");
         md.push_str(&format!("\n## {label} gains\n{text}"));
         let table = experiment::table_csv(&rows);
+        both_errors.push((*label, rows.clone()));
         if csv.is_empty() {
             csv = table.clone();
             // The figures show the paper's gains.
@@ -532,8 +539,10 @@ fn run(
     }
     std::fs::write(results.join("table1.csv"), csv).map_err(|e| format!("cannot write results: {e}"))?;
     std::fs::write(results.join("table1.md"), md).map_err(|e| format!("cannot write results: {e}"))?;
+    std::fs::write(results.join("table1_true_error.csv"), experiment::true_error_csv(&both_errors))
+        .map_err(|e| format!("cannot write results: {e}"))?;
     println!(
-        "wrote {}/table1.csv, table1.md, reference.png, errors_case1.png, errors_case2.png, table1.png",
+        "wrote {}/table1.csv, table1.md, table1_true_error.csv, reference.png, errors_case1.png, errors_case2.png, table1.png",
         results.display()
     );
     Ok(())
@@ -553,11 +562,7 @@ fn simulate_cmd(
     let mut setup = LoopSetup { step, stop, ..base_setup(&cfg) };
     setup.plant.extend(plant_values);
     let trace = simulate(&loaded, &setup).map_err(|e| e.to_string())?;
-    let s = trace.summary();
-    println!(
-        "rms_error_m={:e} peak_error_m={:e} rms_current_a={:e}",
-        s.rms_error, s.peak_error, s.rms_current
-    );
+    println!("{}", trace.summary().line());
     if let Some(path) = csv {
         std::fs::write(path, trace.to_csv()).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
     }
@@ -573,8 +578,10 @@ fn tune_cmd(
     start_from: Option<&PathBuf>,
     floors: tune::Floors,
     response: Option<&str>,
+    objective: &str,
     plant: &PlantArgs,
 ) -> Result<(), String> {
+    let objective = tune::Objective::parse(objective)?;
     if response.is_some() && (controller != "PID" || plant.plant.is_none()) {
         return Err(
             "--response goes with --controller PID and --plant FILE.fmu (the source of the margin floors)"
@@ -603,6 +610,13 @@ fn tune_cmd(
         start_gains.insert(k.to_string(), v);
     }
     let (loaded, plant_values) = plant.open(fmus)?;
+    if objective == tune::Objective::True && loaded.plant_map.position.is_none() {
+        return Err(format!(
+            "--objective true: the plant {} has no true position mapped; give it with --map position=NAME*FACTOR \
+             (or tune the measured error, --objective measured)",
+            loaded.plant.description().model_name
+        ));
+    }
     let mut base = LoopSetup::default();
     base.plant.extend(plant_values);
     let traj = trajectory_of(&Config::default())?;
@@ -629,6 +643,7 @@ fn tune_cmd(
         base,
         iterations,
         floors,
+        objective,
         plant_response.clone(),
         progress,
     )?;
@@ -637,7 +652,8 @@ fn tune_cmd(
     }
     pb.finish_and_clear();
     println!(
-        "{controller}: worst-case RMS over {} {:.4} um -> {:.4} um ({} evaluations)",
+        "{controller}: worst-case RMS of the {} over {} {:.4} um -> {:.4} um ({} evaluations)",
+        objective.words(),
         t.plants.replace("\n# ", " "),
         t.start_cost * 1e6,
         t.cost * 1e6,
@@ -891,6 +907,7 @@ where
             min_phase_margin,
             max_sensitivity,
             response,
+            objective,
             plant,
         }) => tune_cmd(
             controller,
@@ -901,6 +918,7 @@ where
             start_from.as_ref(),
             tune::Floors { min_phase_margin: *min_phase_margin, max_sensitivity: *max_sensitivity },
             response.as_deref(),
+            objective,
             plant,
         ),
     };

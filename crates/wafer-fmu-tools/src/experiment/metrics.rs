@@ -1,8 +1,10 @@
 //! Tracking metrics of one scan (`docs/model.md` §7), computed from a recorded trace.
 //!
-//! With e_n the tracking error y_n - r_n at the communication points t_n = n h:
+//! With e_n the tracking error as the sensor reads it, y_n - r_n (measured position minus
+//! reference), at the communication points t_n = n h:
 //!
-//! * RMS `sqrt(mean e_n^2)` and peak `max |e_n|` over the whole scan;
+//! * RMS `sqrt(mean e_n^2)` and peak `max |e_n|` over the whole scan, and the same of the
+//!   stage's true error e*_n = x_n - r_n (true position minus reference);
 //! * MA and MSD over the exposure window (slit width / scan velocity, e.g. 8 mm / 32 mm/s
 //!   = 0.25 s = 250 samples) sliding through each constant-velocity phase: `MA = max |mean|`
 //!   and `MSD = max std` over all windows that lie entirely inside a constant-velocity
@@ -36,8 +38,14 @@ impl Default for MetricSettings {
 /// Metrics of one scan.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Metrics {
+    /// RMS of the error as measured, y - r [m] (Table 1's).
     pub rms_error: f64,
+    /// Largest |y - r| [m].
     pub peak_error: f64,
+    /// RMS of the stage's true error, x - r [m].
+    pub rms_true_error: f64,
+    /// Largest |x - r| [m].
+    pub peak_true_error: f64,
     /// Time of the peak error [s].
     pub peak_time: f64,
     /// Whether the peak lies where the velocity changes: in an acceleration or
@@ -89,6 +97,8 @@ pub fn compute(trace: &Trace, traj: &Trajectory, s: &MetricSettings) -> Metrics 
     let mut m = Metrics {
         rms_error: (e.iter().map(|x| x * x).sum::<f64>() / n).sqrt(),
         peak_error: e.iter().fold(0.0, |a, x| a.max(x.abs())),
+        rms_true_error: (trace.true_error.iter().map(|x| x * x).sum::<f64>() / n).sqrt(),
+        peak_true_error: trace.true_error.iter().fold(0.0, |a, x| a.max(x.abs())),
         rms_current: (u.iter().map(|x| x * x).sum::<f64>() / n).sqrt(),
         peak_current: u.iter().fold(0.0, |a, x| a.max(x.abs())),
         chattering: u.windows(2).map(|w| (w[1] - w[0]).abs()).sum(),
@@ -150,6 +160,7 @@ mod tests {
     use super::*;
     use wafer_core::trajectory::TrajectoryParams;
 
+    /// A trace with error e(t) and current u(t); the true error is e(t) / 2.
     fn trace_of(traj: &Trajectory, f: impl Fn(f64) -> (f64, f64)) -> Trace {
         let n = (traj.duration() / 1e-3).round() as usize;
         let mut t = Trace::default();
@@ -158,6 +169,7 @@ mod tests {
             let (e, u) = f(time);
             t.time.push(time);
             t.error.push(e);
+            t.true_error.push(e / 2.0);
             t.current.push(u);
         }
         t
@@ -171,6 +183,8 @@ mod tests {
         let m = compute(&tr, &traj, &MetricSettings::default());
         assert!((m.rms_error - 2e-6).abs() < 1e-18);
         assert!((m.peak_error - 2e-6).abs() < 1e-18);
+        assert!((m.rms_true_error - 1e-6).abs() < 1e-18);
+        assert!((m.peak_true_error - 1e-6).abs() < 1e-18);
         assert!((m.ma - 2e-6).abs() < 1e-15);
         assert!(m.msd < 1e-12);
         assert!((m.rms_current - 1.0).abs() < 1e-12);

@@ -199,6 +199,8 @@ pub fn table(results: &[RunResult]) -> Vec<Row> {
                 mean: Metrics {
                     rms_error: rms_mean,
                     peak_error: avg(&|m| m.peak_error),
+                    rms_true_error: avg(&|m| m.rms_true_error),
+                    peak_true_error: avg(&|m| m.peak_true_error),
                     peak_time: avg(&|m| m.peak_time),
                     peak_in_transition: ms.iter().all(|m| m.peak_in_transition),
                     ma: avg(&|m| m.ma),
@@ -214,6 +216,31 @@ pub fn table(results: &[RunResult]) -> Vec<Row> {
         }
     }
     rows
+}
+
+/// `results/table1_true_error.csv`: the measured error of Table 1 beside the stage's true
+/// error (true position - reference), one row per gain set, controller and case, means over
+/// the seeds [um]. The header once; `gains` names the set (paper, tuned).
+pub fn true_error_csv(sets: &[(&str, Vec<Row>)]) -> String {
+    let mut s = String::from(
+        "gains,controller,case,rms_measured_um,rms_true_um,peak_measured_um,peak_true_um,runs\n",
+    );
+    for (gains, rows) in sets {
+        for r in rows {
+            let m = &r.mean;
+            s.push_str(&format!(
+                "{gains},{},{},{:.6},{:.6},{:.6},{:.6},{}\n",
+                r.controller,
+                r.case,
+                m.rms_error * 1e6,
+                m.rms_true_error * 1e6,
+                m.peak_error * 1e6,
+                m.peak_true_error * 1e6,
+                r.runs
+            ));
+        }
+    }
+    s
 }
 
 /// `results/table1.csv`: one row per controller and case.

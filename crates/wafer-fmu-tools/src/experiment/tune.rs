@@ -3,7 +3,8 @@
 //! achieved".
 //!
 //! Nelder-Mead (argmin) over the logarithms of the gains (all positive), minimising the
-//! worst RMS tracking error over a set of plants that spans the stated uncertainty range
+//! worst RMS tracking error (the measured error, measured position - reference, as Table 1;
+//! `--objective true`: the stage's true error, true position - reference) over a set of plants that spans the stated uncertainty range
 //! `delta_A in [0.1, 0.5]`, `delta_B in [-0.3, 0]` (the four corners and the default
 //! plant, delta_A = 0.3, delta_B = -0.15), Case 1, one noise seed. Subject to the current
 //! limit: a run whose output sits at the limit for more than 0.5 % of the samples is
@@ -40,6 +41,37 @@ const MASS: f64 = 10.0;
 
 /// The (delta_A, delta_B) plants of the robustness set.
 pub const ROBUST_SET: [(f64, f64); 5] = [(0.3, -0.15), (0.1, -0.3), (0.1, 0.0), (0.5, -0.3), (0.5, 0.0)];
+
+/// Which error the tuner minimises the RMS of.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Objective {
+    /// The error as the sensor reads it, measured position - reference (Table 1's).
+    #[default]
+    Measured,
+    /// The stage's true error, true position - reference (the mapped `position`).
+    True,
+}
+
+impl Objective {
+    /// Parses `--objective measured|true`.
+    pub fn parse(text: &str) -> Result<Self, String> {
+        match text.trim() {
+            "measured" => Ok(Objective::Measured),
+            "true" => Ok(Objective::True),
+            t => Err(format!(
+                "--objective {t}: expected measured (measured position - reference) or true (true position - reference)"
+            )),
+        }
+    }
+
+    /// "measured error" or "true error".
+    pub fn words(self) -> &'static str {
+        match self {
+            Objective::Measured => "measured error",
+            Objective::True => "true error",
+        }
+    }
+}
 
 /// Smallest phase margin [deg] a tuned PID must keep on its design model.
 pub const PID_MIN_PHASE_MARGIN: f64 = 30.0;
@@ -157,6 +189,8 @@ pub struct Problem<'a> {
     /// model, with the phase-margin floor only).
     pub floors: Floors,
     pub plant_response: Option<crate::analyze::plant::PlantResponse>,
+    /// The error whose RMS is the cost.
+    pub objective: Objective,
     pub evaluations: AtomicUsize,
     pub best: Mutex<(f64, Vec<f64>)>,
     pub progress: Box<dyn Fn(usize, f64) + Sync + 'a>,
@@ -200,8 +234,12 @@ impl Problem<'_> {
                 Ok(trace) => {
                     let m = compute(&trace, self.traj, &MetricSettings::default());
                     let excess = (m.saturation_duty - SATURATION_ALLOWANCE).max(0.0);
-                    if m.rms_error.is_finite() {
-                        m.rms_error * (1.0 + 100.0 * excess)
+                    let rms = match self.objective {
+                        Objective::Measured => m.rms_error,
+                        Objective::True => m.rms_true_error,
+                    };
+                    if rms.is_finite() {
+                        rms * (1.0 + 100.0 * excess)
                     } else {
                         1.0
                     }
@@ -246,6 +284,8 @@ pub struct Tuned {
     pub evaluations: usize,
     /// Where the search started (written into the preset's header).
     pub start: String,
+    /// The error whose RMS was minimised.
+    pub objective: Objective,
 }
 
 /// Tunes `controller` from `start` gains (the paper's when empty) with at most
@@ -259,12 +299,24 @@ pub fn tune(
     max_iters: u64,
     progress: Box<dyn Fn(usize, f64) + Sync + '_>,
 ) -> Result<Tuned, String> {
-    tune_with(fmus, traj, controller, start, base, max_iters, Floors::default(), None, progress)
+    tune_with(
+        fmus,
+        traj,
+        controller,
+        start,
+        base,
+        max_iters,
+        Floors::default(),
+        Objective::Measured,
+        None,
+        progress,
+    )
 }
 
 /// [`tune`] with PID's margin floors, kept on `plant_response` when given (else the
-/// phase-margin floor on the design model). A PID result below the floors is an error that
-/// names the margins on the plant and on the nominal model.
+/// phase-margin floor on the design model), minimising the RMS of the `objective` error. A
+/// PID result below the floors is an error that names the margins on the plant and on the
+/// nominal model.
 #[allow(clippy::too_many_arguments)]
 pub fn tune_with(
     fmus: &LoopFmus,
@@ -274,6 +326,7 @@ pub fn tune_with(
     base: LoopSetup,
     max_iters: u64,
     floors: Floors,
+    objective: Objective,
     plant_response: Option<crate::analyze::plant::PlantResponse>,
     progress: Box<dyn Fn(usize, f64) + Sync + '_>,
 ) -> Result<Tuned, String> {
@@ -320,6 +373,7 @@ pub fn tune_with(
         plants,
         floors,
         plant_response,
+        objective,
         evaluations: AtomicUsize::new(0),
         best: Mutex::new((f64::INFINITY, x0.clone())),
         progress,
@@ -371,6 +425,7 @@ pub fn tune_with(
             v.sort();
             v.join(", ")
         },
+        objective,
     })
 }
 
@@ -380,11 +435,15 @@ pub fn preset_toml(t: &Tuned) -> String {
     let item = ["PID", "SMC", "FOSTA", "ANN_FSA"][(algorithm - 1) as usize];
     let mut s = format!(
         "# Tuned gains of {} (wafer-fmu tune --controller {}).\n\
-         # Worst RMS error over {}: {:.4} um; with the start gains {:.4} um.\n\
+         # Worst RMS {}over {}: {:.4} um; with the start gains {:.4} um.\n\
          # Started from {}.\n\
          # {} cost evaluations. Regenerate with presets/regenerate.sh.\n[controller]\nalgorithm = \"{item}\"\n",
         t.controller,
         t.controller,
+        match t.objective {
+            Objective::Measured => "error ",
+            Objective::True => "true error (true position - reference) ",
+        },
         t.plants,
         t.cost * 1e6,
         t.start_cost * 1e6,

@@ -10,9 +10,15 @@
 //! The plant may be any FMU of FMI 2.0 or 3.0, Co-Simulation or Model Exchange (a design
 //! team's own stage model): [`PlantMap`] says which of its variables take the roles of the
 //! loop, each with a factor to SI units. The plant receives `current x factor`; the
-//! controller receives `position_measured x factor` [m]; the metrics use `position x
-//! factor` [m] (or the measured position when the plant has no true position). The trace
-//! is in SI units.
+//! controller receives `position_measured x factor` [m]; `position x factor` [m] is the
+//! stage's true position (the measured one again when the plant has none mapped). The
+//! trace is in SI units and carries both errors, named apart:
+//!
+//! * `error` e_n = y_n - r_n, the measured position minus the reference: the error as the
+//!   sensor reads it, what the paper's testbed and Table 1 report;
+//! * `true_error` e*_n = x_n - r_n, the true position minus the reference: the stage's
+//!   error. For a sensor that is sampled, held, quantised or noisy the two differ (a
+//!   0.25 ms hold is 8 um at 32 mm/s).
 //!
 //! The loop drives the plant through one small interface, [`Plant`] (set the input at
 //! t_n, advance to t_n+1, read the outputs, terminate), with two rooms behind it:
@@ -110,7 +116,7 @@ pub const ROLES: [(&str, &str, &str); 3] = [
     (
         "position",
         "output",
-        "the true position x FACTOR [m], for the metrics (optional; default: the measured one)",
+        "the true position x FACTOR [m], for the true error (optional; default: the measured one)",
     ),
 ];
 
@@ -412,8 +418,11 @@ pub struct Trace {
     pub reference_velocity: Vec<f64>,
     pub measured: Vec<f64>,
     pub position: Vec<f64>,
-    /// Tracking error y - r [m].
+    /// Tracking error as the sensor reads it, measured - reference, y - r [m].
     pub error: Vec<f64>,
+    /// The stage's true tracking error, true position - reference, x - r [m] (the same as
+    /// `error` when the plant has no true position mapped).
+    pub true_error: Vec<f64>,
     /// Controller output [A].
     pub current: Vec<f64>,
 }
@@ -421,41 +430,64 @@ pub struct Trace {
 /// Summary figures of a trace.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Summary {
-    /// RMS of the tracking error [m].
+    /// RMS of the tracking error as measured, y - r [m].
     pub rms_error: f64,
-    /// Largest |error| [m].
+    /// Largest |y - r| [m].
     pub peak_error: f64,
+    /// RMS of the true tracking error, x - r [m].
+    pub rms_true_error: f64,
+    /// Largest |x - r| [m].
+    pub peak_true_error: f64,
     /// RMS of the current [A].
     pub rms_current: f64,
 }
 
 impl Trace {
-    /// The trace as CSV (`time,reference,measured,position,error,current`), every value
-    /// in full precision.
+    /// The columns of [`Trace::to_csv`].
+    pub const CSV_HEADER: &'static str = "time,reference,measured,position,error,true_error,current";
+
+    /// The trace as CSV ([`Trace::CSV_HEADER`]), every value in full precision.
     pub fn to_csv(&self) -> String {
-        let mut out = String::from("time,reference,measured,position,error,current\n");
+        let mut out = format!("{}\n", Self::CSV_HEADER);
         for i in 0..self.time.len() {
             out.push_str(&format!(
-                "{:e},{:e},{:e},{:e},{:e},{:e}\n",
+                "{:e},{:e},{:e},{:e},{:e},{:e},{:e}\n",
                 self.time[i],
                 self.reference[i],
                 self.measured[i],
                 self.position[i],
                 self.error[i],
+                self.true_error[i],
                 self.current[i]
             ));
         }
         out
     }
 
-    /// RMS and peak error, RMS current over the whole trace.
+    /// RMS and peak of both errors, RMS current over the whole trace.
     pub fn summary(&self) -> Summary {
         let n = self.error.len().max(1) as f64;
+        let rms = |v: &[f64]| (v.iter().map(|e| e * e).sum::<f64>() / n).sqrt();
+        let peak = |v: &[f64]| v.iter().fold(0.0, |m: f64, e| m.max(e.abs()));
         Summary {
-            rms_error: (self.error.iter().map(|e| e * e).sum::<f64>() / n).sqrt(),
-            peak_error: self.error.iter().fold(0.0, |m, e| m.max(e.abs())),
-            rms_current: (self.current.iter().map(|u| u * u).sum::<f64>() / n).sqrt(),
+            rms_error: rms(&self.error),
+            peak_error: peak(&self.error),
+            rms_true_error: rms(&self.true_error),
+            peak_true_error: peak(&self.true_error),
+            rms_current: rms(&self.current),
         }
+    }
+}
+
+impl Summary {
+    /// The summary line of `wafer-fmu simulate`: `rms_error_m=... peak_error_m=...
+    /// rms_true_error_m=... peak_true_error_m=... rms_current_a=...`, each value the
+    /// shortest text that reads back to the same f64.
+    pub fn line(&self) -> String {
+        format!(
+            "rms_error_m={:e} peak_error_m={:e} rms_true_error_m={:e} peak_true_error_m={:e} rms_current_a={:e}",
+            self.rms_error, self.peak_error, self.rms_true_error, self.peak_true_error, self.rms_current
+        )
     }
 }
 
@@ -543,6 +575,7 @@ pub fn simulate_observed(
         measured: Vec::with_capacity(n),
         position: Vec::with_capacity(n),
         error: Vec::with_capacity(n),
+        true_error: Vec::with_capacity(n),
         current: Vec::with_capacity(n),
     };
     let (mut r, mut y, mut u) = ([0.0; 3], [0.0; 2], [0.0; 1]);
@@ -568,6 +601,7 @@ pub fn simulate_observed(
         trace.measured.push(y[0]);
         trace.position.push(y[1]);
         trace.error.push(y[0] - r[0]);
+        trace.true_error.push(y[1] - r[0]);
         trace.current.push(u[0]);
         if k == steps {
             break;
