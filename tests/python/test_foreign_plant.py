@@ -307,3 +307,26 @@ def test_a_failing_plant_stops_the_run_with_its_message_and_the_time(wafer_bin, 
     p = simulate(wafer_bin, fmus, [*args, "--plant-set", "nan_after=0.1"], tmp_path, check=False)
     assert p.returncode != 0
     assert "at t = 0.1 s, the plant's output x_meas_mm = NaN is not finite" in p.stderr, p.stderr
+
+
+def test_tune_says_which_error_it_minimises(wafer_bin, fmus, stage, tmp_path):
+    """``--objective true`` minimises the true error and says so in its line and in the
+    preset; it needs a true position mapped; an unknown objective names the two."""
+    base = [str(wafer_bin), "tune", "--controller", "PID", "--fmus", str(fmus["WaferStageController"].parent),
+            "--plant", str(stage), "--iterations", "2"]
+    preset = tmp_path / "PID.toml"
+    maps = [a for m in MAP for a in ("--map", m)]
+    p = subprocess.run([*base, *maps, "--objective", "true", "--out", str(preset)], capture_output=True, text=True,
+                       timeout=600, env=python_host_env())
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert "worst-case RMS of the true error over the plant ForeignStage" in p.stdout, p.stdout
+    assert "# Worst RMS true error (true position - reference) over the plant ForeignStage" in preset.read_text()
+    no_position = [a for m in MAP[:2] for a in ("--map", m)]
+    p = subprocess.run([*base, *no_position, "--objective", "true"], capture_output=True, text=True, timeout=120,
+                       env=python_host_env())
+    assert p.returncode == 1 and "--objective true: the plant ForeignStage has no true position mapped; give it " \
+        "with --map position=NAME*FACTOR" in p.stderr, p.stderr
+    p = subprocess.run([*base, *maps, "--objective", "sideways"], capture_output=True, text=True, timeout=120,
+                       env=python_host_env())
+    assert p.returncode == 1 and "--objective sideways: expected measured (measured position - reference) or true " \
+        "(true position - reference)" in p.stderr, p.stderr
