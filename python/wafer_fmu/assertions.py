@@ -1,10 +1,14 @@
 """The loop's figures and assertions in a control engineer's words.
 
 A trace is the dict that :func:`wafer_fmu.closed_loop` returns (``time`` [s],
-``reference``, ``measured``, ``position``, ``error`` [m], ``current`` [A]). Every figure is
-in SI units; the messages speak micrometres and seconds::
+``reference``, ``measured``, ``position``, ``error``, ``true_error`` [m], ``current`` [A]).
+Every figure is in SI units; the messages speak micrometres and seconds::
 
     RMS 2.31 um > 2.00 um allowed, peak at t = 0.412 s in the acceleration phase
+
+The error is the measured one (measured position - reference, as the sensor reads it) unless
+``error="true"`` asks for the stage's true error (true position - reference); the messages
+of the true error say so (``true-error RMS 3.42 um > ...``).
 """
 
 from __future__ import annotations
@@ -15,6 +19,9 @@ from dataclasses import dataclass
 import numpy as np
 
 Trace = Mapping[str, np.ndarray]
+
+#: ``error=`` -> (the trace's column, the messages' prefix).
+ERRORS = {"measured": ("error", ""), "true": ("true_error", "true-error ")}
 
 #: The phases of a scan, as :func:`phase_at` names them.
 PHASES = ("acceleration phase", "deceleration phase", "constant-velocity phase", "dwell")
@@ -57,10 +64,18 @@ class Figures:
                 f"in the {self.peak_phase}, RMS current {self.rms_current:.3f} A")
 
 
-def figures(trace: Trace, start: float | None = None, stop: float | None = None) -> Figures:
-    """The figures of ``trace`` over the window ``[start, stop]`` [s] (default: all of it)."""
+def _column(error: str) -> tuple[str, str]:
+    if error not in ERRORS:
+        raise ValueError(f"error = {error!r}; expected 'measured' (measured - reference) or 'true' "
+                         "(true position - reference)")
+    return ERRORS[error]
+
+
+def figures(trace: Trace, start: float | None = None, stop: float | None = None, error: str = "measured") -> Figures:
+    """The figures of ``trace`` over the window ``[start, stop]`` [s] (default: all of it),
+    of the measured error or (``error="true"``) of the true error."""
     t = np.asarray(trace["time"])
-    e = np.asarray(trace["error"])
+    e = np.asarray(trace[_column(error)[0]])
     u = np.asarray(trace["current"])
     sel = np.ones(len(t), dtype=bool)
     if start is not None:
@@ -87,28 +102,32 @@ def _window(f: Figures, start, stop) -> str:
     return "" if start is None and stop is None else f" over t = {f.start:.3f} .. {f.stop:.3f} s"
 
 
-def assert_rms_below(trace: Trace, limit_um: float, start: float | None = None, stop: float | None = None) -> Figures:
-    """Fails unless the RMS tracking error is at most ``limit_um`` [um]; returns the figures.
+def assert_rms_below(trace: Trace, limit_um: float, start: float | None = None, stop: float | None = None,
+                     error: str = "measured") -> Figures:
+    """Fails unless the RMS tracking error (``error``: "measured" or "true") is at most
+    ``limit_um`` [um]; returns the figures.
 
     ``AssertionError: RMS 2.31 um > 2.00 um allowed, peak at t = 0.412 s in the acceleration phase``"""
     __tracebackhide__ = True  # pytest: the report points at the test's line
-    f = figures(trace, start, stop)
+    f = figures(trace, start, stop, error)
     if not f.rms_error * 1e6 <= limit_um:
         raise AssertionError(
-            f"RMS {f.rms_error * 1e6:.2f} um > {limit_um:.2f} um allowed{_window(f, start, stop)}, "
+            f"{_column(error)[1]}RMS {f.rms_error * 1e6:.2f} um > {limit_um:.2f} um allowed{_window(f, start, stop)}, "
             f"peak at t = {f.peak_time:.3f} s in the {f.peak_phase} ({f.peak_error * 1e6:.2f} um)")
     return f
 
 
-def assert_peak_below(trace: Trace, limit_um: float, start: float | None = None, stop: float | None = None) -> Figures:
-    """Fails unless the largest |tracking error| is at most ``limit_um`` [um].
+def assert_peak_below(trace: Trace, limit_um: float, start: float | None = None, stop: float | None = None,
+                      error: str = "measured") -> Figures:
+    """Fails unless the largest |tracking error| (``error``: "measured" or "true") is at most
+    ``limit_um`` [um].
 
     ``AssertionError: peak 5.12 um > 4.00 um allowed at t = 0.412 s in the acceleration phase (RMS 1.81 um)``"""
     __tracebackhide__ = True  # pytest: the report points at the test's line
-    f = figures(trace, start, stop)
+    f = figures(trace, start, stop, error)
     if not f.peak_error * 1e6 <= limit_um:
         raise AssertionError(
-            f"peak {f.peak_error * 1e6:.2f} um > {limit_um:.2f} um allowed{_window(f, start, stop)} at "
+            f"{_column(error)[1]}peak {f.peak_error * 1e6:.2f} um > {limit_um:.2f} um allowed{_window(f, start, stop)} at "
             f"t = {f.peak_time:.3f} s in the {f.peak_phase} (RMS {f.rms_error * 1e6:.2f} um)")
     return f
 
@@ -126,7 +145,7 @@ def assert_current_below(trace: Trace, limit_a: float) -> Figures:
 
 
 def assert_traces_equal(got: Trace, want: Trace, columns=("time", "reference", "measured", "position", "error",
-                                                          "current")) -> None:
+                                                          "true_error", "current")) -> None:
     """Fails unless both traces are equal bit for bit, naming the first sample that differs."""
     __tracebackhide__ = True  # pytest: the report points at the test's line
     for c in columns:

@@ -324,10 +324,7 @@ def _prepare(controller: PathLike, plant: PathLike, trajectory: PathLike | None,
     controller = Path(controller)
     plant = Path(plant)
     trajectory = Path(trajectory) if trajectory is not None else controller.with_name("ScanTrajectory.fmu")
-    if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
-        raise ValueError(f"step = {step!r}; expected a finite number > 0 [s]")
-    if stop is not None and not (math.isfinite(stop) and stop > 0):
-        raise ValueError(f"stop = {stop!r}; expected a finite number > 0 [s]")
+    _check_step_stop(step, stop)
     for p in (controller, plant, trajectory):
         if not p.is_file():
             raise ValueError(f"no FMU at {p}")
@@ -366,16 +363,39 @@ class _ProgressLine:
         sys.stderr.flush()
 
 
-def _in_process(native, prep: _Prepared, step: float, stop: float | None, progress: bool | Progress | None,
-                plant_rtol: float | None = None, plant_atol: float | None = None) -> dict[str, np.ndarray]:
-    """The loop in the native master in this process (``wafer_fmu._native.simulate``)."""
+def _loop_folder(prep: _Prepared) -> tuple[Path, Path | None]:
+    """A folder holding the controller and trajectory as the native master names them: the
+    controller's own when they are there, else a temporary copy (the second value, to remove)."""
     fmus = prep.controller.parent
-    tmp = None
-    if not (prep.controller.name == "WaferStageController.fmu" and prep.trajectory == fmus / "ScanTrajectory.fmu"):
-        tmp = Path(tempfile.mkdtemp(prefix="wafer-fmu-loop-"))
-        shutil.copy(prep.controller, tmp / "WaferStageController.fmu")
-        shutil.copy(prep.trajectory, tmp / "ScanTrajectory.fmu")
-        fmus = tmp
+    if prep.controller.name == "WaferStageController.fmu" and prep.trajectory == fmus / "ScanTrajectory.fmu":
+        return fmus, None
+    tmp = Path(tempfile.mkdtemp(prefix="wafer-fmu-loop-"))
+    shutil.copy(prep.controller, tmp / "WaferStageController.fmu")
+    shutil.copy(prep.trajectory, tmp / "ScanTrajectory.fmu")
+    return tmp, tmp
+
+
+def _map_args(ports: dict[str, Port]) -> list[str]:
+    return [f"{role}={port.name}*{port.factor!r}" for role, port in ports.items()]
+
+
+def _set_args(values: dict[str, dict]) -> tuple[list[str], list[str]]:
+    """(--set entries of the trajectory and controller, --plant-set entries of the plant)."""
+    return ([f"{model}.{k}={_value_text(v)}" for model in ("trajectory", "controller") for k, v in values[model].items()],
+            [f"{k}={_value_text(v)}" for k, v in values["plant"].items()])
+
+
+def _check_step_stop(step: float, stop: float | None) -> None:
+    if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
+        raise ValueError(f"step = {step!r}; expected a finite number > 0 [s]")
+    if stop is not None and not (isinstance(stop, (int, float)) and math.isfinite(stop) and stop > 0):
+        raise ValueError(f"stop = {stop!r}; expected a finite number > 0 [s]")
+
+
+def _run_native(native, call: Callable[[Callable[[int, int], None]], dict], step: float,
+                progress: bool | Progress | None) -> dict[str, np.ndarray]:
+    """``call(observe)`` (a run of ``wafer_fmu._native``) with Ctrl-C and the progress
+    callback handled, its columns as numpy arrays."""
     callback = _ProgressLine(step) if progress is True else (progress or None)
     # Ctrl-C: while the loop runs, SIGINT only raises a flag, and the master's check every
     # 500 communication points raises KeyboardInterrupt there; so a plant that runs Python
@@ -393,23 +413,98 @@ def _in_process(native, prep: _Prepared, step: float, stop: float | None, progre
             signal.getsignal(signal.SIGINT) is signal.default_int_handler:
         previous = signal.signal(signal.SIGINT, lambda signum, frame: interrupted.append(True))
     try:
-        cols = native.simulate(
-            str(fmus), plant=str(prep.plant),
-            map=[f"{role}={port.name}*{port.factor!r}" for role, port in prep.ports.items()],
-            set=[f"{model}.{k}={_value_text(v)}" for model in ("trajectory", "controller")
-                 for k, v in prep.values[model].items()],
-            plant_set=[f"{k}={_value_text(v)}" for k, v in prep.values["plant"].items()],
-            step=float(step), stop=None if stop is None else float(stop), progress=observe,
-            plant_interface=prep.interface, plant_rtol=None if plant_rtol is None else float(plant_rtol),
-            plant_atol=None if plant_atol is None else float(plant_atol))
+        cols = call(observe)
     except native.WaferFmuError as e:
         raise WaferFmuError.from_message(str(e)) from None
     finally:
         if previous is not None:
             signal.signal(signal.SIGINT, previous)
+    return {name: np.frombuffer(cols[name], dtype="<f8").copy() for name in COLUMNS}
+
+
+def _in_process(native, prep: _Prepared, step: float, stop: float | None, progress: bool | Progress | None,
+                plant_rtol: float | None = None, plant_atol: float | None = None) -> dict[str, np.ndarray]:
+    """The loop in the native master in this process (``wafer_fmu._native.simulate``)."""
+    fmus, tmp = _loop_folder(prep)
+    sets, plant_sets = _set_args(prep.values)
+    try:
+        return _run_native(native, lambda observe: native.simulate(
+            str(fmus), plant=str(prep.plant), map=_map_args(prep.ports), set=sets, plant_set=plant_sets,
+            step=float(step), stop=None if stop is None else float(stop), progress=observe,
+            plant_interface=prep.interface, plant_rtol=None if plant_rtol is None else float(plant_rtol),
+            plant_atol=None if plant_atol is None else float(plant_atol)), step, progress)
+    finally:
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
-    return {name: np.frombuffer(cols[name], dtype="<f8").copy() for name in COLUMNS}
+
+
+class Loop:
+    """The closed loop with its archives loaded once: trajectory, controller and any plant
+    (FMI 2.0 or 3.0, Co-Simulation or Model Exchange), bound by a mapping.
+
+    Opening checks the plant and its mapping as :func:`closed_loop` does (``ValueError``),
+    unpacks the three archives and loads their binaries, once. Each :meth:`run`
+    instantiates the FMUs from them, sets that run's start values and runs the loop in the
+    native master in this process: its traces are those of :func:`closed_loop` and of
+    ``wafer-fmu simulate`` with the same settings, bit for bit, without the archives'
+    unpacking and loading per run. For a loop of runs (a study, a test suite's cases)::
+
+        loop = Loop(plant="Stage.fmu", map={"current": "F*33.2554", "position_measured": "x_mm*0.001",
+                                             "position": "x_mm*0.001"})
+        for m in (9.0, 10.0, 11.0):
+            r = loop.run({"controller.algorithm": "PID", "plant.m_kg": m})
+
+    Parameters are those of :func:`closed_loop` that say what the loop is (``plant``,
+    ``map``, ``controller``, ``trajectory``, ``plant_interface``, ``plant_rtol``,
+    ``plant_atol``); :meth:`run` takes those of a run. Needs the built extension
+    (``pip install .``). Runs on one ``Loop`` take turns; threads that run at the same time
+    each open their own.
+    """
+
+    def __init__(self, plant: PathLike = "dist/WaferStagePlant.fmu", map: Mapping[str, Any] | None = None,
+                 controller: PathLike = "dist/WaferStageController.fmu", trajectory: PathLike | None = None,
+                 plant_interface: str | None = None, plant_rtol: float | None = None,
+                 plant_atol: float | None = None):
+        prep = _prepare(controller, plant, trajectory, map, None, 1e-3, None, plant_interface, plant_rtol,
+                        plant_atol)
+        native = _load_native()
+        if native is None or not hasattr(native, "Loop"):
+            raise ImportError("wafer_fmu.Loop runs in the native master: it needs the built extension "
+                              "wafer_fmu._native (pip install . from the repository)")
+        self._native = native
+        fmus, tmp = _loop_folder(prep)
+        try:
+            self._loop = native.Loop(str(fmus), plant=str(prep.plant), map=_map_args(prep.ports),
+                                     plant_interface=prep.interface,
+                                     plant_rtol=None if plant_rtol is None else float(plant_rtol),
+                                     plant_atol=None if plant_atol is None else float(plant_atol))
+        finally:
+            if tmp is not None:
+                shutil.rmtree(tmp, ignore_errors=True)
+        self.plant = prep.plant
+        self.ports = prep.ports
+        self.interface = prep.interface
+        self.model_name = prep.md.modelName
+
+    def run(self, start_values: Mapping[str, Any] | None = None, step: float = 1e-3, stop: float | None = None,
+            progress: bool | Progress | None = None) -> dict[str, np.ndarray]:
+        """One run: ``start_values`` as :func:`closed_loop` takes them (``{"controller.algorithm":
+        "PID", "plant.m_kg": 12.0}`` or a dict per model), the step and stop time [s] and the
+        progress callback. Returns the columns of :func:`closed_loop` (:data:`COLUMNS`).
+        A bad start value raises ``ValueError`` and an FMU's failure :class:`WaferFmuError`;
+        the loop stays usable for the next run."""
+        _check_step_stop(step, stop)
+        sets, plant_sets = _set_args(_split_start_values(start_values))
+        return _run_native(self._native, lambda observe: self._loop.run(
+            set=sets, plant_set=plant_sets, step=float(step), stop=None if stop is None else float(stop),
+            progress=observe), step, progress)
+
+    def summary(self) -> str:
+        """What runs the plant, in words (``"StiffStage, FMI 3.0 Model Exchange (integrated by ...)"``)."""
+        return self._loop.plant_summary()
+
+    def __repr__(self) -> str:
+        return f"Loop(plant={str(self.plant)!r}, {self.model_name}, {self.interface})"
 
 
 def closed_loop(controller: PathLike = "dist/WaferStageController.fmu", plant: PathLike = "dist/WaferStagePlant.fmu",

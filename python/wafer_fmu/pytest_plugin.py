@@ -10,9 +10,12 @@ A design team's test suite gets, without copying code:
   ``wafer_plant = "plants/Stage.fmu"``, ``wafer_map = ["current=F*33.2554",
   "position_measured=x_mm*0.001"]``, paths relative to the ini file); a conftest may
   override any of them as a fixture. Default: the project's ``WaferStagePlant``;
+* ``wafer_loop``: a :class:`wafer_fmu.Loop` of the package's trajectory and controller
+  with that plant, its archives loaded once for the session;
 * ``closed_loop_runner``: ``run(algorithm="ANN_FSA", case=2, **start_values)`` runs the
-  loop with that plant (in the native master, in process) and returns a :class:`LoopRun`,
-  with its figures and assertions (``run(...).assert_rms_below(2.0)`` [um]);
+  loop with that plant on ``wafer_loop`` (in the native master, in process) and returns a
+  :class:`LoopRun`, with its figures and assertions (``run(...).assert_rms_below(2.0)``
+  [um]; ``error="true"`` for the stage's true error instead of the measured one);
 * ``wafer_assert``: the module :mod:`wafer_fmu.assertions`.
 """
 
@@ -28,7 +31,7 @@ import pytest
 
 from . import assertions
 from .archives import archives
-from .loop import closed_loop
+from .loop import Loop
 
 #: Case 1 and Case 2 of the project's plant: no extra disturbance, and a 1 Hz disturbance
 #: of 0.03 m/s^2 (the paper's experiment).
@@ -78,7 +81,7 @@ class LoopRun:
         n = len(self.trace.get("time", ()))
         f = self.figures
         return (f"LoopRun({self.algorithm}, Case {self.case}, {n} samples, RMS {f.rms_error * 1e6:.3g} um, "
-                f"peak {f.peak_error * 1e6:.3g} um)")
+                f"peak {f.peak_error * 1e6:.3g} um, true-error RMS {self.true_rms_um:.3g} um)")
 
     @property
     def figures(self) -> assertions.Figures:
@@ -94,22 +97,36 @@ class LoopRun:
         """Largest |tracking error| [um]."""
         return self.figures.peak_error * 1e6
 
+    @property
+    def true_rms_um(self) -> float:
+        """RMS of the stage's true error, true position - reference [um]."""
+        return assertions.figures(self.trace, error="true").rms_error * 1e6
+
+    @property
+    def true_peak_um(self) -> float:
+        """Largest |true position - reference| [um]."""
+        return assertions.figures(self.trace, error="true").peak_error * 1e6
+
     def _context(self, e: AssertionError) -> AssertionError:
         return AssertionError(f"{self.algorithm}, Case {self.case}: {e}")
 
-    def assert_rms_below(self, limit_um: float, start: float | None = None, stop: float | None = None):
-        """Fails unless the RMS error is at most ``limit_um`` [um] (over ``[start, stop]`` [s])."""
+    def assert_rms_below(self, limit_um: float, start: float | None = None, stop: float | None = None,
+                         error: str = "measured"):
+        """Fails unless the RMS error (``error``: "measured" or "true") is at most
+        ``limit_um`` [um] (over ``[start, stop]`` [s])."""
         __tracebackhide__ = True
         try:
-            return assertions.assert_rms_below(self.trace, limit_um, start, stop)
+            return assertions.assert_rms_below(self.trace, limit_um, start, stop, error)
         except AssertionError as e:
             raise self._context(e) from None
 
-    def assert_peak_below(self, limit_um: float, start: float | None = None, stop: float | None = None):
-        """Fails unless the largest |error| is at most ``limit_um`` [um]."""
+    def assert_peak_below(self, limit_um: float, start: float | None = None, stop: float | None = None,
+                          error: str = "measured"):
+        """Fails unless the largest |error| (``error``: "measured" or "true") is at most
+        ``limit_um`` [um]."""
         __tracebackhide__ = True
         try:
-            return assertions.assert_peak_below(self.trace, limit_um, start, stop)
+            return assertions.assert_peak_below(self.trace, limit_um, start, stop, error)
         except AssertionError as e:
             raise self._context(e) from None
 
@@ -174,9 +191,19 @@ def wafer_cases(pytestconfig: pytest.Config) -> dict[int, dict[str, Any]]:
 
 
 @pytest.fixture(scope="session")
-def closed_loop_runner(wafer_archives, wafer_plant, wafer_map, wafer_plant_values, wafer_cases):
+def wafer_loop(wafer_archives, wafer_plant, wafer_map) -> Loop:
+    """The package's trajectory and controller with the team's plant as a
+    :class:`wafer_fmu.Loop`: the archives unpacked and loaded once for the session,
+    ``wafer_loop.run(start_values)`` per run."""
+    return Loop(plant=wafer_plant, map=wafer_map, controller=wafer_archives["WaferStageController"],
+                trajectory=wafer_archives["ScanTrajectory"])
+
+
+@pytest.fixture(scope="session")
+def closed_loop_runner(wafer_loop, wafer_plant_values, wafer_cases):
     """``run(algorithm="ANN_FSA", case=1, step=1e-3, stop=None, **start_values)`` -> :class:`LoopRun`:
-    the package's trajectory and controller with the team's plant, in the native master.
+    the package's trajectory and controller with the team's plant, in the native master, on
+    ``wafer_loop`` (its archives loaded once).
     Keyword start values name ``controller.X``, ``plant.X`` or ``trajectory.X`` with ``__``
     for the dot (``plant__m_kg=12.0``); runs are cached per settings for the session."""
     cache: dict[tuple, LoopRun] = {}
@@ -191,9 +218,7 @@ def closed_loop_runner(wafer_archives, wafer_plant, wafer_map, wafer_plant_value
         values["controller.algorithm"] = algorithm.replace("-", "_")
         key = (algorithm, case, step, stop, tuple(sorted((k, repr(v)) for k, v in values.items())))
         if key not in cache:
-            trace = closed_loop(controller=wafer_archives["WaferStageController"], plant=wafer_plant,
-                                trajectory=wafer_archives["ScanTrajectory"], map=wafer_map, start_values=values,
-                                step=step, stop=stop)
+            trace = wafer_loop.run(values, step=step, stop=stop)
             cache[key] = LoopRun(algorithm, case, trace, values)
         return cache[key]
 

@@ -427,6 +427,40 @@ def test_closed_loop_from_python_equals_the_command(wafer_bin, fmus, plants, tmp
         assert np.array_equal(r[column], values), f"{plant_id} {kind}: {column} differs from the command's"
 
 
+@pytest.mark.parametrize("kind", ("me2", "me3", "cs3", "cs2"))
+def test_a_loaded_loop_runs_like_the_command_run_after_run(wafer_bin, fmus, plants, tmp_path, kind):
+    """``wafer_fmu.Loop`` opens the archives once; each run is the command's with the same
+    settings, bit for bit, whatever ran before it on the same loop: a run with other start
+    values, a bad start value (ValueError, nothing run) and a plant that stops the run (the
+    crash limit: WaferFmuError with the plant's message and the time)."""
+    from wafer_fmu import Loop, WaferFmuError
+
+    plant = plants["StickSlipStage", kind]
+    interface = None if kind == "cs2" else ("me" if kind in fp.ME_KINDS else "cs")
+    loop = Loop(plant=plant, map=fp.MAPS["StickSlipStage"], controller=fmus["WaferStageController"],
+                plant_interface=interface)
+    assert "StickSlipStage" in repr(loop) and loop.summary().startswith("StickSlipStage, FMI ")
+    runs = [("PID", {"m_kg": 12.0}), ("ANN_FSA", {"m_kg": 8.5, "F_coulomb_N": 0.5}), ("PID", {"m_kg": 12.0})]
+    got = []
+    for i, (algorithm, values) in enumerate(runs):
+        if i == 1:
+            with pytest.raises(ValueError, match=r"--plant-set m_kgg=1\.0: the plant StickSlipStage has no variable"):
+                loop.run({"controller.algorithm": algorithm, "plant.m_kgg": 1.0}, stop=STOP)
+            with pytest.raises(WaferFmuError, match="x_crash_mm") as e:
+                loop.run({"controller.algorithm": "PID", "plant.x_crash_mm": 0.5}, stop=STOP)
+            assert e.value.time is not None and 0.3 < e.value.time < STOP, e.value
+        r = loop.run({"controller.algorithm": algorithm, "plant": values}, stop=STOP)
+        extra = [a for k, v in values.items() for a in ("--plant-set", f"{k}={v!r}")]
+        (tmp_path / str(i)).mkdir()
+        _, csv = simulate(wafer_bin, fmus, plant, "StickSlipStage", kind, algorithm, tmp_path / str(i), extra=extra)
+        cli = load_csv(csv)
+        for column, want in cli.items():
+            assert np.array_equal(r[column], want), f"{kind} run {i} ({algorithm}, {values}): {column} differs"
+        got.append(r)
+    assert all(np.array_equal(got[0][c], got[2][c]) for c in got[0]), "the same settings gave another trace"
+    assert not np.array_equal(got[0]["error"], got[1]["error"])
+
+
 @pytest.mark.parametrize("kind", ("me2", "me3", "cs2"))
 def test_plant_without_binary_is_refused(wafer_bin, fmus, tmp_path, kind):
     broken = fp.build("StiffStage", kind, tmp_path, binary=False)

@@ -6,7 +6,8 @@
 //! `simulate` takes the CLI's own settings (`--set MODEL.NAME=VALUE`, `--map`,
 //! `--plant-set`, `--plant-interface`, `--plant-rtol`, `--plant-atol`), opens the loop as
 //! the command does (`master::request`) and runs the same code (`master::simulate_observed`),
-//! so the traces are the command's, bit for bit. The loop runs with the GIL released;
+//! so the traces are the command's, bit for bit. `Loop` keeps the opened archives for any
+//! number of such runs (a study's worker, a test suite). The loop runs with the GIL released;
 //! every `check_every` communication points it takes the GIL back to look for Ctrl-C
 //! (`KeyboardInterrupt`) and to call the progress callback.
 
@@ -19,8 +20,8 @@ use wafer_fmu::description::FmiVersion;
 use wafer_fmu_tools::export::config::Config;
 use wafer_fmu_tools::export::{export_with, ExportOptions, Platform};
 use wafer_fmu_tools::import::host::HostError;
-use wafer_fmu_tools::master::request::{settings, PlantRequest};
-use wafer_fmu_tools::master::{simulate_observed, LoopSetup};
+use wafer_fmu_tools::master::request::{plant_values, settings, PlantRequest};
+use wafer_fmu_tools::master::{simulate_observed, LoopFmus, LoopSetup, Trace};
 
 create_exception!(
     _native,
@@ -40,83 +41,84 @@ enum Failure {
     Python(PyErr),
 }
 
-/// Runs the closed loop in the native master and returns its columns (time, reference,
-/// measured, position, error, current) as little-endian f64 bytes, and `summary`, the
-/// command's summary line; `csv`: also writes the command's CSV there.
-#[pyfunction]
-#[pyo3(signature = (fmus, plant=None, map=vec![], set=vec![], plant_set=vec![], step=1e-3, stop=None,
-                    progress=None, check_every=500, csv=None, plant_interface=None, plant_rtol=None,
-                    plant_atol=None))]
-#[allow(clippy::too_many_arguments)]
-fn simulate<'py>(
-    py: Python<'py>,
-    fmus: PathBuf,
-    plant: Option<PathBuf>,
-    map: Vec<String>,
-    set: Vec<String>,
-    plant_set: Vec<String>,
-    step: f64,
-    stop: Option<f64>,
+/// How a run reports: the progress callback and how often (communication points) the GIL
+/// is taken back for it and for Ctrl-C; where the command's CSV goes (if anywhere).
+struct Reporting {
     progress: Option<Py<PyAny>>,
     check_every: u64,
     csv: Option<PathBuf>,
-    plant_interface: Option<String>,
-    plant_rtol: Option<f64>,
-    plant_atol: Option<f64>,
-) -> PyResult<Bound<'py, PyDict>> {
-    let every = check_every.max(1);
-    let result = py.detach(move || -> Result<_, Failure> {
-        let cfg = settings(&set).map_err(Failure::Setting)?;
-        let defaults = PlantRequest::default();
-        let request = PlantRequest {
-            plant,
-            interface: plant_interface,
-            rtol: plant_rtol.unwrap_or(defaults.rtol),
-            atol: plant_atol.unwrap_or(defaults.atol),
-            map,
-            plant_set,
-        };
-        request.check_settings(&set).map_err(Failure::Setting)?;
-        let (loaded, plant_values) = request.open(&fmus).map_err(Failure::Setting)?;
-        let mut setup = LoopSetup {
-            trajectory: cfg.of("ScanTrajectory"),
-            controller: cfg.of("WaferStageController"),
-            plant: cfg.of("WaferStagePlant"),
-            step,
-            stop,
-        };
-        setup.plant.extend(plant_values);
-        let mut stopped: Option<PyErr> = None;
-        let mut started = false;
-        let mut observe = |k: u64, steps: u64| -> Result<(), HostError> {
-            started = true;
-            if k % every != 0 && k != steps {
-                return Ok(());
-            }
-            Python::attach(|py| {
-                let r = py.check_signals().and_then(|_| match &progress {
-                    Some(f) => f.call1(py, (k, steps)).map(|_| ()),
-                    None => Ok(()),
-                });
-                r.map_err(|e| {
-                    stopped = Some(e);
-                    HostError(format!("stopped at step {k} of {steps}"))
-                })
-            })
-        };
-        let trace = simulate_observed(&loaded, &setup, &mut observe);
-        match (trace, stopped) {
-            (_, Some(e)) => Err(Failure::Python(e)),
-            (Ok(t), None) => Ok(t),
-            // A start value an FMU refuses before the loop starts is a bad setting.
-            (Err(e), None)
-                if !started && [" fmi2Set", " fmi3Set", "no variable"].iter().any(|w| e.0.contains(w)) =>
-            {
-                Err(Failure::Setting(e.to_string()))
-            }
-            (Err(e), None) => Err(Failure::Fmu(e.to_string())),
+}
+
+/// One run of the loaded loop with the settings `set` (`MODEL.NAME=VALUE`) and the plant's
+/// start values `plant_set` (`NAME=VALUE`, checked against the plant's description), as
+/// `wafer-fmu simulate` runs it. Called with the GIL released.
+fn run_loaded(
+    loaded: &LoopFmus,
+    request: &PlantRequest,
+    set: &[String],
+    plant_set: &[String],
+    step: f64,
+    stop: Option<f64>,
+    progress: Option<&Py<PyAny>>,
+    every: u64,
+) -> Result<Trace, Failure> {
+    let cfg = settings(set).map_err(Failure::Setting)?;
+    request.check_settings(set).map_err(Failure::Setting)?;
+    let plant_values = if loaded.plant_is_ours {
+        if let Some(first) = plant_set.first() {
+            return Err(Failure::Setting(format!("{first}: --map and --plant-set need --plant FILE.fmu")));
         }
-    });
+        Default::default()
+    } else {
+        plant_values(plant_set, loaded.plant.description()).map_err(Failure::Setting)?
+    };
+    let mut setup = LoopSetup {
+        trajectory: cfg.of("ScanTrajectory"),
+        controller: cfg.of("WaferStageController"),
+        plant: cfg.of("WaferStagePlant"),
+        step,
+        stop,
+    };
+    setup.plant.extend(plant_values);
+    let mut stopped: Option<PyErr> = None;
+    let mut started = false;
+    let mut observe = |k: u64, steps: u64| -> Result<(), HostError> {
+        started = true;
+        if k % every != 0 && k != steps {
+            return Ok(());
+        }
+        Python::attach(|py| {
+            let r = py.check_signals().and_then(|_| match progress {
+                Some(f) => f.call1(py, (k, steps)).map(|_| ()),
+                None => Ok(()),
+            });
+            r.map_err(|e| {
+                stopped = Some(e);
+                HostError(format!("stopped at step {k} of {steps}"))
+            })
+        })
+    };
+    let trace = simulate_observed(loaded, &setup, &mut observe);
+    match (trace, stopped) {
+        (_, Some(e)) => Err(Failure::Python(e)),
+        (Ok(t), None) => Ok(t),
+        // A start value an FMU refuses before the loop starts is a bad setting.
+        (Err(e), None)
+            if !started && [" fmi2Set", " fmi3Set", "no variable"].iter().any(|w| e.0.contains(w)) =>
+        {
+            Err(Failure::Setting(e.to_string()))
+        }
+        (Err(e), None) => Err(Failure::Fmu(e.to_string())),
+    }
+}
+
+/// The columns of a run as little-endian f64 bytes, and `summary`, the command's summary
+/// line; the command's CSV written where `csv` says.
+fn columns<'py>(
+    py: Python<'py>,
+    result: Result<Trace, Failure>,
+    csv: Option<PathBuf>,
+) -> PyResult<Bound<'py, PyDict>> {
     let trace = match result {
         Ok(t) => t,
         Err(Failure::Setting(m)) => return Err(PyValueError::new_err(m)),
@@ -144,6 +146,136 @@ fn simulate<'py>(
         out.set_item(name, PyBytes::new(py, &bytes))?;
     }
     Ok(out)
+}
+
+/// The request of a plant (`None`: this project's `WaferStagePlant`) with its mapping,
+/// interface and tolerances, as the command line makes it.
+fn request_of(
+    plant: Option<PathBuf>,
+    map: Vec<String>,
+    plant_interface: Option<String>,
+    plant_rtol: Option<f64>,
+    plant_atol: Option<f64>,
+) -> PlantRequest {
+    let defaults = PlantRequest::default();
+    PlantRequest {
+        plant,
+        interface: plant_interface,
+        rtol: plant_rtol.unwrap_or(defaults.rtol),
+        atol: plant_atol.unwrap_or(defaults.atol),
+        map,
+        plant_set: vec![],
+    }
+}
+
+/// Runs the closed loop in the native master and returns its columns (time, reference,
+/// measured, position, error, true_error, current) as little-endian f64 bytes, and
+/// `summary`, the command's summary line; `csv`: also writes the command's CSV there.
+#[pyfunction]
+#[pyo3(signature = (fmus, plant=None, map=vec![], set=vec![], plant_set=vec![], step=1e-3, stop=None,
+                    progress=None, check_every=500, csv=None, plant_interface=None, plant_rtol=None,
+                    plant_atol=None))]
+#[allow(clippy::too_many_arguments)]
+fn simulate<'py>(
+    py: Python<'py>,
+    fmus: PathBuf,
+    plant: Option<PathBuf>,
+    map: Vec<String>,
+    set: Vec<String>,
+    plant_set: Vec<String>,
+    step: f64,
+    stop: Option<f64>,
+    progress: Option<Py<PyAny>>,
+    check_every: u64,
+    csv: Option<PathBuf>,
+    plant_interface: Option<String>,
+    plant_rtol: Option<f64>,
+    plant_atol: Option<f64>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let every = check_every.max(1);
+    let result = py.detach(|| -> Result<_, Failure> {
+        let request =
+            PlantRequest { plant_set, ..request_of(plant, map, plant_interface, plant_rtol, plant_atol) };
+        let (loaded, _) = request.open(&fmus).map_err(Failure::Setting)?;
+        run_loaded(&loaded, &request, &set, &request.plant_set, step, stop, progress.as_ref(), every)
+    });
+    columns(py, result, csv)
+}
+
+/// The loop's archives loaded once (unpacked, their binaries loaded, the plant and its
+/// mapping checked), for any number of runs: each [`Loop::run`] instantiates the three FMUs
+/// from them, sets its start values and runs the loop of `wafer-fmu simulate`, so a run's
+/// traces are the command's with the same settings, bit for bit, without the archives'
+/// unpacking and loading per run. Runs on one `Loop` take turns.
+#[pyclass(module = "wafer_fmu._native", frozen)]
+struct Loop {
+    loaded: std::sync::Mutex<LoopFmus>,
+    request: PlantRequest,
+}
+
+#[pymethods]
+impl Loop {
+    /// Opens `fmus`/ScanTrajectory.fmu and `fmus`/WaferStageController.fmu with `plant`
+    /// (`None`: `fmus`/WaferStagePlant.fmu) as `wafer-fmu simulate --fmus FMUS --plant PLANT
+    /// --map ...` does; a bad plant or mapping raises `ValueError` before anything loads.
+    #[new]
+    #[pyo3(signature = (fmus, plant=None, map=vec![], plant_interface=None, plant_rtol=None, plant_atol=None))]
+    fn new(
+        py: Python<'_>,
+        fmus: PathBuf,
+        plant: Option<PathBuf>,
+        map: Vec<String>,
+        plant_interface: Option<String>,
+        plant_rtol: Option<f64>,
+        plant_atol: Option<f64>,
+    ) -> PyResult<Self> {
+        let request = request_of(plant, map, plant_interface, plant_rtol, plant_atol);
+        let (loaded, _) = py.detach(|| request.open(&fmus)).map_err(PyValueError::new_err)?;
+        Ok(Loop { loaded: std::sync::Mutex::new(loaded), request })
+    }
+
+    /// One run with the settings `set` (`MODEL.NAME=VALUE`) and the plant's start values
+    /// `plant_set` (`NAME=VALUE`): the columns and summary of [`simulate`].
+    #[pyo3(signature = (set=vec![], plant_set=vec![], step=1e-3, stop=None, progress=None, check_every=500,
+                        csv=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn run<'py>(
+        &self,
+        py: Python<'py>,
+        set: Vec<String>,
+        plant_set: Vec<String>,
+        step: f64,
+        stop: Option<f64>,
+        progress: Option<Py<PyAny>>,
+        check_every: u64,
+        csv: Option<PathBuf>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let report = Reporting { progress, check_every: check_every.max(1), csv };
+        let result = py.detach(|| {
+            let loaded = self
+                .loaded
+                .lock()
+                .map_err(|_| Failure::Fmu("an earlier run of this loop panicked".into()))?;
+            run_loaded(
+                &loaded,
+                &self.request,
+                &set,
+                &plant_set,
+                step,
+                stop,
+                report.progress.as_ref(),
+                report.check_every,
+            )
+        });
+        columns(py, result, report.csv)
+    }
+
+    /// What runs the plant, in words ("StiffStage, FMI 3.0 Model Exchange (integrated by ...)").
+    fn plant_summary(&self) -> PyResult<String> {
+        let loaded =
+            self.loaded.lock().map_err(|_| WaferFmuError::new_err("an earlier run of this loop panicked"))?;
+        Ok(loaded.plant_summary())
+    }
 }
 
 /// Writes the archives of one FMI version (2 or 3) into `out` as `wafer-fmu export
@@ -217,6 +349,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("GENERATION_TOOL", wafer_fmu::description::GENERATION_TOOL)?;
     m.add("WaferFmuError", m.py().get_type::<WaferFmuError>())?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
+    m.add_class::<Loop>()?;
     m.add_function(wrap_pyfunction!(export, m)?)?;
     m.add_function(wrap_pyfunction!(cli, m)?)?;
     Ok(())

@@ -8,6 +8,7 @@ use super::{LoopFmus, PlantMap, PlantOptions};
 use crate::description::{Kind, Start};
 use crate::export::config::Config;
 use crate::import::any::AnyFmu;
+use crate::import::description::Description;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -111,39 +112,46 @@ impl PlantRequest {
         let map = PlantMap::parse(&self.map)?;
         let options = self.options()?;
         let (d, _) = LoopFmus::check_plant_as(plant, &map, options.interface)?;
-        let mut values = BTreeMap::new();
-        for entry in &self.plant_set {
-            let (name, value) =
-                entry.split_once('=').ok_or_else(|| format!("--plant-set {entry}: expected NAME=VALUE"))?;
-            let (name, value) = (name.trim(), value.trim());
-            let v = d.variable(name).ok_or_else(|| {
-                format!(
-                    "--plant-set {entry}: the plant {} has no variable {name:?}; its parameters: {}",
-                    d.model_name,
-                    d.list("parameter")
-                )
-            })?;
-            if !matches!(v.causality.as_str(), "parameter" | "input") {
-                return Err(format!(
-                    "--plant-set {entry}: {name} is a {} variable; expected a parameter or an input; its parameters: {}",
-                    v.causality,
-                    d.list("parameter")
-                ));
-            }
-            let start = match v.kind {
-                Some(Kind::Real) => value.parse().ok().filter(|x: &f64| x.is_finite()).map(Start::Real),
-                Some(Kind::Integer) => value.parse().ok().map(Start::Integer),
-                Some(Kind::Boolean) => value.parse().ok().map(Start::Boolean),
-                None => None,
-            }
-            .ok_or_else(|| {
-                format!(
-                    "--plant-set {entry}: {value:?} is not a valid value for {name}, a {} variable",
-                    v.type_name
-                )
-            })?;
-            values.insert(name.to_string(), start);
-        }
+        let values = plant_values(&self.plant_set, &d)?;
         Ok((map, options, values))
     }
+}
+
+/// The plant's start values from `--plant-set NAME=VALUE` entries, each checked against
+/// the plant's description `d`: a parameter or input of it, the value of its type.
+pub fn plant_values(entries: &[String], d: &Description) -> Result<BTreeMap<String, Start>, String> {
+    let mut values = BTreeMap::new();
+    for entry in entries {
+        let (name, value) =
+            entry.split_once('=').ok_or_else(|| format!("--plant-set {entry}: expected NAME=VALUE"))?;
+        let (name, value) = (name.trim(), value.trim());
+        let v = d.variable(name).ok_or_else(|| {
+            format!(
+                "--plant-set {entry}: the plant {} has no variable {name:?}; its parameters: {}",
+                d.model_name,
+                d.list("parameter")
+            )
+        })?;
+        if !matches!(v.causality.as_str(), "parameter" | "input") {
+            return Err(format!(
+                "--plant-set {entry}: {name} is a {} variable; expected a parameter or an input; its parameters: {}",
+                v.causality,
+                d.list("parameter")
+            ));
+        }
+        let start = match v.kind {
+            Some(Kind::Real) => value.parse().ok().filter(|x: &f64| x.is_finite()).map(Start::Real),
+            Some(Kind::Integer) => value.parse().ok().map(Start::Integer),
+            Some(Kind::Boolean) => value.parse().ok().map(Start::Boolean),
+            None => None,
+        }
+        .ok_or_else(|| {
+            format!(
+                "--plant-set {entry}: {value:?} is not a valid value for {name}, a {} variable",
+                v.type_name
+            )
+        })?;
+        values.insert(name.to_string(), start);
+    }
+    Ok(values)
 }
