@@ -499,6 +499,25 @@ class Loop:
             set=sets, plant_set=plant_sets, step=float(step), stop=None if stop is None else float(stop),
             progress=observe), step, progress)
 
+    def metrics(self, start_values: Mapping[str, Any] | None = None, step: float = 1e-3,
+                stop: float | None = None) -> dict[str, float]:
+        """One run as :meth:`run`, its figures only: the experiment's metrics of the scan
+        (docs/model.md §7), computed by the native master from the trace: ``rms_error``,
+        ``peak_error`` (measured - reference) and ``rms_true_error``, ``peak_true_error``
+        (true position - reference) [m], ``peak_time`` [s], ``peak_in_transition``, ``ma``,
+        ``msd`` [m], ``settling_time`` [s] (inf: never settles), ``rms_current``,
+        ``peak_current``, ``chattering`` [A], ``saturation_duty`` and ``stop_time`` [s], the
+        last communication point. ``rms_error`` and the other figures of ``wafer-fmu
+        simulate``'s summary line are its numbers, bit for bit."""
+        _check_step_stop(step, stop)
+        sets, plant_sets = _set_args(_split_start_values(start_values))
+        try:
+            out = self._loop.run(set=sets, plant_set=plant_sets, step=float(step),
+                                 stop=None if stop is None else float(stop))
+        except self._native.WaferFmuError as e:
+            raise WaferFmuError.from_message(str(e)) from None
+        return dict(out["metrics"])
+
     def summary(self) -> str:
         """What runs the plant, in words (``"StiffStage, FMI 3.0 Model Exchange (integrated by ...)"``)."""
         return self._loop.plant_summary()

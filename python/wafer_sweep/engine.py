@@ -147,9 +147,15 @@ def serial_runner(study, run_timeout: float | None = None):
     """The FMU child of run_serial (a Runner), for several calls of run_serial."""
     from .runner import Runner
 
-    digest = digest_of(Path(study.fmu).read_bytes())
-    unzipdir, _, _ = worker.prepare(str(study.fmu), digest)
-    return Runner(unzipdir, digest, _limit(study, run_timeout))
+    data = study.archive_bytes()
+    digest = digest_of(data)
+    if study.bed() is None:
+        folder, _, _ = worker.prepare(str(study.fmu), digest)
+    else:
+        from .loop_study import prepare
+
+        folder = prepare(data, digest)
+    return Runner(folder, digest, _limit(study, run_timeout), study.bed())
 
 
 def run_serial(study, runs=None, progress: bool = True, run_timeout: float | None = None, sink=None,
@@ -301,7 +307,7 @@ def run_dask(study, client=None, scheduler: str | None = None, workers: int | No
         with stats.phase("FMU install"):
             from .install import InstallFMU
 
-            data = Path(study.fmu).read_bytes()
+            data = study.archive_bytes()
             digest = digest_of(data)
             try:
                 held = client.run(worker.installed, digest)
@@ -314,9 +320,10 @@ def run_dask(study, client=None, scheduler: str | None = None, workers: int | No
             # A worker plugin, not scattered data: a worker that dies (e.g. in the FMU) would
             # take scattered data with it, and every task depending on it. A worker that has
             # extracted this archive (the same SHA-256) before keeps its extraction.
-            plugin = InstallFMU(data, digest)
+            plugin = InstallFMU(data, digest, study.kind)
             client.register_plugin(plugin)
         threads = _threads(client)
+        bed = study.bed()
         bar = Progress(len(runs), progress)
         queue = deque(runs)
         results = {}
@@ -337,7 +344,7 @@ def run_dask(study, client=None, scheduler: str | None = None, workers: int | No
             return max(1, min(size, tail, MAX_BATCH))
 
         def submit(part):
-            f = client.submit(worker.run_batch, digest, part, limit, pure=False)
+            f = client.submit(worker.run_batch, digest, part, limit, bed=bed, pure=False)
             pending[f] = part
             ac.add(f)
             sizes.append(len(part))

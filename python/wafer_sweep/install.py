@@ -8,17 +8,20 @@ from __future__ import annotations
 
 from distributed.diagnostics.plugin import WorkerPlugin
 
-from .testbed import prepare
+from . import loop_study, testbed
 
 
 class InstallFMU(WorkerPlugin):
     """Extracts the archive on every worker of the cluster, also on workers that join or
-    restart later. A worker that holds the extraction of the same SHA-256 keeps it."""
+    restart later. A worker that holds the extraction of the same SHA-256 keeps it.
+    `kind` "loop": the three archives of a loop study (loop_study.prepare), written as they
+    are: the native master unpacks them itself, within its limits."""
 
-    def __init__(self, data: bytes, digest: str):
+    def __init__(self, data: bytes, digest: str, kind: str = "testbed"):
         self.data = data
         self.digest = digest
+        self.kind = kind
         self.name = f"wafer-sweep-fmu-{digest[:16]}"
 
     def setup(self, worker=None):
-        prepare(self.data, self.digest)
+        (loop_study.prepare if self.kind == "loop" else testbed.prepare)(self.data, self.digest)

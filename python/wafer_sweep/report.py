@@ -9,6 +9,12 @@ parameters (spec names and order), the FMU values of varied ``delta_A``/``delta_
 point where it stopped; empty for a failed run), ``diverged_at`` [s] and ``message`` (the
 FMU's warnings and errors, or the exception). Floats are written with ``repr`` (shortest
 round trip), so the same spec and seed give the same bytes.
+
+A study of a plant of one's own (:mod:`wafer_sweep.loop_study`) has no ``seed`` and no
+derived columns, and its result columns are ``rms_error``, ``peak_error`` (measured -
+reference), ``rms_true_error``, ``peak_true_error`` (true position - reference) [m], ``ma``,
+``msd`` [m], ``settling_time`` [s], ``current_rms``, ``current_peak`` [A] and
+``saturation_duty``; its summary adds the largest RMS of the true error.
 """
 
 from __future__ import annotations
@@ -37,19 +43,23 @@ def _fmt(x) -> str:
     return str(x)
 
 
+def _ident_columns(study) -> list[str]:
+    """The columns that say which run a row is."""
+    return ["run", "controller", *study.varied, *study.derived_columns, *(["seed"] if study.seed_column else [])]
+
+
 def columns(study) -> list[str]:
-    cols = ["run", "controller", *study.varied, *study.derived_columns, "seed"]
+    cols = _ident_columns(study)
     if study.stop_time == "duration":
         cols.append("stop_time")
-    return cols + ["status", "rms_error", "peak_error", "current_rms", "diverged_at", "message"]
+    return cols + ["status", *study.metric_columns, "message"]
 
 
-RESULT_KEYS = ("status", "rms_error", "peak_error", "current_rms", "diverged_at", "message", "stop_time")
-
-
-def _row(run, res) -> dict:
-    row = {"run": run.index, "controller": run.controller, **run.params, **run.derived, "seed": run.seed}
-    row.update({k: res.get(k) for k in RESULT_KEYS})
+def _row(study, run, res) -> dict:
+    row = {"run": run.index, "controller": run.controller, **run.params, **run.derived}
+    if study.seed_column:
+        row["seed"] = run.seed
+    row.update({k: res.get(k) for k in ("status", *study.metric_columns, "message", "stop_time")})
     return row
 
 
@@ -60,7 +70,7 @@ def rows(study, runs, results) -> list[dict]:
         res = by_index.get(run.index)
         if res is None:
             raise ValueError(f"run {run.index} has no result")
-        out.append(_row(run, res))
+        out.append(_row(study, run, res))
     return out
 
 
@@ -114,6 +124,7 @@ def study_identity(study, runs) -> dict:
         "fixed": {k: study.fixed[k] for k in sorted(study.fixed)},
         "stop_time": study.stop_time,
         "runs_sha256": h.hexdigest(),
+        **study.identity_extra(),
     }
 
 
@@ -156,7 +167,7 @@ class CsvWriter:
         table = []
         while self.next < len(self.runs) and self.runs[self.next].index in self.waiting:
             run = self.runs[self.next]
-            table.append(_row(run, self.waiting.pop(run.index)))
+            table.append(_row(self.study, run, self.waiting.pop(run.index)))
             self.next += 1
         if table:
             data = memoryview(_lines(self.cols, table).encode("utf-8"))
@@ -206,12 +217,14 @@ def read_partial(path: str | Path, study, runs, default_step: float) -> tuple[li
         want = json.loads(json.dumps(study_identity(study, runs)))
         names = {"fmu_sha256": f"the archive's SHA-256 ({study.fmu})", "runs": "the number of runs",
                  "columns": "the columns", "fixed": "[fixed]", "stop_time": "stop_time",
-                 "runs_sha256": "the runs' start values (a parameter, seed or controller of the spec)"}
+                 "runs_sha256": "the runs' start values (a parameter, seed or controller of the spec)",
+                 "archives_sha256": "the SHA-256 of the plant, controller and trajectory archives",
+                 "loop": "the plant's mapping, interface and tolerances"}
         for key, label in names.items():
-            if have.get(key) != want[key]:
+            if key in want and have.get(key) != want[key]:
                 raise ResumeError(f"--resume: {path} was written for another study: {label} is {have.get(key)!r} "
                                   f"there, this spec gives {want[key]!r} (from {ident})")
-    ident_cols = ["run", "controller", *study.varied, *study.derived_columns, "seed"]
+    ident_cols = _ident_columns(study)
     pos = len(head)
     results = []
     try:
@@ -226,7 +239,7 @@ def read_partial(path: str | Path, study, runs, default_step: float) -> tuple[li
         cut = i == len(table) - 1 and not text.endswith("\n")
         run = runs[i]
         row = dict(zip(cols, fields))
-        expect = _row(run, {})
+        expect = _row(study, run, {})
         bad = next((c for c in ident_cols if row.get(c) != _fmt(expect[c])), None)
         if bad is not None:
             if cut:
@@ -239,7 +252,7 @@ def read_partial(path: str | Path, study, runs, default_step: float) -> tuple[li
             if cut:
                 break
             raise ResumeError(f"--resume: {path} row {i + 1} (run {run.index}) is not a result: {e}") from e
-        line = _lines(cols, [_row(run, res)])
+        line = _lines(cols, [_row(study, run, res)])
         if not text.startswith(line, pos):
             if cut:
                 break
@@ -255,7 +268,7 @@ def _result_of(row: dict, run, study, default_step: float) -> dict:
     if row["status"] not in ("ok", "diverged", "failed"):
         raise ValueError(f"status = {row['status']!r}, expected ok, diverged or failed")
     res = {"index": run.index, "status": row["status"], "message": row["message"]}
-    for k in ("rms_error", "peak_error", "current_rms", "diverged_at"):
+    for k in study.metric_columns:
         res[k] = _parse_float(row[k])
     if "stop_time" in row:
         res["stop_time"] = _parse_float(row["stop_time"])
@@ -585,6 +598,10 @@ def summary(study, table: list[dict]) -> str:
         "| controller | runs | ok | diverged | failed | RMS min [um] | RMS median [um] | RMS max [um] | peak max [um] | worst case (largest RMS) | best case |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
+    true = "rms_true_error" in study.metric_columns
+    if true:
+        lines[-2] = lines[-2].replace("| peak max [um] |", "| peak max [um] | true-error RMS max [um] |")
+        lines[-1] += "---|"
     notes = []
     for name, _ in study.controllers:
         mine = [r for r in table if r["controller"] == name]
@@ -596,10 +613,11 @@ def summary(study, table: list[dict]) -> str:
             worst = max(ok, key=lambda r: r["rms_error"])
             best = min(ok, key=lambda r: r["rms_error"])
             peak = max(r["peak_error"] for r in ok) * UM
+            true_max = f" {max(r['rms_true_error'] for r in ok) * UM:.3f} |" if true else ""
             lines.append(f"| {name} | {len(mine)} | {len(ok)} | {len(div)} | {len(fail)} | {v.min():.3f} | {np.median(v):.3f} | "
-                         f"{v.max():.3f} | {peak:.3f} | {_where(study, worst)} | {_where(study, best)} |")
+                         f"{v.max():.3f} | {peak:.3f} |{true_max} {_where(study, worst)} | {_where(study, best)} |")
         else:
-            lines.append(f"| {name} | {len(mine)} | 0 | {len(div)} | {len(fail)} | | | | | | |")
+            lines.append(f"| {name} | {len(mine)} | 0 | {len(div)} | {len(fail)} | | | | | | |" + (" |" if true else ""))
         for label, group in (("diverged", div), ("failed", fail)):
             if not group:
                 continue

@@ -10,7 +10,9 @@ parameters, the child is killed and a new one started for the next run.
 
 Protocol, over two pipes (the child's stdout is redirected to its stderr, so that
 nothing the FMU prints can corrupt it): length-prefixed pickles, ``("init", unzipdir,
-digest)`` -> ``("ready", pid)``, then ``("run", index, start_values, stop_time)`` ->
+digest, bed)`` -> ``("ready", pid)`` (``bed`` None: the testbed of the extraction at
+``unzipdir``; a loop study's: :class:`wafer_sweep.loop_study.LoopBed` on the archives in
+that folder), then ``("run", index, start_values, stop_time)`` ->
 ``("result", result, fmu_seconds, fmu_cpu_seconds)``, one result per request, in order; the
 parent keeps the next request in the pipe while the child runs one (:meth:`Runner.run_many`).
 The child exits when its request pipe closes (the parent exited, however it ended).
@@ -36,6 +38,18 @@ _HEADER = struct.Struct("<Q")
 
 class ChildDied(Exception):
     pass
+
+
+def _exit_words(code) -> str:
+    """``killed by SIGSEGV (exit status -11)``, ``exit status 3``."""
+    if code is not None and code < 0:
+        import signal
+
+        try:
+            return f"killed by {signal.Signals(-code).name} (exit status {code})"
+        except ValueError:
+            pass
+    return f"exit status {code}"
 
 
 def _send(fd: int, obj) -> None:
@@ -88,8 +102,11 @@ class Runner:
     the time limit of a run.
     """
 
-    def __init__(self, unzipdir: str, digest: str, limit: float | None = None):
-        self.unzipdir, self.digest, self.limit = str(unzipdir), digest, limit
+    def __init__(self, unzipdir: str, digest: str, limit: float | None = None, bed: dict | None = None):
+        from .worker import _key
+
+        self.unzipdir, self.digest, self.limit, self.bed = str(unzipdir), digest, limit, bed
+        self.key = _key(digest, bed)
         self.proc = None
         self.req = self.res = None
         self.starts = 0
@@ -113,7 +130,7 @@ class Runner:
         self.req, self.res = req_w, res_r
         self.starts += 1
         try:
-            _send(self.req, ("init", self.unzipdir, self.digest))
+            _send(self.req, ("init", self.unzipdir, self.digest, self.bed))
             msg = _recv(self.res, time.monotonic() + START_TIMEOUT)
         except (ChildDied, OSError) as e:
             code = self.kill()
@@ -192,7 +209,7 @@ class Runner:
                 except (ChildDied, OSError):
                     code = self.kill()
                     out = empty_result(run.index)
-                    out["message"] = f"the FMU process died during the run (exit status {code})"
+                    out["message"] = f"the FMU process died during the run ({_exit_words(code)})"
                     done += 1
                     yield out, 0.0, 0.0
                     continue
@@ -221,9 +238,14 @@ def _child(req: int, res: int) -> int:
         msg = _recv(req)
     except ChildDied:
         return 0
-    _, unzipdir, digest = msg
-    unzipdir, md, step = prepare(unzipdir, digest)
-    bed = Testbed(unzipdir, md, step)
+    _, unzipdir, digest, kind = msg
+    if kind is None:
+        unzipdir, md, step = prepare(unzipdir, digest)
+        bed = Testbed(unzipdir, md, step)
+    else:
+        from .loop_study import LoopBed
+
+        bed = LoopBed(unzipdir, kind)
     _send(res, ("ready", os.getpid()))
     while True:
         try:

@@ -46,7 +46,7 @@ import tomllib
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -156,6 +156,31 @@ class Study:
     description: str = ""
     outputs: tuple = OUTPUTS
     run_timeout: float = DEFAULT_RUN_TIMEOUT  # s per run; not part of the results
+
+    #: What runs the scans: "testbed" (the testbed FMU, one doStep per scan) or "loop" (the
+    #: native master on the trajectory, controller and a plant of one's own:
+    #: :class:`wafer_sweep.loop_study.LoopStudy`).
+    kind: ClassVar[str] = "testbed"
+    #: The result columns of sweep.csv after ``status``, before ``message``.
+    metric_columns: ClassVar[tuple] = ("rms_error", "peak_error", "current_rms", "diverged_at")
+    #: Whether sweep.csv has a ``seed`` column (the plant's noise seed).
+    seed_column: ClassVar[bool] = True
+
+    def archive_bytes(self) -> bytes:
+        """What the workers get installed: the testbed archive's bytes."""
+        return Path(self.fmu).read_bytes()
+
+    def bed(self) -> dict | None:
+        """What a worker's FMU child runs besides the archive (None: the testbed)."""
+        return None
+
+    def identity_extra(self) -> dict:
+        """What a partial sweep.csv was written for, besides study_identity's keys."""
+        return {}
+
+    def what(self) -> str:
+        """The archive the runs go through, in words."""
+        return f"FMU {self.fmu}"
 
     # -- derived views -------------------------------------------------------------------
 
@@ -592,7 +617,8 @@ def parse_spec(spec: dict, md=None, fmu: str | Path | None = None, path: Path | 
 
 
 def load_spec(path: str | Path, fmu: str | Path | None = None) -> Study:
-    """Reads and validates a spec file (`fmu` overrides the spec's archive)."""
+    """Reads and validates a spec file (`fmu` overrides the spec's archive: the testbed, or
+    the plant of a spec with ``plant = ...``, :mod:`wafer_sweep.loop_study`)."""
     path = Path(path)
     try:
         with open(path, "rb") as f:
@@ -601,4 +627,8 @@ def load_spec(path: str | Path, fmu: str | Path | None = None) -> Study:
         raise SpecError(f"spec {str(path)!r}: no such file") from e
     except tomllib.TOMLDecodeError as e:
         raise SpecError(f"spec {str(path)!r}: invalid TOML: {e}") from e
+    if isinstance(spec, dict) and "plant" in spec:
+        from .loop_study import parse_loop_spec
+
+        return parse_loop_spec(spec, plant=fmu, path=path)
     return parse_spec(spec, fmu=fmu, path=path)

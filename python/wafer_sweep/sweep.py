@@ -64,7 +64,7 @@ def describe(study: Study) -> str:
     if study.samples > 1 or study.random:
         dims.append(f"{study.samples} samples")
     stop = study.stop_time if isinstance(study.stop_time, str) else f"{study.stop_time:g} s"
-    return f"{study.n_runs} runs = {' x '.join(dims)}; stop time {stop}; FMU {study.fmu}"
+    return f"{study.n_runs} runs = {' x '.join(dims)}; stop time {stop}; {study.what()}"
 
 
 def run_study(spec, out: str | Path | None = "results", scheduler: str | None = None, workers: int | None = None,
@@ -85,7 +85,7 @@ def run_study(spec, out: str | Path | None = "results", scheduler: str | None = 
     if out is not None:
         csv_path = Path(out) / "sweep.csv"
         if resume:
-            step = float(study.vars["step"].start) if "step" in study.vars else 1e-3
+            step = float(study.vars["step"].start) if "step" in study.vars else 1e-3  # a loop study's h: 1 ms
             prior, size = read_partial(csv_path, study, runs, step)
             with open(csv_path, "r+b") as f:  # a row cut off by the interruption goes
                 f.truncate(size)

@@ -33,22 +33,33 @@ _ALL: list = []
 _LOCK = threading.Lock()
 
 
-def _take(digest: str, limit: float | None):
+def _key(digest: str, bed: dict | None) -> str:
+    """What a runner runs: the archive's digest, and for a loop study its mapping and options."""
+    return digest if bed is None else digest + repr(sorted(bed.items()))
+
+
+def _take(digest: str, limit: float | None, bed: dict | None = None):
     from .runner import Runner
 
+    key = _key(digest, bed)
     stale = []
     with _LOCK:
-        for other in [d for d in _IDLE if d != digest]:
+        for other in [d for d in _IDLE if d != key]:
             stale += _IDLE.pop(other)
-        idle = _IDLE.setdefault(digest, [])
+        idle = _IDLE.setdefault(key, [])
         runner = idle.pop() if idle else None
         for r in stale:
             _ALL.remove(r)
     for r in stale:
         r.close()
     if runner is None:
-        unzipdir, _, _ = prepare(None, digest)
-        runner = Runner(unzipdir, digest, limit)
+        if bed is None:
+            folder, _, _ = prepare(None, digest)
+        else:
+            from .loop_study import prepare as prepare_loop
+
+            folder = prepare_loop(None, digest)
+        runner = Runner(folder, digest, limit, bed)
         with _LOCK:
             _ALL.append(runner)
     runner.limit = limit
@@ -57,18 +68,19 @@ def _take(digest: str, limit: float | None):
 
 def _give_back(runner) -> None:
     with _LOCK:
-        _IDLE.setdefault(runner.digest, []).append(runner)
+        _IDLE.setdefault(runner.key, []).append(runner)
 
 
 def installed(digest: str) -> dict:
     """What this process holds of the archive `digest`: {"archive": extracted, "children":
     the process ids of the FMU children running it}. Run on the workers (``Client.run``)
     before a sweep."""
+    from . import loop_study
     from .testbed import is_prepared
 
     with _LOCK:
         children = [r.proc.pid for r in _ALL if r.digest == digest and r.alive]
-    return {"archive": is_prepared(digest), "children": children}
+    return {"archive": is_prepared(digest) or loop_study.is_prepared(digest), "children": children}
 
 
 @atexit.register
@@ -85,17 +97,23 @@ def close_runners() -> None:
             pass
 
 
-def run_batch(digest: str, runs, limit: float | None = None, fmu=None) -> dict:
+def run_batch(digest: str, runs, limit: float | None = None, fmu=None, bed: dict | None = None) -> dict:
     """The Dask task: runs in order on this process's FMU child. `fmu` (a path) is needed
-    only where the InstallFMU plugin has not prepared the archive (serial use).
+    only where the InstallFMU plugin has not prepared the archive (serial use). `bed`: a
+    loop study's (LoopStudy.bed), whose archives loop_study.prepare installed.
 
     Returns {"results": [one per run], "fmu_s": seconds in the FMU's doStep, "fmu_cpu_s":
     CPU seconds in it, "wall_s": seconds of this task, "start_s": seconds spent starting FMU
     children, "starts": how many were started}."""
     t0 = time.perf_counter()
     if fmu is not None:
-        prepare(fmu, digest)
-    runner = _take(digest, limit)
+        if bed is None:
+            prepare(fmu, digest)
+        else:
+            from .loop_study import prepare as prepare_loop
+
+            prepare_loop(fmu, digest)
+    runner = _take(digest, limit, bed)
     start_before, starts_before = runner.start_s, runner.starts
     results, fmu_s, cpu_s = [], 0.0, 0.0
     try:

@@ -36,6 +36,11 @@ const char *model_check(const Model *m, char *buf, size_t n) {
 void model_start(Model *m) { m->next_event = INFINITY; }
 
 void model_eval(Model *m) {
+#ifdef SEGFAULT_ABOVE_ZETA
+    /* A test build only (foreign_plants.build(..., segfault_above_zeta=...)): a binary that
+     * crashes on a parameter value, as one the project did not build may. */
+    if (V(zeta_flex) > SEGFAULT_ABOVE_ZETA) *(volatile int *)0 = 1;
+#endif
     const double m1 = V(m_carriage_kg), m2 = V(m_flex_kg);
     const double w = 2.0 * M_PI * V(f_flex_Hz), mu = m1 * m2 / (m1 + m2);
     const double k = mu * w * w, d = 2.0 * V(zeta_flex) * w * mu;

@@ -352,8 +352,9 @@ def model_description(plant: Plant, kind: str) -> str:
 PLATFORM = {"2": "linux64", "3": "x86_64-linux"}
 
 
-def compile_plant(plant: Plant, kind: str, work: Path) -> Path:
-    """The shared library of one kind (gcc -O2 -shared -fPIC against fmpy's headers)."""
+def compile_plant(plant: Plant, kind: str, work: Path, defines: tuple[str, ...] = ()) -> Path:
+    """The shared library of one kind (gcc -O2 -shared -fPIC against fmpy's headers), with
+    the preprocessor `defines` (``NAME=VALUE``)."""
     version = kind[-1]
     work.mkdir(parents=True, exist_ok=True)
     (work / "plant_vars.h").write_text(vars_header(plant))
@@ -362,6 +363,7 @@ def compile_plant(plant: Plant, kind: str, work: Path) -> Path:
            f"-I{work}", f"-I{SOURCES}", f"-I{fmi_headers()}"]
     if kind.startswith("cs"):
         cmd.append("-DWITH_CO_SIMULATION")
+    cmd += [f"-D{d}" for d in defines]
     cmd += [str(SOURCES / f"fmi{version}_glue.c"), str(SOURCES / "core.c"), str(SOURCES / plant.source),
             "-o", str(so), "-lm"]
     p = subprocess.run(cmd, capture_output=True, text=True)
@@ -370,14 +372,18 @@ def compile_plant(plant: Plant, kind: str, work: Path) -> Path:
     return so
 
 
-def build(plant_id: str, kind: str, out: Path, binary: bool = True) -> Path:
+def build(plant_id: str, kind: str, out: Path, binary: bool = True, segfault_above_zeta: float | None = None) -> Path:
     """Builds ``out/<kind>/<id>.fmu``; ``binary=False`` leaves the shared library out (a
-    broken archive for the tests of refused plants)."""
+    broken archive for the tests of refused plants). ``segfault_above_zeta`` (StiffStage): a
+    binary that writes through a NULL pointer (SIGSEGV) when its ``zeta_flex`` is above that
+    value, as a plant the project did not build may crash (``out/<kind>-segfault/``)."""
     plant = PLANTS[plant_id]
     assert kind in KINDS, kind
     out = Path(out)
-    so = compile_plant(plant, kind, out / "build" / f"{plant_id}_{kind}")
-    fmu = out / kind / f"{plant_id}.fmu"
+    defines = () if segfault_above_zeta is None else (f"SEGFAULT_ABOVE_ZETA={segfault_above_zeta!r}",)
+    tag = "" if segfault_above_zeta is None else "-segfault"
+    so = compile_plant(plant, kind, out / "build" / f"{plant_id}_{kind}{tag}", defines)
+    fmu = out / f"{kind}{tag}" / f"{plant_id}.fmu"
     if not binary:
         fmu = out / f"{kind}-nobinary" / f"{plant_id}.fmu"
     fmu.parent.mkdir(parents=True, exist_ok=True)

@@ -17,11 +17,14 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 use std::path::PathBuf;
 use wafer_fmu::description::FmiVersion;
+use wafer_fmu_tools::experiment::metrics::{self, MetricSettings, Metrics};
 use wafer_fmu_tools::export::config::Config;
+use wafer_fmu_tools::export::trajectory_of;
 use wafer_fmu_tools::export::{export_with, ExportOptions, Platform};
+use wafer_fmu_tools::import::description::Interface;
 use wafer_fmu_tools::import::host::HostError;
 use wafer_fmu_tools::master::request::{plant_values, settings, PlantRequest};
-use wafer_fmu_tools::master::{simulate_observed, LoopFmus, LoopSetup, Trace};
+use wafer_fmu_tools::master::{simulate_observed, LoopFmus, LoopSetup, PlantMap, Trace};
 
 create_exception!(
     _native,
@@ -61,8 +64,9 @@ fn run_loaded(
     stop: Option<f64>,
     progress: Option<&Py<PyAny>>,
     every: u64,
-) -> Result<Trace, Failure> {
+) -> Result<(Trace, Metrics), Failure> {
     let cfg = settings(set).map_err(Failure::Setting)?;
+    let trajectory = trajectory_of(&cfg).map_err(Failure::Setting)?;
     request.check_settings(set).map_err(Failure::Setting)?;
     let plant_values = if loaded.plant_is_ours {
         if let Some(first) = plant_set.first() {
@@ -101,7 +105,10 @@ fn run_loaded(
     let trace = simulate_observed(loaded, &setup, &mut observe);
     match (trace, stopped) {
         (_, Some(e)) => Err(Failure::Python(e)),
-        (Ok(t), None) => Ok(t),
+        (Ok(t), None) => {
+            let m = metrics::compute(&t, &trajectory, &MetricSettings::for_controller(&setup.controller));
+            Ok((t, m))
+        }
         // A start value an FMU refuses before the loop starts is a bad setting.
         (Err(e), None)
             if !started && [" fmi2Set", " fmi3Set", "no variable"].iter().any(|w| e.0.contains(w)) =>
@@ -112,15 +119,17 @@ fn run_loaded(
     }
 }
 
-/// The columns of a run as little-endian f64 bytes, and `summary`, the command's summary
-/// line; the command's CSV written where `csv` says.
+/// The columns of a run as little-endian f64 bytes, `summary`, the command's summary line,
+/// and `metrics`, the experiment's metrics of the run (`docs/model.md` §7: both errors'
+/// RMS and peak, MA, MSD, settling, current, chattering, saturation); the command's CSV
+/// written where `csv` says.
 fn columns<'py>(
     py: Python<'py>,
-    result: Result<Trace, Failure>,
+    result: Result<(Trace, Metrics), Failure>,
     csv: Option<PathBuf>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let trace = match result {
-        Ok(t) => t,
+    let (trace, m) = match result {
+        Ok(x) => x,
         Err(Failure::Setting(m)) => return Err(PyValueError::new_err(m)),
         Err(Failure::Fmu(m)) => return Err(WaferFmuError::new_err(m)),
         Err(Failure::Python(e)) => return Err(e),
@@ -128,6 +137,27 @@ fn columns<'py>(
     let out = PyDict::new(py);
     // The command's summary line and CSV, byte for byte.
     out.set_item("summary", trace.summary().line())?;
+    let metrics = PyDict::new(py);
+    let figures: [(&str, f64); 13] = [
+        ("rms_error", m.rms_error),
+        ("peak_error", m.peak_error),
+        ("rms_true_error", m.rms_true_error),
+        ("peak_true_error", m.peak_true_error),
+        ("peak_time", m.peak_time),
+        ("ma", m.ma),
+        ("msd", m.msd),
+        ("settling_time", m.settling_time),
+        ("rms_current", m.rms_current),
+        ("peak_current", m.peak_current),
+        ("chattering", m.chattering),
+        ("saturation_duty", m.saturation_duty),
+        ("stop_time", trace.time.last().copied().unwrap_or(0.0)),
+    ];
+    for (name, x) in figures {
+        metrics.set_item(name, x)?;
+    }
+    metrics.set_item("peak_in_transition", m.peak_in_transition)?;
+    out.set_item("metrics", metrics)?;
     if let Some(path) = csv {
         std::fs::write(&path, trace.to_csv())
             .map_err(|e| WaferFmuError::new_err(format!("cannot write {}: {e}", path.display())))?;
@@ -200,6 +230,34 @@ fn simulate<'py>(
         run_loaded(&loaded, &request, &set, &request.plant_set, step, stop, progress.as_ref(), every)
     });
     columns(py, result, csv)
+}
+
+/// Checks `plant` for the loop as `wafer-fmu simulate --plant PLANT --map ... --plant-interface
+/// ... --plant-rtol ... --plant-atol ...` does, without loading its binary: the interface it
+/// would run as ("cs" or "me") and its description's model name; a problem raises
+/// `ValueError` with the command's message.
+#[pyfunction]
+#[pyo3(signature = (plant, map=vec![], plant_interface=None, plant_rtol=None, plant_atol=None))]
+fn check_plant(
+    py: Python<'_>,
+    plant: PathBuf,
+    map: Vec<String>,
+    plant_interface: Option<String>,
+    plant_rtol: Option<f64>,
+    plant_atol: Option<f64>,
+) -> PyResult<(String, String)> {
+    py.detach(|| {
+        let request = request_of(Some(plant.clone()), map, plant_interface, plant_rtol, plant_atol);
+        let options = request.options()?;
+        let map = PlantMap::parse(&request.map)?;
+        let (d, interface) = LoopFmus::check_plant_as(&plant, &map, options.interface)?;
+        let short = match interface {
+            Interface::CoSimulation => "cs",
+            Interface::ModelExchange => "me",
+        };
+        Ok((short.to_string(), d.model_name))
+    })
+    .map_err(|e: String| PyValueError::new_err(e))
 }
 
 /// The loop's archives loaded once (unpacked, their binaries loaded, the plant and its
@@ -350,6 +408,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("WaferFmuError", m.py().get_type::<WaferFmuError>())?;
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_class::<Loop>()?;
+    m.add_function(wrap_pyfunction!(check_plant, m)?)?;
     m.add_function(wrap_pyfunction!(export, m)?)?;
     m.add_function(wrap_pyfunction!(cli, m)?)?;
     Ok(())

@@ -35,6 +35,22 @@ impl Default for MetricSettings {
     }
 }
 
+impl MetricSettings {
+    /// The defaults with the current limit of the controller's start values (its
+    /// `current_limit`, 3 A when not set).
+    pub fn for_controller(
+        controller: &std::collections::BTreeMap<String, crate::description::Start>,
+    ) -> Self {
+        use crate::description::Start;
+        let current_limit = match controller.get("current_limit") {
+            Some(Start::Real(x)) => *x,
+            Some(Start::Integer(i)) => f64::from(*i),
+            _ => MetricSettings::default().current_limit,
+        };
+        MetricSettings { current_limit, ..MetricSettings::default() }
+    }
+}
+
 /// Metrics of one scan.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Metrics {

@@ -85,14 +85,6 @@ pub fn setup_of(spec: &ExperimentSpec, controller: usize, case: u8, seed: i32) -
     s
 }
 
-fn real(map: &BTreeMap<String, Start>, name: &str, default: f64) -> f64 {
-    match map.get(name) {
-        Some(Start::Real(x)) => *x,
-        Some(Start::Integer(i)) => f64::from(*i),
-        _ => default,
-    }
-}
-
 /// Runs every (controller, case, seed) through the FMUs on `spec.threads` threads;
 /// `progress` is called after each run with (done, total).
 pub fn run(
@@ -119,10 +111,7 @@ pub fn run(
                 let setup = setup_of(spec, c, case, seed);
                 match simulate(fmus, &setup) {
                     Ok(trace) => {
-                        let settings = MetricSettings {
-                            current_limit: real(&setup.controller, "current_limit", 3.0),
-                            ..MetricSettings::default()
-                        };
+                        let settings = MetricSettings::for_controller(&setup.controller);
                         let metrics = compute(&trace, traj, &settings);
                         let keep = Some(seed) == first_seed;
                         let r = RunResult {
