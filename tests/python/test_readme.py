@@ -36,6 +36,11 @@ def test_readme_python_examples_run(tmp_path):
         p = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120, cwd=tmp_path,
                            env=env)
         assert p.returncode == 0, f"README block {i} failed:\n{p.stdout}\n{p.stderr}"
-        # The controller example prints the first currents: 0 at t = 0 (one-sample delay), then non-zero.
         numbers = [float(x) for x in re.findall(r"[-+]?\d+\.\d*(?:e[-+]?\d+)?", p.stdout)]
-        assert numbers and numbers[0] == 0.0 and any(abs(x) > 0 for x in numbers[1:]), p.stdout
+        if '["current"]' in block:
+            # The examples that print the first currents: 0 at t = 0 (one-sample delay), then non-zero.
+            assert numbers and numbers[0] == 0.0 and any(abs(x) > 0 for x in numbers[1:]), p.stdout
+        else:
+            # The loaded loop's lines: a mass, then the RMS error of that run, micrometres.
+            lines = [line.split() for line in p.stdout.splitlines()]
+            assert len(lines) == 3 and all(0 < float(f[1]) < 1e-4 for f in lines), p.stdout
