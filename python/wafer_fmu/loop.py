@@ -518,6 +518,24 @@ class Loop:
             raise WaferFmuError.from_message(str(e)) from None
         return dict(out["metrics"])
 
+    def margins(self, start_values: Mapping[str, Any] | None = None, response: str | None = None) -> dict:
+        """PID's margins on this loop's plant with the plant's start values of
+        ``start_values`` (``plant.NAME``) and PID's own (``controller.NAME``), at standstill,
+        as ``wafer-fmu analyze --plant`` computes them: ``phase_margin_deg``,
+        ``crossover_hz`` (the gain crossover of that margin), ``gain_margin_db``, ``ms``
+        (``None`` where the loop has no such crossing) and ``response``, where the plant's
+        response came from (``"linearised"`` by its directional derivatives or central
+        differences, or ``"measured"`` through the FMU by a multisine; ``response`` chooses,
+        by default as ``analyze`` does). The trajectory's values and ``controller.algorithm``
+        play no part and are left out."""
+        values = _split_start_values(start_values)
+        controller = {k: v for k, v in values["controller"].items() if k != "algorithm"}
+        sets, plant_sets = _set_args({"trajectory": {}, "controller": controller, "plant": values["plant"]})
+        try:
+            return dict(self._loop.margins(set=sets, plant_set=plant_sets, response=response))
+        except self._native.WaferFmuError as e:
+            raise WaferFmuError.from_message(str(e)) from None
+
     def summary(self) -> str:
         """What runs the plant, in words (``"StiffStage, FMI 3.0 Model Exchange (integrated by ...)"``)."""
         return self._loop.plant_summary()

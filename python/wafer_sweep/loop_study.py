@@ -17,6 +17,7 @@ A spec with ``plant = ...`` is such a study (the other keys as for the testbed, 
     samples = 200
     seed = 0
     run_timeout = 300
+    margins = true                           # optional: PID's margins on each PID run's plant
 
     [parameters]                             # plant.NAME: the plant's own parameters
     "plant.m_kg" = { normal = [10.0, 0.5] }
@@ -37,6 +38,12 @@ A run is ``wafer-fmu simulate --fmus FMUS --plant PLANT --map ... --plant-set NA
 ``peak_error``, the measured error; ``rms_true_error`` and ``peak_true_error``, the true
 position's; ``current_rms``), bit for bit, and the experiment's other metrics of the scan
 (``ma``, ``msd``, ``settling_time``, ``current_peak``, ``saturation_duty``; docs/model.md §7).
+With ``margins = true`` each PID run also gets PID's margins on that run's plant, as
+``wafer-fmu analyze --plant`` computes them at standstill (the plant's response linearised by
+its directional derivatives or measured through the FMU, as analyze decides):
+``pid_phase_margin_deg``, ``pid_crossover_hz``, ``pid_gain_margin_db``, ``pid_ms`` and
+``margins_from`` (linearised or measured); a spread of the plant that eats the margin shows
+there.
 Each worker's FMU child process opens the three archives once (:class:`wafer_fmu.Loop`) and
 runs every scan of the study on them; a plant that crashes or hangs costs that run only (the
 child is restarted, the run recorded as failed with the exit status or the FMU's message).
@@ -59,13 +66,16 @@ from .spec import (CONTROLLERS, DERIVED, SpecError, Study, Var, _check_range, _c
                    _int_key, _unknown)
 
 TOP_KEYS = ("plant", "map", "plant_interface", "plant_rtol", "plant_atol", "fmus", "controllers", "stop_time",
-            "samples", "seed", "parameters", "fixed", "plot", "description", "run_timeout")
+            "samples", "seed", "parameters", "fixed", "plot", "description", "run_timeout", "margins")
 #: The result columns of a loop study's sweep.csv, and the keys of Loop.metrics they come from.
 METRICS = {
     "rms_error": "rms_error", "peak_error": "peak_error", "rms_true_error": "rms_true_error",
     "peak_true_error": "peak_true_error", "ma": "ma", "msd": "msd", "settling_time": "settling_time",
     "current_rms": "rms_current", "current_peak": "peak_current", "saturation_duty": "saturation_duty",
 }
+#: With ``margins = true``: PID's margins on the run's plant (Loop.margins), for the PID runs.
+MARGINS = {"pid_phase_margin_deg": "phase_margin_deg", "pid_crossover_hz": "crossover_hz",
+           "pid_gain_margin_db": "gain_margin_db", "pid_ms": "ms"}
 MODELS = {"controller": "WaferStageController", "trajectory": "ScanTrajectory"}
 ALGORITHM = "controller.algorithm"
 #: The folder names of the archives a worker gets.
@@ -116,10 +126,14 @@ class LoopStudy(Study):
     atol: float | None = None
     controller_fmu: Path | None = None
     trajectory_fmu: Path | None = None
+    margins: bool = False  # PID's margins on each PID run's plant
 
     kind: ClassVar[str] = "loop"
-    metric_columns: ClassVar[tuple] = tuple(METRICS)
     seed_column: ClassVar[bool] = False
+
+    @property
+    def metric_columns(self) -> tuple:
+        return tuple(METRICS) + (tuple(MARGINS) + ("margins_from",) if self.margins else ())
 
     def default_seed(self) -> int:
         return 0
@@ -139,7 +153,7 @@ class LoopStudy(Study):
 
     def bed(self) -> dict:
         return {"kind": "loop", "map": list(self.map), "interface": self.interface, "rtol": self.rtol,
-                "atol": self.atol}
+                "atol": self.atol, "margins": self.margins}
 
     def identity_extra(self) -> dict:
         import hashlib
@@ -315,6 +329,11 @@ def parse_loop_spec(spec: dict, plant: str | Path | None = None, path: Path | No
     description = spec.get("description", "")
     if not isinstance(description, str):
         raise SpecError(f"description = {description!r}: expected a string")
+    margins = spec.get("margins", False)
+    if not isinstance(margins, bool):
+        raise SpecError(f"margins = {margins!r}: expected true (PID's margins on each PID run's plant) or false")
+    if margins and not any(item == "PID" for _, item in controllers):
+        raise SpecError("margins = true: the margins are PID's; add \"PID\" to controllers")
     run_timeout = spec.get("run_timeout", 300.0)
     if isinstance(run_timeout, bool) or not (isinstance(run_timeout, (int, float)) and math.isfinite(run_timeout)
                                              and run_timeout > 0):
@@ -324,7 +343,7 @@ def parse_loop_spec(spec: dict, plant: str | Path | None = None, path: Path | No
         noise_seeds=None, samples=samples, seed=seed, stop_time=stop, heatmap=heatmap, vars=variables,
         description=description, outputs=tuple(METRICS), run_timeout=float(run_timeout), map=list(mapping),
         interface=interface, rtol=tolerances["plant_rtol"], atol=tolerances["plant_atol"],
-        controller_fmu=archives["controller"], trajectory_fmu=archives["trajectory"])
+        controller_fmu=archives["controller"], trajectory_fmu=archives["trajectory"], margins=margins)
 
 
 # --------------------------------------------------------------------------------------
@@ -362,8 +381,8 @@ def prepare(data, digest: str) -> str:
 
 
 def empty_result(index: int) -> dict:
-    out = {"index": index, "status": "failed", "message": "", "stop_time": None}
-    out.update({m: None for m in METRICS})
+    out = {"index": index, "status": "failed", "message": "", "stop_time": None, "margins_from": None}
+    out.update({m: None for m in (*METRICS, *MARGINS)})
     return out
 
 
@@ -379,6 +398,7 @@ class LoopBed:
                          controller=Path(folder) / "WaferStageController.fmu",
                          trajectory=Path(folder) / "ScanTrajectory.fmu", plant_interface=bed["interface"],
                          plant_rtol=bed["rtol"], plant_atol=bed["atol"])
+        self.margins = bool(bed.get("margins"))
         self.fmu_s = 0.0  # time spent in the runs, summed
         self.fmu_cpu_s = 0.0
 
@@ -400,7 +420,14 @@ class LoopBed:
                 out["message"] = "a metric is not finite"
         except (WaferFmuError, ValueError) as e:
             out["message"] = str(e)
-        finally:
-            self.fmu_s += time.perf_counter() - t0
-            self.fmu_cpu_s += time.process_time() - c0
+        if self.margins and start_values.get(ALGORITHM) == "PID":
+            try:
+                m = self.loop.margins(start_values)
+                for column, key in MARGINS.items():
+                    out[column] = None if m[key] is None else float(m[key])
+                out["margins_from"] = m["response"]
+            except (WaferFmuError, ValueError) as e:
+                out["message"] = "; ".join(x for x in (out["message"], f"margins: {e}") if x)
+        self.fmu_s += time.perf_counter() - t0
+        self.fmu_cpu_s += time.process_time() - c0
         return out

@@ -269,7 +269,7 @@ def _result_of(row: dict, run, study, default_step: float) -> dict:
         raise ValueError(f"status = {row['status']!r}, expected ok, diverged or failed")
     res = {"index": run.index, "status": row["status"], "message": row["message"]}
     for k in study.metric_columns:
-        res[k] = _parse_float(row[k])
+        res[k] = (row[k] or None) if k == "margins_from" else _parse_float(row[k])
     if "stop_time" in row:
         res["stop_time"] = _parse_float(row["stop_time"])
     else:  # a number in the spec: the run's whole number of internal steps (as the run computes it)
@@ -642,8 +642,115 @@ def summary(study, table: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+# --------------------------------------------------------------------------------------
+# The HTML report
+# --------------------------------------------------------------------------------------
+
+#: How many of the worst runs the report lists per controller.
+REPORT_WORST = 10
+
+
+def _markdown_html(text: str) -> str:
+    """The summary's Markdown (paragraphs, one pipe table, "- " items) as HTML."""
+    import html
+
+    out, items, in_table = [], [], False
+    for line in text.splitlines():
+        if line.startswith("|"):
+            cells = [c.strip() for c in line.strip().strip("|").split("|")]
+            if all(set(c) <= set("-:") for c in cells):
+                continue
+            tag = "td" if in_table else "th"
+            if not in_table:
+                out.append("<table>")
+                in_table = True
+            out.append("<tr>" + "".join(f"<{tag}>{html.escape(c)}</{tag}>" for c in cells) + "</tr>")
+            continue
+        if in_table:
+            out.append("</table>")
+            in_table = False
+        if line.startswith("- "):
+            items.append(f"<li>{html.escape(line[2:])}</li>")
+            continue
+        if items:
+            out.append("<ul>" + "".join(items) + "</ul>")
+            items = []
+        if line.strip():
+            out.append(f"<p>{html.escape(line)}</p>")
+    if in_table:
+        out.append("</table>")
+    if items:
+        out.append("<ul>" + "".join(items) + "</ul>")
+    return "\n".join(out)
+
+
+def html_report(study, table: list[dict], pngs: dict[str, bytes | None], summary_text: str) -> str:
+    """``sweep_report.html``: one self-contained page (the figures inline as PNG data): what
+    was run, the summary, the figures, each controller's worst runs with all their
+    parameters and figures, and every failed run with its message."""
+    import base64
+    import html
+
+    esc = html.escape
+    result_cols = [c for c in study.metric_columns if c != "diverged_at"]
+    param_cols = [*study.varied, *study.derived_columns]
+
+    def cell(r, c):
+        x = r.get(c)
+        if isinstance(x, float) and c not in param_cols and c not in ("saturation_duty", "settling_time") \
+                and not c.startswith("pid_"):
+            return f"{x * UM:.4g}" if math.isfinite(x) else str(x)
+        return esc(_fmt(x))
+
+    def unit(c):
+        if c in param_cols:
+            return f" [{study.unit(c)}]" if study.unit(c) != "-" else ""
+        if c.startswith(("rms_", "peak_", "ma", "msd")) and c not in ("pid_ms",):
+            return " [um]"
+        return {"current_rms": " [A]", "current_peak": " [A]", "settling_time": " [s]",
+                "pid_phase_margin_deg": " [deg]", "pid_crossover_hz": " [Hz]", "pid_gain_margin_db": " [dB]"}.get(c, "")
+
+    def rows_table(rs, cols):
+        head = "".join(f"<th>{esc(c)}{esc(unit(c))}</th>" for c in cols)
+        body = "".join("<tr>" + "".join(f"<td>{cell(r, c) if c not in ('run', 'controller', 'status', 'message') else esc(_fmt(r.get(c)))}</td>"
+                                        for c in cols) + "</tr>" for r in rs)
+        return f"<table><tr>{head}</tr>{body}</table>"
+
+    parts = [f"<h1>Sweep of {esc(study.model_name)}</h1>"]
+    if study.description:
+        parts.append(f"<p>{esc(study.description)}</p>")
+    fixed = ", ".join(f"{k} = {_fmt(v)}" for k, v in sorted(study.fixed.items())) or "none"
+    stop = study.stop_time if isinstance(study.stop_time, str) else f"{study.stop_time:g} s"
+    parts.append(f"<p>{esc(study.what())}; {study.n_runs} runs; stop time {esc(stop)}; fixed: {esc(fixed)}; "
+                 f"varied: {esc(', '.join(study.varied) or 'nothing')}.</p>")
+    parts.append("<h2>Summary</h2>" + _markdown_html(summary_text))
+    for kind, name in FIGURES.items():
+        png = pngs.get(kind)
+        if png:
+            data = base64.b64encode(png).decode("ascii")
+            parts.append(f'<h2>{esc(name)}</h2><img alt="{esc(name)}" src="data:image/png;base64,{data}">')
+    cols = ["run", *param_cols, "status", *result_cols]
+    for name, _ in study.controllers:
+        ok = sorted((r for r in table if r["controller"] == name and r["status"] == "ok"),
+                    key=lambda r: -(r["rms_error"] or 0.0))
+        if ok:
+            parts.append(f"<h2>{esc(name)}: the {min(REPORT_WORST, len(ok))} runs of largest RMS error</h2>")
+            parts.append(rows_table(ok[:REPORT_WORST], cols))
+    bad = [r for r in table if r["status"] != "ok"]
+    parts.append(f"<h2>Runs that diverged or failed ({len(bad)})</h2>")
+    parts.append(rows_table(bad, ["run", "controller", *param_cols, "status", "message"]) if bad else "<p>none</p>")
+    style = ("body{font-family:sans-serif;max-width:1400px;margin:2em auto;padding:0 1em}"
+             "table{border-collapse:collapse;margin:1em 0;font-size:0.9em}"
+             "td,th{border:1px solid #bbb;padding:0.2em 0.5em;text-align:right}"
+             "th{background:#eee}img{max-width:100%}")
+    return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+            f"<title>Sweep of {esc(study.model_name)}</title><style>{style}</style></head><body>\n"
+            + "\n".join(parts) + "\n</body></html>\n")
+
+
 def write_all(out: str | Path, study, runs, results, stats=None, drawn=None) -> dict[str, Path]:
-    """sweep.csv, sweep_hist.png, sweep_heatmap.png (when two parameters vary), sweep_summary.md.
+    """sweep.csv, sweep_hist.png, sweep_heatmap.png (when two parameters vary), sweep_summary.md,
+    sweep_report.html (the self-contained report).
     `drawn` maps a figure's kind (FIGURES) to its PNG bytes drawn elsewhere (on the
     cluster's workers: engine.draw_figures); the others are drawn here. `stats` (an
     engine.Stats) gets the time of each as a phase."""
@@ -657,13 +764,16 @@ def write_all(out: str | Path, study, runs, results, stats=None, drawn=None) -> 
     with phase("CSV"):
         table = rows(study, runs, results)
         paths = {"csv": write_csv(out / "sweep.csv", study, runs, results)}
+    pngs = {}
     with phase("figures"):
         for kind, name in FIGURES.items():
-            png = drawn[kind] if kind in drawn else figure_png(kind, study, table)
+            png = pngs[kind] = drawn[kind] if kind in drawn else figure_png(kind, study, table)
             if png is not None:
                 paths[kind] = _write(out / name, png)
     with phase("summary"):
         text = summary(study, table)
         (out / "sweep_summary.md").write_text(text)
+        (out / "sweep_report.html").write_text(html_report(study, table, pngs, text))
     paths["summary"] = out / "sweep_summary.md"
+    paths["report"] = out / "sweep_report.html"
     return paths

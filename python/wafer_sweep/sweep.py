@@ -207,7 +207,7 @@ def main(argv=None) -> int:
     if stats.phases:
         print("fixed costs: " + ", ".join(f"{k} {v:.2f} s" for k, v in stats.phases.items())
               + (f", starting {stats.starts} FMU children {stats.start_s:.2f} s" if stats.runs else ""))
-    for key in ("csv", "hist", "heatmap", "summary"):
+    for key in ("csv", "hist", "heatmap", "summary", "report"):
         if key in paths:
             print(f"wrote {paths[key]}")
     if "summary" in paths:

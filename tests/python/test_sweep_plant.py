@@ -151,6 +151,8 @@ def test_a_crashing_plant_costs_its_runs_only_and_the_cluster_writes_the_serial_
     for a, b in zip(rows, read_rows(tmp_path / "sound" / "sweep.csv")):
         if a["status"] == "ok":
             assert a == b
+    html = (tmp_path / "serial" / "sweep_report.html").read_text()
+    assert html.split("Runs that diverged or failed (4)")[1].count("killed by SIGSEGV") == 4, html
     expected = (tmp_path / "serial" / "sweep.csv").read_bytes()
     local = run_cli(tmp_path, crash_spec(crashing), "--workers", "2", "--out", tmp_path / "local", "--quiet")
     assert local.returncode == 0, local.stdout + local.stderr
@@ -159,6 +161,40 @@ def test_a_crashing_plant_costs_its_runs_only_and_the_cluster_writes_the_serial_
                      "--quiet")
     assert remote.returncode == 0, remote.stdout + remote.stderr
     assert (tmp_path / "remote" / "sweep.csv").read_bytes() == expected
+
+
+def test_the_margins_of_each_pid_run_are_analyzes_on_that_plant(plants, tmp_path):
+    """``margins = true``: PID's margins on each PID run's plant, those of ``wafer-fmu analyze
+    --plant ... --plant-set ...`` (its analysis.csv, the plant's column) bit for bit; the
+    report is one self-contained page with the worst runs."""
+    plant = plants["StiffStage", "me3"]
+    text = spec_text(plant, "StiffStage", extra="margins = true\n", samples=1, fixed="",
+                     parameters='"plant.m_carriage_kg" = { values = [7.0, 12.0] }\n')
+    p = run_cli(tmp_path, text, "--serial", "--out", tmp_path / "out", "--quiet")
+    assert p.returncode == 0, p.stdout + p.stderr
+    rows = read_rows(tmp_path / "out" / "sweep.csv")
+    names = {"pid_phase_margin_deg": "phase_margin", "pid_crossover_hz": "crossover_frequency",
+             "pid_gain_margin_db": "gain_margin", "pid_ms": "sensitivity_peak_ms"}
+    pms = []
+    for row in rows:
+        if row["controller"] != "PID":
+            assert all(row[c] == "" for c in (*names, "margins_from")), row
+            continue
+        assert row["margins_from"] == "linearised", row
+        out = tmp_path / f"analyze-{row['run']}"
+        cmd = [str(bin_path()), "analyze", "--plant", str(plant), *fp.map_args("StiffStage"), "--plant-set",
+               f"m_carriage_kg={row['plant.m_carriage_kg']}", "--out", str(out)]
+        a = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        assert a.returncode == 0, a.stderr
+        table = {r["name"]: r["plant"] for r in csv.DictReader(open(out / "analysis.csv")) if r["loop"] == "pid"}
+        for column, name in names.items():
+            assert float(row[column]) == float(table[name]), f"run {row['run']} {column}: {row[column]} != {table[name]}"
+        pms.append(float(row["pid_phase_margin_deg"]))
+    assert len(pms) == 2 and pms[0] != pms[1], pms
+    html = (tmp_path / "out" / "sweep_report.html").read_text()
+    assert html.startswith("<!DOCTYPE html>") and "data:image/png;base64," in html
+    assert "src=\"http" not in html and "href=" not in html, "the report must need no other file"
+    assert "PID: the 2 runs of largest RMS error" in html and "pid_phase_margin_deg" in html
 
 
 BAD = [

@@ -328,6 +328,77 @@ impl Loop {
         columns(py, result, report.csv)
     }
 
+    /// PID's margins on this loop's plant with the plant's start values `plant_set` and the
+    /// controller's settings `set` (`controller.NAME=VALUE`), at standstill, as `wafer-fmu
+    /// analyze --plant` computes them: the plant's response linearised or measured through the
+    /// FMU (`response`: "linearised" or "measured"; default: as analyze decides). Returns
+    /// `phase_margin_deg`, `crossover_hz` (its gain crossover), `gain_margin_db`, `ms` (None
+    /// where the loop has no such crossing) and `response`, the source taken.
+    #[pyo3(signature = (set=vec![], plant_set=vec![], response=None))]
+    fn margins<'py>(
+        &self,
+        py: Python<'py>,
+        set: Vec<String>,
+        plant_set: Vec<String>,
+        response: Option<String>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        use wafer_fmu_tools::analyze::plant::{self as ap, ResponseSource};
+        let result = py.detach(|| -> Result<_, Failure> {
+            if let Some(s) = set.iter().find(|s| !s.starts_with("controller.")) {
+                return Err(Failure::Setting(format!(
+                    "--set {s}: the margins take controller.NAME=VALUE; the plant's values go through plant_set"
+                )));
+            }
+            let cfg = settings(&set).map_err(Failure::Setting)?;
+            let p = wafer_fmu_tools::analyze::pid_params_of(&cfg.of("WaferStageController"))
+                .map_err(Failure::Setting)?;
+            let loaded =
+                self.loaded.lock().map_err(|_| Failure::Fmu("an earlier run of this loop panicked".into()))?;
+            let values = if loaded.plant_is_ours {
+                Default::default()
+            } else {
+                plant_values(&plant_set, loaded.plant.description()).map_err(Failure::Setting)?
+            };
+            let d = loaded.plant.description();
+            let source = match response.as_deref() {
+                Some(r) => ResponseSource::parse(r).map_err(Failure::Setting)?,
+                None => ResponseSource::default_for(d, loaded.plant.interface()),
+            };
+            let op = wafer_fmu_tools::analyze::measure::OperatingPoint::default();
+            let r = match source {
+                ResponseSource::Measured => {
+                    ap::measure_plant(&loaded.plant, &loaded.plant_map, &values, &loaded.plant_options, &p, op)
+                }
+                ResponseSource::Linearised => {
+                    let path = self.request.plant.as_ref().ok_or_else(|| {
+                        Failure::Setting("linearised margins need a plant archive of one's own".into())
+                    })?;
+                    if let Some(e) = ap::not_linearisable(d) {
+                        return Err(Failure::Setting(format!("--response linearised: {e}")));
+                    }
+                    ap::linearise_plant(path, &loaded.plant_map, &values, &p, op)
+                }
+            }
+            .map_err(Failure::Fmu)?;
+            let m = ap::pid_margins(&p, &r);
+            let words = if source == ResponseSource::Measured { "measured" } else { "linearised" };
+            Ok((m, words))
+        });
+        let (m, words) = match result {
+            Ok(x) => x,
+            Err(Failure::Setting(e)) => return Err(PyValueError::new_err(e)),
+            Err(Failure::Fmu(e)) => return Err(WaferFmuError::new_err(e)),
+            Err(Failure::Python(e)) => return Err(e),
+        };
+        let out = PyDict::new(py);
+        out.set_item("phase_margin_deg", m.phase_margin().map(|c| c.value))?;
+        out.set_item("crossover_hz", m.phase_margin().map(|c| wafer_fmu_tools::analyze::hz(c.w)))?;
+        out.set_item("gain_margin_db", m.gain_margin().map(|c| 20.0 * c.value.log10()))?;
+        out.set_item("ms", m.ms())?;
+        out.set_item("response", words)?;
+        Ok(out)
+    }
+
     /// What runs the plant, in words ("StiffStage, FMI 3.0 Model Exchange (integrated by ...)").
     fn plant_summary(&self) -> PyResult<String> {
         let loaded =

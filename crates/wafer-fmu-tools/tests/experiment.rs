@@ -174,6 +174,7 @@ fn main_job_reproduces_the_committed_results_and_the_readme() {
             "table1.csv",
             "table1.md",
             "table1.png",
+            "table1_true_error.csv",
             "table1_tuned.csv"
         ]
     );
