@@ -187,6 +187,7 @@ def test_the_ssp_with_the_foreign_plant_runs_in_libcosim(wafer_bin, fmus, stage,
     got = {"reference": lc["trajectory.position"], "measured": lc["plant.x_meas_mm"] * 0.001,
            "position": lc["plant.x_mm"] * 0.001, "current": lc["controller.current"]}
     got["error"] = got["measured"] - got["reference"]
+    got["true_error"] = got["position"] - got["reference"]
     close(got, reference_loop(fmus, stage, "ANN_FSA"), "libcosim SSP with the foreign plant", tol=1e-9)
 
 

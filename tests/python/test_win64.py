@@ -251,4 +251,7 @@ def test_fmi3_closed_loop_under_wine_equals_the_fmi2_linux64_loop(algorithm, win
     for col in COLUMNS[1:]:
         scale = np.max(np.abs(lin[col]))
         dev = np.max(np.abs(win[col] - lin[col]))
-        assert dev <= 1e-12 * scale, f"{algorithm} {col}: win64 FMI 3.0 deviates by {dev:.3e} (scale {scale:.3e})"
+        # The true error is the true position's difference (within 2e-15 m, docs/exporting.md)
+        # on a signal of micrometres: held to the position's bound, not to its own scale.
+        bound = 2e-15 if col == "true_error" else 1e-12 * scale
+        assert dev <= bound, f"{algorithm} {col}: win64 FMI 3.0 deviates by {dev:.3e} (scale {scale:.3e})"
