@@ -63,7 +63,7 @@ from pathlib import Path
 from typing import ClassVar
 
 from .spec import (CONTROLLERS, DERIVED, SpecError, Study, Var, _check_range, _coerce, _dimension, _flatten,
-                   _int_key, _unknown)
+                   _int_key, _unknown, heatmap_of)
 
 TOP_KEYS = ("plant", "map", "plant_interface", "plant_rtol", "plant_atol", "fmus", "controllers", "stop_time",
             "samples", "seed", "parameters", "fixed", "plot", "description", "run_timeout", "margins")
@@ -308,24 +308,7 @@ def parse_loop_spec(spec: dict, plant: str | Path | None = None, path: Path | No
         raise SpecError(f"stop_time = {stop!r}: expected a number > 0 [s] or \"duration\" (the trajectory's)")
     stop = stop if stop == "duration" else float(stop)
 
-    plot = spec.get("plot", {})
-    if not isinstance(plot, dict):
-        raise SpecError("[plot] must be a table")
-    for k in plot:
-        if k != "heatmap":
-            raise SpecError(f"[plot]: unknown key {k!r}; valid keys: heatmap")
-    varied = [d.name for d in grid + random]
-    heatmap = None
-    if "heatmap" in plot:
-        hm = plot["heatmap"]
-        if not (isinstance(hm, list) and len(hm) == 2 and all(isinstance(x, str) for x in hm) and hm[0] != hm[1]):
-            raise SpecError(f"[plot] heatmap = {hm!r}: expected two different parameter names")
-        for x in hm:
-            if x not in varied:
-                raise SpecError(f"[plot] heatmap: {x!r} is not varied; varied parameters: {', '.join(varied) or 'none'}")
-        heatmap = tuple(hm)
-    elif len(varied) >= 2:
-        heatmap = tuple(varied[:2])
+    heatmap = heatmap_of(spec, [d.name for d in grid + random])
     description = spec.get("description", "")
     if not isinstance(description, str):
         raise SpecError(f"description = {description!r}: expected a string")

@@ -427,6 +427,28 @@ def _dimension(name: str, table, var: Var | None) -> Dimension:
     return Dimension(name, kind, (), (a, b))
 
 
+def heatmap_of(spec: dict, varied: list[str], preferred: tuple | None = None) -> tuple | None:
+    """The two parameters of the heatmap: ``[plot] heatmap``, checked against the varied
+    ones; else `preferred`, else the first two varied; None when fewer than two vary."""
+    plot = spec.get("plot", {})
+    if not isinstance(plot, dict):
+        raise SpecError("[plot] must be a table")
+    for k in plot:
+        if k not in PLOT_KEYS:
+            raise SpecError(f"[plot]: unknown key {k!r}; valid keys: {_choices(PLOT_KEYS)}")
+    if "heatmap" in plot:
+        hm = plot["heatmap"]
+        if not (isinstance(hm, list) and len(hm) == 2 and all(isinstance(x, str) for x in hm) and hm[0] != hm[1]):
+            raise SpecError(f"[plot] heatmap = {hm!r}: expected two different parameter names")
+        for x in hm:
+            if x not in varied:
+                raise SpecError(f"[plot] heatmap: {x!r} is not varied; varied parameters: {_choices(varied) or 'none'}")
+        return tuple(hm)
+    if preferred is not None:
+        return preferred
+    return tuple(varied[:2]) if len(varied) >= 2 else None
+
+
 def parse_spec(spec: dict, md=None, fmu: str | Path | None = None, path: Path | None = None) -> Study:
     """Validates a parsed TOML spec against the FMU's model description (read from the
     spec's `fmu`, or from `fmu` when given); raises SpecError naming the problem."""
@@ -579,28 +601,9 @@ def parse_spec(spec: dict, md=None, fmu: str | Path | None = None, path: Path | 
     else:
         stop = "duration"
 
-    # plot
-    plot = spec.get("plot", {})
-    if not isinstance(plot, dict):
-        raise SpecError("[plot] must be a table")
-    for k in plot:
-        if k not in PLOT_KEYS:
-            raise SpecError(f"[plot]: unknown key {k!r}; valid keys: {_choices(PLOT_KEYS)}")
     varied = [d.name for d in grid + random]
-    if "heatmap" in plot:
-        hm = plot["heatmap"]
-        if not (isinstance(hm, list) and len(hm) == 2 and all(isinstance(x, str) for x in hm) and hm[0] != hm[1]):
-            raise SpecError(f"[plot] heatmap = {hm!r}: expected two different parameter names")
-        for x in hm:
-            if x not in varied:
-                raise SpecError(f"[plot] heatmap: {x!r} is not varied; varied parameters: {_choices(varied) or 'none'}")
-        heatmap = tuple(hm)
-    elif "delta_A" in varied and "delta_B" in varied:
-        heatmap = ("delta_A", "delta_B")
-    elif len(varied) >= 2:
-        heatmap = tuple(varied[:2])
-    else:
-        heatmap = None
+    preferred = ("delta_A", "delta_B") if "delta_A" in varied and "delta_B" in varied else None
+    heatmap = heatmap_of(spec, varied, preferred)
 
     description = spec.get("description", "")
     if not isinstance(description, str):

@@ -82,6 +82,26 @@ def wait_for(cond, timeout: float, what: str, proc=None):
     raise AssertionError(f"timed out waiting for {what}")
 
 
+def sweep_killing_a_worker(args, cwd, csv_path, cluster, timeout: float = 300) -> tuple[subprocess.CompletedProcess, int]:
+    """Runs the sweep command ``args`` on the cluster and kills its second worker (SIGKILL to
+    its process group) once sweep.csv holds 4 rows: the finished command and the rows there
+    were at the kill."""
+    p = subprocess.Popen(sweep_cmd(args), env=sweep_env(), cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True)
+    try:
+        wait_for(lambda: data_rows(csv_path) >= 4, 90, "the first rows of sweep.csv", p)
+        victim = cluster["procs"]["worker2"]
+        os.killpg(victim.pid, signal.SIGKILL)
+        victim.wait(timeout=10)
+        at_kill = data_rows(csv_path)
+        stdout, stderr = p.communicate(timeout=timeout)
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.communicate()
+    return subprocess.CompletedProcess(p.args, p.returncode, stdout, stderr), at_kill
+
+
 def stop_group(p: subprocess.Popen) -> None:
     """Kills a process started with start_new_session=True and everything it started."""
     if p.poll() is None:

@@ -24,7 +24,8 @@ import pytest
 
 from conftest import REPO, dist_dir
 
-from sweep_support import PYTHON_DIR, cluster, data_rows, spec_of, sweep_cmd, sweep_env, testbed, wait_for  # noqa: F401
+from sweep_support import (PYTHON_DIR, cluster, data_rows, spec_of, sweep_cmd, sweep_env, sweep_killing_a_worker,  # noqa: F401
+                           testbed, wait_for)
 
 from wafer_sweep.engine import Stats, run_dask, run_serial  # noqa: E402
 from wafer_sweep.report import csv_text  # noqa: E402
@@ -80,21 +81,9 @@ def test_worker_killed_mid_sweep_costs_no_row(testbed, cluster, tmp_path):
     expected = csv_text(study, runs, run_serial(study, runs, progress=False))
     out = tmp_path / "cluster"
     csv_path = out / "sweep.csv"
-    p = subprocess.Popen(sweep_cmd(["--spec", spec, "--fmu", testbed, "--scheduler", cluster["address"], "--out", out,
-                                    "--quiet"]), env=sweep_env(), cwd=tmp_path, stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
-    try:
-        wait_for(lambda: data_rows(csv_path) >= 4, 90, "the first rows of sweep.csv", p)
-        victim = cluster["procs"]["worker2"]
-        os.killpg(victim.pid, signal.SIGKILL)
-        victim.wait(timeout=10)
-        at_kill = data_rows(csv_path)
-        stdout, stderr = p.communicate(timeout=120)
-    finally:
-        if p.poll() is None:
-            p.kill()
-            p.communicate()
-    assert p.returncode == 0, stdout + stderr
+    p, at_kill = sweep_killing_a_worker(["--spec", spec, "--fmu", testbed, "--scheduler", cluster["address"], "--out",
+                                         out, "--quiet"], tmp_path, csv_path, cluster, timeout=120)
+    assert p.returncode == 0, p.stdout + p.stderr
     assert at_kill < len(runs), "the sweep ended before the worker was killed"
     assert csv_path.read_text() == expected
     assert not (out / "sweep.csv.partial.json").exists()

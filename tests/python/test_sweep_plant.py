@@ -18,15 +18,13 @@ from __future__ import annotations
 import csv
 import io
 import os
-import signal
 import subprocess
-import time
 
 import pytest
 
 import foreign_plants as fp
 from conftest import bin_path, dist_dir, tool
-from sweep_support import cli, cluster, data_rows, sweep_cmd, sweep_env, wait_for  # noqa: F401
+from sweep_support import cli, cluster, sweep_killing_a_worker  # noqa: F401
 
 #: (plant, kind, the parameters varied and fixed): each a study of 2 controllers x a grid of
 #: 2 x 2 Monte-Carlo samples = 8 runs of 0.4 s.
@@ -260,20 +258,8 @@ def test_a_worker_killed_mid_study_costs_no_row(plants, cluster, tmp_path):
     expected = (tmp_path / "serial" / "sweep.csv").read_text()
     out = tmp_path / "cluster"
     csv_path = out / "sweep.csv"
-    proc = subprocess.Popen(sweep_cmd(["--spec", tmp_path / "spec.toml", "--scheduler", cluster["address"], "--out",
-                                       out, "--quiet"]), env=sweep_env(), cwd=tmp_path, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
-    try:
-        wait_for(lambda: data_rows(csv_path) >= 4, 90, "the first rows of sweep.csv", proc)
-        victim = cluster["procs"]["worker2"]
-        os.killpg(victim.pid, signal.SIGKILL)
-        victim.wait(timeout=10)
-        at_kill = data_rows(csv_path)
-        stdout, stderr = proc.communicate(timeout=300)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
-    assert proc.returncode == 0, stdout + stderr
+    p, at_kill = sweep_killing_a_worker(["--spec", tmp_path / "spec.toml", "--scheduler", cluster["address"], "--out",
+                                         out, "--quiet"], tmp_path, csv_path, cluster)
+    assert p.returncode == 0, p.stdout + p.stderr
     assert at_kill < 120, "the study ended before the worker was killed"
     assert csv_path.read_text() == expected

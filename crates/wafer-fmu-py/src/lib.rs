@@ -44,6 +44,18 @@ enum Failure {
     Python(PyErr),
 }
 
+impl From<Failure> for PyErr {
+    /// `ValueError` for a setting, `WaferFmuError` for an FMU's failure, or the Python
+    /// exception itself.
+    fn from(f: Failure) -> PyErr {
+        match f {
+            Failure::Setting(m) => PyValueError::new_err(m),
+            Failure::Fmu(m) => WaferFmuError::new_err(m),
+            Failure::Python(e) => e,
+        }
+    }
+}
+
 /// How a run reports: the progress callback and how often (communication points) the GIL
 /// is taken back for it and for Ctrl-C; where the command's CSV goes (if anywhere).
 struct Reporting {
@@ -128,12 +140,7 @@ fn columns<'py>(
     result: Result<(Trace, Metrics), Failure>,
     csv: Option<PathBuf>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let (trace, m) = match result {
-        Ok(x) => x,
-        Err(Failure::Setting(m)) => return Err(PyValueError::new_err(m)),
-        Err(Failure::Fmu(m)) => return Err(WaferFmuError::new_err(m)),
-        Err(Failure::Python(e)) => return Err(e),
-    };
+    let (trace, m) = result?;
     let out = PyDict::new(py);
     // The command's summary line and CSV, byte for byte.
     out.set_item("summary", trace.summary().line())?;
@@ -384,12 +391,7 @@ impl Loop {
             let words = if source == ResponseSource::Measured { "measured" } else { "linearised" };
             Ok((m, words))
         });
-        let (m, words) = match result {
-            Ok(x) => x,
-            Err(Failure::Setting(e)) => return Err(PyValueError::new_err(e)),
-            Err(Failure::Fmu(e)) => return Err(WaferFmuError::new_err(e)),
-            Err(Failure::Python(e)) => return Err(e),
-        };
+        let (m, words) = result?;
         let out = PyDict::new(py);
         out.set_item("phase_margin_deg", m.phase_margin().map(|c| c.value))?;
         out.set_item("crossover_hz", m.phase_margin().map(|c| wafer_fmu_tools::analyze::hz(c.w)))?;
