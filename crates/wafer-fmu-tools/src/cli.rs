@@ -213,7 +213,10 @@ enum Command {
         #[arg(long, default_value = "presets/tuned")]
         presets: PathBuf,
     },
-    /// Run one closed loop through exported archives and write its trace as CSV.
+    /// Run one closed loop through exported archives and write its trace as CSV. Prints
+    /// rms_error_m and peak_error_m (the error as the sensor reads it: measured position -
+    /// reference, as Table 1), rms_true_error_m and peak_true_error_m (the stage's true
+    /// error: the true position, --map position=..., - reference) and rms_current_a.
     Simulate {
         /// Folder with the three archives, each FMI 2.0 or FMI 3.0 Co-Simulation (e.g. the
         /// output of export --fmi-version 3).
@@ -229,8 +232,8 @@ enum Command {
         /// Stop time [s] (default: the trajectory's duration).
         #[arg(long)]
         stop: Option<f64>,
-        /// Output CSV (time, reference, measured, position, error, current), full precision,
-        /// in SI units after the plant's mapping.
+        /// Output CSV (time, reference, measured, position, error, true_error, current), full
+        /// precision, in SI units after the plant's mapping.
         #[arg(long)]
         csv: Option<PathBuf>,
         #[command(flatten)]
