@@ -62,8 +62,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
 
-from .spec import (CONTROLLERS, DERIVED, SpecError, Study, Var, _check_range, _coerce, _dimension, _flatten,
-                   _int_key, _unknown, heatmap_of)
+from .spec import CONTROLLERS, DERIVED, SpecError, Study, Var, _check_range, _int_key, _unknown, dimensions_of, heatmap_of
 
 TOP_KEYS = ("plant", "map", "plant_interface", "plant_rtol", "plant_atol", "fmus", "controllers", "stop_time",
             "samples", "seed", "parameters", "fixed", "plot", "description", "run_timeout", "margins")
@@ -267,27 +266,7 @@ def parse_loop_spec(spec: dict, plant: str | Path | None = None, path: Path | No
             raise _unknown(section, name, valid)
         return variables[name]
 
-    def leaf_dist(t):
-        return any(k in ("values", "linspace", "uniform", "normal") for k in t)
-
-    params = spec.get("parameters", {})
-    if not isinstance(params, dict):
-        raise SpecError("[parameters] must be a table")
-    grid, random = [], []
-    for name, table in _flatten(params, "", set(variables), leaf_dist):
-        var = check_name("[parameters]", name)
-        d = _dimension(name, table, var)
-        (grid if d.kind == "grid" else random).append(d)
-    fixed_t = spec.get("fixed", {})
-    if not isinstance(fixed_t, dict):
-        raise SpecError("[fixed] must be a table")
-    fixed = {}
-    varied_names = {d.name for d in grid + random}
-    for name, value in _flatten(fixed_t, "", set(variables), lambda t: False):
-        var = check_name("[fixed]", name)
-        if name in varied_names:
-            raise SpecError(f"[fixed]: {name} is also varied in [parameters]")
-        fixed[name] = _coerce("[fixed]", name, value, var)
+    grid, random, fixed = dimensions_of(spec, set(variables), check_name)
     for d in grid:
         for x in d.values:
             _check_range("[parameters]", d.name, x, variables[d.name])

@@ -427,6 +427,34 @@ def _dimension(name: str, table, var: Var | None) -> Dimension:
     return Dimension(name, kind, (), (a, b))
 
 
+def dimensions_of(spec: dict, known: set, check_name, not_varied=lambda name: None) -> tuple[list, list, dict]:
+    """``[parameters]`` and ``[fixed]`` of a spec: (grid dimensions, random dimensions, fixed
+    values of their variables' types). `check_name(section, name)` returns the name's Var
+    (None for a derived name) or raises; `not_varied(name)` raises for a name that may be
+    fixed but not varied; `known` are the names that are leaves even where a dotted name
+    became a sub-table."""
+    params = spec.get("parameters", {})
+    if not isinstance(params, dict):
+        raise SpecError("[parameters] must be a table")
+    grid, random = [], []
+    for name, table in _flatten(params, "", known, lambda t: any(k in DIST_KEYS for k in t)):
+        var = check_name("[parameters]", name)
+        not_varied(name)
+        d = _dimension(name, table, var)
+        (grid if d.kind == "grid" else random).append(d)
+    fixed_t = spec.get("fixed", {})
+    if not isinstance(fixed_t, dict):
+        raise SpecError("[fixed] must be a table")
+    fixed = {}
+    varied_names = {d.name for d in grid + random}
+    for name, value in _flatten(fixed_t, "", known, lambda t: False):
+        var = check_name("[fixed]", name)
+        if name in varied_names:
+            raise SpecError(f"[fixed]: {name} is also varied in [parameters]")
+        fixed[name] = _coerce("[fixed]", name, value, var)
+    return grid, random, fixed
+
+
 def heatmap_of(spec: dict, varied: list[str], preferred: tuple | None = None) -> tuple | None:
     """The two parameters of the heatmap: ``[plot] heatmap``, checked against the varied
     ones; else `preferred`, else the first two varied; None when fewer than two vary."""
@@ -491,9 +519,6 @@ def parse_spec(spec: dict, md=None, fmu: str | Path | None = None, path: Path | 
             raise SpecError(f"controllers: {c!r} is listed twice")
         controllers.append((display, items.index(item) + 1))
 
-    def leaf_dist(t):
-        return any(k in DIST_KEYS for k in t)
-
     def check_name(section: str, name: str) -> Var | None:
         if name == ALGORITHM_VAR:
             raise SpecError(f"{section}: {name} is chosen by `controllers`, not set as a parameter")
@@ -505,29 +530,13 @@ def parse_spec(spec: dict, md=None, fmu: str | Path | None = None, path: Path | 
             raise _unknown(section, name, valid)
         return variables[name]
 
-    # parameters
-    params = spec.get("parameters", {})
-    if not isinstance(params, dict):
-        raise SpecError("[parameters] must be a table")
-    grid, random = [], []
-    for name, table in _flatten(params, "", set(valid) | {ALGORITHM_VAR}, leaf_dist):
-        var = check_name("[parameters]", name)
+    # parameters and fixed values
+    def not_varied(name: str) -> None:
         if name == NOISE_SEED_VAR:
             raise SpecError(f"[parameters]: vary {NOISE_SEED_VAR} with the top-level noise_seeds = [...] (or \"random\")")
-        d = _dimension(name, table, var)
-        (grid if d.kind == "grid" else random).append(d)
 
-    # fixed
-    fixed_t = spec.get("fixed", {})
-    if not isinstance(fixed_t, dict):
-        raise SpecError("[fixed] must be a table")
-    fixed = {}
+    grid, random, fixed = dimensions_of(spec, set(valid) | {ALGORITHM_VAR}, check_name, not_varied)
     varied_names = {d.name for d in grid + random}
-    for name, value in _flatten(fixed_t, "", set(valid) | {ALGORITHM_VAR}, lambda t: False):
-        var = check_name("[fixed]", name)
-        if name in varied_names:
-            raise SpecError(f"[fixed]: {name} is also varied in [parameters]")
-        fixed[name] = _coerce("[fixed]", name, value, var)
 
     every = varied_names | set(fixed)
     for d, (target, _, _) in DERIVED.items():

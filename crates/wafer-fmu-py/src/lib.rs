@@ -56,14 +56,6 @@ impl From<Failure> for PyErr {
     }
 }
 
-/// How a run reports: the progress callback and how often (communication points) the GIL
-/// is taken back for it and for Ctrl-C; where the command's CSV goes (if anywhere).
-struct Reporting {
-    progress: Option<Py<PyAny>>,
-    check_every: u64,
-    csv: Option<PathBuf>,
-}
-
 /// One run of the loaded loop with the settings `set` (`MODEL.NAME=VALUE`) and the plant's
 /// start values `plant_set` (`NAME=VALUE`, checked against the plant's description), as
 /// `wafer-fmu simulate` runs it. Called with the GIL released.
@@ -315,24 +307,15 @@ impl Loop {
         check_every: u64,
         csv: Option<PathBuf>,
     ) -> PyResult<Bound<'py, PyDict>> {
-        let report = Reporting { progress, check_every: check_every.max(1), csv };
+        let every = check_every.max(1);
         let result = py.detach(|| {
             let loaded = self
                 .loaded
                 .lock()
                 .map_err(|_| Failure::Fmu("an earlier run of this loop panicked".into()))?;
-            run_loaded(
-                &loaded,
-                &self.request,
-                &set,
-                &plant_set,
-                step,
-                stop,
-                report.progress.as_ref(),
-                report.check_every,
-            )
+            run_loaded(&loaded, &self.request, &set, &plant_set, step, stop, progress.as_ref(), every)
         });
-        columns(py, result, report.csv)
+        columns(py, result, csv)
     }
 
     /// PID's margins on this loop's plant with the plant's start values `plant_set` and the
