@@ -62,7 +62,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
 
-from .spec import CONTROLLERS, DERIVED, SpecError, Study, Var, _check_range, _int_key, _unknown, dimensions_of, heatmap_of
+from .spec import (CONTROLLERS, DERIVED, SpecError, Study, Var, _check_range, _int_key, _unknown, dimensions_of,
+                   heatmap_of, model_vars)
 
 TOP_KEYS = ("plant", "map", "plant_interface", "plant_rtol", "plant_atol", "fmus", "controllers", "stop_time",
             "samples", "seed", "parameters", "fixed", "plot", "description", "run_timeout", "margins")
@@ -79,40 +80,6 @@ MODELS = {"controller": "WaferStageController", "trajectory": "ScanTrajectory"}
 ALGORITHM = "controller.algorithm"
 #: The folder names of the archives a worker gets.
 PLANT_FILE = "plant.fmu"
-
-_REAL = ("Real", "Float64", "Float32")
-_INTEGER = ("Integer", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64")
-
-
-def parameters_of(md, prefix: str) -> dict[str, Var]:
-    """The parameters (causality parameter, not calculated) of a model description of FMI
-    2.0 or 3.0, named ``prefix.NAME``, their types as the sweep checks them."""
-    out = {}
-    for v in md.modelVariables:
-        if v.causality != "parameter":
-            continue
-        kind = "Real" if v.type in _REAL else "Integer" if v.type in _INTEGER else v.type
-        items = ()
-        if v.type == "Enumeration" and v.declaredType is not None:
-            items = tuple(i.name for i in sorted(v.declaredType.items, key=lambda i: int(i.value)))
-        start = v.start
-        try:
-            if kind == "Real":
-                start = float(start)
-            elif kind in ("Integer", "Enumeration"):
-                start = int(start)
-            elif kind == "Boolean":
-                start = str(start).lower() in ("true", "1")
-        except (TypeError, ValueError):
-            pass
-        unit = v.unit or (v.declaredType.unit if v.declaredType is not None and getattr(v.declaredType, "unit", None)
-                          else "")
-
-        def num(x):
-            return None if x in (None, "") else float(x)
-
-        out[f"{prefix}.{v.name}"] = Var(f"{prefix}.{v.name}", kind, unit or "", num(v.min), num(v.max), start, items)
-    return out
 
 
 @dataclass
@@ -231,7 +198,7 @@ def parse_loop_spec(spec: dict, plant: str | Path | None = None, path: Path | No
         md[m] = read_model_description(str(p))
     variables = {}
     for prefix in ("trajectory", "controller", "plant"):
-        variables.update(parameters_of(md[prefix], prefix))
+        variables.update(model_vars(md[prefix], prefix))
     valid = [n for n in variables if n != ALGORITHM]
     names = {f"{prefix}.{v.name}" for prefix, d in md.items() for v in d.modelVariables}
 

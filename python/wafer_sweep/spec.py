@@ -285,25 +285,34 @@ class Study:
 # --------------------------------------------------------------------------------------
 
 
-def model_vars(md) -> dict[str, Var]:
-    """The settable variables (causality parameter) of a model description."""
+#: FMI 3.0's type names -> the sweep's (FMI 2.0's).
+_TYPES = {"Float64": "Real", "Float32": "Real", **{t: "Integer" for t in (
+    "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64")}}
+
+
+def model_vars(md, prefix: str = "") -> dict[str, Var]:
+    """The settable variables (causality parameter) of a model description of FMI 2.0 or
+    3.0, named ``prefix.NAME`` when a prefix is given, their types as the sweep checks them
+    (FMI 3.0's Float64 a Real, its Int32 an Integer, ...)."""
     out = {}
     for v in md.modelVariables:
         if v.causality != "parameter":
             continue
+        kind = _TYPES.get(v.type, v.type)
         items = ()
         if v.type == "Enumeration" and v.declaredType is not None:
             items = tuple(i.name for i in sorted(v.declaredType.items, key=lambda i: int(i.value)))
         start = v.start
-        if v.type == "Real":
+        if kind == "Real":
             start = float(start)
-        elif v.type in ("Integer", "Enumeration"):
+        elif kind in ("Integer", "Enumeration"):
             start = int(start)
-        elif v.type == "Boolean":
+        elif kind == "Boolean":
             start = str(start).lower() in ("true", "1")
         unit = v.unit or (v.declaredType.unit if v.declaredType is not None and getattr(v.declaredType, "unit", None) else "")
         num = (lambda x: None if x in (None, "") else float(x))
-        out[v.name] = Var(v.name, v.type, unit or "", num(v.min), num(v.max), start, items)
+        name = f"{prefix}.{v.name}" if prefix else v.name
+        out[name] = Var(name, kind, unit or "", num(v.min), num(v.max), start, items)
     return out
 
 

@@ -24,7 +24,7 @@ use wafer_fmu_tools::export::{export_with, ExportOptions, Platform};
 use wafer_fmu_tools::import::description::Interface;
 use wafer_fmu_tools::import::host::HostError;
 use wafer_fmu_tools::master::request::{plant_values, settings, PlantRequest};
-use wafer_fmu_tools::master::{simulate_observed, LoopFmus, LoopSetup, PlantMap, Trace};
+use wafer_fmu_tools::master::{simulate_observed, LoopFmus, LoopSetup, Trace};
 
 create_exception!(
     _native,
@@ -246,10 +246,7 @@ fn check_plant(
     plant_atol: Option<f64>,
 ) -> PyResult<(String, String)> {
     py.detach(|| {
-        let request = request_of(Some(plant.clone()), map, plant_interface, plant_rtol, plant_atol);
-        let options = request.options()?;
-        let map = PlantMap::parse(&request.map)?;
-        let (d, interface) = LoopFmus::check_plant_as(&plant, &map, options.interface)?;
+        let (d, interface) = request_of(Some(plant), map, plant_interface, plant_rtol, plant_atol).check()?;
         let short = match interface {
             Interface::CoSimulation => "cs",
             Interface::ModelExchange => "me",

@@ -8,7 +8,7 @@ use super::{LoopFmus, PlantMap, PlantOptions};
 use crate::description::{Kind, Start};
 use crate::export::config::Config;
 use crate::import::any::AnyFmu;
-use crate::import::description::Description;
+use crate::import::description::{Description, Interface};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -90,7 +90,7 @@ impl PlantRequest {
             }
             return Ok((LoopFmus::open(dir)?, BTreeMap::new()));
         };
-        let (map, options, values) = self.checked(plant)?;
+        let (map, options, values, _) = self.checked(plant)?;
         let loaded = LoopFmus::with_plant_options(dir, plant, map, options)?;
         Ok((loaded, values))
     }
@@ -99,21 +99,32 @@ impl PlantRequest {
     /// opened for the interface taken, its mapping, options and start values.
     pub fn open_plant(&self) -> Result<(AnyFmu, PlantMap, PlantOptions, BTreeMap<String, Start>), String> {
         let plant = self.plant.as_ref().ok_or("--plant FILE.fmu is needed")?;
-        let (map, options, values) = self.checked(plant)?;
-        let (_, interface) = LoopFmus::check_plant_as(plant, &map, options.interface)?;
+        let (map, options, values, _) = self.checked(plant)?;
+        let interface = options.interface.unwrap_or(Interface::CoSimulation);
         let fmu =
             AnyFmu::open_as(plant, interface).map_err(|e| format!("--plant {}: {e}", plant.display()))?;
-        Ok((fmu, map, PlantOptions { interface: Some(interface), ..options }, values))
+        Ok((fmu, map, options, values))
     }
 
-    /// The mapping, the options and the start values of `plant`, checked against its
-    /// description.
-    fn checked(&self, plant: &Path) -> Result<(PlantMap, PlantOptions, BTreeMap<String, Start>), String> {
+    /// The plant (`--plant` required) checked like [`PlantRequest::open`], without loading
+    /// its binary: its description and the interface it runs as.
+    pub fn check(&self) -> Result<(Description, Interface), String> {
+        let plant = self.plant.as_ref().ok_or("--plant FILE.fmu is needed")?;
+        let (_, options, _, d) = self.checked(plant)?;
+        Ok((d, options.interface.unwrap_or(Interface::CoSimulation)))
+    }
+
+    /// The mapping, the options (the interface the plant runs as) and the start values of
+    /// `plant`, checked against its description, and the description.
+    fn checked(
+        &self,
+        plant: &Path,
+    ) -> Result<(PlantMap, PlantOptions, BTreeMap<String, Start>, Description), String> {
         let map = PlantMap::parse(&self.map)?;
         let options = self.options()?;
-        let (d, _) = LoopFmus::check_plant_as(plant, &map, options.interface)?;
+        let (d, interface) = LoopFmus::check_plant_as(plant, &map, options.interface)?;
         let values = plant_values(&self.plant_set, &d)?;
-        Ok((map, options, values))
+        Ok((map, PlantOptions { interface: Some(interface), ..options }, values, d))
     }
 }
 
