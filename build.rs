@@ -20,7 +20,23 @@ struct ModelFile {
     model: ModelHeader,
     #[serde(default)]
     enumeration: Vec<Enumeration>,
+    /// FMI 3.0 clocks (constant periodic input clocks).
+    #[serde(default)]
+    clock: Vec<ClockDecl>,
     variable: Vec<Variable>,
+}
+
+/// A constant periodic input clock (FMI 3.0): its interval is the value of a Real
+/// parameter, its shift 0; the variables that name it in `clocks` are clocked by it.
+#[derive(Deserialize, Clone)]
+#[serde(deny_unknown_fields)]
+struct ClockDecl {
+    name: String,
+    causality: String,
+    /// The Real parameter whose value (its start, or the exporter's override) is the
+    /// clock's constant interval.
+    interval: String,
+    description: String,
 }
 
 #[derive(Deserialize)]
@@ -96,6 +112,9 @@ struct Variable {
     /// `discrete`).
     #[serde(default)]
     dependencies_kind: Vec<String>,
+    /// FMI 3.0: the clocks this variable is clocked by (names of `[[clock]]` entries).
+    #[serde(default)]
+    clocks: Vec<String>,
 }
 
 #[derive(Deserialize)]
@@ -383,6 +402,8 @@ fn generate_model(
         for (known, kind) in v.dependencies.iter().zip(&v.dependencies_kind) {
             let known = if known == "time" {
                 "Known::Time".to_string()
+            } else if let Some(j) = file.clock.iter().position(|c| &c.name == known) {
+                format!("Known::Clock({j})")
             } else {
                 let i = file.variable.iter().position(|w| &w.name == known);
                 let i = i.unwrap_or_else(|| panic!("{what}: depends on {known}, which is not a variable"));
@@ -394,9 +415,18 @@ fn generate_model(
             );
             let _ = write!(dependencies, "({known}, DependencyKind::{}), ", camel(kind));
         }
+        let mut clocks = Vec::new();
+        for c in &v.clocks {
+            let j = file.clock.iter().position(|k| &k.name == c);
+            clocks.push(j.unwrap_or_else(|| panic!("{what}: clocked by {c}, which is not a [[clock]]")));
+        }
+        assert!(
+            v.clocks.is_empty() || matches!(v.causality.as_str(), "input" | "output" | "local"),
+            "{what}: only inputs, outputs and locals are clocked"
+        );
         let _ = writeln!(
             meta,
-            "    VarMeta {{ name: {:?}, vr: {vr}, ty: VarType::{ty_variant}, causality: Causality::{causality}, variability: Variability::{variability}, initial: {initial}, start: {}, min: {}, max: {}, nominal: {}, unit: {}, declared_type: {}, description: {:?}, dependencies: &[{dependencies}] }},",
+            "    VarMeta {{ name: {:?}, vr: {vr}, ty: VarType::{ty_variant}, causality: Causality::{causality}, variability: Variability::{variability}, initial: {initial}, start: {}, min: {}, max: {}, nominal: {}, unit: {}, declared_type: {}, description: {:?}, dependencies: &[{dependencies}], clocks: &{clocks:?} }},",
             v.name, start.0, opt_f64(min), opt_f64(max), opt_f64(v.nominal), opt_str(&v.unit), opt_str(&v.declared_type), v.description
         );
         let f = field(&v.name);
@@ -419,6 +449,25 @@ fn generate_model(
         }
         let _ = writeln!(get.entry(kind).or_default(), "            {vr} => Some(self.{f}),");
         let _ = writeln!(set.entry(kind).or_default(), "            {vr} => self.{f} = value,");
+    }
+    let mut clock_meta = String::new();
+    for c in &file.clock {
+        let what = format!("{model}.{}", c.name);
+        assert_eq!(c.causality, "input", "{what}: only input clocks are supported");
+        assert!(!names.contains(&c.name), "{what}: a clock and a variable share the name");
+        let p = file.variable.iter().position(|v| v.name == c.interval);
+        let p = p.unwrap_or_else(|| panic!("{what}: interval {} is not a variable", c.interval));
+        let iv = &file.variable[p];
+        assert!(
+            iv.ty == "Real" && iv.causality == "parameter" && iv.variability == "fixed",
+            "{what}: interval {} must be a fixed Real parameter",
+            c.interval
+        );
+        let _ = writeln!(
+            clock_meta,
+            "    ClockMeta {{ name: {:?}, description: {:?}, interval: {p} }},",
+            c.name, c.description
+        );
     }
     let mut enums = String::new();
     for e in &file.enumeration {
@@ -511,6 +560,10 @@ pub mod {module} {{
     pub static VARIABLES: &[VarMeta] = &[
 {meta}    ];
 
+    /// The clocks of this model (FMI 3.0), by clock index.
+    pub static CLOCKS: &[ClockMeta] = &[
+{clock_meta}    ];
+
     /// Enumeration types declared by this model.
     pub static ENUMERATIONS: &[EnumMeta] = &[
 {enums}    ];
@@ -522,6 +575,7 @@ pub mod {module} {{
         description: {desc:?},
         variables: VARIABLES,
         enumerations: ENUMERATIONS,
+        clocks: CLOCKS,
         reals: {reals},
         integers: {integers},
         booleans: {booleans},

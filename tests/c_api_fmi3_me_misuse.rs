@@ -574,7 +574,9 @@ fn co_simulation_instances_refuse_every_model_exchange_function() {
                 assert!(matches!((api.ExitInitializationMode)(c), fmi3OK | fmi3Warning));
                 i.log.take();
                 assert_eq!((api.EnterEventMode)(c), fmi3Error);
-                assert!(i.log.text().contains("no Event Mode"), "{}", i.log.text());
+                // A model with clocks has Event Mode, but not with eventModeUsed = false.
+                let why = if meta(id).clocks.is_empty() { "no Event Mode" } else { "eventModeUsed = false" };
+                assert!(i.log.text().contains(why), "{}", i.log.text());
                 cases += 1;
             }
         }
@@ -617,7 +619,7 @@ fn fmu_states_do_not_cross_the_interfaces() {
             to_log.take();
             assert_eq!((api.SetFMUState)(to, other), fmi3Error);
             assert!(
-                to_log.text().contains("of the other interface (Co-Simulation or Model Exchange)"),
+                to_log.text().contains("which the interface of this instance does not have"),
                 "{}",
                 to_log.text()
             );

@@ -244,7 +244,7 @@ fn misuse_matrix() {
 
         // ---- Unknown and mistyped value references.
         at(&i, 2);
-        for bad in [1u32, 999, 1000 + 200, 4000, u32::MAX] {
+        for bad in [1u32, 999, 1000 + 200, 4001, u32::MAX] {
             refused(
                 &i,
                 (api.GetFloat64)(i.c, [bad].as_ptr(), 1, y.as_mut_ptr(), 1),
@@ -252,6 +252,13 @@ fn misuse_matrix() {
             );
             at(&i, 2);
         }
+        // The clock is no Float64.
+        refused(
+            &i,
+            (api.GetFloat64)(i.c, [fmi3_vr::clock(0)].as_ptr(), 1, y.as_mut_ptr(), 1),
+            "value reference 4000 is the clock sample; use fmi3GetClock or fmi3SetClock",
+        );
+        at(&i, 2);
         let alg = i.vr("algorithm");
         let ff = i.vr("pid_feedforward");
         refused(
@@ -274,7 +281,7 @@ fn misuse_matrix() {
             (api.GetString)(i.c, [77u32].as_ptr(), 1, [ptr::null()].as_mut_ptr(), 1),
             "has no String variables",
         );
-        refused(&i, (api.GetClock)(i.c, vr.as_ptr(), 1, b.as_mut_ptr()), "has no Clock variables");
+        refused(&i, (api.GetClock)(i.c, vr.as_ptr(), 1, b.as_mut_ptr()), "a Float64 variable, not a clock");
         // A refused call changes nothing: the first value reference was valid.
         let inputs = [i.vr("position_measured"), 5];
         refused(
@@ -287,19 +294,22 @@ fn misuse_matrix() {
         at(&i, 2);
         let mut n = 9usize;
         assert_eq!((api.GetNumberOfVariableDependencies)(i.c, vr[0], &mut n), fmi3OK);
-        assert_eq!(n, 0, "outputs have no direct feedthrough");
+        // No direct feedthrough: an output depends on its clock only.
+        assert_eq!(n, 1, "outputs depend on the clock sample only");
+        let (mut e1, mut v1, mut e2, mut k1) = ([9usize], [0u32], [9usize], [0i32]);
         assert_eq!(
             (api.GetVariableDependencies)(
                 i.c,
                 vr[0],
-                ptr::null_mut(),
-                ptr::null_mut(),
-                ptr::null_mut(),
-                ptr::null_mut(),
-                0
+                e1.as_mut_ptr(),
+                v1.as_mut_ptr(),
+                e2.as_mut_ptr(),
+                k1.as_mut_ptr(),
+                1
             ),
             fmi3OK
         );
+        assert_eq!((v1[0], k1[0], e1[0], e2[0]), (fmi3_vr::clock(0), 5, 0, 0), "sample, fmi3Dependent");
         refused(
             &i,
             (api.GetNumberOfVariableDependencies)(i.c, i.vr("position_measured"), &mut n),
@@ -368,9 +378,9 @@ fn misuse_matrix() {
         at(&i, 2);
         refused(&i, i.set_i64(&[alg], &[1]), "cannot be set in state StepMode");
         at(&i, 2);
-        refused(&i, (api.EnterEventMode)(i.c), "no Event Mode");
+        refused(&i, (api.EnterEventMode)(i.c), "instantiated with eventModeUsed = false");
         at(&i, 1);
-        refused(&i, (api.EnterStepMode)(i.c), "no Event Mode");
+        refused(&i, (api.EnterStepMode)(i.c), "instantiated with eventModeUsed = false");
         refused(&i, (api.EnterConfigurationMode)(i.c), "no structural parameters");
         refused(&i, (api.ExitConfigurationMode)(i.c), "never in Configuration Mode");
         refused(&i, (api.EvaluateDiscreteStates)(i.c), "providesEvaluateDiscreteStates");
@@ -520,6 +530,7 @@ fn instantiation_misuse_returns_null_with_a_message() {
     let ctrl = meta("WaferStageController");
     let name = CString::new("i").unwrap();
     let token = CString::new(ctrl.guid).unwrap();
+    let plant = CString::new(meta("WaferStagePlant").guid).unwrap();
     let wrong = CString::new("{00000000-0000-0000-0000-000000000000}").unwrap();
     let relative = CString::new("resources/").unwrap();
     let empty = CString::new("").unwrap();
@@ -530,7 +541,15 @@ fn instantiation_misuse_returns_null_with_a_message() {
         (name.as_ptr(), ptr::null(), ptr::null(), 0, 0, "instantiationToken is NULL"),
         (name.as_ptr(), wrong.as_ptr(), ptr::null(), 0, 0, "is not one of this binary's models"),
         (name.as_ptr(), token.as_ptr(), relative.as_ptr(), 0, 0, "is not an absolute path"),
-        (name.as_ptr(), token.as_ptr(), ptr::null(), 1, 0, "eventModeUsed = true"),
+        // The plant has no clocks, so no Event Mode (the controller has).
+        (
+            name.as_ptr(),
+            plant.as_ptr(),
+            ptr::null(),
+            1,
+            0,
+            "eventModeUsed = true, but WaferStagePlant has no Event Mode",
+        ),
         (name.as_ptr(), token.as_ptr(), ptr::null(), 0, 2, "requiredIntermediateVariables is NULL"),
     ];
     for (n, t, r, event, nreq, needle) in cases {
@@ -589,9 +608,11 @@ fn instantiation_misuse_returns_null_with_a_message() {
                     Some(collect_log3),
                 )
             } else {
+                // The plant: the controller provides Scheduled Execution
+                // (`c_api_fmi3_clocks.rs`), the plant does not.
                 (api.InstantiateScheduledExecution)(
                     name.as_ptr(),
-                    token.as_ptr(),
+                    plant.as_ptr(),
                     ptr::null(),
                     0,
                     0,

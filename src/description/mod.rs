@@ -74,8 +74,9 @@ impl FmiVersion {
 /// description writer and the FMI 3.0 C functions both use: the independent variable
 /// `time` that FMI 3.0 requires is value reference 0, and every other variable is its
 /// FMI 2.0 value reference plus the offset of its base type (Real: 1000, Integer and
-/// Enumeration, which share FMI 2.0's Integer numbering: 2000, Boolean: 3000). `build.rs`
-/// checks that no base type has more than [`fmi3_vr::STRIDE`] variables.
+/// Enumeration, which share FMI 2.0's Integer numbering: 2000, Boolean: 3000). A model's
+/// clocks (FMI 3.0 only) are 4000 plus their index. `build.rs` checks that no base type
+/// has more than [`fmi3_vr::STRIDE`] variables.
 pub mod fmi3_vr {
     use super::Kind;
 
@@ -83,6 +84,13 @@ pub mod fmi3_vr {
     pub const TIME: u32 = 0;
     /// Room for the value references of one base type.
     pub const STRIDE: u32 = 1000;
+    /// The first clock's value reference.
+    pub const CLOCKS: u32 = 4 * STRIDE;
+
+    /// The FMI 3.0 value reference of the clock with index `i`.
+    pub fn clock(i: usize) -> u32 {
+        CLOCKS + i as u32
+    }
 
     /// The offset of a base type.
     pub fn offset(kind: Kind) -> u32 {
@@ -117,6 +125,8 @@ pub enum Fmi3Ref {
     Time,
     /// A variable of the model (with its FMI 2.0 base type and value reference in it).
     Var(&'static VarMeta),
+    /// A clock of the model, with its index in [`ModelMeta::clocks`].
+    Clock(usize, &'static ClockMeta),
 }
 
 /// FMI 2.0 base type of a variable (Enumeration is read and written as Integer).
@@ -247,6 +257,39 @@ pub struct VarMeta {
     /// initialization (in Event and Continuous-Time Mode, and at communication points),
     /// each with how it enters; empty: `dependencies=""`.
     pub dependencies: &'static [(Known, DependencyKind)],
+    /// FMI 3.0: the clocks this variable is clocked by, by index in [`ModelMeta::clocks`]
+    /// (a clocked variable is `discrete` in FMI 3.0, as the standard requires; FMI 2.0 has
+    /// no clocks and keeps the declared variability).
+    pub clocks: &'static [usize],
+}
+
+/// `x` as `counter / resolution` with `resolution` a power of ten up to 10^15, the
+/// smallest that gives back `x` exactly in floating point (`counter as f64 / resolution as
+/// f64 == x`); `None` for a value that is no such fraction (or not positive and finite).
+/// What a clock's `intervalCounter` and `resolution` are (FMI 3.0, `supportsFraction`).
+pub fn decimal_fraction(x: f64) -> Option<(u64, u64)> {
+    if !(x.is_finite() && x > 0.0) {
+        return None;
+    }
+    let mut resolution: u64 = 1;
+    for _ in 0..=15 {
+        let counter = (x * resolution as f64).round();
+        if counter >= 1.0 && counter < 9.0e15 && counter / resolution as f64 == x {
+            return Some((counter as u64, resolution));
+        }
+        resolution *= 10;
+    }
+    None
+}
+
+/// A constant periodic input clock (FMI 3.0, section 2.2.8): activated by the importer at
+/// `t_k = t_start + k T`, with `T` the value of a fixed Real parameter and no shift.
+#[derive(Debug)]
+pub struct ClockMeta {
+    pub name: &'static str,
+    pub description: &'static str,
+    /// Declaration index of the fixed Real parameter whose value is the interval `T`.
+    pub interval: usize,
 }
 
 /// A known of the ModelStructure: the independent variable `time` or a variable by
@@ -255,6 +298,9 @@ pub struct VarMeta {
 pub enum Known {
     Time,
     Var(usize),
+    /// A clock by index in [`ModelMeta::clocks`] (FMI 3.0 only: FMI 2.0 descriptions leave
+    /// it out).
+    Clock(usize),
 }
 
 /// How a known enters an unknown (`dependenciesKind`; FMI 3.0's `fmi3DependencyKind`).
@@ -343,6 +389,15 @@ impl VarMeta {
         fmi3_vr::of(self.kind(), self.vr)
     }
 
+    /// The FMI 3.0 variability: `discrete` for a clocked variable, else the declared one.
+    pub fn fmi3_variability(&self) -> Variability {
+        if self.clocks.is_empty() {
+            self.variability
+        } else {
+            Variability::Discrete
+        }
+    }
+
     /// The FMI 3.0 type name: Float64, Int32, Enumeration or Boolean.
     pub fn fmi3_type(&self) -> &'static str {
         match self.ty {
@@ -384,6 +439,8 @@ pub struct ModelMeta {
     /// In declaration order (the XML's ScalarVariable order; index = position + 1).
     pub variables: &'static [VarMeta],
     pub enumerations: &'static [EnumMeta],
+    /// FMI 3.0 clocks (none: the model is not clocked).
+    pub clocks: &'static [ClockMeta],
     /// Declaration index of the Real with value reference `vr` at position `vr`.
     pub reals: &'static [usize],
     /// Declaration index of the Integer or Enumeration with value reference `vr`.
@@ -438,8 +495,17 @@ impl ModelMeta {
         if vr == fmi3_vr::TIME {
             return Some(Fmi3Ref::Time);
         }
+        if let Some(i) = vr.checked_sub(fmi3_vr::CLOCKS) {
+            return self.clocks.get(i as usize).map(|c| Fmi3Ref::Clock(i as usize, c));
+        }
         let (kind, vr2) = fmi3_vr::split(vr)?;
         self.lookup(kind, vr2).map(Fmi3Ref::Var)
+    }
+
+    /// The clock with FMI 3.0 value reference `vr`, with its index.
+    pub fn clock_fmi3(&self, vr: u32) -> Option<(usize, &'static ClockMeta)> {
+        let i = vr.checked_sub(fmi3_vr::CLOCKS)? as usize;
+        self.clocks.get(i).map(|c| (i, c))
     }
 
     /// The variable called `name`.

@@ -101,7 +101,7 @@ pub(crate) fn panic_text(p: &(dyn Any + Send)) -> String {
 fn call(
     c: fmi2Component,
     function: &'static str,
-    allowed: u8,
+    allowed: mask::Mask,
     f: impl FnOnce(&mut dyn Component) -> CallResult,
 ) -> fmi2Status {
     call_as(c, FmiVersion::V2, function, allowed, f)
@@ -119,7 +119,7 @@ pub(crate) fn call_as(
     c: fmi2Component,
     version: FmiVersion,
     function: &'static str,
-    allowed: u8,
+    allowed: mask::Mask,
     f: impl FnOnce(&mut dyn Component) -> CallResult,
 ) -> fmi2Status {
     // SAFETY: see `handle`.

@@ -4,6 +4,15 @@ use crate::description::VarStore;
 use serde::{de::DeserializeOwned, Serialize};
 use std::fmt::Debug;
 
+/// A clock's next tick: its index and its instant, and how far from the instant an
+/// activation time may lie and still be that tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Tick {
+    pub index: u64,
+    pub at: f64,
+    pub tolerance: f64,
+}
+
 /// What a partial derivative is taken with respect to (a known of
 /// [`Model::partial_derivative`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -92,6 +101,32 @@ pub trait Model: Sized + Clone + Debug + PartialEq + Send + Serialize + Deserial
     /// time event that is due and writes the discrete variables into `vars`.
     fn update_discrete(&mut self, vars: &mut Self::Vars) -> Result<(), String> {
         let _ = vars;
+        Ok(())
+    }
+
+    /// Clocked execution (FMI 3.0, only for a model whose description declares clocks,
+    /// `ModelMeta::clocks`): the next tick of the clock with index `clock`, which the
+    /// importer activates next (fmi3SetClock in Event Mode, fmi3ActivateModelPartition).
+    fn next_tick(&self, clock: usize) -> Option<Tick> {
+        let _ = clock;
+        None
+    }
+
+    /// Clocked execution: runs the model partition of the clock with index `clock` at its
+    /// tick [`Model::next_tick`] (the framework has checked the time), with the clocked
+    /// inputs in `vars`, and writes the clocked outputs; the same computation as a sample
+    /// inside [`Model::do_step`], so that both interfaces give the same values bit for bit.
+    /// Must not allocate on success. `Err` ends the instance as a failed step does.
+    fn activate_clock(&mut self, vars: &mut Self::Vars, clock: usize) -> Result<(), String> {
+        let _ = (vars, clock);
+        Err("this model has no clocks".into())
+    }
+
+    /// Clocked execution with Event Mode: the model between two ticks, from `t` to `t + h`
+    /// (no partition runs: a clocked model computes at its ticks only). `Err` refuses the
+    /// step, e.g. one that passes a tick the importer has not activated.
+    fn clocked_step(&mut self, t: f64, h: f64) -> Result<(), String> {
+        let _ = (t, h);
         Ok(())
     }
 

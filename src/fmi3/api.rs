@@ -22,7 +22,7 @@ use crate::description::{FmiVersion, ModelMeta};
 use crate::fmi2::api::{
     c_str, call_as, create_instance_of, fmu_state, null, register, slice, slice_mut, start_values, unregister,
 };
-use crate::fmi2::instance::{mask, CallResult, Component, Refusal};
+use crate::fmi2::instance::{mask, CallResult, ClockTiming, Clocking, Component, Refusal};
 use crate::fmi2::logger::{Category, Logger};
 use crate::fmi2::resources::StartValues;
 use crate::fmi2::types::fmi2Status;
@@ -48,7 +48,7 @@ fn status(s: fmi2Status) -> fmi3Status {
 pub(super) fn call(
     c: fmi3Instance,
     function: &'static str,
-    allowed: u8,
+    allowed: mask::Mask,
     f: impl FnOnce(&mut dyn Component) -> CallResult,
 ) -> fmi3Status {
     status(call_as(c, V3, function, allowed, f))
@@ -60,7 +60,20 @@ pub(super) fn refuse(c: fmi3Instance, function: &'static str, why: &str) -> fmi3
 }
 
 pub(super) const NO_EVENT_MODE: &str = "this FMU has no Event Mode (hasEventMode=\"false\"): fmi3ExitInitializationMode enters Step Mode and fmi3DoStep never needs event handling";
-const NO_CLOCKS: &str = "this FMU has no clocks";
+
+/// The refusal of an Event Mode function of Co-Simulation on an instance without it: the
+/// model has no clocks (no Event Mode at all), or it was instantiated with
+/// `eventModeUsed = false`.
+pub(super) fn no_event_mode(i: &dyn Component, function: &str) -> Refusal {
+    Refusal::error(if i.meta().clocks.is_empty() {
+        format!("{function}: {NO_EVENT_MODE}")
+    } else {
+        format!(
+            "{function}: this instance was instantiated with eventModeUsed = false: fmi3ExitInitializationMode entered Step Mode and {} samples inside fmi3DoStep (instantiate with eventModeUsed = true for Event Mode and its clock)",
+            i.meta().model_identifier
+        )
+    })
+}
 
 /// The value array of a scalar accessor: `nValues` must equal `nValueReferences` (every
 /// variable of these models is a scalar).
@@ -227,11 +240,11 @@ fn instantiate(a: &CoSimulationArgs) -> Option<Box<dyn Component>> {
         Ok(m) => m,
         Err(e) => return fail(e),
     };
-    if a.event_mode_used {
-        return fail(
-            "eventModeUsed = true, but this FMU has no Event Mode (hasEventMode=\"false\"); instantiate with eventModeUsed = false"
-                .into(),
-        );
+    if a.event_mode_used && meta.clocks.is_empty() {
+        return fail(format!(
+            "eventModeUsed = true, but {} has no Event Mode (hasEventMode=\"false\"); instantiate with eventModeUsed = false",
+            meta.model_identifier
+        ));
     }
     if a.required_intermediate > 0 {
         if a.required_intermediate_ptr.is_null() {
@@ -249,7 +262,33 @@ fn instantiate(a: &CoSimulationArgs) -> Option<Box<dyn Component>> {
         Ok(s) => s,
         Err(e) => return fail(e),
     };
-    create(f, meta, logger, &start, false, (name, a.env, a.log))
+    let clocking = if a.event_mode_used { Clocking::EventMode } else { Clocking::Off };
+    create_clocked(f, meta, logger, &start, clocking, (name, a.env, a.log))
+}
+
+/// [`create`] of a Co-Simulation or Scheduled Execution instance that uses the model's
+/// clocks as `clocking` says.
+fn create_clocked(
+    function: &str,
+    meta: &'static ModelMeta,
+    logger: Logger,
+    start: &StartValues,
+    clocking: Clocking,
+    (name, env, log): (&str, fmi3InstanceEnvironment, fmi3LogMessageCallback),
+) -> Option<Box<dyn Component>> {
+    let mut c = create(function, meta, logger, start, false, (name, env, log))?;
+    if let Err(e) = c.use_clocking(clocking) {
+        c.logger().log(Category::Error, &format!("{function}: {e}"));
+        return None;
+    }
+    if clocking != Clocking::Off {
+        let how = match clocking {
+            Clocking::Scheduled => "Scheduled Execution",
+            _ => "Co-Simulation with Event Mode",
+        };
+        c.logger().log(Category::Events, &format!("{how}: the clocks are activated by the importer"));
+    }
+    Some(c)
 }
 
 #[no_mangle]
@@ -308,42 +347,80 @@ pub(super) fn log_instantiation_panic(
     let _ = catch_unwind(AssertUnwindSafe(|| logger_for(name, env, log, true).log(Category::Error, &text)));
 }
 
-fn refuse_instantiation(
-    function: &str,
+fn instantiate_scheduled(
     name: fmi3String,
+    token: fmi3String,
+    resource_path: fmi3String,
+    logging_on: bool,
     env: fmi3InstanceEnvironment,
     log: fmi3LogMessageCallback,
-    what: &str,
-) -> fmi3Instance {
-    let _ = catch_unwind(AssertUnwindSafe(|| {
-        logger_for(name, env, log, true).log(
-            Category::Error,
-            &format!("{function}: this FMU provides no {what} interface (no <{what}> element in modelDescription.xml); use fmi3InstantiateCoSimulation"),
-        );
-    }));
-    ptr::null_mut()
+) -> Option<Box<dyn Component>> {
+    let f = "fmi3InstantiateScheduledExecution";
+    let logger = logger_for(name, env, log, logging_on);
+    let fail = |msg: String| {
+        logger.log(Category::Error, &format!("{f}: {msg}"));
+        None
+    };
+    let (name, meta) = match model_of(name, token) {
+        Ok(m) => m,
+        Err(e) => return fail(e),
+    };
+    if meta.clocks.is_empty() {
+        let with: Vec<&str> =
+            ModelMeta::all().iter().filter(|m| !m.clocks.is_empty()).map(|m| m.model_identifier).collect();
+        return fail(format!(
+            "{} has no clocks, so it provides no ScheduledExecution interface (no <ScheduledExecution> element in its modelDescription.xml); use fmi3InstantiateCoSimulation (Scheduled Execution: {})",
+            meta.model_identifier,
+            with.join(", ")
+        ));
+    }
+    let start = match start_values_at(meta, resource_path, &logger) {
+        Ok(s) => s,
+        Err(e) => return fail(e),
+    };
+    create_clocked(f, meta, logger, &start, Clocking::Scheduled, (name, env, log))
 }
 
+/// Scheduled Execution (FMI 3.0, chapter 5) for the models with clocks. The constant
+/// input clocks never call `clockUpdate`, and the partitions take no lock, so
+/// `lockPreemption` and `unlockPreemption` are not called either.
 #[no_mangle]
 pub unsafe extern "C" fn fmi3InstantiateScheduledExecution(
     instanceName: fmi3String,
-    _instantiationToken: fmi3String,
-    _resourcePath: fmi3String,
+    instantiationToken: fmi3String,
+    resourcePath: fmi3String,
     _visible: fmi3Boolean,
-    _loggingOn: fmi3Boolean,
+    loggingOn: fmi3Boolean,
     instanceEnvironment: fmi3InstanceEnvironment,
     logMessage: fmi3LogMessageCallback,
     _clockUpdate: fmi3ClockUpdateCallback,
     _lockPreemption: fmi3PreemptionCallback,
     _unlockPreemption: fmi3PreemptionCallback,
 ) -> fmi3Instance {
-    refuse_instantiation(
-        "fmi3InstantiateScheduledExecution",
-        instanceName,
-        instanceEnvironment,
-        logMessage,
-        "ScheduledExecution",
-    )
+    let r = catch_unwind(AssertUnwindSafe(|| {
+        instantiate_scheduled(
+            instanceName,
+            instantiationToken,
+            resourcePath,
+            loggingOn != FMI3_FALSE,
+            instanceEnvironment,
+            logMessage,
+        )
+    }));
+    match r {
+        Ok(Some(component)) => register(component),
+        Ok(None) => ptr::null_mut(),
+        Err(p) => {
+            log_instantiation_panic(
+                "fmi3InstantiateScheduledExecution",
+                &*p,
+                instanceName,
+                instanceEnvironment,
+                logMessage,
+            );
+            ptr::null_mut()
+        }
+    }
 }
 
 #[no_mangle]
@@ -565,9 +642,9 @@ pub unsafe extern "C" fn fmi3GetClock(
         let f = "fmi3GetClock";
         // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
         let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
-        // SAFETY: the FMI standard makes the caller pass a writable array of at least this length, not aliased by the other arguments; NULL is refused by `slice_mut`.
-        unsafe { slice_mut(values, nValueReferences, f, "values[]")? };
-        i.check_fmi3_refs(f, "Clock", vr)
+        // SAFETY: as above.
+        let out = unsafe { slice_mut(values, nValueReferences, f, "values[]")? };
+        i.get_clocks(f, vr, out)
     })
 }
 
@@ -583,8 +660,8 @@ pub unsafe extern "C" fn fmi3SetClock(
         // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
         let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
         // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
-        unsafe { slice(values, nValueReferences, f, "values[]")? };
-        i.check_fmi3_refs(f, "Clock", vr)
+        let on = unsafe { slice(values, nValueReferences, f, "values[]")? };
+        i.set_clocks(f, vr, on)
     })
 }
 
@@ -860,21 +937,34 @@ pub extern "C" fn fmi3ExitConfigurationMode(c: fmi3Instance) -> fmi3Status {
 
 // ---------------------------------------------------------------- clocks
 
-/// A clock function: the arrays are checked, then any value reference is refused.
-fn clock_call(
+/// A clock-timing getter: the value references are checked and each clock's timing is
+/// written by `write(index, timing)`, only once every reference is a clock.
+fn clock_timing_call(
     c: fmi3Instance,
     f: &'static str,
     valueReferences: *const fmi3ValueReference,
     nValueReferences: usize,
-    check: impl FnOnce() -> Result<(), Refusal>,
+    mut write: impl FnMut(usize, ClockTiming) -> Result<(), Refusal>,
 ) -> fmi3Status {
-    call(c, f, mask::ANY, |i| {
+    call(c, f, mask::CLOCK_TIMING, |i| {
         // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
         let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
-        check()?;
-        i.check_fmi3_refs(f, "Clock", vr)?;
-        Err(Refusal::error(format!("{f}: {NO_CLOCKS}")))
+        for &r in vr {
+            i.clock_timing(f, r)?;
+        }
+        for (n, &r) in vr.iter().enumerate() {
+            write(n, i.clock_timing(f, r)?)?;
+        }
+        Ok(false)
     })
+}
+
+/// The refusal of a fraction for a clock whose interval is no exact decimal fraction.
+fn no_fraction(f: &str, t: &ClockTiming) -> Refusal {
+    Refusal::error(format!(
+        "{f}: the interval {} s is no exact fraction counter / 10^n (supportsFraction=\"false\"); use fmi3GetIntervalDecimal",
+        t.interval
+    ))
 }
 
 #[no_mangle]
@@ -886,10 +976,20 @@ pub unsafe extern "C" fn fmi3GetIntervalDecimal(
     qualifiers: *mut fmi3IntervalQualifier,
 ) -> fmi3Status {
     let f = "fmi3GetIntervalDecimal";
-    // SAFETY: `slice` and `slice_mut` only check and borrow the caller's arrays of the stated lengths (the standard's contract); NULL with a non-zero length is refused.
-    clock_call(c, f, valueReferences, nValueReferences, || unsafe {
-        slice_mut(intervals, nValueReferences, f, "intervals[]")?;
-        slice_mut(qualifiers, nValueReferences, f, "qualifiers[]")?;
+    // SAFETY: `slice_mut` only checks and borrows the caller's arrays of the stated length (the standard's contract); NULL with a non-zero length is refused.
+    let out = unsafe {
+        (
+            slice_mut(intervals, nValueReferences, f, "intervals[]"),
+            slice_mut(qualifiers, nValueReferences, f, "qualifiers[]"),
+        )
+    };
+    let (intervals, qualifiers) = match out {
+        (Ok(a), Ok(b)) => (a, b),
+        (Err(e), _) | (_, Err(e)) => return call(c, f, mask::ANY, |_| Err(e)),
+    };
+    clock_timing_call(c, f, valueReferences, nValueReferences, |n, t| {
+        intervals[n] = t.interval;
+        qualifiers[n] = FMI3_INTERVAL_UNCHANGED;
         Ok(())
     })
 }
@@ -904,11 +1004,23 @@ pub unsafe extern "C" fn fmi3GetIntervalFraction(
     qualifiers: *mut fmi3IntervalQualifier,
 ) -> fmi3Status {
     let f = "fmi3GetIntervalFraction";
-    // SAFETY: `slice` and `slice_mut` only check and borrow the caller's arrays of the stated lengths (the standard's contract); NULL with a non-zero length is refused.
-    clock_call(c, f, valueReferences, nValueReferences, || unsafe {
-        slice_mut(counters, nValueReferences, f, "counters[]")?;
-        slice_mut(resolutions, nValueReferences, f, "resolutions[]")?;
-        slice_mut(qualifiers, nValueReferences, f, "qualifiers[]")?;
+    // SAFETY: `slice_mut` only checks and borrows the caller's arrays of the stated length (the standard's contract); NULL with a non-zero length is refused.
+    let out = unsafe {
+        (
+            slice_mut(counters, nValueReferences, f, "counters[]"),
+            slice_mut(resolutions, nValueReferences, f, "resolutions[]"),
+            slice_mut(qualifiers, nValueReferences, f, "qualifiers[]"),
+        )
+    };
+    let (counters, resolutions, qualifiers) = match out {
+        (Ok(a), Ok(b), Ok(q)) => (a, b, q),
+        (Err(e), _, _) | (_, Err(e), _) | (_, _, Err(e)) => return call(c, f, mask::ANY, |_| Err(e)),
+    };
+    clock_timing_call(c, f, valueReferences, nValueReferences, |n, t| {
+        let (counter, resolution) = t.fraction.ok_or_else(|| no_fraction(f, &t))?;
+        counters[n] = counter;
+        resolutions[n] = resolution;
+        qualifiers[n] = FMI3_INTERVAL_UNCHANGED;
         Ok(())
     })
 }
@@ -921,9 +1033,13 @@ pub unsafe extern "C" fn fmi3GetShiftDecimal(
     shifts: *mut fmi3Float64,
 ) -> fmi3Status {
     let f = "fmi3GetShiftDecimal";
-    // SAFETY: `slice` and `slice_mut` only check and borrow the caller's arrays of the stated lengths (the standard's contract); NULL with a non-zero length is refused.
-    clock_call(c, f, valueReferences, nValueReferences, || unsafe {
-        slice_mut(shifts, nValueReferences, f, "shifts[]")?;
+    // SAFETY: `slice_mut` only checks and borrows the caller's array of the stated length (the standard's contract); NULL with a non-zero length is refused.
+    let shifts = match unsafe { slice_mut(shifts, nValueReferences, f, "shifts[]") } {
+        Ok(s) => s,
+        Err(e) => return call(c, f, mask::ANY, |_| Err(e)),
+    };
+    clock_timing_call(c, f, valueReferences, nValueReferences, |n, t| {
+        shifts[n] = t.shift;
         Ok(())
     })
 }
@@ -937,11 +1053,38 @@ pub unsafe extern "C" fn fmi3GetShiftFraction(
     resolutions: *mut fmi3UInt64,
 ) -> fmi3Status {
     let f = "fmi3GetShiftFraction";
-    // SAFETY: `slice` and `slice_mut` only check and borrow the caller's arrays of the stated lengths (the standard's contract); NULL with a non-zero length is refused.
-    clock_call(c, f, valueReferences, nValueReferences, || unsafe {
-        slice_mut(counters, nValueReferences, f, "counters[]")?;
-        slice_mut(resolutions, nValueReferences, f, "resolutions[]")?;
+    // SAFETY: `slice_mut` only checks and borrows the caller's arrays of the stated length (the standard's contract); NULL with a non-zero length is refused.
+    let out = unsafe {
+        (
+            slice_mut(counters, nValueReferences, f, "counters[]"),
+            slice_mut(resolutions, nValueReferences, f, "resolutions[]"),
+        )
+    };
+    let (counters, resolutions) = match out {
+        (Ok(a), Ok(b)) => (a, b),
+        (Err(e), _) | (_, Err(e)) => return call(c, f, mask::ANY, |_| Err(e)),
+    };
+    clock_timing_call(c, f, valueReferences, nValueReferences, |n, t| {
+        let (_, resolution) = t.fraction.ok_or_else(|| no_fraction(f, &t))?;
+        counters[n] = 0;
+        resolutions[n] = resolution;
         Ok(())
+    })
+}
+
+/// A clock-timing setter: the arrays are checked, then the constant clock refuses.
+fn set_timing_call(
+    c: fmi3Instance,
+    f: &'static str,
+    valueReferences: *const fmi3ValueReference,
+    nValueReferences: usize,
+    check: impl FnOnce() -> Result<(), Refusal>,
+) -> fmi3Status {
+    call(c, f, mask::ANY, |i| {
+        // SAFETY: the FMI standard makes the caller pass an array of at least this length; a NULL array with a non-zero length is refused by `slice`.
+        let vr = unsafe { slice(valueReferences, nValueReferences, f, "valueReferences[]")? };
+        check()?;
+        i.set_clock_timing(f, vr)
     })
 }
 
@@ -953,8 +1096,8 @@ pub unsafe extern "C" fn fmi3SetIntervalDecimal(
     intervals: *const fmi3Float64,
 ) -> fmi3Status {
     let f = "fmi3SetIntervalDecimal";
-    // SAFETY: `slice` and `slice_mut` only check and borrow the caller's arrays of the stated lengths (the standard's contract); NULL with a non-zero length is refused.
-    clock_call(c, f, valueReferences, nValueReferences, || unsafe {
+    // SAFETY: `slice` only checks and borrows the caller's array of the stated length (the standard's contract); NULL with a non-zero length is refused.
+    set_timing_call(c, f, valueReferences, nValueReferences, || unsafe {
         slice(intervals, nValueReferences, f, "intervals[]")?;
         Ok(())
     })
@@ -969,8 +1112,8 @@ pub unsafe extern "C" fn fmi3SetIntervalFraction(
     resolutions: *const fmi3UInt64,
 ) -> fmi3Status {
     let f = "fmi3SetIntervalFraction";
-    // SAFETY: `slice` and `slice_mut` only check and borrow the caller's arrays of the stated lengths (the standard's contract); NULL with a non-zero length is refused.
-    clock_call(c, f, valueReferences, nValueReferences, || unsafe {
+    // SAFETY: `slice` only checks and borrows the caller's arrays of the stated length (the standard's contract); NULL with a non-zero length is refused.
+    set_timing_call(c, f, valueReferences, nValueReferences, || unsafe {
         slice(counters, nValueReferences, f, "counters[]")?;
         slice(resolutions, nValueReferences, f, "resolutions[]")?;
         Ok(())
@@ -985,8 +1128,8 @@ pub unsafe extern "C" fn fmi3SetShiftDecimal(
     shifts: *const fmi3Float64,
 ) -> fmi3Status {
     let f = "fmi3SetShiftDecimal";
-    // SAFETY: `slice` and `slice_mut` only check and borrow the caller's arrays of the stated lengths (the standard's contract); NULL with a non-zero length is refused.
-    clock_call(c, f, valueReferences, nValueReferences, || unsafe {
+    // SAFETY: `slice` only checks and borrows the caller's array of the stated length (the standard's contract); NULL with a non-zero length is refused.
+    set_timing_call(c, f, valueReferences, nValueReferences, || unsafe {
         slice(shifts, nValueReferences, f, "shifts[]")?;
         Ok(())
     })
@@ -1001,8 +1144,8 @@ pub unsafe extern "C" fn fmi3SetShiftFraction(
     resolutions: *const fmi3UInt64,
 ) -> fmi3Status {
     let f = "fmi3SetShiftFraction";
-    // SAFETY: `slice` and `slice_mut` only check and borrow the caller's arrays of the stated lengths (the standard's contract); NULL with a non-zero length is refused.
-    clock_call(c, f, valueReferences, nValueReferences, || unsafe {
+    // SAFETY: `slice` only checks and borrows the caller's arrays of the stated length (the standard's contract); NULL with a non-zero length is refused.
+    set_timing_call(c, f, valueReferences, nValueReferences, || unsafe {
         slice(counters, nValueReferences, f, "counters[]")?;
         slice(resolutions, nValueReferences, f, "resolutions[]")?;
         Ok(())
@@ -1031,7 +1174,10 @@ pub extern "C" fn fmi3EnterStepMode(c: fmi3Instance) -> fmi3Status {
     call(c, "fmi3EnterStepMode", mask::ANY, |i| {
         let f = "fmi3EnterStepMode";
         co_simulation_only(i, f)?;
-        Err(Refusal::error(format!("{f}: {NO_EVENT_MODE}")))
+        if i.clocking() != Clocking::EventMode {
+            return Err(no_event_mode(i, f));
+        }
+        i.enter_step_mode()
     })
 }
 
@@ -1101,12 +1247,10 @@ fn check_step_outputs(
 #[no_mangle]
 pub extern "C" fn fmi3ActivateModelPartition(
     c: fmi3Instance,
-    _clockReference: fmi3ValueReference,
-    _activationTime: fmi3Float64,
+    clockReference: fmi3ValueReference,
+    activationTime: fmi3Float64,
 ) -> fmi3Status {
-    refuse(
-        c,
-        "fmi3ActivateModelPartition",
-        "a Scheduled Execution function; this FMU provides no Scheduled Execution",
-    )
+    call(c, "fmi3ActivateModelPartition", mask::ANY, |i| {
+        i.activate_model_partition(clockReference, activationTime)
+    })
 }

@@ -18,11 +18,11 @@
 
 #![allow(unsafe_code, non_snake_case, clippy::missing_safety_doc)]
 
-use super::api::{call, create, logger_for, model_of, start_values_at, NO_EVENT_MODE};
+use super::api::{call, create, logger_for, model_of, no_event_mode, start_values_at};
 use super::types::*;
 use crate::description::ModelMeta;
 use crate::fmi2::api::{null, register, slice, slice_mut};
-use crate::fmi2::instance::{mask, CallResult, Component, Refusal};
+use crate::fmi2::instance::{mask, CallResult, Clocking, Component, Refusal};
 use crate::fmi2::logger::Category;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::ptr;
@@ -51,7 +51,7 @@ fn models_with_states() -> String {
 fn me_call(
     c: fmi3Instance,
     function: &'static str,
-    allowed: u8,
+    allowed: mask::Mask,
     f: impl FnOnce(&mut dyn Component) -> CallResult,
 ) -> fmi3Status {
     call(c, function, mask::ANY, |i| {
@@ -169,8 +169,11 @@ pub extern "C" fn fmi3EnterEventMode(c: fmi3Instance) -> fmi3Status {
     call(c, "fmi3EnterEventMode", mask::ANY, |i| {
         let f = "fmi3EnterEventMode";
         if !i.is_model_exchange() {
-            // Co-Simulation without Event Mode.
-            return Err(Refusal::error(format!("{f}: {NO_EVENT_MODE}")));
+            // Co-Simulation: with Event Mode (a clocked model), from Step Mode.
+            if i.clocking() != Clocking::EventMode {
+                return Err(no_event_mode(i, f));
+            }
+            return i.enter_event_mode_cs();
         }
         i.check_state(f, mask::ENTER_EVENT_MODE3)?;
         i.enter_event_mode()
@@ -201,12 +204,18 @@ pub unsafe extern "C" fn fmi3UpdateDiscreteStates(
                 return Err(null(f, what));
             }
         }
-        if !i.is_model_exchange() {
-            return Err(Refusal::error(format!("{f}: {NO_EVENT_MODE}")));
-        }
-        i.check_state(f, mask::NEW_DISCRETE_STATES)?;
-        // One update settles the sample and hold: no further iteration, no state reset.
-        let next = i.new_discrete_states()?;
+        let next = if i.is_model_exchange() {
+            i.check_state(f, mask::NEW_DISCRETE_STATES)?;
+            // One update settles the sample and hold: no further iteration, no state reset.
+            i.new_discrete_states()?
+        } else if i.clocking() == Clocking::EventMode {
+            // Co-Simulation with Event Mode: the partitions of the clocks set active; the
+            // clocks are input clocks, so the FMU announces no time event of its own.
+            i.update_clocked()?;
+            None
+        } else {
+            return Err(no_event_mode(i, f));
+        };
         // SAFETY: all six checked non-NULL above; the host promises writable values.
         unsafe {
             *discreteStatesNeedUpdate = FMI3_FALSE;

@@ -47,6 +47,8 @@ pub enum fmi3Status {
 pub type fmi3DependencyKind = c_int;
 /// `fmi3IntervalQualifier`.
 pub type fmi3IntervalQualifier = c_int;
+/// `fmi3IntervalUnchanged`: the only qualifier of a constant clock.
+pub const FMI3_INTERVAL_UNCHANGED: fmi3IntervalQualifier = 1;
 
 /// `fmi3LogMessageCallback(instanceEnvironment, status, category, message)`.
 pub type fmi3LogMessageCallback =
@@ -64,7 +66,7 @@ pub type fmi3IntermediateUpdateCallback = Option<
         *mut fmi3Float64,
     ),
 >;
-/// `fmi3ClockUpdateCallback` (Scheduled Execution, which this FMU does not provide).
+/// `fmi3ClockUpdateCallback` (Scheduled Execution; the constant input clocks never call it).
 pub type fmi3ClockUpdateCallback = Option<unsafe extern "C" fn(fmi3InstanceEnvironment)>;
 /// `fmi3LockPreemptionCallback` and `fmi3UnlockPreemptionCallback`.
 pub type fmi3PreemptionCallback = Option<unsafe extern "C" fn()>;

@@ -15,6 +15,11 @@
 //! A communication point within [`INSTANT_TOLERANCE`] periods of a sample instant is that
 //! instant, so a master's rounding of time (t = n h, t accumulated by adding h, a nanosecond
 //! grid) changes no computed value.
+//!
+//! In FMI 3.0 the samples are also the ticks of the constant periodic input clock `sample`
+//! (interval T, no shift): with Event Mode or in Scheduled Execution the importer activates
+//! tick k at t_k, the inputs set at it are sample k's, and the outputs read after it are
+//! those of sample k - 1, as at the communication point t_k here (`docs/model.md` §4.1).
 
 use super::INSTANT_TOLERANCE;
 use crate::control::ann_fsa::{AnnFsa, AnnFsaParams};
@@ -22,7 +27,7 @@ use crate::control::fosta::{Fosta, FostaParams};
 use crate::control::pid::{Pid, PidParams};
 use crate::control::smc::{Smc, SmcParams};
 use crate::control::{Command, CommonParams, Controller, ParamError, Sample, StepError};
-use crate::fmi2::model::Model;
+use crate::fmi2::model::{Model, Tick};
 use crate::models::wafer_stage_controller::Vars;
 use serde::{Deserialize, Serialize};
 
@@ -182,6 +187,37 @@ impl ControllerModel {
         self.start_time + k as f64 * self.period
     }
 
+    /// Sample `next_sample` with the inputs `sample`: the previous sample's command is due
+    /// at this sample's instant and becomes the output (unless a later command replaces it
+    /// before the outputs are read), and this sample's command is due at the next one. The
+    /// one computation of a sample, inside a step and at a tick of the clock `sample`.
+    #[inline]
+    fn run_sample(&mut self, vars: &mut Vars, sample: &Sample) -> Result<(), String> {
+        let k = self.next_sample;
+        if self.has_pending {
+            Self::publish(vars, &self.pending);
+            self.has_pending = false;
+        }
+        match self.controller.step(sample) {
+            Ok(command) => self.pending = command,
+            Err(e) => return Err(format!("sample {k}: {e}")),
+        }
+        self.pending_due = k + 1;
+        self.has_pending = true;
+        self.next_sample = k + 1;
+        Ok(())
+    }
+
+    /// The inputs as sampled now.
+    fn sample_of(vars: &Vars) -> Sample {
+        Sample {
+            position_measured: vars.position_measured,
+            reference_position: vars.reference_position,
+            reference_velocity: vars.reference_velocity,
+            reference_acceleration: vars.reference_acceleration,
+        }
+    }
+
     fn publish(vars: &mut Vars, c: &Command) {
         vars.current = c.current;
         vars.tracking_error = c.tracking_error;
@@ -279,27 +315,9 @@ impl Model for ControllerModel {
                 self.next_sample,
             ));
         }
-        let sample = Sample {
-            position_measured: vars.position_measured,
-            reference_position: vars.reference_position,
-            reference_velocity: vars.reference_velocity,
-            reference_acceleration: vars.reference_acceleration,
-        };
+        let sample = Self::sample_of(vars);
         while next_at < end - tol {
-            let k = self.next_sample;
-            // The previous sample's command is due at t_k, inside this step: it is the
-            // output from t_k on, unless a later command replaces it before t + h.
-            if self.has_pending {
-                Self::publish(vars, &self.pending);
-                self.has_pending = false;
-            }
-            match self.controller.step(&sample) {
-                Ok(command) => self.pending = command,
-                Err(e) => return Err(format!("sample {k}: {e}")),
-            }
-            self.pending_due = k + 1;
-            self.has_pending = true;
-            self.next_sample = k + 1;
+            self.run_sample(vars, &sample)?;
             next_at = self.instant(self.next_sample);
         }
         if self.has_pending {
@@ -313,5 +331,34 @@ impl Model for ControllerModel {
             }
         }
         Ok(None)
+    }
+
+    /// The clock `sample` ticks at every sample instant t_k; its tick k is sample k.
+    fn next_tick(&self, _clock: usize) -> Option<Tick> {
+        let k = self.next_sample;
+        Some(Tick { index: k, at: self.instant(k), tolerance: INSTANT_TOLERANCE * self.period })
+    }
+
+    /// Tick k of `sample`: sample k with the inputs set at it. The outputs are then those of
+    /// sample k - 1 (due at t_k), as at the communication point t_k without clocks.
+    fn activate_clock(&mut self, vars: &mut Vars, _clock: usize) -> Result<(), String> {
+        let sample = Self::sample_of(vars);
+        self.run_sample(vars, &sample)
+    }
+
+    /// Between ticks nothing is computed; a step from t to t + h must not pass the next
+    /// tick, which the importer activates first.
+    fn clocked_step(&mut self, t: f64, h: f64) -> Result<(), String> {
+        let k = self.next_sample;
+        let at = self.instant(k);
+        if at < t + h - INSTANT_TOLERANCE * self.period {
+            return Err(format!(
+                "the step from t = {t} to t + h = {} passes tick {k} of the clock sample at t = {at}, which has not been activated; \
+                 with eventModeUsed = true the importer activates each tick in Event Mode (fmi3EnterEventMode, fmi3SetClock, \
+                 fmi3UpdateDiscreteStates) and steps from tick to tick",
+                t + h
+            ));
+        }
+        Ok(())
     }
 }

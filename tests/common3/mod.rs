@@ -239,6 +239,85 @@ impl Inst3 {
         Inst3 { c, log, meta }
     }
 
+    /// Instantiates `meta` for its clocks: Co-Simulation with `eventModeUsed = true`, or
+    /// Scheduled Execution when `scheduled`; `None` (with the log) when refused.
+    pub fn try_clocked(meta: &'static ModelMeta, name: &str, scheduled: bool) -> Result<Inst3, String> {
+        let api = api3();
+        let log = Box::<Log3>::default();
+        let n = CString::new(name).unwrap();
+        let token = CString::new(meta.guid).unwrap();
+        let env = &*log as *const Log3 as *mut c_void;
+        // SAFETY: valid strings; the log outlives the instance (freed in Drop first).
+        let c = unsafe {
+            if scheduled {
+                (api.InstantiateScheduledExecution)(
+                    n.as_ptr(),
+                    token.as_ptr(),
+                    ptr::null(),
+                    0,
+                    1,
+                    env,
+                    Some(collect_log3),
+                    None,
+                    None,
+                    None,
+                )
+            } else {
+                (api.InstantiateCoSimulation)(
+                    n.as_ptr(),
+                    token.as_ptr(),
+                    ptr::null(),
+                    0,
+                    1,
+                    1,
+                    0,
+                    ptr::null(),
+                    0,
+                    env,
+                    Some(collect_log3),
+                    None,
+                )
+            }
+        };
+        if c.is_null() {
+            return Err(log.text());
+        }
+        Ok(Inst3 { c, log, meta })
+    }
+
+    /// [`Inst3::try_clocked`], which must succeed.
+    pub fn clocked(meta: &'static ModelMeta, name: &str, scheduled: bool) -> Inst3 {
+        Self::try_clocked(meta, name, scheduled).unwrap_or_else(|e| panic!("instantiation refused: {e}"))
+    }
+
+    pub fn enter_event_mode(&self) -> fmi3Status {
+        unsafe { (api3().EnterEventMode)(self.c) }
+    }
+
+    pub fn enter_step_mode(&self) -> fmi3Status {
+        unsafe { (api3().EnterStepMode)(self.c) }
+    }
+
+    pub fn set_clock(&self, vr: &[u32], on: &[u8]) -> fmi3Status {
+        unsafe { (api3().SetClock)(self.c, vr.as_ptr(), vr.len(), on.as_ptr()) }
+    }
+
+    /// fmi3UpdateDiscreteStates; on fmi3OK the six output arguments must say that nothing
+    /// more is needed (no further update, no time event of the FMU's own).
+    pub fn update(&self) -> fmi3Status {
+        let (mut a, mut b, mut c, mut d, mut e, mut t) = (7u8, 7u8, 7u8, 7u8, 7u8, f64::NAN);
+        let s =
+            unsafe { (api3().UpdateDiscreteStates)(self.c, &mut a, &mut b, &mut c, &mut d, &mut e, &mut t) };
+        if s == fmi3OK {
+            assert_eq!((a, b, c, d, e), (0, 0, 0, 0, 0), "fmi3UpdateDiscreteStates output flags");
+        }
+        s
+    }
+
+    pub fn activate(&self, clock: u32, t: f64) -> fmi3Status {
+        unsafe { (api3().ActivateModelPartition)(self.c, clock, t) }
+    }
+
     /// The FMI 3.0 value reference of a variable.
     pub fn vr(&self, name: &str) -> u32 {
         self.meta.by_name(name).unwrap_or_else(|| panic!("no variable {name}")).fmi3_vr()

@@ -1,6 +1,7 @@
 <?xml version="1.0" encoding="UTF-8"?>
-<fmiModelDescription fmiVersion="3.0" modelName="WaferStageController" instantiationToken="{3101f766-7e99-5a9a-a481-ce700689ec5a}" description="Sampled-data wafer-stage controller: PID, conventional SMC, fractional-order super-twisting (FOSTA) or adaptive neural network + FOSTA (ANN-FSA). Samples its inputs at k T and updates its outputs at (k+1) T (one-sample computational delay, no direct feedthrough)." generationTool="wafer-fmu 0.1.0 (revision REVISION)" variableNamingConvention="flat">
-  <CoSimulation modelIdentifier="WaferStageController" needsExecutionTool="false" canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false" canHandleVariableCommunicationStepSize="true" maxOutputDerivativeOrder="0" providesIntermediateUpdate="false" mightReturnEarlyFromDoStep="false" canReturnEarlyAfterIntermediateUpdate="false" hasEventMode="false" providesEvaluateDiscreteStates="false"/>
+<fmiModelDescription fmiVersion="3.0" modelName="WaferStageController" instantiationToken="{a4e772a9-b4bd-5a23-ad7c-1bb168df29d8}" description="Sampled-data wafer-stage controller: PID, conventional SMC, fractional-order super-twisting (FOSTA) or adaptive neural network + FOSTA (ANN-FSA). Samples its inputs at k T and updates its outputs at (k+1) T (one-sample computational delay, no direct feedthrough)." generationTool="wafer-fmu 0.1.0 (revision REVISION)" variableNamingConvention="flat">
+  <CoSimulation modelIdentifier="WaferStageController" needsExecutionTool="false" canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false" canHandleVariableCommunicationStepSize="true" maxOutputDerivativeOrder="0" providesIntermediateUpdate="false" mightReturnEarlyFromDoStep="false" canReturnEarlyAfterIntermediateUpdate="false" hasEventMode="true" providesEvaluateDiscreteStates="false"/>
+  <ScheduledExecution modelIdentifier="WaferStageController" needsExecutionTool="false" canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false"/>
   <UnitDefinitions>
     <Unit name="1/s"><BaseUnit s="-1"/></Unit>
     <Unit name="A"><BaseUnit A="1"/></Unit>
@@ -29,17 +30,18 @@
   <DefaultExperiment startTime="0.0" stopTime="6.796" stepSize="0.001"/>
   <ModelVariables>
     <Float64 name="time" valueReference="0" description="Simulation time (the independent variable)" causality="independent" variability="continuous" unit="s"/>
-    <Float64 name="position_measured" valueReference="1000" description="Measured stage position p_meas, sampled at k T" causality="input" variability="continuous" unit="m" start="0.0"/>
-    <Float64 name="reference_position" valueReference="1001" description="Reference position r, sampled at k T" causality="input" variability="continuous" unit="m" start="0.0"/>
-    <Float64 name="reference_velocity" valueReference="1002" description="Reference velocity r&apos;, sampled at k T" causality="input" variability="continuous" unit="m/s" start="0.0"/>
-    <Float64 name="reference_acceleration" valueReference="1003" description="Reference acceleration r&apos;&apos;, sampled at k T" causality="input" variability="continuous" unit="m/s2" start="0.0"/>
-    <Float64 name="current" valueReference="1004" description="Current command u_k after saturation, computed from the inputs at k T and output from (k+1) T" causality="output" variability="discrete" initial="exact" unit="A" start="0.0"/>
-    <Float64 name="tracking_error" valueReference="1005" description="Tracking error e = p_meas - r of the last sample" causality="output" variability="discrete" initial="exact" unit="m" start="0.0"/>
-    <Float64 name="sliding_variable" valueReference="1006" description="Sliding variable of the last sample: SMC s [m/s]; FOSTA and ANN-FSA z [length_unit/s]; 0 for PID" causality="output" variability="discrete" initial="exact" start="0.0"/>
-    <Float64 name="u_eq" valueReference="1007" description="Equivalent-control part of the current (SMC, FOSTA, ANN-FSA) or feedforward part (PID), before saturation" causality="output" variability="discrete" initial="exact" unit="A" start="0.0"/>
-    <Float64 name="u_st" valueReference="1008" description="Switching (SMC) or super-twisting (FOSTA, ANN-FSA) part of the current, before saturation" causality="output" variability="discrete" initial="exact" unit="A" start="0.0"/>
-    <Float64 name="u_nn" valueReference="1009" description="Neural-network compensation -f_hat/B_bar of ANN-FSA, before saturation" causality="output" variability="discrete" initial="exact" unit="A" start="0.0"/>
-    <Float64 name="nn_estimate" valueReference="1010" description="Network estimate f_hat = W^T h(x) of ANN-FSA [length_unit/s2]" causality="output" variability="discrete" initial="exact" start="0.0"/>
+    <Clock name="sample" valueReference="4000" description="The controller&apos;s sample clock: a constant periodic input clock, activated at t_k = t_start + k T (T = sample_period, no shift). FMI 3.0 only (Co-Simulation with Event Mode and Scheduled Execution); without Event Mode the controller samples inside fmi3DoStep" causality="input" variability="discrete" priority="0" intervalVariability="constant" intervalDecimal="0.001" shiftDecimal="0.0" supportsFraction="true" resolution="1000" intervalCounter="1" shiftCounter="0"/>
+    <Float64 name="position_measured" valueReference="1000" description="Measured stage position p_meas, sampled at k T" causality="input" variability="discrete" unit="m" start="0.0" clocks="4000"/>
+    <Float64 name="reference_position" valueReference="1001" description="Reference position r, sampled at k T" causality="input" variability="discrete" unit="m" start="0.0" clocks="4000"/>
+    <Float64 name="reference_velocity" valueReference="1002" description="Reference velocity r&apos;, sampled at k T" causality="input" variability="discrete" unit="m/s" start="0.0" clocks="4000"/>
+    <Float64 name="reference_acceleration" valueReference="1003" description="Reference acceleration r&apos;&apos;, sampled at k T" causality="input" variability="discrete" unit="m/s2" start="0.0" clocks="4000"/>
+    <Float64 name="current" valueReference="1004" description="Current command u_k after saturation, computed from the inputs at k T and output from (k+1) T" causality="output" variability="discrete" initial="exact" unit="A" start="0.0" clocks="4000"/>
+    <Float64 name="tracking_error" valueReference="1005" description="Tracking error e = p_meas - r of the last sample" causality="output" variability="discrete" initial="exact" unit="m" start="0.0" clocks="4000"/>
+    <Float64 name="sliding_variable" valueReference="1006" description="Sliding variable of the last sample: SMC s [m/s]; FOSTA and ANN-FSA z [length_unit/s]; 0 for PID" causality="output" variability="discrete" initial="exact" start="0.0" clocks="4000"/>
+    <Float64 name="u_eq" valueReference="1007" description="Equivalent-control part of the current (SMC, FOSTA, ANN-FSA) or feedforward part (PID), before saturation" causality="output" variability="discrete" initial="exact" unit="A" start="0.0" clocks="4000"/>
+    <Float64 name="u_st" valueReference="1008" description="Switching (SMC) or super-twisting (FOSTA, ANN-FSA) part of the current, before saturation" causality="output" variability="discrete" initial="exact" unit="A" start="0.0" clocks="4000"/>
+    <Float64 name="u_nn" valueReference="1009" description="Neural-network compensation -f_hat/B_bar of ANN-FSA, before saturation" causality="output" variability="discrete" initial="exact" unit="A" start="0.0" clocks="4000"/>
+    <Float64 name="nn_estimate" valueReference="1010" description="Network estimate f_hat = W^T h(x) of ANN-FSA [length_unit/s2]" causality="output" variability="discrete" initial="exact" start="0.0" clocks="4000"/>
     <Enumeration name="algorithm" valueReference="2000" description="Control law: 1 PID, 2 SMC, 3 FOSTA, 4 ANN_FSA" causality="parameter" variability="fixed" declaredType="Algorithm" min="1" max="4" start="4"/>
     <Float64 name="sample_period" valueReference="1011" description="Sample period T (&gt; 0)" causality="parameter" variability="fixed" unit="s" min="1e-9" max="10.0" start="0.001"/>
     <Float64 name="A_nominal" valueReference="1012" description="Nominal model p&apos;&apos; = A_nominal p&apos; + B_nominal u: A_bar (finite)" causality="parameter" variability="fixed" unit="1/s" min="-1000000.0" max="1000000.0" start="-1.092"/>
@@ -70,13 +72,13 @@
     <Float64 name="theorem_h2" valueReference="1036" description="ANN-FSA: h2 = rho^2 + rho (1 + h1) that Theorem 1 of the paper requires (100.24 with the paper&apos;s rho, h1)" causality="calculatedParameter" variability="fixed" initial="calculated"/>
   </ModelVariables>
   <ModelStructure>
-    <Output valueReference="1004" dependencies=""/>
-    <Output valueReference="1005" dependencies=""/>
-    <Output valueReference="1006" dependencies=""/>
-    <Output valueReference="1007" dependencies=""/>
-    <Output valueReference="1008" dependencies=""/>
-    <Output valueReference="1009" dependencies=""/>
-    <Output valueReference="1010" dependencies=""/>
+    <Output valueReference="1004" dependencies="4000" dependenciesKind="dependent"/>
+    <Output valueReference="1005" dependencies="4000" dependenciesKind="dependent"/>
+    <Output valueReference="1006" dependencies="4000" dependenciesKind="dependent"/>
+    <Output valueReference="1007" dependencies="4000" dependenciesKind="dependent"/>
+    <Output valueReference="1008" dependencies="4000" dependenciesKind="dependent"/>
+    <Output valueReference="1009" dependencies="4000" dependenciesKind="dependent"/>
+    <Output valueReference="1010" dependencies="4000" dependenciesKind="dependent"/>
     <InitialUnknown valueReference="1035"/>
     <InitialUnknown valueReference="1036"/>
   </ModelStructure>

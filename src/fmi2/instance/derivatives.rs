@@ -124,6 +124,12 @@ impl<M: Model> Instance<M> {
             FmiVersion::V3 => match meta.lookup_fmi3(r) {
                 Some(Fmi3Ref::Time) => return Ok(None),
                 Some(Fmi3Ref::Var(v)) if v.ty == VarType::Real => v,
+                Some(Fmi3Ref::Clock(_, c)) => {
+                    return Err(Refusal::error(format!(
+                        "{function}: {what} = {r} is the clock {}; partial derivatives are of Float64 variables",
+                        c.name
+                    )))
+                }
                 Some(Fmi3Ref::Var(v)) => {
                     return Err(Refusal::error(format!(
                         "{function}: {what} = {r} is {}, a{} {} variable; partial derivatives are of Float64 variables",

@@ -28,9 +28,11 @@ use crate::description::{
 use serde::{Deserialize, Serialize};
 use std::any::Any;
 
+mod clocks;
 mod co_simulation;
 mod derivatives;
 mod model_exchange;
+pub use clocks::{ClockTiming, Clocking, Clocks};
 pub use co_simulation::CoSimulation;
 pub use derivatives::Derivatives;
 pub use model_exchange::ModelExchange;
@@ -44,9 +46,11 @@ pub enum FsmState {
     StepFailed = 8,
     Terminated = 16,
     Error = 32,
-    /// Model Exchange (FMI 2.0, section 3.2.3).
+    /// Model Exchange (FMI 2.0, section 3.2.3), and FMI 3.0 Co-Simulation with Event Mode.
     EventMode = 64,
     ContinuousTimeMode = 128,
+    /// FMI 3.0 Scheduled Execution (section 5.2): where model partitions are activated.
+    ClockActivationMode = 256,
 }
 
 impl FsmState {
@@ -64,6 +68,7 @@ impl FsmState {
             (FsmState::Error, _) => "Error",
             (FsmState::EventMode, _) => "EventMode",
             (FsmState::ContinuousTimeMode, _) => "ContinuousTimeMode",
+            (FsmState::ClockActivationMode, _) => "ClockActivationMode",
         }
     }
 }
@@ -98,75 +103,100 @@ pub fn function_name(version: FmiVersion, fmi2: &'static str) -> &'static str {
 /// States in which each function may be called (a bit mask of [`FsmState`]).
 pub mod mask {
     use super::FsmState::*;
-    pub const ANY: u8 = Instantiated as u8
-        | InitializationMode as u8
-        | StepComplete as u8
-        | StepFailed as u8
-        | Terminated as u8
-        | Error as u8
-        | EventMode as u8
-        | ContinuousTimeMode as u8;
-    pub const SETUP_EXPERIMENT: u8 = Instantiated as u8;
-    pub const ENTER_INIT: u8 = Instantiated as u8;
-    pub const EXIT_INIT: u8 = InitializationMode as u8;
-    pub const TERMINATE: u8 =
-        StepComplete as u8 | StepFailed as u8 | EventMode as u8 | ContinuousTimeMode as u8;
-    pub const RESET: u8 = ANY;
-    pub const GET: u8 = InitializationMode as u8
-        | StepComplete as u8
-        | StepFailed as u8
-        | Terminated as u8
-        | Error as u8
-        | EventMode as u8
-        | ContinuousTimeMode as u8;
-    pub const SET_REAL: u8 = Instantiated as u8
-        | InitializationMode as u8
-        | StepComplete as u8
-        | EventMode as u8
-        | ContinuousTimeMode as u8;
-    pub const SET_OTHER: u8 =
-        Instantiated as u8 | InitializationMode as u8 | StepComplete as u8 | EventMode as u8;
-    pub const FMU_STATE: u8 = ANY;
-    pub const INPUT_DERIVATIVES: u8 = Instantiated as u8 | InitializationMode as u8 | StepComplete as u8;
-    pub const OUTPUT_DERIVATIVES: u8 = StepComplete as u8 | StepFailed as u8 | Terminated as u8 | Error as u8;
-    pub const DIRECTIONAL_DERIVATIVE: u8 = GET;
-    pub const DO_STEP: u8 = StepComplete as u8;
-    pub const STATUS: u8 = StepComplete as u8 | StepFailed as u8 | Terminated as u8;
+    /// A set of states: the bits of [`super::FsmState`].
+    pub type Mask = u16;
+    pub const ANY: Mask = Instantiated as Mask
+        | InitializationMode as Mask
+        | StepComplete as Mask
+        | StepFailed as Mask
+        | Terminated as Mask
+        | Error as Mask
+        | EventMode as Mask
+        | ContinuousTimeMode as Mask
+        | ClockActivationMode as Mask;
+    pub const SETUP_EXPERIMENT: Mask = Instantiated as Mask;
+    pub const ENTER_INIT: Mask = Instantiated as Mask;
+    pub const EXIT_INIT: Mask = InitializationMode as Mask;
+    pub const TERMINATE: Mask = StepComplete as Mask
+        | StepFailed as Mask
+        | EventMode as Mask
+        | ContinuousTimeMode as Mask
+        | ClockActivationMode as Mask;
+    pub const RESET: Mask = ANY;
+    pub const GET: Mask = InitializationMode as Mask
+        | StepComplete as Mask
+        | StepFailed as Mask
+        | Terminated as Mask
+        | Error as Mask
+        | EventMode as Mask
+        | ContinuousTimeMode as Mask
+        | ClockActivationMode as Mask;
+    pub const SET_REAL: Mask = Instantiated as Mask
+        | InitializationMode as Mask
+        | StepComplete as Mask
+        | EventMode as Mask
+        | ContinuousTimeMode as Mask
+        | ClockActivationMode as Mask;
+    pub const SET_OTHER: Mask = Instantiated as Mask
+        | InitializationMode as Mask
+        | StepComplete as Mask
+        | EventMode as Mask
+        | ClockActivationMode as Mask;
+    pub const FMU_STATE: Mask = ANY;
+    pub const INPUT_DERIVATIVES: Mask =
+        Instantiated as Mask | InitializationMode as Mask | StepComplete as Mask;
+    pub const OUTPUT_DERIVATIVES: Mask =
+        StepComplete as Mask | StepFailed as Mask | Terminated as Mask | Error as Mask;
+    pub const DIRECTIONAL_DERIVATIVE: Mask = GET;
+    pub const DO_STEP: Mask = StepComplete as Mask;
+    pub const STATUS: Mask = StepComplete as Mask | StepFailed as Mask | Terminated as Mask;
     /// fmi2CancelStep is only allowed while an asynchronous step is in progress, which a
     /// synchronous slave never has.
-    pub const CANCEL_STEP: u8 = 0;
+    pub const CANCEL_STEP: Mask = 0;
 
     /// FMI 3.0 (section 2.3): getters also serve the start values in Instantiated.
-    pub const GET3: u8 = GET | Instantiated as u8;
+    pub const GET3: Mask = GET | Instantiated as Mask;
     /// Model Exchange (the Reference FMUs' masks).
-    pub const ENTER_EVENT_MODE: u8 = EventMode as u8 | ContinuousTimeMode as u8;
-    pub const NEW_DISCRETE_STATES: u8 = EventMode as u8;
-    pub const ENTER_CONTINUOUS_TIME_MODE: u8 = EventMode as u8;
-    pub const COMPLETED_INTEGRATOR_STEP: u8 = ContinuousTimeMode as u8;
-    pub const SET_TIME: u8 = EventMode as u8 | ContinuousTimeMode as u8;
-    pub const SET_CONTINUOUS_STATES: u8 = ContinuousTimeMode as u8;
-    pub const GET_EVENT_INDICATORS: u8 = InitializationMode as u8
-        | EventMode as u8
-        | ContinuousTimeMode as u8
-        | Terminated as u8
-        | Error as u8;
-    pub const GET_CONTINUOUS_STATES: u8 = GET_EVENT_INDICATORS;
+    pub const ENTER_EVENT_MODE: Mask = EventMode as Mask | ContinuousTimeMode as Mask;
+    pub const NEW_DISCRETE_STATES: Mask = EventMode as Mask;
+    pub const ENTER_CONTINUOUS_TIME_MODE: Mask = EventMode as Mask;
+    pub const COMPLETED_INTEGRATOR_STEP: Mask = ContinuousTimeMode as Mask;
+    pub const SET_TIME: Mask = EventMode as Mask | ContinuousTimeMode as Mask;
+    pub const SET_CONTINUOUS_STATES: Mask = ContinuousTimeMode as Mask;
+    pub const GET_EVENT_INDICATORS: Mask = InitializationMode as Mask
+        | EventMode as Mask
+        | ContinuousTimeMode as Mask
+        | Terminated as Mask
+        | Error as Mask;
+    pub const GET_CONTINUOUS_STATES: Mask = GET_EVENT_INDICATORS;
     /// FMI 2.0.1, section 3.2.3 table: the derivatives and nominals also in
     /// Initialization Mode (as the continuous states).
-    pub const GET_DERIVATIVES: u8 = GET_CONTINUOUS_STATES;
-    pub const GET_NOMINALS: u8 = Instantiated as u8 | GET_CONTINUOUS_STATES;
+    pub const GET_DERIVATIVES: Mask = GET_CONTINUOUS_STATES;
+    pub const GET_NOMINALS: Mask = Instantiated as Mask | GET_CONTINUOUS_STATES;
 
     /// FMI 3.0 Model Exchange (section 3.2; the Reference FMUs' masks): fmi3EnterEventMode
     /// leaves Continuous-Time Mode only (Initialization Mode already ends in Event Mode);
     /// the state, derivative and event-indicator getters also serve Initialization Mode.
     /// An FMI 3.0 instance is never in Error: a failed call leaves it in Terminated.
-    pub const ENTER_EVENT_MODE3: u8 = ContinuousTimeMode as u8;
-    pub const GET_CONTINUOUS3: u8 =
-        InitializationMode as u8 | EventMode as u8 | ContinuousTimeMode as u8 | Terminated as u8;
-    pub const GET_NOMINALS3: u8 = GET_CONTINUOUS3;
+    pub const ENTER_EVENT_MODE3: Mask = ContinuousTimeMode as Mask;
+    pub const GET_CONTINUOUS3: Mask =
+        InitializationMode as Mask | EventMode as Mask | ContinuousTimeMode as Mask | Terminated as Mask;
+    pub const GET_NOMINALS3: Mask = GET_CONTINUOUS3;
+
+    /// FMI 3.0 clocks (section 2.2.8; Co-Simulation with Event Mode, section 4.2, and
+    /// Scheduled Execution, section 5.2): Event Mode is entered from Step Mode and left for
+    /// it; clocks are set and the partitions updated in Event Mode, activated in Clock
+    /// Activation Mode; the interval and shift are read in Initialization Mode, Event Mode
+    /// and Clock Activation Mode.
+    pub const ENTER_EVENT_MODE_CS: Mask = StepComplete as Mask;
+    pub const ENTER_STEP_MODE: Mask = EventMode as Mask;
+    pub const SET_CLOCK: Mask = EventMode as Mask;
+    pub const ACTIVATE_MODEL_PARTITION: Mask = ClockActivationMode as Mask;
+    pub const CLOCK_TIMING: Mask =
+        InitializationMode as Mask | EventMode as Mask | ClockActivationMode as Mask;
 
     /// Functions of modes this FMU never enters (Event Mode, Configuration Mode, ...).
-    pub const NEVER: u8 = 0;
+    pub const NEVER: Mask = 0;
 }
 
 /// A refused call: the status to return and the message to log.
@@ -209,20 +239,23 @@ pub struct Snapshot<M: Model> {
     vars: M::Vars,
     model: Option<M>,
     dirty: bool,
+    /// The clocks set active in the current Event Mode, one bit per clock index, until
+    /// fmi3UpdateDiscreteStates runs their partitions ([`Clocks`]).
+    active_clocks: u32,
 }
 
 /// The type-erased interface of an instance, used by `api.rs`.
-pub trait Component: CoSimulation + ModelExchange + Derivatives {
+pub trait Component: CoSimulation + ModelExchange + Derivatives + Clocks {
     fn meta(&self) -> &'static ModelMeta;
     fn logger(&self) -> &Logger;
     fn logger_mut(&mut self) -> &mut Logger;
     /// Whether the current state is one of `allowed` (a mask of [`FsmState`] bits).
-    fn allows(&self, allowed: u8) -> bool;
+    fn allows(&self, allowed: mask::Mask) -> bool;
     /// The refusal of a call of `function` in a state outside `allowed`, with the states
     /// it is allowed in.
-    fn state_refusal(&self, function: &str, allowed: u8) -> Refusal;
+    fn state_refusal(&self, function: &str, allowed: mask::Mask) -> Refusal;
     /// [`Component::allows`], refused with [`Component::state_refusal`]'s message.
-    fn check_state(&self, function: &str, allowed: u8) -> Result<(), Refusal> {
+    fn check_state(&self, function: &str, allowed: mask::Mask) -> Result<(), Refusal> {
         if self.allows(allowed) {
             return Ok(());
         }
@@ -283,7 +316,7 @@ struct SetRule {
     /// The states ([`FsmState`] bits) in which a value is stored after its plain check
     /// alone: those in which the variable may be set, none for a parameter (the full check
     /// tests its value against its range).
-    states: u8,
+    states: mask::Mask,
     ty: VarType,
 }
 
@@ -291,7 +324,7 @@ impl SetRule {
     /// Whether a value `x` may be stored without the full checks: settable in the state
     /// `fsm`, not a parameter, and [`Plain::plain`].
     #[inline]
-    fn passes<T: Plain>(&self, fsm: u8, x: T) -> bool {
+    fn passes<T: Plain>(&self, fsm: mask::Mask, x: T) -> bool {
         self.states & fsm != 0 && x.plain()
     }
 }
@@ -414,6 +447,8 @@ pub struct Instance<M: Model> {
     version: FmiVersion,
     /// Instantiated for Model Exchange (fmi2ModelExchange, fmi3InstantiateModelExchange).
     model_exchange: bool,
+    /// FMI 3.0: whether the model's clocks are used, and through which interface.
+    clocking: Clocking,
     /// Built when the instance is created (and again when it becomes Model Exchange).
     rules: SetRules,
     /// Start values (the description's, overridden by the archive's resources): what
@@ -437,16 +472,24 @@ impl<M: Model> Instance<M> {
             vars: start_vars.clone(),
             model: None,
             dirty: true,
+            active_clocks: 0,
         };
-        let mut i =
-            Instance { logger, version, model_exchange: false, rules: SetRules::default(), start_vars, s };
+        let mut i = Instance {
+            logger,
+            version,
+            model_exchange: false,
+            clocking: Clocking::Off,
+            rules: SetRules::default(),
+            start_vars,
+            s,
+        };
         i.build_rules();
         i
     }
 
     /// Fills [`Instance::rules`] for the interface and version the instance serves.
     fn build_rules(&mut self) {
-        const STATES: [FsmState; 8] = [
+        const STATES: [FsmState; 9] = [
             FsmState::Instantiated,
             FsmState::InitializationMode,
             FsmState::StepComplete,
@@ -455,6 +498,7 @@ impl<M: Model> Instance<M> {
             FsmState::Error,
             FsmState::EventMode,
             FsmState::ContinuousTimeMode,
+            FsmState::ClockActivationMode,
         ];
         let meta = Self::meta_of();
         let rule = |i: usize| {
@@ -462,7 +506,7 @@ impl<M: Model> Instance<M> {
             let states = STATES
                 .iter()
                 .filter(|&&fsm| self.settable_in(v, fsm))
-                .fold(0u8, |bits, &fsm| bits | fsm as u8);
+                .fold(0, |bits, &fsm| bits | fsm as mask::Mask);
             let parameter = v.causality == Causality::Parameter;
             SetRule { states: if parameter { 0 } else { states }, ty: v.ty }
         };
@@ -476,11 +520,30 @@ impl<M: Model> Instance<M> {
 
     /// Co-Simulation step state: after initialization, before termination.
     fn running(&self) -> bool {
-        matches!(self.s.fsm, FsmState::StepComplete | FsmState::EventMode | FsmState::ContinuousTimeMode)
+        matches!(
+            self.s.fsm,
+            FsmState::StepComplete
+                | FsmState::EventMode
+                | FsmState::ContinuousTimeMode
+                | FsmState::ClockActivationMode
+        )
     }
 
     fn meta_of() -> &'static ModelMeta {
         M::Vars::meta()
+    }
+
+    /// The states of the interface this instance serves, in the standard's order.
+    fn interface_states(&self) -> &'static [FsmState] {
+        use FsmState::*;
+        if self.model_exchange {
+            return &[Instantiated, InitializationMode, EventMode, ContinuousTimeMode, Terminated, Error];
+        }
+        match self.clocking {
+            Clocking::Off => &[Instantiated, InitializationMode, StepComplete, StepFailed, Terminated, Error],
+            Clocking::EventMode => &[Instantiated, InitializationMode, EventMode, StepComplete, Terminated],
+            Clocking::Scheduled => &[Instantiated, InitializationMode, ClockActivationMode, Terminated],
+        }
     }
 
     fn lookup(&self, function: &str, kind: Kind, vr: u32) -> Result<&'static VarMeta, Refusal> {
@@ -574,10 +637,20 @@ impl<M: Model> Instance<M> {
         {
             return true;
         }
-        let running =
-            matches!(fsm, FsmState::StepComplete | FsmState::EventMode | FsmState::ContinuousTimeMode);
+        let running = matches!(
+            fsm,
+            FsmState::StepComplete
+                | FsmState::EventMode
+                | FsmState::ContinuousTimeMode
+                | FsmState::ClockActivationMode
+        );
         match (v.causality, v.variability) {
             (_, Variability::Constant) => false,
+            // FMI 3.0 with Event Mode (section 4.2): a clocked input is set in Event Mode, at
+            // its clock's tick, not in Step Mode.
+            (Causality::Input, _) if self.clocking == Clocking::EventMode && !v.clocks.is_empty() => {
+                fsm != FsmState::StepComplete
+            }
             (Causality::Input, _) => true,
             // Model Exchange: tunable parameters change at events only.
             (Causality::Parameter, Variability::Tunable) => fsm != FsmState::ContinuousTimeMode,
@@ -601,6 +674,10 @@ impl<M: Model> Instance<M> {
             (Causality::Parameter, Variability::Fixed) => format!(
                 "it is a fixed parameter, settable only before {}",
                 self.n("fmi2ExitInitializationMode")
+            ),
+            (Causality::Input, _) if !v.clocks.is_empty() => format!(
+                "it is clocked by {}; with eventModeUsed = true it is set in EventMode, at the clock's tick (fmi3EnterEventMode, fmi3SetClock, then the inputs and fmi3UpdateDiscreteStates)",
+                Self::meta_of().clocks[v.clocks[0]].name
             ),
             (c, _) => format!("its causality is {}", c.name()),
         };
@@ -655,7 +732,7 @@ impl<M: Model> Instance<M> {
         values: &[T],
         rule: impl Fn(&'a SetRules, u32) -> Option<&'a SetRule>,
     ) -> bool {
-        let fsm = self.s.fsm as u8;
+        let fsm = self.s.fsm as mask::Mask;
         let mut sum = T::NONE;
         for (&r, &x) in vr.iter().zip(values) {
             let settable = rule(&self.rules, r).is_some_and(|rule| rule.states & fsm != 0);
@@ -702,7 +779,7 @@ impl<M: Model> Instance<M> {
         rule: impl Fn(&'a SetRules, u32) -> Option<&'a SetRule>,
         full: impl Fn(u32, T) -> Result<(), Refusal>,
     ) -> Result<(), Refusal> {
-        let fsm = self.s.fsm as u8;
+        let fsm = self.s.fsm as mask::Mask;
         for (&r, &x) in vr.iter().zip(values) {
             if !rule(&self.rules, r).is_some_and(|rule| rule.passes(fsm, x)) {
                 full(r, x)?;
@@ -777,6 +854,11 @@ impl<M: Model> Instance<M> {
                 parts.push(format!("{first} to {} ({what})", first + n as u32 - 1));
             }
         }
+        match meta.clocks.len() {
+            0 => {}
+            1 => parts.push(format!("{} (Clock)", fmi3_vr::CLOCKS)),
+            n => parts.push(format!("{} to {} (Clock)", fmi3_vr::CLOCKS, fmi3_vr::clock(n - 1))),
+        }
         parts.join(", ")
     }
 
@@ -797,6 +879,10 @@ impl<M: Model> Instance<M> {
                 "{function}: value reference {vr} is time, the independent variable, a Float64 variable; use fmi3GetFloat64"
             ))),
             Fmi3Ref::Var(v) if v.ty == ty => Ok(r),
+            Fmi3Ref::Clock(_, c) => Err(Refusal::error(format!(
+                "{function}: value reference {vr} is the clock {}; use fmi3GetClock or fmi3SetClock",
+                c.name
+            ))),
             Fmi3Ref::Var(v) => Err(Refusal::error(format!(
                 "{function}: value reference {vr} is {}, a{} {} variable; use fmi3Get{t} or fmi3Set{t}",
                 v.name,
@@ -879,6 +965,10 @@ impl<M: Model> Instance<M> {
     ) -> Result<(), Refusal> {
         let v = match Self::resolve3(function, r, ty)? {
             Fmi3Ref::Var(v) => v,
+            // `resolve3` refuses a clock.
+            Fmi3Ref::Clock(_, c) => {
+                return Err(Refusal::error(format!("{function}: value reference {r} is the clock {}", c.name)))
+            }
             Fmi3Ref::Time => {
                 return Err(Refusal::error(format!(
                     "{function}: value reference {r} is time, the independent variable; it cannot be set (fmi3EnterInitializationMode, fmi3DoStep and fmi3SetTime advance it)"
@@ -942,40 +1032,23 @@ impl<M: Model> Component for Instance<M> {
     }
 
     #[inline]
-    fn allows(&self, allowed: u8) -> bool {
-        allowed & self.s.fsm as u8 != 0
+    fn allows(&self, allowed: mask::Mask) -> bool {
+        allowed & self.s.fsm as mask::Mask != 0
     }
 
     #[cold]
     #[inline(never)]
-    fn state_refusal(&self, function: &str, allowed: u8) -> Refusal {
-        let interface: [FsmState; 6] = if self.model_exchange {
-            [
-                FsmState::Instantiated,
-                FsmState::InitializationMode,
-                FsmState::EventMode,
-                FsmState::ContinuousTimeMode,
-                FsmState::Terminated,
-                FsmState::Error,
-            ]
-        } else {
-            [
-                FsmState::Instantiated,
-                FsmState::InitializationMode,
-                FsmState::StepComplete,
-                FsmState::StepFailed,
-                FsmState::Terminated,
-                FsmState::Error,
-            ]
-        };
+    fn state_refusal(&self, function: &str, allowed: mask::Mask) -> Refusal {
+        let interface = self.interface_states();
         // FMI 3.0 has neither an Error state (a failed call leaves the instance in
         // Terminated) nor FMI 2.0's StepFailed: its messages name only its own states.
         let in_version = |s: &FsmState| {
             self.version == FmiVersion::V2 || !matches!(s, FsmState::Error | FsmState::StepFailed)
         };
         let expected: Vec<&str> = interface
-            .into_iter()
-            .filter(|s| allowed & *s as u8 != 0 && in_version(s))
+            .iter()
+            .copied()
+            .filter(|s| allowed & *s as mask::Mask != 0 && in_version(s))
             .map(|s| s.name(self.version))
             .collect();
         Refusal::error(format!(
@@ -1026,14 +1099,20 @@ impl<M: Model> Component for Instance<M> {
         let (vars, model) = self
             .initialized(&mut warnings)
             .map_err(|e| Refusal::error(format!("{}: {e}", self.n("fmi2ExitInitializationMode"))))?;
+        if self.clocking != Clocking::Off {
+            self.check_clock_intervals(&vars)?;
+        }
         self.s.vars = vars;
         self.s.model = Some(model);
         self.s.dirty = false;
-        self.s.fsm = if self.model_exchange {
+        self.s.active_clocks = 0;
+        self.s.fsm = match (self.model_exchange, self.clocking) {
             // FMI 2.0, section 3.2.3: Model Exchange continues in Event Mode.
-            FsmState::EventMode
-        } else {
-            FsmState::StepComplete
+            (true, _) => FsmState::EventMode,
+            (false, Clocking::Off) => FsmState::StepComplete,
+            // FMI 3.0, sections 4.2 and 5.2.
+            (false, Clocking::EventMode) => FsmState::EventMode,
+            (false, Clocking::Scheduled) => FsmState::ClockActivationMode,
         };
         self.log_notices(&warnings);
         self.logger.log(Category::Events, "initialized");
@@ -1055,6 +1134,7 @@ impl<M: Model> Component for Instance<M> {
             vars: self.start_vars.clone(),
             model: None,
             dirty: true,
+            active_clocks: 0,
         };
         self.logger.log(Category::Events, "reset to the instantiated state with the start values");
         Ok(false)
@@ -1205,6 +1285,10 @@ impl<M: Model> Component for Instance<M> {
             Some(Fmi3Ref::Time) => {
                 format!("{function}: value reference {r} is time, a Float64 variable; {id} has no {type_name} variables")
             }
+            Some(Fmi3Ref::Clock(_, c)) => format!(
+                "{function}: value reference {r} is the clock {}, a Clock variable; {id} has no {type_name} variables",
+                c.name
+            ),
             Some(Fmi3Ref::Var(v)) => format!(
                 "{function}: value reference {r} is {}, a {} variable; {id} has no {type_name} variables",
                 v.name,
@@ -1236,12 +1320,19 @@ impl<M: Model> Component for Instance<M> {
                     "{function}: value reference {vr} is time, the independent variable, not an unknown"
                 )))
             }
+            Some(Fmi3Ref::Clock(_, c)) => {
+                return Err(Refusal::error(format!(
+                    "{function}: value reference {vr} is the input clock {}, a known, not an unknown",
+                    c.name
+                )))
+            }
             Some(Fmi3Ref::Var(v)) => v,
         };
         let i = meta.variables.iter().position(|w| std::ptr::eq(w, v)).unwrap_or_default();
         let reference = |k: Known| match k {
             Known::Time => fmi3_vr::TIME,
             Known::Var(j) => meta.variables[j].fmi3_vr(),
+            Known::Clock(j) => fmi3_vr::clock(j),
         };
         let initializing = matches!(self.s.fsm, FsmState::Instantiated | FsmState::InitializationMode);
         let mut deps: Vec<(u32, DependencyKind)> = if initializing && meta.initial_unknowns().contains(&i) {
@@ -1295,11 +1386,9 @@ impl<M: Model> Component for Instance<M> {
                 Self::meta_of().model_identifier
             ))
         })?;
-        let me_state = matches!(s.fsm, FsmState::EventMode | FsmState::ContinuousTimeMode);
-        let cs_state = matches!(s.fsm, FsmState::StepComplete | FsmState::StepFailed);
-        if (me_state && !self.model_exchange) || (cs_state && self.model_exchange) {
+        if !self.interface_states().contains(&s.fsm) {
             return Err(Refusal::error(format!(
-                "{}: the state was taken in state {} of the other interface (Co-Simulation or Model Exchange)",
+                "{}: the state was taken in state {}, which the interface of this instance does not have (Co-Simulation with or without Event Mode, Model Exchange or Scheduled Execution)",
                 self.n("fmi2SetFMUstate"),
                 s.fsm.name(self.version)
             )));

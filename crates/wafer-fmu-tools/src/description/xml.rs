@@ -136,9 +136,10 @@ pub fn render(
         s.push_str("/>\n    </ScalarVariable>\n");
     }
     s.push_str("  </ModelVariables>\n  <ModelStructure>\n");
-    // FMI 2.0 names a known by its index (declaration position + 1); time has none.
+    // FMI 2.0 names a known by its index (declaration position + 1); time has none, and
+    // FMI 2.0 has no clocks.
     let index = |k: Known| match k {
-        Known::Time => None,
+        Known::Time | Known::Clock(_) => None,
         Known::Var(j) => Some(j as u32 + 1),
     };
     let outputs: Vec<usize> = indices(model, |v| v.causality == Causality::Output);

@@ -12,11 +12,19 @@
 //! Initialization Mode (FMI 3.0, section 2.4.8); there are no event indicators (time
 //! events only). Outputs and state derivatives list their dependencies as in FMI 2.0
 //! ([`super::xml::dependency_attributes`]), and here the trajectory's outputs name the
-//! independent variable `time` (value reference 0) they are functions of. The output is
-//! deterministic.
+//! independent variable `time` (value reference 0) they are functions of.
+//!
+//! A model with clocks (`[[clock]]` in its TOML: the controller's `sample`) declares each as
+//! a `<Clock>` after `time`: a constant periodic input clock whose `intervalDecimal` is the
+//! value of its interval parameter (the start value, or the exporter's override), with
+//! `shiftDecimal="0"`, the same as `intervalCounter / resolution` when that fraction is
+//! exact (`supportsFraction`), and `priority="0"` for Scheduled Execution. Its clocked
+//! variables name it in `clocks` and are `discrete`; their outputs depend on it. The
+//! `<CoSimulation>` element has `hasEventMode="true"`, and a `<ScheduledExecution>` element
+//! follows. The output is deterministic.
 
 use super::xml::{dependency_attributes, log_categories_and_experiment, unit_definitions, DefaultExperiment};
-use super::{fmi3_vr, Causality, Known, ModelMeta, Start, VarType};
+use super::{decimal_fraction, fmi3_vr, Causality, Known, ModelMeta, Start, VarType};
 use quick_xml::escape::escape;
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
@@ -60,11 +68,22 @@ pub fn render(
          canGetAndSetFMUState=\"true\" canSerializeFMUState=\"true\" providesDirectionalDerivatives=\"{dd}\" \
          providesAdjointDerivatives=\"{dd}\" providesPerElementDependencies=\"false\" \
          canHandleVariableCommunicationStepSize=\"true\" maxOutputDerivativeOrder=\"0\" providesIntermediateUpdate=\"false\" \
-         mightReturnEarlyFromDoStep=\"false\" canReturnEarlyAfterIntermediateUpdate=\"false\" hasEventMode=\"false\" \
+         mightReturnEarlyFromDoStep=\"false\" canReturnEarlyAfterIntermediateUpdate=\"false\" hasEventMode=\"{events}\" \
          providesEvaluateDiscreteStates=\"false\"/>",
         model.model_identifier,
-        dd = model.directional_derivatives
+        dd = model.directional_derivatives,
+        events = !model.clocks.is_empty(),
     );
+    if !model.clocks.is_empty() {
+        let _ = writeln!(
+            s,
+            "  <ScheduledExecution modelIdentifier=\"{}\" needsExecutionTool=\"false\" canBeInstantiatedOnlyOncePerProcess=\"false\" \
+             canGetAndSetFMUState=\"true\" canSerializeFMUState=\"true\" providesDirectionalDerivatives=\"{dd}\" \
+             providesAdjointDerivatives=\"{dd}\" providesPerElementDependencies=\"false\"/>",
+            model.model_identifier,
+            dd = model.directional_derivatives
+        );
+    }
     s.push_str(&unit_definitions(model, &["s"]));
     if !model.enumerations.is_empty() {
         s.push_str("  <TypeDefinitions>\n");
@@ -94,6 +113,31 @@ pub fn render(
         "    <Float64 name=\"time\" valueReference=\"{}\" description=\"{TIME_DESCRIPTION}\" causality=\"independent\" variability=\"continuous\" unit=\"s\"/>",
         fmi3_vr::TIME
     );
+    for (j, c) in model.clocks.iter().enumerate() {
+        let p = &model.variables[c.interval];
+        let interval = match overrides.get(p.name).copied().or(p.start) {
+            Some(Start::Real(x)) => x,
+            Some(Start::Integer(i)) => f64::from(i),
+            _ => 0.0,
+        };
+        let _ = write!(
+            s,
+            "    <Clock name=\"{}\" valueReference=\"{}\" description=\"{}\" causality=\"input\" variability=\"discrete\" \
+             priority=\"{j}\" intervalVariability=\"constant\" intervalDecimal=\"{interval:?}\" shiftDecimal=\"0.0\"",
+            e(c.name),
+            fmi3_vr::clock(j),
+            e(c.description),
+        );
+        match decimal_fraction(interval) {
+            Some((counter, resolution)) => {
+                let _ = writeln!(
+                    s,
+                    " supportsFraction=\"true\" resolution=\"{resolution}\" intervalCounter=\"{counter}\" shiftCounter=\"0\"/>"
+                );
+            }
+            None => s.push_str(" supportsFraction=\"false\"/>\n"),
+        }
+    }
     for (i, v) in model.variables.iter().enumerate() {
         let _ = write!(
             s,
@@ -102,7 +146,7 @@ pub fn render(
             v.fmi3_vr(),
             e(v.description),
             v.causality.name(),
-            v.variability.name(),
+            v.fmi3_variability().name(),
             ty = v.fmi3_type(),
         );
         if let Some(init) = v.initial {
@@ -138,6 +182,10 @@ pub fn render(
         if let Some(st) = overrides.get(v.name).copied().or(v.start) {
             let _ = write!(s, " start=\"{st}\"");
         }
+        if !v.clocks.is_empty() {
+            let refs: Vec<String> = v.clocks.iter().map(|&j| fmi3_vr::clock(j).to_string()).collect();
+            let _ = write!(s, " clocks=\"{}\"", refs.join(" "));
+        }
         s.push_str("/>\n");
     }
     s.push_str("  </ModelVariables>\n  <ModelStructure>\n");
@@ -145,6 +193,7 @@ pub fn render(
         Some(match k {
             Known::Time => fmi3_vr::TIME,
             Known::Var(j) => model.variables[j].fmi3_vr(),
+            Known::Clock(j) => fmi3_vr::clock(j),
         })
     };
     for v in model.variables.iter().filter(|v| v.causality == Causality::Output) {
