@@ -39,6 +39,18 @@ else
   echo "== skipped: the win64 cross-build (no x86_64-pc-windows-gnu target or no x86_64-w64-mingw32-gcc; .ci/run installs both)"
 fi
 
+# The aarch64-linux library (binaries/aarch64-linux/ of the FMI 3.0 archives) and the host
+# that tests/python/test_aarch64.py runs under qemu-user; .cargo/config.toml names the linker.
+if rustup target list --installed 2>/dev/null | grep -q aarch64-unknown-linux-gnu && command -v aarch64-linux-gnu-gcc >/dev/null; then
+  echo "== The aarch64-linux library and host (cross-compiled)"
+  cargo build --release -p wafer-fmu --lib --example loop_trace --target aarch64-unknown-linux-gnu
+elif in_ci; then
+  echo "error: CI installs the aarch64-unknown-linux-gnu target and gcc-aarch64-linux-gnu (.ci/run), but they are missing" >&2
+  exit 1
+else
+  echo "== skipped: the aarch64-linux cross-build (no aarch64-unknown-linux-gnu target or no aarch64-linux-gnu-gcc; .ci/run installs both)"
+fi
+
 echo "== The FMU library links none of the tools' crates"
 tree=$(cargo tree -p wafer-fmu -e normal,build --target all --prefix none)
 for crate in clap plotters argmin argmin-math indicatif zip libloading tempfile quick-xml dejavu; do

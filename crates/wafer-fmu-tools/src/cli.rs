@@ -6,17 +6,16 @@
 //! * no arguments (or `run`): the main job: export to `dist/`, run Case 1 and Case 2 for
 //!   the four controllers over 10 noise seeds through the archives, with the paper's gains
 //!   and with the tuned presets of `presets/tuned/`, print Table 1 and write `results/`;
-//! * `export [--config FILE.toml] [--out DIR] [--library PATH] [--platforms linux64,win64]
-//!   [--win64-library PATH] [--fmi-version 2|3|2,3] [--ssp]`: write the archives (and the
-//!   SSP package);
+//! * `export [--config FILE.toml] [--out DIR] [--library PATH]
+//!   [--platforms linux64,win64,aarch64-linux] [--win64-library PATH] [--aarch64-library PATH]
+//!   [--fmi-version 2|3|2,3] [--ssp]`: write the archives (and the SSP package);
 //! * `simulate`: one closed loop through the archives of a folder (FMI 2.0 or FMI 3.0
 //!   Co-Simulation, each loaded as its description says), its trace as CSV;
 //! * `tune --controller NAME [--out preset.toml]`: optimise a controller's gains.
 
 use crate::experiment::{self, plots, tune, ExperimentSpec, Row, CONTROLLERS, PAPER_TABLE1};
 use crate::export::{
-    config::Config, export, export_with, find_library, find_windows_library, trajectory_of, ExportOptions,
-    Platform,
+    binary_folders, config::Config, export, export_with, find_library, trajectory_of, ExportOptions, Platform,
 };
 use crate::master::request::{settings, PlantRequest};
 use crate::master::solver::Tolerances;
@@ -174,15 +173,23 @@ enum Command {
         /// The crate's linux64 shared library (default: beside this executable).
         #[arg(long)]
         library: Option<PathBuf>,
-        /// Platforms to put binaries for, comma-separated: linux64, win64. win64 needs the
-        /// library cross-compiled with `cargo build --release -p wafer-fmu --lib --target x86_64-pc-windows-gnu`.
+        /// Platforms to put binaries for, comma-separated: linux64, win64, aarch64-linux. win64
+        /// needs the library cross-compiled with `cargo build --release -p wafer-fmu --lib --target
+        /// x86_64-pc-windows-gnu`, aarch64-linux the one built with `--target
+        /// aarch64-unknown-linux-gnu`; FMI 2.0 names no aarch64 platform, so aarch64-linux goes
+        /// into FMI 3.0 archives only (--fmi-version 3 or 2,3).
         #[arg(long, default_value = "linux64")]
         platforms: String,
         /// The win64 DLL (default: target/x86_64-pc-windows-gnu/release/wafer_fmu.dll).
         #[arg(long)]
         win64_library: Option<PathBuf>,
+        /// The aarch64-linux shared library (default:
+        /// target/aarch64-unknown-linux-gnu/release/libwafer_fmu.so).
+        #[arg(long)]
+        aarch64_library: Option<PathBuf>,
         /// FMI versions to export: 2, 3, or 2,3 (both, into the sub-folders fmi2/ and fmi3/
-        /// of --out). FMI 3.0 archives put the binaries under x86_64-linux and x86_64-windows.
+        /// of --out). FMI 3.0 archives put the binaries under x86_64-linux, x86_64-windows and
+        /// aarch64-linux.
         #[arg(long, default_value = "2")]
         fmi_version: String,
         /// Also write WaferStageLoop.ssp: the closed loop of the three FMUs as an SSP 1.0 package
@@ -321,6 +328,7 @@ fn export_cmd(
     library: Option<&PathBuf>,
     platforms: &str,
     win64_library: Option<&PathBuf>,
+    aarch64_library: Option<&PathBuf>,
     fmi_version: &str,
     ssp: bool,
     presets: &Path,
@@ -328,6 +336,8 @@ fn export_cmd(
 ) -> Result<(), String> {
     let platforms = Platform::parse_list(platforms)?;
     let versions = FmiVersion::parse_list(fmi_version)?;
+    // The platforms the versions can carry, before any library is looked for.
+    binary_folders(&platforms, &versions)?;
     let cfg = load_config(config)?;
     if let Some(first) = plant.plant_set.first() {
         return Err(format!(
@@ -358,7 +368,11 @@ fn export_cmd(
             },
             Platform::Win64 => match win64_library {
                 Some(l) => l.clone(),
-                None => find_windows_library()?,
+                None => p.find_cross_library()?,
+            },
+            Platform::Aarch64Linux => match aarch64_library {
+                Some(l) => l.clone(),
+                None => p.find_cross_library()?,
             },
         };
         libraries.push((p, path));
@@ -885,6 +899,7 @@ where
             library,
             platforms,
             win64_library,
+            aarch64_library,
             fmi_version,
             ssp,
             presets,
@@ -895,6 +910,7 @@ where
             library.as_ref(),
             platforms,
             win64_library.as_ref(),
+            aarch64_library.as_ref(),
             fmi_version,
             *ssp,
             presets,

@@ -298,18 +298,11 @@ fn facts(s: &mut String, model: &ModelMeta, experiment: Option<DefaultExperiment
          no directional derivatives"
             .into(),
     );
-    let (linux, windows, instantiate) = match version {
-        FmiVersion::V2 => ("linux64", "win64", "fmi2Instantiate"),
-        FmiVersion::V3 => ("x86_64-linux", "x86_64-windows", "fmi3InstantiateCoSimulation"),
+    let instantiate = match version {
+        FmiVersion::V2 => "fmi2Instantiate",
+        FmiVersion::V3 => "fmi3InstantiateCoSimulation",
     };
-    row(
-        "binaries",
-        format!(
-            "<code>binaries/{linux}/{id}.so</code>; <code>binaries/{windows}/{id}.dll</code> when exported with \
-             <code>--platforms linux64,win64</code>",
-            id = esc(model.model_identifier)
-        ),
-    );
+    row("binaries", binaries_sentence(model, version));
     row(
         "start values",
         format!(
@@ -317,6 +310,44 @@ fn facts(s: &mut String, model: &ModelMeta, experiment: Option<DefaultExperiment
         ),
     );
     s.push_str("</dl>\n");
+}
+
+/// Where the archive's binaries are, from the exporter's platform table: linux64's always,
+/// the others' when exported with `--platforms`; in FMI 2.0, which names no aarch64
+/// platform, where the aarch64-linux binary is instead.
+fn binaries_sentence(model: &ModelMeta, version: FmiVersion) -> String {
+    use crate::export::Platform;
+    let id = esc(model.model_identifier);
+    let path = |p: Platform, folder: &str| format!("<code>binaries/{folder}/{id}.{}</code>", p.extension());
+    let first = Platform::Linux64;
+    let others: Vec<Platform> = Platform::ALL.into_iter().filter(|p| *p != first).collect();
+    let mut text = first.folder_for(version).map(|f| path(first, f)).unwrap_or_default();
+    let carried: Vec<Platform> = others.iter().copied().filter(|p| p.folder_for(version).is_some()).collect();
+    if !carried.is_empty() {
+        let paths: Vec<String> =
+            carried.iter().filter_map(|&p| p.folder_for(version).map(|f| path(p, f))).collect();
+        let names: Vec<&str> =
+            std::iter::once(first).chain(carried.iter().copied()).map(Platform::name).collect();
+        let _ = write!(
+            text,
+            "; {} when exported with <code>--platforms {}</code>",
+            paths.join(" and "),
+            names.join(",")
+        );
+    }
+    for p in others.iter().copied().filter(|p| p.folder_for(version).is_none()) {
+        let _ = write!(
+            text,
+            "; FMI {} names no folder for {}: its binary, <code>binaries/{}/{id}.{}</code>, is in the FMI 3.0 \
+             archive (<code>--fmi-version 3 --platforms linux64,{}</code>)",
+            version.text(),
+            p.name(),
+            p.spec().fmi3_folder,
+            p.extension(),
+            p.name()
+        );
+    }
+    text
 }
 
 fn interface(s: &mut String, model: &ModelMeta) {

@@ -466,10 +466,26 @@ impl Description {
                 .collect();
             platforms.sort_unstable();
             platforms.dedup();
+            // FMI 2.0 names no folder for this platform (aarch64-linux): say where the host
+            // looked and why.
+            let no_fmi2_folder = !self.is_fmi3()
+                && crate::export::Platform::ALL.iter().any(|p| {
+                    p.folder_for(crate::description::FmiVersion::V2).is_none()
+                        && p.spec().fmi3_folder == platform
+                });
             return Err(format!(
-                "{} has no binary for this platform: expected {binary}; it has binaries for: {}",
+                "{} has no binary for this platform: expected {binary}; it has binaries for: {}{}",
                 self.model_name,
-                if platforms.is_empty() { "none".to_string() } else { platforms.join(", ") }
+                if platforms.is_empty() { "none".to_string() } else { platforms.join(", ") },
+                if no_fmi2_folder {
+                    format!(
+                        " (FMI 2.0 names no folder for {platform}, so a host there looks under its FMI 3.0 \
+                         tuple; run the FMU's FMI 3.0 version: wafer-fmu export --fmi-version 3 --platforms \
+                         {platform})"
+                    )
+                } else {
+                    String::new()
+                }
             ));
         }
         Ok(id.to_string())
@@ -613,5 +629,38 @@ mod tests {
         let v2 = Description::parse(XML).unwrap();
         let e = v2.check_co_simulation3(&entries, "x86_64-linux", "so").unwrap_err();
         assert!(e.contains("is an FMI 2.0 FMU; expected FMI 3.0"), "{e}");
+    }
+
+    #[test]
+    fn an_aarch64_host_looks_under_aarch64_linux_and_says_why_for_fmi2() {
+        let two = ["binaries/linux64/Stage.so".to_string(), "binaries/win64/Stage.dll".to_string()];
+        let d = Description::parse(XML).unwrap();
+        let e = d.check_co_simulation(&two, "aarch64-linux", "so").unwrap_err();
+        assert!(
+            e.contains("expected binaries/aarch64-linux/Stage.so; it has binaries for: linux64, win64"),
+            "{e}"
+        );
+        assert!(
+            e.contains("FMI 2.0 names no folder for aarch64-linux") && e.contains("--fmi-version 3"),
+            "{e}"
+        );
+        // An FMI 2.0 archive that has the folder is run from it; FMI 3.0 needs no hint.
+        assert_eq!(
+            d.check_co_simulation(&["binaries/aarch64-linux/Stage.so".into()], "aarch64-linux", "so")
+                .unwrap(),
+            "Stage"
+        );
+        let d3 = Description::parse(XML3).unwrap();
+        let e = d3
+            .check_co_simulation3(&["binaries/x86_64-linux/Stage3.so".into()], "aarch64-linux", "so")
+            .unwrap_err();
+        assert!(
+            e.contains("expected binaries/aarch64-linux/Stage3.so; it has binaries for: x86_64-linux"),
+            "{e}"
+        );
+        assert!(!e.contains("names no folder"), "{e}");
+        // linux64 on an x86-64 host gets no hint either.
+        let e = d.check_co_simulation(&["binaries/win64/Stage.dll".into()], "linux64", "so").unwrap_err();
+        assert!(!e.contains("names no folder"), "{e}");
     }
 }

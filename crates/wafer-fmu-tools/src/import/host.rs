@@ -395,13 +395,11 @@ fn resource_uri(dir: &Path) -> String {
     }
 }
 
-/// The FMI platform folder of this build.
+/// The FMI 2.0 platform folder of this build (`binaries/<folder>/`), from the exporter's
+/// platform table: `linux64`, `win64`, and on aarch64-linux, for which FMI 2.0 names no
+/// folder, the FMI 3.0 tuple `aarch64-linux` (never `linux64`, which holds x86-64 binaries).
 pub fn platform_folder() -> &'static str {
-    if cfg!(windows) {
-        "win64"
-    } else {
-        "linux64"
-    }
+    crate::export::Platform::HOST.host_folder(crate::description::FmiVersion::V2)
 }
 
 /// The file extension of FMU binaries on this platform.

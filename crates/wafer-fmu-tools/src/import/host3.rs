@@ -1,5 +1,6 @@
 //! The FMI 3.0 Co-Simulation host: loads an `.fmu` archive of FMI 3.0 (unzipped to a
-//! temporary folder, `binaries/x86_64-linux/<modelIdentifier>.so`, or
+//! temporary folder, `binaries/x86_64-linux/<modelIdentifier>.so`,
+//! `binaries/aarch64-linux/<modelIdentifier>.so` on 64-bit ARM Linux, or
 //! `binaries/x86_64-windows/<modelIdentifier>.dll` on Windows, opened with dlopen) and
 //! drives it through the `fmi3*` functions the native master needs: instantiation for
 //! Co-Simulation, initialization, Float64, Int32, Int64 (Enumeration) and Boolean values,
@@ -181,13 +182,10 @@ pub struct Fmu {
     _dir: tempfile::TempDir,
 }
 
-/// The FMI 3.0 platform folder of this build (`binaries/<folder>/`).
+/// The FMI 3.0 platform folder of this build (`binaries/<folder>/`: `x86_64-linux`,
+/// `x86_64-windows` or `aarch64-linux`), from the exporter's platform table.
 pub fn platform_folder() -> &'static str {
-    if cfg!(windows) {
-        "x86_64-windows"
-    } else {
-        "x86_64-linux"
-    }
+    crate::export::Platform::HOST.host_folder(crate::description::FmiVersion::V3)
 }
 
 impl Fmu {
