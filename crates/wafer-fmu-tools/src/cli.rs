@@ -19,7 +19,7 @@ use crate::export::{
 };
 use crate::master::request::{settings, PlantRequest};
 use crate::master::solver::Tolerances;
-use crate::master::{simulate, LoopFmus, LoopSetup, PlantMap};
+use crate::master::{simulate, ControllerInterface, LoopFmus, LoopSetup, PlantMap};
 use clap::{Args, Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::collections::BTreeMap;
@@ -243,6 +243,13 @@ enum Command {
         /// precision, in SI units after the plant's mapping.
         #[arg(long)]
         csv: Option<PathBuf>,
+        /// How the controller is driven: cs (Co-Simulation, it samples inside doStep),
+        /// cs-events (FMI 3.0 Co-Simulation with Event Mode: the master activates its clock
+        /// at every tick) or se (FMI 3.0 Scheduled Execution: a model partition per tick).
+        /// The clocked two need the FMI 3.0 controller; with --step equal to its sample
+        /// period all three give the same trace bit for bit.
+        #[arg(long, default_value = "cs", value_name = "cs|cs-events|se")]
+        controller_interface: String,
         #[command(flatten)]
         plant: PlantArgs,
     },
@@ -568,15 +575,16 @@ fn run(
 fn simulate_cmd(
     fmus: &Path,
     set: &[String],
-    step: f64,
-    stop: Option<f64>,
+    (step, stop): (f64, Option<f64>),
     csv: Option<&PathBuf>,
+    controller_interface: &str,
     plant: &PlantArgs,
 ) -> Result<(), String> {
+    let controller_interface = ControllerInterface::parse(controller_interface)?;
     let cfg = settings(set)?;
     plant.request().check_settings(set)?;
     let (loaded, plant_values) = plant.open(fmus)?;
-    let mut setup = LoopSetup { step, stop, ..base_setup(&cfg) };
+    let mut setup = LoopSetup { step, stop, controller_interface, ..base_setup(&cfg) };
     setup.plant.extend(plant_values);
     let trace = simulate(&loaded, &setup).map_err(|e| e.to_string())?;
     println!("{}", trace.summary().line());
@@ -890,8 +898,8 @@ where
                 plant,
             )
         }
-        Some(Command::Simulate { fmus, set, step, stop, csv, plant }) => {
-            simulate_cmd(fmus, set, *step, *stop, csv.as_ref(), plant)
+        Some(Command::Simulate { fmus, set, step, stop, csv, controller_interface, plant }) => {
+            simulate_cmd(fmus, set, (*step, *stop), csv.as_ref(), controller_interface, plant)
         }
         Some(Command::Export {
             config,

@@ -65,6 +65,10 @@ pub struct Description {
     pub co_simulation: Option<String>,
     /// `modelIdentifier` of the `ModelExchange` element.
     pub model_exchange: Option<String>,
+    /// FMI 3.0: `hasEventMode` of the `CoSimulation` element.
+    pub has_event_mode: bool,
+    /// FMI 3.0: whether a `ScheduledExecution` element is there.
+    pub scheduled_execution: bool,
     /// Model Exchange: whether the FMU needs completedIntegratorStep after every accepted
     /// integrator step (FMI 2.0: `completedIntegratorStepNotNeeded="false"`, the default;
     /// FMI 3.0: `needsCompletedIntegratorStep="true"`, default false).
@@ -218,7 +222,9 @@ impl Description {
                         b"CoSimulation" => {
                             d.co_simulation = attr(b"modelIdentifier");
                             d.directional_derivatives_cs = provides(&attr);
+                            d.has_event_mode = attr(b"hasEventMode").as_deref() == Some("true");
                         }
+                        b"ScheduledExecution" => d.scheduled_execution = true,
                         b"ModelExchange" => {
                             d.model_exchange = attr(b"modelIdentifier");
                             d.directional_derivatives_me = provides(&attr);

@@ -101,6 +101,55 @@ type Derivative = unsafe extern "C" fn(
     usize,
 ) -> c_int;
 
+type InstantiateSe = unsafe extern "C" fn(
+    fmi3String,
+    fmi3String,
+    fmi3String,
+    fmi3Boolean,
+    fmi3Boolean,
+    fmi3InstanceEnvironment,
+    fmi3LogMessageCallback,
+    fmi3ClockUpdateCallback,
+    fmi3PreemptionCallback,
+    fmi3PreemptionCallback,
+) -> fmi3Instance;
+type SetClock =
+    unsafe extern "C" fn(fmi3Instance, *const fmi3ValueReference, usize, *const fmi3Clock) -> c_int;
+type GetIntervalDecimal = unsafe extern "C" fn(
+    fmi3Instance,
+    *const fmi3ValueReference,
+    usize,
+    *mut f64,
+    *mut fmi3IntervalQualifier,
+) -> c_int;
+type GetShiftDecimal =
+    unsafe extern "C" fn(fmi3Instance, *const fmi3ValueReference, usize, *mut f64) -> c_int;
+type Activate = unsafe extern "C" fn(fmi3Instance, fmi3ValueReference, f64) -> c_int;
+
+/// The functions of clocked Co-Simulation (Event Mode, FMI 3.0 section 4.2) and of
+/// Scheduled Execution (section 5), looked up for an archive opened as Co-Simulation;
+/// `None` where the binary does not export one.
+struct ClockFunctions {
+    instantiate_scheduled: Option<InstantiateSe>,
+    enter_event_mode: Option<NoArg>,
+    enter_step_mode: Option<NoArg>,
+    set_clock: Option<SetClock>,
+    update_discrete_states: Option<UpdateDiscreteStates>,
+    get_interval_decimal: Option<GetIntervalDecimal>,
+    get_shift_decimal: Option<GetShiftDecimal>,
+    activate_model_partition: Option<Activate>,
+}
+
+/// How a Co-Simulation archive is instantiated (FMI 3.0): Co-Simulation without Event
+/// Mode, with it (`eventModeUsed = true`, the importer activates the clocks in Event Mode),
+/// or Scheduled Execution (the importer activates the model partitions).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Clocked {
+    Steps,
+    EventMode,
+    Scheduled,
+}
+
 /// The Model Exchange functions (FMI 3.0, section 3), looked up for an archive opened as
 /// Model Exchange.
 struct MeFunctions {
@@ -151,6 +200,7 @@ struct Functions {
     set_boolean: Set<fmi3Boolean>,
     /// Co-Simulation only.
     do_step: Option<DoStep>,
+    clocks: ClockFunctions,
     /// `None` when the binary does not export them.
     directional_derivative: Option<Derivative>,
     adjoint_derivative: Option<Derivative>,
@@ -266,6 +316,16 @@ impl Fmu {
                     Interface::CoSimulation => Some(sym(&library, "fmi3DoStep")?),
                     Interface::ModelExchange => None,
                 },
+                clocks: ClockFunctions {
+                    instantiate_scheduled: sym(&library, "fmi3InstantiateScheduledExecution").ok(),
+                    enter_event_mode: sym(&library, "fmi3EnterEventMode").ok(),
+                    enter_step_mode: sym(&library, "fmi3EnterStepMode").ok(),
+                    set_clock: sym(&library, "fmi3SetClock").ok(),
+                    update_discrete_states: sym(&library, "fmi3UpdateDiscreteStates").ok(),
+                    get_interval_decimal: sym(&library, "fmi3GetIntervalDecimal").ok(),
+                    get_shift_decimal: sym(&library, "fmi3GetShiftDecimal").ok(),
+                    activate_model_partition: sym(&library, "fmi3ActivateModelPartition").ok(),
+                },
                 directional_derivative: sym(&library, "fmi3GetDirectionalDerivative").ok(),
                 set_debug_logging: sym(&library, "fmi3SetDebugLogging").ok(),
                 adjoint_derivative: sym(&library, "fmi3GetAdjointDerivative").ok(),
@@ -333,6 +393,19 @@ impl Fmu {
     /// `logging_on`, an FMU that declares any of the standard's status categories
     /// ([`super::description::STATUS_LOG_CATEGORIES`]) is asked for those only (fmi3SetDebugLogging).
     pub fn instantiate(&self, instance_name: &str, logging_on: bool) -> Result<Slave<'_>, HostError> {
+        self.instantiate_clocked(instance_name, logging_on, Clocked::Steps)
+    }
+
+    /// [`Fmu::instantiate`] of a Co-Simulation archive as `clocked` says: without Event Mode,
+    /// with it (`eventModeUsed = true`), or for Scheduled Execution
+    /// (fmi3InstantiateScheduledExecution; its callbacks are not given: the FMU's clocks
+    /// are input clocks the importer activates).
+    pub fn instantiate_clocked(
+        &self,
+        instance_name: &str,
+        logging_on: bool,
+        clocked: Clocked,
+    ) -> Result<Slave<'_>, HostError> {
         let messages = Box::new(RefCell::new(Log::default()));
         let name = CString::new(instance_name).map_err(|e| HostError(e.to_string()))?;
         let env = &*messages as *const RefCell<Log> as *mut _;
@@ -363,6 +436,42 @@ impl Fmu {
             }
             return Ok(slave);
         }
+        if clocked == Clocked::Scheduled {
+            let f = self.functions.clocks.instantiate_scheduled.filter(|_| self.description.scheduled_execution).ok_or_else(|| {
+                HostError(format!(
+                    "{}: no Scheduled Execution interface (no <ScheduledExecution> element in its modelDescription.xml)",
+                    self.model_identifier
+                ))
+            })?;
+            // SAFETY: every pointer is valid for the call; `messages`, the instance
+            // environment, outlives the instance (it is freed after fmi3FreeInstance).
+            let c = unsafe {
+                f(
+                    name.as_ptr(),
+                    self.token.as_ptr(),
+                    self.resources.as_ptr(),
+                    FMI3_FALSE,
+                    fmi3Boolean::from(logging_on),
+                    env,
+                    Some(collect_log),
+                    None,
+                    None,
+                    None,
+                )
+            };
+            if c.is_null() {
+                return Err(HostError(format!(
+                    "fmi3InstantiateScheduledExecution of {} returned NULL: {}",
+                    self.model_identifier,
+                    messages.borrow().joined()
+                )));
+            }
+            let slave = Slave { fmu: self, c, messages };
+            if logging_on {
+                slave.log_status_only();
+            }
+            return Ok(slave);
+        }
         let instantiate = self.functions.instantiate.ok_or_else(|| {
             HostError(format!("{}: fmi3InstantiateCoSimulation is not available", self.model_identifier))
         })?;
@@ -375,7 +484,7 @@ impl Fmu {
                 self.resources.as_ptr(),
                 FMI3_FALSE,
                 fmi3Boolean::from(logging_on),
-                FMI3_FALSE,
+                fmi3Boolean::from(clocked == Clocked::EventMode),
                 FMI3_FALSE,
                 ptr::null(),
                 0,
@@ -838,6 +947,84 @@ impl Slave<'_> {
     pub fn number_of_event_indicators(&mut self) -> Result<usize, HostError> {
         let f = self.me()?.number_of_event_indicators;
         self.count("fmi3GetNumberOfEventIndicators", f)
+    }
+}
+
+/// The clocked Co-Simulation and Scheduled Execution calls ([`Clocked`]).
+impl Slave<'_> {
+    fn clock_fn<T: Copy>(&self, f: Option<T>, name: &str) -> Result<T, HostError> {
+        f.ok_or_else(|| {
+            HostError(format!("{}: the binary does not export {name}", self.fmu.model_identifier))
+        })
+    }
+
+    /// fmi3EnterEventMode of a Co-Simulation instance with Event Mode.
+    pub fn enter_event_mode_cs(&mut self) -> Result<(), HostError> {
+        let f = self.clock_fn(self.fmu.functions.clocks.enter_event_mode, "fmi3EnterEventMode")?;
+        // SAFETY: a live instance.
+        let s = unsafe { f(self.c) };
+        self.check("fmi3EnterEventMode", s)
+    }
+
+    /// fmi3EnterStepMode.
+    pub fn enter_step_mode(&mut self) -> Result<(), HostError> {
+        let f = self.clock_fn(self.fmu.functions.clocks.enter_step_mode, "fmi3EnterStepMode")?;
+        // SAFETY: a live instance.
+        let s = unsafe { f(self.c) };
+        self.check("fmi3EnterStepMode", s)
+    }
+
+    /// fmi3SetClock of the clocks `vr`, each active.
+    pub fn activate_clocks(&mut self, vr: &[u32]) -> Result<(), HostError> {
+        let f = self.clock_fn(self.fmu.functions.clocks.set_clock, "fmi3SetClock")?;
+        let on = [FMI3_TRUE; 8];
+        let on = on.get(..vr.len()).ok_or_else(|| HostError("more than 8 clocks at once".into()))?;
+        // SAFETY: a live instance; both arrays hold `vr.len()` values.
+        let s = unsafe { f(self.c, vr.as_ptr(), vr.len(), on.as_ptr()) };
+        self.check("fmi3SetClock", s)
+    }
+
+    /// fmi3UpdateDiscreteStates of a Co-Simulation instance in Event Mode.
+    pub fn update_discrete_states_cs(&mut self) -> Result<DiscreteStates, HostError> {
+        let f =
+            self.clock_fn(self.fmu.functions.clocks.update_discrete_states, "fmi3UpdateDiscreteStates")?;
+        let mut b = [FMI3_FALSE; 5];
+        let mut next = 0.0;
+        let [p0, p1, p2, p3, p4] = b.each_mut();
+        // SAFETY: a live instance; the six out-pointers are valid.
+        let s = unsafe { f(self.c, p0, p1, p2, p3, p4, &mut next) };
+        self.check("fmi3UpdateDiscreteStates", s)?;
+        let on = |x: fmi3Boolean| x != FMI3_FALSE;
+        Ok(DiscreteStates {
+            discrete_states_need_update: on(b[0]),
+            terminate_simulation: on(b[1]),
+            nominals_changed: on(b[2]),
+            values_changed: on(b[3]),
+            next_event_time: on(b[4]).then_some(next),
+        })
+    }
+
+    /// fmi3GetIntervalDecimal and fmi3GetShiftDecimal of one clock: (interval, shift).
+    pub fn clock_timing(&mut self, vr: u32) -> Result<(f64, f64), HostError> {
+        let fi = self.clock_fn(self.fmu.functions.clocks.get_interval_decimal, "fmi3GetIntervalDecimal")?;
+        let fs = self.clock_fn(self.fmu.functions.clocks.get_shift_decimal, "fmi3GetShiftDecimal")?;
+        let (mut interval, mut qualifier, mut shift) = (0.0, 0, 0.0);
+        // SAFETY: a live instance; one value reference and one value of each.
+        let s = unsafe { fi(self.c, &vr, 1, &mut interval, &mut qualifier) };
+        self.check("fmi3GetIntervalDecimal", s)?;
+        // SAFETY: as above.
+        let s = unsafe { fs(self.c, &vr, 1, &mut shift) };
+        self.check("fmi3GetShiftDecimal", s)?;
+        Ok((interval, shift))
+    }
+
+    /// fmi3ActivateModelPartition of the clock `vr` at `t`.
+    pub fn activate_model_partition(&mut self, vr: u32, t: f64) -> Result<(), HostError> {
+        let f =
+            self.clock_fn(self.fmu.functions.clocks.activate_model_partition, "fmi3ActivateModelPartition")?;
+        // SAFETY: a live instance.
+        let s = unsafe { f(self.c, vr, t) };
+        self.check("fmi3ActivateModelPartition", s)
     }
 }
 

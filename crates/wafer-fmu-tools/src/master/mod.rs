@@ -26,6 +26,7 @@
 //! plant that the master integrates ([`solver`]) and whose events it handles. [`linearize`]
 //! gives the A, B, C, D matrices of a Model Exchange plant at an operating point.
 
+pub mod clocked;
 pub mod cs;
 pub mod linearize;
 pub mod me;
@@ -36,6 +37,7 @@ use crate::description::{Kind, Start};
 use crate::import::any::{AnyFmu, AnySlave};
 use crate::import::description::{Description, Interface};
 use crate::import::host::HostError;
+pub use clocked::ControllerInterface;
 use solver::Tolerances;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -396,6 +398,9 @@ pub struct LoopSetup {
     pub step: f64,
     /// Stop time [s]; `None`: the trajectory's duration.
     pub stop: Option<f64>,
+    /// How the controller is driven: Co-Simulation without clocks, or (FMI 3.0) by its
+    /// clock, with Event Mode or in Scheduled Execution ([`clocked`]).
+    pub controller_interface: ControllerInterface,
 }
 
 impl Default for LoopSetup {
@@ -406,6 +411,7 @@ impl Default for LoopSetup {
             plant: BTreeMap::new(),
             step: 1e-3,
             stop: None,
+            controller_interface: ControllerInterface::CoSimulation,
         }
     }
 }
@@ -509,9 +515,87 @@ pub fn simulate(fmus: &LoopFmus, setup: &LoopSetup) -> Result<Trace, HostError> 
     simulate_observed(fmus, setup, &mut |_, _| Ok(()))
 }
 
+/// The plant of the loop, through the interface it was opened for.
+fn plant_of<'a>(fmus: &'a LoopFmus, setup: &LoopSetup) -> Result<Box<dyn Plant + 'a>, HostError> {
+    let pl = &fmus.plant;
+    // A foreign plant logs its reasons only with logging on; ours logs refusals anyway.
+    let logging = !fmus.plant_is_ours;
+    let map = &fmus.plant_map;
+    Ok(match pl.interface() {
+        Interface::CoSimulation => Box::new(cs::CsPlant::new(pl, map, &setup.plant, logging)?),
+        Interface::ModelExchange => {
+            Box::new(me::MePlant::new(pl, map, &setup.plant, logging, fmus.plant_options.tolerances)?)
+        }
+    })
+}
+
+/// The stop time: given, or the trajectory's duration (a calculated parameter, read in
+/// Initialization Mode of `traj`, which is reset and given its start values again).
+fn stop_time(traj: &mut AnySlave<'_>, tr: &AnyFmu, setup: &LoopSetup) -> Result<f64, HostError> {
+    if let Some(s) = setup.stop {
+        return Ok(s);
+    }
+    traj.enter_initialization_mode(0.0, None)?;
+    let mut d = [0.0];
+    traj.get_real(&[tr.real("duration")?], &mut d)?;
+    traj.reset()?;
+    for (k, v) in &setup.trajectory {
+        traj.set_by_name(k, *v)?;
+    }
+    Ok(d[0])
+}
+
+impl Trace {
+    /// An empty trace with room for `n` points.
+    fn with_capacity(n: usize) -> Trace {
+        Trace {
+            time: Vec::with_capacity(n),
+            reference: Vec::with_capacity(n),
+            reference_velocity: Vec::with_capacity(n),
+            measured: Vec::with_capacity(n),
+            position: Vec::with_capacity(n),
+            error: Vec::with_capacity(n),
+            true_error: Vec::with_capacity(n),
+            current: Vec::with_capacity(n),
+        }
+    }
+
+    /// Records the point `t`: the reference `r`, the plant's outputs `y` (measured, true;
+    /// in SI units) and the current `u`.
+    fn record(&mut self, t: f64, r: &[f64; 3], y: &[f64; 2], u: f64) {
+        self.time.push(t);
+        self.reference.push(r[0]);
+        self.reference_velocity.push(r[1]);
+        self.measured.push(y[0]);
+        self.position.push(y[1]);
+        self.error.push(y[0] - r[0]);
+        self.true_error.push(y[1] - r[0]);
+        self.current.push(u);
+    }
+}
+
+/// The plant's outputs at `t` in SI units: each raw value checked finite and times its
+/// factor.
+fn plant_outputs(plant: &mut dyn Plant, map: &PlantMap, t: f64, y: &mut [f64; 2]) -> Result<(), HostError> {
+    plant.outputs(y).map_err(|e| HostError(format!("at t = {t} s, plant: {e}")))?;
+    let true_position = map.position.as_ref().unwrap_or(&map.position_measured);
+    for (i, port) in [&map.position_measured, true_position].into_iter().enumerate() {
+        if !y[i].is_finite() {
+            return Err(HostError(format!(
+                "at t = {t} s, the plant's output {} = {} is not finite",
+                port.name, y[i]
+            )));
+        }
+        y[i] *= port.factor;
+    }
+    Ok(())
+}
+
 /// [`simulate`], calling `observe(k, steps)` at every communication point k = 0..=steps
 /// before the slaves step (progress, a request to stop): an error it returns ends the run
-/// with that error. The trace is the same as [`simulate`]'s.
+/// with that error. The trace is the same as [`simulate`]'s. A clocked controller
+/// ([`LoopSetup::controller_interface`] other than Co-Simulation) runs in
+/// [`clocked::simulate`].
 pub fn simulate_observed(
     fmus: &LoopFmus,
     setup: &LoopSetup,
@@ -521,35 +605,16 @@ pub fn simulate_observed(
     if !(h.is_finite() && h > 0.0) {
         return Err(HostError(format!("communication step {h}; expected > 0")));
     }
+    if setup.controller_interface != ControllerInterface::CoSimulation {
+        return clocked::simulate(fmus, setup, observe);
+    }
     let tr = &fmus.trajectory;
     let ct = &fmus.controller;
-    let pl = &fmus.plant;
     let mut traj = start(tr, "trajectory", &setup.trajectory, false)?;
     let mut ctrl = start(ct, "controller", &setup.controller, false)?;
-    // A foreign plant logs its reasons only with logging on; ours logs refusals anyway.
-    let logging = !fmus.plant_is_ours;
     let map = &fmus.plant_map;
-    let mut plant: Box<dyn Plant + '_> = match pl.interface() {
-        Interface::CoSimulation => Box::new(cs::CsPlant::new(pl, map, &setup.plant, logging)?),
-        Interface::ModelExchange => {
-            Box::new(me::MePlant::new(pl, map, &setup.plant, logging, fmus.plant_options.tolerances)?)
-        }
-    };
-
-    // Stop time: given, or the trajectory's duration (a calculated parameter).
-    let stop = match setup.stop {
-        Some(s) => s,
-        None => {
-            traj.enter_initialization_mode(0.0, None)?;
-            let mut d = [0.0];
-            traj.get_real(&[tr.real("duration")?], &mut d)?;
-            traj.reset()?;
-            for (k, v) in &setup.trajectory {
-                traj.set_by_name(k, *v)?;
-            }
-            d[0]
-        }
-    };
+    let mut plant = plant_of(fmus, setup)?;
+    let stop = stop_time(&mut traj, tr, setup)?;
     let steps = (stop / h).round() as u64;
     for s in [&mut traj, &mut ctrl] {
         s.enter_initialization_mode(0.0, Some(steps as f64 * h))?;
@@ -557,8 +622,6 @@ pub fn simulate_observed(
     }
     plant.initialize(steps as f64 * h).map_err(|e| HostError(format!("at t = 0 s, plant: {e}")))?;
     let traj_out = [tr.real("position")?, tr.real("velocity")?, tr.real("acceleration")?];
-    let true_position = map.position.as_ref().unwrap_or(&map.position_measured);
-    let plant_factor = [map.position_measured.factor, true_position.factor];
     let ctrl_in = [
         ct.real("position_measured")?,
         ct.real("reference_position")?,
@@ -567,42 +630,16 @@ pub fn simulate_observed(
     ];
     let ctrl_out = [ct.real("current")?];
 
-    let n = steps as usize + 1;
-    let mut trace = Trace {
-        time: Vec::with_capacity(n),
-        reference: Vec::with_capacity(n),
-        reference_velocity: Vec::with_capacity(n),
-        measured: Vec::with_capacity(n),
-        position: Vec::with_capacity(n),
-        error: Vec::with_capacity(n),
-        true_error: Vec::with_capacity(n),
-        current: Vec::with_capacity(n),
-    };
+    let mut trace = Trace::with_capacity(steps as usize + 1);
     let (mut r, mut y, mut u) = ([0.0; 3], [0.0; 2], [0.0; 1]);
     let at = |t: f64, who: &str, e: HostError| HostError(format!("at t = {t} s, {who}: {e}"));
     for k in 0..=steps {
         observe(k, steps)?;
         let t = k as f64 * h;
         traj.get_real(&traj_out, &mut r)?;
-        plant.outputs(&mut y).map_err(|e| at(t, "plant", e))?;
+        plant_outputs(plant.as_mut(), map, t, &mut y)?;
         ctrl.get_real(&ctrl_out, &mut u)?;
-        for (i, port) in [&map.position_measured, true_position].into_iter().enumerate() {
-            if !y[i].is_finite() {
-                return Err(HostError(format!(
-                    "at t = {t} s, the plant's output {} = {} is not finite",
-                    port.name, y[i]
-                )));
-            }
-            y[i] *= plant_factor[i];
-        }
-        trace.time.push(t);
-        trace.reference.push(r[0]);
-        trace.reference_velocity.push(r[1]);
-        trace.measured.push(y[0]);
-        trace.position.push(y[1]);
-        trace.error.push(y[0] - r[0]);
-        trace.true_error.push(y[1] - r[0]);
-        trace.current.push(u[0]);
+        trace.record(t, &r, &y, u[0]);
         if k == steps {
             break;
         }
