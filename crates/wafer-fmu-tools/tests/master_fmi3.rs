@@ -57,19 +57,29 @@ fn fmi3_descriptions_are_read_with_their_own_value_references_and_types() {
         let (b, _) = Description::read_archive(&d3.path().join(name)).unwrap();
         assert!(!a.is_fmi3() && b.is_fmi3(), "{name}");
         assert_eq!(b.co_simulation, a.co_simulation, "{name}");
-        // FMI 3.0 adds the independent variable `time`; every other variable keeps its
-        // name and causality, with the value reference of its base type.
+        // FMI 3.0 adds the independent variable `time` and the controller's clock `sample`;
+        // every other variable keeps its name and causality, with the value reference of
+        // its base type, and a clocked one is discrete.
         let time = b.variable("time").unwrap();
         assert_eq!((time.value_reference, time.causality.as_str()), (fmi3_vr::TIME, "independent"));
-        assert_eq!(b.variables.len(), a.variables.len() + 1, "{name}");
+        let clocks: Vec<_> = b.variables.iter().filter(|v| v.type_name == "Clock").collect();
+        assert_eq!(b.variables.len(), a.variables.len() + 1 + clocks.len(), "{name}");
+        let controller = *name == "WaferStageController.fmu";
+        assert_eq!(clocks.len(), usize::from(controller), "{name}");
+        assert_eq!((b.has_event_mode, b.scheduled_execution), (controller, controller), "{name}");
+        if controller {
+            assert_eq!((clocks[0].name.as_str(), clocks[0].value_reference), ("sample", fmi3_vr::clock(0)));
+        }
         for v2 in &a.variables {
             let v3 = b.variable(&v2.name).unwrap_or_else(|| panic!("{name}: no {} in FMI 3.0", v2.name));
             let kind = v2.kind.unwrap();
             assert_eq!(v3.kind, Some(kind), "{name}.{}", v2.name);
             assert_eq!(v3.value_reference, fmi3_vr::of(kind, v2.value_reference), "{name}.{}", v2.name);
+            let clocked = controller && v2.causality == "input";
+            let variability = if clocked { "discrete" } else { v2.variability.as_str() };
             assert_eq!(
-                (&v3.causality, &v3.variability),
-                (&v2.causality, &v2.variability),
+                (v3.causality.as_str(), v3.variability.as_str()),
+                (v2.causality.as_str(), variability),
                 "{name}.{}",
                 v2.name
             );
