@@ -14,9 +14,13 @@ from fmpy.validation import validate_fmu
 ALL = MODELS + ("WaferStageTestbed",)
 
 
-def toml_variables(model):
+def toml_source(model):
     with open(REPO / "modelDescription" / f"{model}.toml", "rb") as f:
-        return tomllib.load(f)["variable"]
+        return tomllib.load(f)
+
+
+def toml_variables(model):
+    return toml_source(model)["variable"]
 
 
 FMI3_TYPE = {"Real": "Float64", "Integer": "Int32", "Enumeration": "Enumeration", "Boolean": "Boolean"}
@@ -33,12 +37,18 @@ def test_description_is_fmi3_and_follows_the_toml_source(fmus3, model):
     assert md.fmiVersion == "3.0" and md.coSimulation.modelIdentifier == model
     time = [v for v in md.modelVariables if v.causality == "independent"]
     assert [(v.name, v.type, v.valueReference, v.variability) for v in time] == [("time", "Float64", 0, "continuous")]
-    variables = [v for v in md.modelVariables if v.causality != "independent"]
+    # The clocks ([[clock]] in the TOML: the controller's sample) follow time.
+    clocks = [v for v in md.modelVariables if v.type == "Clock"]
+    assert [c.name for c in clocks] == [c["name"] for c in toml_source(model).get("clock", [])]
+    variables = [v for v in md.modelVariables if v.causality != "independent" and v.type != "Clock"]
     expected = toml_variables(model)
     assert [v.name for v in variables] == [e["name"] for e in expected]
     for v, e in zip(variables, expected):
         assert v.type == FMI3_TYPE[e["type"]], e["name"]
-        assert v.causality == e["causality"] and v.variability == e["variability"], e["name"]
+        # A clocked variable is discrete in FMI 3.0, as the standard requires.
+        variability = "discrete" if e.get("clocks") else e["variability"]
+        assert v.causality == e["causality"] and v.variability == variability, e["name"]
+        assert sorted(c.name for c in (v.clocks or [])) == sorted(e.get("clocks", [])), e["name"]
     vrs = [v.valueReference for v in md.modelVariables]
     assert len(set(vrs)) == len(vrs), "FMI 3.0 value references must be unique across types"
     assert [u.variable.name for u in md.outputs] == [v.name for v in variables if v.causality == "output"]

@@ -274,9 +274,17 @@ fn facts(s: &mut String, model: &ModelMeta, experiment: Option<DefaultExperiment
     let mut row = |k: &str, v: String| {
         let _ = writeln!(s, "<dt>{k}</dt><dd>{v}</dd>");
     };
-    let interfaces =
-        if model.states.is_empty() { "Co-Simulation" } else { "Co-Simulation and Model Exchange" };
+    let clocked = version == FmiVersion::V3 && !model.clocks.is_empty();
+    let interfaces = match (model.states.is_empty(), clocked) {
+        (true, false) => "Co-Simulation",
+        (false, false) => "Co-Simulation and Model Exchange",
+        (true, true) => "Co-Simulation (with or without Event Mode) and Scheduled Execution",
+        (false, true) => "Co-Simulation (with or without Event Mode), Model Exchange and Scheduled Execution",
+    };
     row("FMI", format!("{}, {interfaces}", version.text()));
+    if clocked {
+        row("clocks", clocks_sentence(model));
+    }
     row("modelIdentifier", format!("<code>{}</code>", esc(model.model_identifier)));
     row(
         if version == FmiVersion::V2 { "GUID" } else { "instantiationToken" },
@@ -310,6 +318,35 @@ fn facts(s: &mut String, model: &ModelMeta, experiment: Option<DefaultExperiment
         ),
     );
     s.push_str("</dl>\n");
+}
+
+/// The clocks of an FMI 3.0 description: each with its value reference, timing and clocked
+/// variables, and how the three interfaces use it.
+fn clocks_sentence(model: &ModelMeta) -> String {
+    let mut parts = Vec::new();
+    for (j, c) in model.clocks.iter().enumerate() {
+        let clocked: Vec<String> = model
+            .variables
+            .iter()
+            .filter(|v| v.clocks.contains(&j))
+            .map(|v| format!("<a href=\"#v-{n}\"><code>{n}</code></a>", n = esc(v.name)))
+            .collect();
+        parts.push(format!(
+            "<code>{}</code> (value reference {}): a constant periodic input clock, interval <code>{}</code> \
+             (shift 0), clocking {}",
+            esc(c.name),
+            fmi3_vr::clock(j),
+            esc(model.variables[c.interval].name),
+            clocked.join(", ")
+        ));
+    }
+    format!(
+        "{}. With <code>eventModeUsed = true</code> the importer activates it at every tick in Event Mode \
+         (<code>fmi3SetClock</code>, the inputs, <code>fmi3UpdateDiscreteStates</code>, the outputs, \
+         <code>fmi3EnterStepMode</code>); in Scheduled Execution <code>fmi3ActivateModelPartition</code> runs a \
+         tick; without Event Mode the model samples inside <code>fmi3DoStep</code>. The three give the same values.",
+        parts.join("; ")
+    )
 }
 
 /// Where the archive's binaries are, from the exporter's platform table: linux64's always,
@@ -397,7 +434,22 @@ fn variables(s: &mut String, model: &ModelMeta, overrides: &BTreeMap<String, Sta
         }
     }
     s.push_str("<div class=\"wide\">\n<table id=\"variable-table\">\n<tr><th>#</th><th>name</th><th>value reference</th><th>causality</th><th>variability</th><th>initial</th><th>type</th><th>unit</th><th>min</th><th>max</th><th>start</th><th>description</th></tr>\n");
+    // FMI 3.0 declares the clocks first, after time.
+    let clocks = if version == FmiVersion::V3 { model.clocks } else { &[] };
+    for (j, c) in clocks.iter().enumerate() {
+        let _ = writeln!(
+            s,
+            "<tr id=\"v-{name}\" data-start=\"\"><td class=\"num\">{index}</td><td><code>{name}</code></td>\
+             <td class=\"num\">{vr}</td><td>input</td><td>discrete</td><td></td><td>Clock</td>\
+             <td></td><td class=\"num\"></td><td class=\"num\"></td><td class=\"num start\"></td><td class=\"desc\">{desc}</td></tr>",
+            name = esc(c.name),
+            index = j + 1,
+            vr = fmi3_vr::clock(j),
+            desc = inline(c.description),
+        );
+    }
     for (i, v) in model.variables.iter().enumerate() {
+        let i = i + clocks.len();
         let start = start_text(v, overrides);
         let overridden = overrides.contains_key(v.name);
         let ty_name = if version == FmiVersion::V2 { v.ty.name() } else { v.fmi3_type() };
@@ -435,7 +487,8 @@ fn variables(s: &mut String, model: &ModelMeta, overrides: &BTreeMap<String, Sta
             index = i + 1,
             vr = if version == FmiVersion::V2 { v.vr } else { v.fmi3_vr() },
             causality = v.causality.name(),
-            variability = v.variability.name(),
+            variability =
+                if version == FmiVersion::V2 { v.variability.name() } else { v.fmi3_variability().name() },
             initial = v.initial.map(|x| x.name()).unwrap_or(""),
             unit = esc(v.unit.unwrap_or("")),
             desc = inline(v.description),
