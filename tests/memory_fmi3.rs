@@ -5,8 +5,9 @@
 //! fmi3Reset and a short second run; and the plant through fmi3InstantiateModelExchange,
 //! the event loop at its sensor samples and 50 integrator steps (fmi3SetTime,
 //! fmi3SetContinuousStates, fmi3GetContinuousStateDerivatives,
-//! fmi3CompletedIntegratorStep), its FMU states the same way. Logging is on every other
-//! cycle.
+//! fmi3CompletedIntegratorStep), its FMU states the same way; and the controller through
+//! its clock, with Event Mode and in Scheduled Execution (`clocked_run`). Logging is on
+//! every other cycle.
 //!
 //! Each cycle also makes the mistakes a host makes: a refused Model Exchange instantiation
 //! (a model without states), a NaN state (refused; the instance in Terminated, then
@@ -173,6 +174,7 @@ fn cycle(k: usize) -> usize {
         }
         i.log.take();
     }
+    steps += clocked_run(false) + clocked_run(true);
     let log = Box::<Log3>::default();
     let c = me_instantiate("WaferStagePlant", logging, &log);
     assert!(!c.is_null(), "{}", log.text());
@@ -192,6 +194,55 @@ fn cycle(k: usize) -> usize {
     steps
 }
 
+/// The controller through its clock: Event Mode (a tick and a step per period) or
+/// Scheduled Execution (a partition per period), an FMU state round trip, a tick refused
+/// (the instance in Terminated, then fmi3Reset) and a short second run.
+fn clocked_run(scheduled: bool) -> usize {
+    let api = api3();
+    let i = Inst3::clocked(meta("WaferStageController"), "memcheck-clock", scheduled);
+    let sample = fmi3_vr::clock(0);
+    let input = [i.vr("position_measured")];
+    let run = |n: usize| {
+        i.init(None);
+        for k in 0..n {
+            let t = k as f64 * H;
+            if scheduled {
+                assert_eq!(i.set_f64(&input, &[1e-6 * k as f64]), fmi3OK);
+                assert_eq!(i.activate(sample, t), fmi3OK, "{}", i.log.text());
+            } else {
+                if k > 0 {
+                    assert_eq!(i.enter_event_mode(), fmi3OK);
+                }
+                assert_eq!(i.set_clock(&[sample], &[1]), fmi3OK, "{}", i.log.text());
+                assert_eq!(i.set_f64(&input, &[1e-6 * k as f64]), fmi3OK);
+                assert_eq!(i.update(), fmi3OK);
+                assert_eq!(i.enter_step_mode(), fmi3OK);
+                assert_eq!(i.step(t, H).0, fmi3OK, "{}", i.log.text());
+            }
+        }
+        n
+    };
+    let mut steps = run(STEPS);
+    // SAFETY: a live instance with its log.
+    unsafe {
+        state_round_trip(i.c, &i.log, "WaferStageController (clocked)");
+        assert_eq!((api.Reset)(i.c), fmi3OK);
+        i.init(None);
+        // A tick that went before (Scheduled Execution) or a step past a tick not activated.
+        if scheduled {
+            assert_eq!(i.activate(sample, 0.0), fmi3OK);
+            assert_eq!(i.activate(sample, 0.0), fmi3Error);
+        } else {
+            assert_eq!(i.enter_step_mode(), fmi3OK);
+            assert_eq!(i.step(0.0, H).0, fmi3Error);
+        }
+        assert_eq!((api.Reset)(i.c), fmi3OK);
+    }
+    steps += run(5);
+    i.log.take();
+    steps
+}
+
 #[test]
 fn fmi3_host_cycles() {
     let cycles = std::env::var("WAFER_FMU_HOST3_CYCLES")
@@ -201,7 +252,7 @@ fn fmi3_host_cycles() {
     let started = Instant::now();
     let steps: usize = (0..cycles).map(cycle).sum();
     println!("fmi3_host: {cycles} cycles, {steps} steps in {:.1} s", started.elapsed().as_secs_f64());
-    assert_eq!(steps, cycles * (MODELS.len() * (STEPS + 5) + STEPS + 5));
+    assert_eq!(steps, cycles * ((MODELS.len() + 2) * (STEPS + 5) + STEPS + 5));
 }
 
 #[test]
