@@ -7,13 +7,18 @@
 //! the instance is in Terminated (FMI 3.0, section 2.3.1; fmi3Reset or fmi3SetFMUState
 //! recover it). Output arguments are written only when the call succeeds.
 //!
-//! Implemented here: Co-Simulation without Event Mode, the Float64, Int32, Int64 (the
-//! Enumerations), Boolean and String accessors, variable dependencies and FMU states.
-//! Model Exchange (for the models with continuous states) is in
-//! [`super::model_exchange`]. Refused with fmi3Error and a message: Scheduled Execution,
-//! the types the models do not have, Event Mode in Co-Simulation, Configuration Mode,
-//! clocks and output derivatives. Directional and adjoint derivatives for the models that
-//! declare them (`crate::fmi2::instance`'s `derivatives.rs`), refused for the others.
+//! Implemented here: Co-Simulation, the Float64, Int32, Int64 (the Enumerations), Boolean
+//! and String accessors, variable dependencies and FMU states; for the models with clocks
+//! (the controller's `sample`), Co-Simulation with Event Mode (`eventModeUsed = true`),
+//! Scheduled Execution, fmi3SetClock/fmi3GetClock and the clocks' timing, through the
+//! instance's clocks (`crate::fmi2::instance`'s `clocks.rs`; fmi3EnterEventMode and
+//! fmi3UpdateDiscreteStates are in [`super::model_exchange`], shared with Model Exchange).
+//! Model Exchange (for the models with continuous states) is in [`super::model_exchange`].
+//! Refused with fmi3Error and a message: the types the models do not have, Event Mode and
+//! Scheduled Execution for the models without clocks, setting a constant clock's timing,
+//! Configuration Mode and output derivatives. Directional and adjoint derivatives for the
+//! models that declare them (`crate::fmi2::instance`'s `derivatives.rs`), refused for the
+//! others.
 
 #![allow(unsafe_code, non_snake_case, clippy::missing_safety_doc, clippy::too_many_arguments)]
 

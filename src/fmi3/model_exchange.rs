@@ -13,8 +13,10 @@
 //! instantiated for Model Exchange. A refused call leaves the instance in Terminated
 //! (section 2.3.1), as in Co-Simulation.
 //!
-//! Directional and adjoint derivatives are in [`super::api`] (for the models that declare
-//! them). Not provided (fmi3Error with a message): fmi3EvaluateDiscreteStates, clocks.
+//! fmi3EnterEventMode and fmi3UpdateDiscreteStates also serve Co-Simulation with Event Mode
+//! (a clocked model, `crate::fmi2::instance`'s `clocks.rs`). Directional and adjoint
+//! derivatives are in [`super::api`] (for the models that declare them). Not provided
+//! (fmi3Error with a message): fmi3EvaluateDiscreteStates.
 
 #![allow(unsafe_code, non_snake_case, clippy::missing_safety_doc)]
 
