@@ -234,41 +234,67 @@ pub(super) fn create(
     }
 }
 
-fn instantiate(a: &CoSimulationArgs) -> Option<Box<dyn Component>> {
-    let f = "fmi3InstantiateCoSimulation";
-    let logger = logger_for(a.name, a.env, a.log, a.logging_on);
+/// The instantiation `function` of every interface: the logger, the instance name and the
+/// model of the token, the interface's own checks (`check`), the start values of the
+/// resource folder, then `make`; each refusal logged with the function's name.
+pub(super) fn instantiate_as(
+    function: &str,
+    (name, token, resource_path): (fmi3String, fmi3String, fmi3String),
+    logging_on: bool,
+    (env, log): (fmi3InstanceEnvironment, fmi3LogMessageCallback),
+    check: impl FnOnce(&'static ModelMeta) -> Result<(), String>,
+    make: impl FnOnce(&'static ModelMeta, Logger, &StartValues, &str) -> Option<Box<dyn Component>>,
+) -> Option<Box<dyn Component>> {
+    let logger = logger_for(name, env, log, logging_on);
     let fail = |msg: String| {
-        logger.log(Category::Error, &format!("{f}: {msg}"));
+        logger.log(Category::Error, &format!("{function}: {msg}"));
         None
     };
-    let (name, meta) = match model_of(a.name, a.token) {
+    let (name, meta) = match model_of(name, token) {
         Ok(m) => m,
         Err(e) => return fail(e),
     };
-    if a.event_mode_used && meta.clocks.is_empty() {
-        return fail(format!(
-            "eventModeUsed = true, but {} has no Event Mode (hasEventMode=\"false\"); instantiate with eventModeUsed = false",
-            meta.model_identifier
-        ));
+    if let Err(e) = check(meta) {
+        return fail(e);
     }
-    if a.required_intermediate > 0 {
-        if a.required_intermediate_ptr.is_null() {
-            return fail(format!(
-                "requiredIntermediateVariables is NULL but nRequiredIntermediateVariables = {}",
+    match start_values_at(meta, resource_path, &logger) {
+        Ok(start) => make(meta, logger, &start, name),
+        Err(e) => fail(e),
+    }
+}
+
+fn instantiate(a: &CoSimulationArgs) -> Option<Box<dyn Component>> {
+    let f = "fmi3InstantiateCoSimulation";
+    let check = |meta: &'static ModelMeta| {
+        if a.event_mode_used && meta.clocks.is_empty() {
+            return Err(format!(
+                "eventModeUsed = true, but {} has no Event Mode (hasEventMode=\"false\"); instantiate with eventModeUsed = false",
+                meta.model_identifier
+            ));
+        }
+        if a.required_intermediate > 0 {
+            if a.required_intermediate_ptr.is_null() {
+                return Err(format!(
+                    "requiredIntermediateVariables is NULL but nRequiredIntermediateVariables = {}",
+                    a.required_intermediate
+                ));
+            }
+            return Err(format!(
+                "nRequiredIntermediateVariables = {}, but this FMU provides no intermediate update (providesIntermediateUpdate=\"false\"); expected 0",
                 a.required_intermediate
             ));
         }
-        return fail(format!(
-            "nRequiredIntermediateVariables = {}, but this FMU provides no intermediate update (providesIntermediateUpdate=\"false\"); expected 0",
-            a.required_intermediate
-        ));
-    }
-    let start = match start_values_at(meta, a.resource_path, &logger) {
-        Ok(s) => s,
-        Err(e) => return fail(e),
+        Ok(())
     };
     let clocking = if a.event_mode_used { Clocking::EventMode } else { Clocking::Off };
-    create_clocked(f, meta, logger, &start, clocking, (name, a.env, a.log))
+    instantiate_as(
+        f,
+        (a.name, a.token, a.resource_path),
+        a.logging_on,
+        (a.env, a.log),
+        check,
+        |meta, logger, start, name| create_clocked(f, meta, logger, start, clocking, (name, a.env, a.log)),
+    )
 }
 
 /// [`create`] of a Co-Simulation or Scheduled Execution instance that uses the model's
@@ -361,29 +387,28 @@ fn instantiate_scheduled(
     log: fmi3LogMessageCallback,
 ) -> Option<Box<dyn Component>> {
     let f = "fmi3InstantiateScheduledExecution";
-    let logger = logger_for(name, env, log, logging_on);
-    let fail = |msg: String| {
-        logger.log(Category::Error, &format!("{f}: {msg}"));
-        None
-    };
-    let (name, meta) = match model_of(name, token) {
-        Ok(m) => m,
-        Err(e) => return fail(e),
-    };
-    if meta.clocks.is_empty() {
+    let check = |meta: &'static ModelMeta| {
+        if !meta.clocks.is_empty() {
+            return Ok(());
+        }
         let with: Vec<&str> =
             ModelMeta::all().iter().filter(|m| !m.clocks.is_empty()).map(|m| m.model_identifier).collect();
-        return fail(format!(
+        Err(format!(
             "{} has no clocks, so it provides no ScheduledExecution interface (no <ScheduledExecution> element in its modelDescription.xml); use fmi3InstantiateCoSimulation (Scheduled Execution: {})",
             meta.model_identifier,
             with.join(", ")
-        ));
-    }
-    let start = match start_values_at(meta, resource_path, &logger) {
-        Ok(s) => s,
-        Err(e) => return fail(e),
+        ))
     };
-    create_clocked(f, meta, logger, &start, Clocking::Scheduled, (name, env, log))
+    instantiate_as(
+        f,
+        (name, token, resource_path),
+        logging_on,
+        (env, log),
+        check,
+        |meta, logger, start, name| {
+            create_clocked(f, meta, logger, start, Clocking::Scheduled, (name, env, log))
+        },
+    )
 }
 
 /// Scheduled Execution (FMI 3.0, chapter 5) for the models with clocks. The constant

@@ -20,12 +20,11 @@
 
 #![allow(unsafe_code, non_snake_case, clippy::missing_safety_doc)]
 
-use super::api::{call, create, logger_for, model_of, no_event_mode, start_values_at};
+use super::api::{call, create, instantiate_as, no_event_mode};
 use super::types::*;
 use crate::description::ModelMeta;
 use crate::fmi2::api::{null, register, slice, slice_mut};
 use crate::fmi2::instance::{mask, CallResult, Clocking, Component, Refusal};
-use crate::fmi2::logger::Category;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::ptr;
 
@@ -105,27 +104,24 @@ fn instantiate(
     log: fmi3LogMessageCallback,
 ) -> Option<Box<dyn Component>> {
     let f = "fmi3InstantiateModelExchange";
-    let logger = logger_for(name, env, log, logging_on);
-    let fail = |msg: String| {
-        logger.log(Category::Error, &format!("{f}: {msg}"));
-        None
-    };
-    let (name, meta) = match model_of(name, token) {
-        Ok(m) => m,
-        Err(e) => return fail(e),
-    };
-    if meta.states.is_empty() {
-        return fail(format!(
+    let check = |meta: &'static ModelMeta| {
+        if !meta.states.is_empty() {
+            return Ok(());
+        }
+        Err(format!(
             "{} has no continuous states, so it provides no ModelExchange interface (no <ModelExchange> element in its modelDescription.xml); use fmi3InstantiateCoSimulation (Model Exchange: {})",
             meta.model_identifier,
             models_with_states()
-        ));
-    }
-    let start = match start_values_at(meta, resource_path, &logger) {
-        Ok(s) => s,
-        Err(e) => return fail(e),
+        ))
     };
-    create(f, meta, logger, &start, true, (name, env, log))
+    instantiate_as(
+        f,
+        (name, token, resource_path),
+        logging_on,
+        (env, log),
+        check,
+        |meta, logger, start, name| create(f, meta, logger, start, true, (name, env, log)),
+    )
 }
 
 #[no_mangle]

@@ -423,18 +423,7 @@ impl Fmu {
                     Some(collect_log),
                 )
             };
-            if c.is_null() {
-                return Err(HostError(format!(
-                    "fmi3InstantiateModelExchange of {} returned NULL: {}",
-                    self.model_identifier,
-                    messages.borrow().joined()
-                )));
-            }
-            let slave = Slave { fmu: self, c, messages };
-            if logging_on {
-                slave.log_status_only();
-            }
-            return Ok(slave);
+            return self.slave_of(c, messages, "fmi3InstantiateModelExchange", logging_on);
         }
         if clocked == Clocked::Scheduled {
             let f = self.functions.clocks.instantiate_scheduled.filter(|_| self.description.scheduled_execution).ok_or_else(|| {
@@ -459,18 +448,7 @@ impl Fmu {
                     None,
                 )
             };
-            if c.is_null() {
-                return Err(HostError(format!(
-                    "fmi3InstantiateScheduledExecution of {} returned NULL: {}",
-                    self.model_identifier,
-                    messages.borrow().joined()
-                )));
-            }
-            let slave = Slave { fmu: self, c, messages };
-            if logging_on {
-                slave.log_status_only();
-            }
-            return Ok(slave);
+            return self.slave_of(c, messages, "fmi3InstantiateScheduledExecution", logging_on);
         }
         let instantiate = self.functions.instantiate.ok_or_else(|| {
             HostError(format!("{}: fmi3InstantiateCoSimulation is not available", self.model_identifier))
@@ -493,9 +471,22 @@ impl Fmu {
                 None,
             )
         };
+        self.slave_of(c, messages, "fmi3InstantiateCoSimulation", logging_on)
+    }
+
+    /// The instance `c` that the instantiation `function` returned, with its log
+    /// (`messages`, its instance environment), asked for the status categories only with
+    /// `logging_on`; NULL is the refusal with what the FMU logged.
+    fn slave_of(
+        &self,
+        c: fmi3Instance,
+        messages: Box<RefCell<Log>>,
+        function: &str,
+        logging_on: bool,
+    ) -> Result<Slave<'_>, HostError> {
         if c.is_null() {
             return Err(HostError(format!(
-                "fmi3InstantiateCoSimulation of {} returned NULL: {}",
+                "{function} of {} returned NULL: {}",
                 self.model_identifier,
                 messages.borrow().joined()
             )));
