@@ -25,48 +25,10 @@ fn every_function_of_the_header_is_exported_and_the_version_is_3_0() {
     assert_eq!(v.to_str().unwrap(), "3.0");
 }
 
-/// The closed loop trajectory -> controller <- plant as the native master runs it, through
-/// the FMI 3.0 functions; the algorithm is the Enumeration set with fmi3SetInt64.
+/// The closed loop through the FMI 3.0 functions, without clocks
+/// (`common3::clocked_loop`; `c_api_fmi3_clocks.rs` runs it with them).
 fn fmi3_loop(algorithm: i64, stop: f64) -> (Vec<f64>, Vec<f64>) {
-    let traj = Inst3::new(meta("ScanTrajectory"), "trajectory");
-    let ctrl = Inst3::new(meta("WaferStageController"), "controller");
-    let plant = Inst3::new(meta("WaferStagePlant"), "plant");
-    assert_eq!(ctrl.set_i64(&[ctrl.vr("algorithm")], &[algorithm]), fmi3OK);
-    assert_eq!(plant.set_i32(&[plant.vr("noise_seed")], &[4]), fmi3OK);
-    assert_eq!(plant.set_f64(&[plant.vr("disturbance_amplitude")], &[0.03]), fmi3OK);
-    let h = 1e-3;
-    let n = (stop / h).round() as usize;
-    for i in [&traj, &ctrl, &plant] {
-        i.init(Some(n as f64 * h));
-    }
-    let r_vr = ["position", "velocity", "acceleration"].map(|v| traj.vr(v));
-    let y_vr = [plant.vr("position_measured")];
-    let u_vr = [ctrl.vr("current")];
-    let c_in = ["position_measured", "reference_position", "reference_velocity", "reference_acceleration"]
-        .map(|v| ctrl.vr(v));
-    let p_in = [plant.vr("current")];
-    let (mut error, mut current) = (vec![], vec![]);
-    for k in 0..=n {
-        let t = k as f64 * h;
-        let r = traj.get_f64(&r_vr);
-        let y = plant.get_f64(&y_vr);
-        let u = ctrl.get_f64(&u_vr);
-        error.push(y[0] - r[0]);
-        current.push(u[0]);
-        if k == n {
-            break;
-        }
-        assert_eq!(ctrl.set_f64(&c_in, &[y[0], r[0], r[1], r[2]]), fmi3OK);
-        assert_eq!(plant.set_f64(&p_in, &u), fmi3OK);
-        for i in [&traj, &ctrl, &plant] {
-            let (s, last) = i.step(t, h);
-            assert_eq!(s, fmi3OK, "{}", i.log.text());
-            assert_eq!(last, t + h);
-        }
-    }
-    // The independent variable reads the time reached.
-    assert_eq!(traj.get_f64(&[fmi3_vr::TIME]), [n as f64 * h]);
-    (error, current)
+    clocked_loop(Mode::Steps, algorithm, stop)
 }
 
 #[test]

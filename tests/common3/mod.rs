@@ -373,3 +373,92 @@ impl Drop for Inst3 {
         unsafe { (api3().FreeInstance)(self.c) };
     }
 }
+
+/// How the loop drives the controller.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Mode {
+    /// Co-Simulation without Event Mode: the controller samples inside fmi3DoStep.
+    Steps,
+    /// Co-Simulation with Event Mode: a tick per communication point.
+    Events,
+    /// Scheduled Execution: a partition per communication point.
+    Scheduled,
+}
+
+/// The closed loop trajectory -> controller <- plant as the native master runs it (Jacobi,
+/// h = 1 ms), through the FMI 3.0 functions, with the controller driven in `mode`; the
+/// algorithm is the Enumeration set with fmi3SetInt64. (error, current) at every
+/// communication point.
+pub fn clocked_loop(mode: Mode, algorithm: i64, stop: f64) -> (Vec<f64>, Vec<f64>) {
+    let meta = |id: &str| ModelMeta::by_identifier(id).unwrap();
+    let traj = Inst3::new(meta("ScanTrajectory"), "trajectory");
+    let ctrl = match mode {
+        Mode::Steps => Inst3::new(meta("WaferStageController"), "controller"),
+        Mode::Events => Inst3::clocked(meta("WaferStageController"), "controller", false),
+        Mode::Scheduled => Inst3::clocked(meta("WaferStageController"), "controller", true),
+    };
+    let plant = Inst3::new(meta("WaferStagePlant"), "plant");
+    assert_eq!(ctrl.set_i64(&[ctrl.vr("algorithm")], &[algorithm]), fmi3OK);
+    assert_eq!(plant.set_i32(&[plant.vr("noise_seed")], &[4]), fmi3OK);
+    assert_eq!(plant.set_f64(&[plant.vr("disturbance_amplitude")], &[0.03]), fmi3OK);
+    let h = 1e-3;
+    let n = (stop / h).round() as usize;
+    for i in [&traj, &ctrl, &plant] {
+        i.init(Some(n as f64 * h));
+    }
+    let sample = fmi3_vr::clock(0);
+    let r_vr = ["position", "velocity", "acceleration"].map(|v| traj.vr(v));
+    let y_vr = [plant.vr("position_measured")];
+    let u_vr = [ctrl.vr("current")];
+    let c_in = ["position_measured", "reference_position", "reference_velocity", "reference_acceleration"]
+        .map(|v| ctrl.vr(v));
+    let p_in = [plant.vr("current")];
+    let (mut error, mut current) = (vec![], vec![]);
+    for k in 0..=n {
+        let t = k as f64 * h;
+        let r = traj.get_f64(&r_vr);
+        let y = plant.get_f64(&y_vr);
+        let inputs = [y[0], r[0], r[1], r[2]];
+        let u = match mode {
+            Mode::Steps => {
+                let u = ctrl.get_f64(&u_vr);
+                assert_eq!(ctrl.set_f64(&c_in, &inputs), fmi3OK);
+                u
+            }
+            Mode::Events => {
+                // Event Mode at the tick (after fmi3ExitInitializationMode the instance is
+                // in Event Mode already).
+                if k > 0 {
+                    assert_eq!(ctrl.enter_event_mode(), fmi3OK, "{}", ctrl.log.text());
+                }
+                assert_eq!(ctrl.set_clock(&[sample], &[1]), fmi3OK, "{}", ctrl.log.text());
+                assert_eq!(ctrl.set_f64(&c_in, &inputs), fmi3OK, "{}", ctrl.log.text());
+                assert_eq!(ctrl.update(), fmi3OK, "{}", ctrl.log.text());
+                let u = ctrl.get_f64(&u_vr);
+                assert_eq!(ctrl.enter_step_mode(), fmi3OK, "{}", ctrl.log.text());
+                u
+            }
+            Mode::Scheduled => {
+                assert_eq!(ctrl.set_f64(&c_in, &inputs), fmi3OK, "{}", ctrl.log.text());
+                assert_eq!(ctrl.activate(sample, t), fmi3OK, "{}", ctrl.log.text());
+                ctrl.get_f64(&u_vr)
+            }
+        };
+        error.push(y[0] - r[0]);
+        current.push(u[0]);
+        if k == n {
+            break;
+        }
+        assert_eq!(plant.set_f64(&p_in, &u), fmi3OK);
+        let stepping: &[&Inst3] =
+            if mode == Mode::Scheduled { &[&traj, &plant] } else { &[&traj, &ctrl, &plant] };
+        for i in stepping {
+            let (s, last) = i.step(t, h);
+            assert_eq!(s, fmi3OK, "{}", i.log.text());
+            assert_eq!(last, t + h);
+        }
+    }
+    // The independent variable reads the time reached.
+    assert_eq!(traj.get_f64(&[fmi3_vr::TIME]), [n as f64 * h]);
+    (error, current)
+}
