@@ -86,6 +86,7 @@ fn run_loaded(
         plant: cfg.of("WaferStagePlant"),
         step,
         stop,
+        ..LoopSetup::default()
     };
     setup.plant.extend(plant_values);
     let mut stopped: Option<PyErr> = None;
