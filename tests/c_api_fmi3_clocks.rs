@@ -16,7 +16,7 @@ fn meta(id: &str) -> &'static ModelMeta {
 fn event_mode_and_scheduled_execution_run_the_loop_bit_for_bit_as_steps_for_every_algorithm() {
     for algorithm in 1..=4 {
         let (e0, u0) = clocked_loop(Mode::Steps, algorithm, 0.6);
-        for mode in [Mode::Events, Mode::Scheduled] {
+        for mode in [Mode::Events, Mode::EventsUnticked, Mode::Scheduled] {
             let (e, u) = clocked_loop(mode, algorithm, 0.6);
             assert_eq!(e.len(), e0.len());
             for k in 0..e.len() {
@@ -129,14 +129,6 @@ fn refused(c: &Inst3, s: fmi3Status, words: &str) {
 #[test]
 fn event_mode_misuse_is_refused_with_what_was_expected() {
     let sample = [fmi3_vr::clock(0)];
-    // A step before the first tick was activated.
-    let c = in_event_mode();
-    assert_eq!(c.enter_step_mode(), fmi3OK);
-    refused(
-        &c,
-        c.step(0.0, PERIOD).0,
-        "passes tick 0 of the clock sample at t = 0, which has not been activated",
-    );
     // The clock set twice before its update.
     let c = in_event_mode();
     assert_eq!(c.set_clock(&sample, &[1]), fmi3OK);
@@ -155,12 +147,20 @@ fn event_mode_misuse_is_refused_with_what_was_expected() {
     assert_eq!(c.set_clock(&sample, &[1]), fmi3OK);
     assert_eq!(c.update(), fmi3OK);
     refused(&c, c.set_clock(&sample, &[1]), "before its next tick 1 at t = 0.001");
-    // A tick skipped: stepping two periods passes tick 1.
+    // A step over tick 1 runs it inside the step (with the inputs held); tick 2 comes next,
+    // and a tick that went by in a step cannot be activated afterwards.
     let c = in_event_mode();
     assert_eq!(c.set_clock(&sample, &[1]), fmi3OK);
     assert_eq!(c.update(), fmi3OK);
     assert_eq!(c.enter_step_mode(), fmi3OK);
-    refused(&c, c.step(0.0, 2.0 * PERIOD).0, "passes tick 1");
+    assert_eq!(c.step(0.0, 2.0 * PERIOD).0, fmi3OK, "{}", c.log.text());
+    assert_eq!(c.enter_event_mode(), fmi3OK);
+    assert_eq!(c.set_clock(&sample, &[1]), fmi3OK, "tick 2 at t = 2 T: {}", c.log.text());
+    assert_eq!(c.update(), fmi3OK);
+    assert_eq!(c.enter_step_mode(), fmi3OK);
+    assert_eq!(c.step(2.0 * PERIOD, 1.5 * PERIOD).0, fmi3OK);
+    assert_eq!(c.enter_event_mode(), fmi3OK);
+    refused(&c, c.set_clock(&sample, &[1]), "activated at t = 0.0035, before its next tick 4 at t = 0.004");
     // Steps shorter than T between ticks are fine; the tick then comes in Event Mode.
     let c = in_event_mode();
     assert_eq!(c.set_clock(&sample, &[1]), fmi3OK);
@@ -168,13 +168,8 @@ fn event_mode_misuse_is_refused_with_what_was_expected() {
     assert_eq!(c.enter_step_mode(), fmi3OK);
     assert_eq!(c.step(0.0, 0.4e-3).0, fmi3OK, "{}", c.log.text());
     assert_eq!(c.step(0.4e-3, 0.6e-3).0, fmi3OK, "{}", c.log.text());
-    // A clocked input in Step Mode.
-    let pos = [c.vr("position_measured")];
-    refused(
-        &c,
-        c.set_f64(&pos, &[1e-6]),
-        "position_measured cannot be set in state StepMode: it is clocked by sample",
-    );
+    // A clocked input set in Step Mode is held for the next sample.
+    assert_eq!(c.set_f64(&[c.vr("position_measured")], &[1e-6]), fmi3OK);
     // The clock in Step Mode, and a non-clock value reference.
     let c = in_event_mode();
     assert_eq!(c.set_clock(&sample, &[1]), fmi3OK);

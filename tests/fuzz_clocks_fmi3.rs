@@ -6,7 +6,7 @@
 //! Scheduled Execution and makes a random sequence of: initialization, Event Mode and Step
 //! Mode, fmi3SetClock (on and off, the clock or another value reference, at the tick and
 //! off it), clocked inputs (finite and not), fmi3UpdateDiscreteStates, fmi3DoStep of steps
-//! shorter than, equal to and longer than the period, fmi3ActivateModelPartition at the
+//! shorter than, equal to and longer than the period (running the ticks not activated), fmi3ActivateModelPartition at the
 //! next tick, the one before, the one after, off the grid and at NaN, the clock's interval,
 //! fmi3GetClock, FMU states got and set, termination and reset.
 //!
@@ -235,9 +235,9 @@ impl Run {
                     let s = self.i.set_f64(&[self.i.vr("position_measured")], &[x]);
                     let settable = match m.fsm {
                         Fsm::Instantiated | Fsm::InitMode => true,
-                        Fsm::EventMode => events,
+                        Fsm::EventMode | Fsm::StepMode => events,
                         Fsm::ClockActivation => !events,
-                        Fsm::StepMode | Fsm::Terminated => false,
+                        Fsm::Terminated => false,
                     };
                     self.check("fmi3SetFloat64", s, settable && x.is_finite())?;
                 }
@@ -266,11 +266,14 @@ impl Run {
                         && m.fsm == Fsm::StepMode
                         && h.is_finite()
                         && h > 0.0
-                        && m.stop.is_none_or(|stop| end <= stop + 1e-9)
-                        && m.tick() >= t + h - TOL;
+                        && m.stop.is_none_or(|stop| end <= stop + 1e-9);
                     if self.check("fmi3DoStep", s, ok)? {
                         if (e1, e2, e3, last) != (0, 0, 0, end) {
                             return Err(fail(format!("fmi3DoStep outputs {e1} {e2} {e3} {last}")));
+                        }
+                        // The ticks in [t, t + h) that were not activated ran in the step.
+                        while (self.m.k as f64 * T) < end - TOL {
+                            self.m.k += 1;
                         }
                         self.m.time = end;
                     }
@@ -413,8 +416,8 @@ fn random_clocked_call_sequences_follow_the_state_machines_and_the_ticks() {
         ("fmi3ActivateModelPartition fmi3Error in ClockActivation (SE)", 300),
         ("fmi3SetClock fmi3Error in EventMode (CS events)", 150),
         ("fmi3DoStep fmi3OK in StepMode (CS events)", 300),
-        ("fmi3DoStep fmi3Error in StepMode (CS events)", 60),
-        ("fmi3SetFloat64 fmi3Error in StepMode (CS events)", 30),
+        ("fmi3DoStep fmi3Error in StepMode (CS events)", 10),
+        ("fmi3SetFloat64 fmi3OK in StepMode (CS events)", 30),
         ("fmi3SetFMUState fmi3OK", 300),
     ] {
         assert!(count(what) >= min, "{what}: {} < {min}\n{stats:#?}", count(what));

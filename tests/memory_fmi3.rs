@@ -228,13 +228,13 @@ fn clocked_run(scheduled: bool) -> usize {
         state_round_trip(i.c, &i.log, "WaferStageController (clocked)");
         assert_eq!((api.Reset)(i.c), fmi3OK);
         i.init(None);
-        // A tick that went before (Scheduled Execution) or a step past a tick not activated.
+        // A tick activated twice.
         if scheduled {
             assert_eq!(i.activate(sample, 0.0), fmi3OK);
             assert_eq!(i.activate(sample, 0.0), fmi3Error);
         } else {
-            assert_eq!(i.enter_step_mode(), fmi3OK);
-            assert_eq!(i.step(0.0, H).0, fmi3Error);
+            assert_eq!(i.set_clock(&[sample], &[1]), fmi3OK);
+            assert_eq!(i.set_clock(&[sample], &[1]), fmi3Error);
         }
         assert_eq!((api.Reset)(i.c), fmi3OK);
     }

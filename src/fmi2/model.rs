@@ -115,19 +115,12 @@ pub trait Model: Sized + Clone + Debug + PartialEq + Send + Serialize + Deserial
     /// Clocked execution: runs the model partition of the clock with index `clock` at its
     /// tick [`Model::next_tick`] (the framework has checked the time), with the clocked
     /// inputs in `vars`, and writes the clocked outputs; the same computation as a sample
-    /// inside [`Model::do_step`], so that both interfaces give the same values bit for bit.
-    /// Must not allocate on success. `Err` ends the instance as a failed step does.
+    /// inside [`Model::do_step`], which runs the ticks that were not activated, so that
+    /// every interface gives the same values bit for bit. Must not allocate on success.
+    /// `Err` ends the instance as a failed step does.
     fn activate_clock(&mut self, vars: &mut Self::Vars, clock: usize) -> Result<(), String> {
         let _ = (vars, clock);
         Err("this model has no clocks".into())
-    }
-
-    /// Clocked execution with Event Mode: the model between two ticks, from `t` to `t + h`
-    /// (no partition runs: a clocked model computes at its ticks only). `Err` refuses the
-    /// step, e.g. one that passes a tick the importer has not activated.
-    fn clocked_step(&mut self, t: f64, h: f64) -> Result<(), String> {
-        let _ = (t, h);
-        Ok(())
     }
 
     /// Directional derivatives (only for a model whose description sets

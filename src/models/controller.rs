@@ -19,7 +19,8 @@
 //! In FMI 3.0 the samples are also the ticks of the constant periodic input clock `sample`
 //! (interval T, no shift): with Event Mode or in Scheduled Execution the importer activates
 //! tick k at t_k, the inputs set at it are sample k's, and the outputs read after it are
-//! those of sample k - 1, as at the communication point t_k here (`docs/model.md` §4.1).
+//! those of sample k - 1, as at the communication point t_k here; a doStep runs, as above,
+//! the samples whose ticks were not activated (`docs/model.md` §4.1).
 
 use super::INSTANT_TOLERANCE;
 use crate::control::ann_fsa::{AnnFsa, AnnFsaParams};
@@ -344,21 +345,5 @@ impl Model for ControllerModel {
     fn activate_clock(&mut self, vars: &mut Vars, _clock: usize) -> Result<(), String> {
         let sample = Self::sample_of(vars);
         self.run_sample(vars, &sample)
-    }
-
-    /// Between ticks nothing is computed; a step from t to t + h must not pass the next
-    /// tick, which the importer activates first.
-    fn clocked_step(&mut self, t: f64, h: f64) -> Result<(), String> {
-        let k = self.next_sample;
-        let at = self.instant(k);
-        if at < t + h - INSTANT_TOLERANCE * self.period {
-            return Err(format!(
-                "the step from t = {t} to t + h = {} passes tick {k} of the clock sample at t = {at}, which has not been activated; \
-                 with eventModeUsed = true the importer activates each tick in Event Mode (fmi3EnterEventMode, fmi3SetClock, \
-                 fmi3UpdateDiscreteStates) and steps from tick to tick",
-                t + h
-            ));
-        }
-        Ok(())
     }
 }

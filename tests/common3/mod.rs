@@ -381,6 +381,9 @@ pub enum Mode {
     Steps,
     /// Co-Simulation with Event Mode: a tick per communication point.
     Events,
+    /// Co-Simulation with Event Mode, the clock never activated (an importer that knows no
+    /// clocks): the inputs are set in Step Mode and every tick runs inside fmi3DoStep.
+    EventsUnticked,
     /// Scheduled Execution: a partition per communication point.
     Scheduled,
 }
@@ -394,7 +397,9 @@ pub fn clocked_loop(mode: Mode, algorithm: i64, stop: f64) -> (Vec<f64>, Vec<f64
     let traj = Inst3::new(meta("ScanTrajectory"), "trajectory");
     let ctrl = match mode {
         Mode::Steps => Inst3::new(meta("WaferStageController"), "controller"),
-        Mode::Events => Inst3::clocked(meta("WaferStageController"), "controller", false),
+        Mode::Events | Mode::EventsUnticked => {
+            Inst3::clocked(meta("WaferStageController"), "controller", false)
+        }
         Mode::Scheduled => Inst3::clocked(meta("WaferStageController"), "controller", true),
     };
     let plant = Inst3::new(meta("WaferStagePlant"), "plant");
@@ -420,7 +425,14 @@ pub fn clocked_loop(mode: Mode, algorithm: i64, stop: f64) -> (Vec<f64>, Vec<f64
         let y = plant.get_f64(&y_vr);
         let inputs = [y[0], r[0], r[1], r[2]];
         let u = match mode {
-            Mode::Steps => {
+            Mode::EventsUnticked if k == 0 => {
+                // fmi3ExitInitializationMode entered Event Mode.
+                assert_eq!(ctrl.enter_step_mode(), fmi3OK, "{}", ctrl.log.text());
+                let u = ctrl.get_f64(&u_vr);
+                assert_eq!(ctrl.set_f64(&c_in, &inputs), fmi3OK);
+                u
+            }
+            Mode::Steps | Mode::EventsUnticked => {
                 let u = ctrl.get_f64(&u_vr);
                 assert_eq!(ctrl.set_f64(&c_in, &inputs), fmi3OK);
                 u

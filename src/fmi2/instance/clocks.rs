@@ -9,19 +9,21 @@
 //!   importer is in Event Mode (`fmi3EnterEventMode` from Step Mode), activates the clock
 //!   (`fmi3SetClock`), sets the clocked inputs, calls `fmi3UpdateDiscreteStates`, which runs
 //!   the clock's model partition (one sample of the controller), reads the outputs and goes
-//!   back to Step Mode (`fmi3EnterStepMode`). `fmi3DoStep` then advances time up to the
-//!   next tick and computes nothing; a step that would pass a tick not yet activated is
-//!   refused. Clocked inputs are set in Event Mode only.
+//!   back to Step Mode (`fmi3EnterStepMode`). `fmi3DoStep` is the step without Event Mode:
+//!   it runs, inside the step and with the inputs held, every tick in it that the importer
+//!   did not activate. So an importer that enters Event Mode but does not drive the clock
+//!   (a container runtime that knows no clocks) gets the controller without clocks, and one
+//!   that activates every tick gets each sample at its tick with the inputs set there.
 //! * **Scheduled Execution** (`fmi3InstantiateScheduledExecution`, section 5.2):
 //!   `fmi3ExitInitializationMode` enters Clock Activation Mode, where
 //!   `fmi3ActivateModelPartition(clock, t)` runs the partition of the tick at `t`, with the
 //!   inputs set before it; the outputs are read after it.
 //!
 //! Either way the partition is [`Model::activate_clock`], the computation of a sample
-//! inside `fmi3DoStep`: the three interfaces give the same values bit for bit. Every tick
-//! is activated once, in order: an activation at another time than the next tick (within
-//! the model's tolerance, [`Tick`]) is refused with the tick's index and instant, and so is
-//! a clock set twice before its update. A constant clock's interval is the value of its
+//! inside `fmi3DoStep`: the three interfaces give the same values bit for bit. A tick is
+//! activated once, in order: an activation at another time than the next tick (within the
+//! model's tolerance, [`Tick`]; a tick that went by in a step has run there) is refused
+//! with the tick's index and instant, and so is a clock set twice before its update. A constant clock's interval is the value of its
 //! interval parameter that the description states (the start value, or the exporter's
 //! override in the archive's resources); `fmi3ExitInitializationMode` refuses another value
 //! set by the importer, and `fmi3SetInterval*`/`fmi3SetShift*` are refused. Without Event

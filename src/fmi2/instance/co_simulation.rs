@@ -2,9 +2,10 @@
 //! `doStep` from the instance's time t to t + h, with its checks of the communication
 //! point, the step size and the stop time; the model integrates, and a step that fails
 //! leaves the instance in Error (FMI 2.0) or Terminated (FMI 3.0). With Event Mode (FMI 3.0,
-//! a clocked model) the step only advances time to the next tick ([`super::clocks`]).
+//! a clocked model) the step is the same: it runs the ticks the importer did not activate
+//! ([`super::clocks`]).
 
-use super::{CallResult, Clocking, FsmState, Instance, Refusal, TIME_TOLERANCE};
+use super::{CallResult, FsmState, Instance, Refusal, TIME_TOLERANCE};
 use crate::description::{FmiVersion, VarStore};
 use crate::fmi2::logger::Category;
 use crate::fmi2::model::Model;
@@ -74,12 +75,6 @@ impl<M: Model> CoSimulation for Instance<M> {
                 format!("{}: communicationStepSize = {h}: {e}", f())
             })
         })?;
-        if self.clocking == Clocking::EventMode {
-            // The model computes at its clocks' ticks, in Event Mode (`super::clocks`).
-            model.clocked_step(t, h).map_err(|e| Refusal::error(format!("{}: {e}", f())))?;
-            self.s.time = end;
-            return Ok((false, end));
-        }
         let result = model.do_step(&mut self.s.vars, t, h);
         if matches!(result, Ok(None)) && self.s.vars.computed_reals_finite() {
             self.s.time = end;

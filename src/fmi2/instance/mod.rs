@@ -646,11 +646,6 @@ impl<M: Model> Instance<M> {
         );
         match (v.causality, v.variability) {
             (_, Variability::Constant) => false,
-            // FMI 3.0 with Event Mode (section 4.2): a clocked input is set in Event Mode, at
-            // its clock's tick, not in Step Mode.
-            (Causality::Input, _) if self.clocking == Clocking::EventMode && !v.clocks.is_empty() => {
-                fsm != FsmState::StepComplete
-            }
             (Causality::Input, _) => true,
             // Model Exchange: tunable parameters change at events only.
             (Causality::Parameter, Variability::Tunable) => fsm != FsmState::ContinuousTimeMode,
@@ -674,10 +669,6 @@ impl<M: Model> Instance<M> {
             (Causality::Parameter, Variability::Fixed) => format!(
                 "it is a fixed parameter, settable only before {}",
                 self.n("fmi2ExitInitializationMode")
-            ),
-            (Causality::Input, _) if !v.clocks.is_empty() => format!(
-                "it is clocked by {}; with eventModeUsed = true it is set in EventMode, at the clock's tick (fmi3EnterEventMode, fmi3SetClock, then the inputs and fmi3UpdateDiscreteStates)",
-                Self::meta_of().clocks[v.clocks[0]].name
             ),
             (c, _) => format!("its causality is {}", c.name()),
         };
