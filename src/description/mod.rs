@@ -236,7 +236,7 @@ impl fmt::Display for Start {
 }
 
 /// One variable of a model.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct VarMeta {
     pub name: &'static str,
     /// Value reference, unique within its base type (Enumeration shares Integer's).
@@ -430,7 +430,7 @@ pub struct UnitMeta {
 }
 
 /// All metadata of one model.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct ModelMeta {
     pub model_identifier: &'static str,
     /// Derived deterministically (UUID v5) from the model's description.

@@ -11,6 +11,12 @@ while fmi2ExitInitializationMode returned fmi2Warning.
 
 The container's runtime exchanges every output at each 1 ms point before any FMU steps
 (Jacobi), as the native master does.
+
+fmucontainer 2.0 instantiates an FMU that has Event Mode with it, but drives no input clock
+and exchanges clocked variables only when their clock ticks: the FMI 3.0 controller with its
+clock ``sample`` would never get its inputs. The FMI 3.0 container is therefore built from
+``export --fmi-version 3 --no-clocks`` (the controller described without its clock), and the
+test checks that the clocked archive starves in it, the reason for the option.
 """
 
 from __future__ import annotations
@@ -63,13 +69,42 @@ def build_container(sources: dict[str, object], folder, fmi: str):
     return archive
 
 
+def unclocked3(wafer_bin, out) -> dict[str, object]:
+    """The FMI 3.0 archives of ``export --fmi-version 3 --no-clocks``."""
+    subprocess.run([str(wafer_bin), "export", "--fmi-version", "3", "--no-clocks", "--out", str(out)],
+                   check=True, capture_output=True, text=True)
+    return {name.removesuffix(".fmu"): out / name for name in CONTAINER["fmu"]}
+
+
 @pytest.fixture(scope="module")
-def containers(fmus, fmus3, tmp_path_factory):
+def containers(fmus, wafer_bin, tmp_path_factory):
     root = tmp_path_factory.mktemp("containers")
     return {
         "FMI 2.0": build_container(fmus, root / "fmi2", "2"),
-        "FMI 3.0": build_container(fmus3, root / "fmi3", "3"),
+        "FMI 3.0": build_container(unclocked3(wafer_bin, root / "export3"), root / "fmi3", "3"),
     }
+
+
+def test_no_clocks_describes_the_controller_without_its_clock(wafer_bin, fmus3, tmp_path):
+    plain = read_model_description(str(unclocked3(wafer_bin, tmp_path)["WaferStageController"]))
+    clocked = read_model_description(str(fmus3["WaferStageController"]))
+    assert clocked.coSimulation.hasEventMode and clocked.scheduledExecution is not None
+    assert not plain.coSimulation.hasEventMode and plain.scheduledExecution is None
+    assert plain.guid == clocked.guid
+    assert [v.name for v in plain.modelVariables if v.type == "Clock"] == []
+    assert all(not v.clocks for v in plain.modelVariables)
+    by_name = {v.name: v for v in plain.modelVariables}
+    assert by_name["position_measured"].variability == "continuous"
+    assert all(not u.dependencies for u in plain.outputs)
+
+
+def test_the_clocked_controller_gets_no_inputs_in_the_container(fmus3, tmp_path):
+    """What --no-clocks is for: with the clock the container never ticks it, so the controller
+    sees its start inputs (0) and commands nothing while the reference moves."""
+    archive = build_container(fmus3, tmp_path / "clocked", "3")
+    r = simulate_fmu(str(archive), stop_time=1.0, output_interval=1e-3)
+    assert np.max(np.abs(r["reference"])) > 1e-5
+    assert np.max(np.abs(r["current"])) == 0.0
 
 
 @pytest.mark.parametrize("version", ["FMI 2.0", "FMI 3.0"])

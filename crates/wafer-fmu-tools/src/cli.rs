@@ -192,6 +192,11 @@ enum Command {
         /// aarch64-linux.
         #[arg(long, default_value = "2")]
         fmi_version: String,
+        /// FMI 3.0: describe the controller without its clock sample (no Event Mode, no
+        /// Scheduled Execution, the inputs continuous), for an importer that enters Event
+        /// Mode but drives no clocks (fmucontainer 2.0 exchanges no clocked variable then).
+        #[arg(long)]
+        no_clocks: bool,
         /// Also write WaferStageLoop.ssp: the closed loop of the three FMUs as an SSP 1.0 package
         /// (with --plant and --map: with your plant in place of WaferStagePlant).
         #[arg(long)]
@@ -336,7 +341,7 @@ fn export_cmd(
     platforms: &str,
     win64_library: Option<&PathBuf>,
     aarch64_library: Option<&PathBuf>,
-    fmi_version: &str,
+    (fmi_version, no_clocks): (&str, bool),
     ssp: bool,
     presets: &Path,
     plant: &PlantArgs,
@@ -387,7 +392,14 @@ fn export_cmd(
     for w in &cfg.warnings {
         eprintln!("warning: {w}");
     }
-    let opts = ExportOptions { libraries, ssp, ssp_plant, presets: Some(presets.to_path_buf()), versions };
+    let opts = ExportOptions {
+        libraries,
+        ssp,
+        ssp_plant,
+        presets: Some(presets.to_path_buf()),
+        versions,
+        no_clocks,
+    };
     let (paths, warnings) = export_with(&cfg, &opts, out)?;
     for w in warnings {
         eprintln!("warning: {w}");
@@ -909,6 +921,7 @@ where
             win64_library,
             aarch64_library,
             fmi_version,
+            no_clocks,
             ssp,
             presets,
             plant,
@@ -919,7 +932,7 @@ where
             platforms,
             win64_library.as_ref(),
             aarch64_library.as_ref(),
-            fmi_version,
+            (fmi_version, *no_clocks),
             *ssp,
             presets,
             plant,

@@ -397,6 +397,42 @@ pub struct ExportOptions {
     /// FMI versions to export (empty: 2.0). One version writes into the output folder,
     /// both into its sub-folders `fmi2/` and `fmi3/`.
     pub versions: Vec<FmiVersion>,
+    /// FMI 3.0 descriptions without the models' clocks ([`without_clocks`]), for importers
+    /// that enter Event Mode but drive no clocks.
+    pub no_clocks: bool,
+}
+
+/// `model` described without its clocks (`export --no-clocks`): no `<Clock>`, the clocked
+/// variables with their declared variability and no `clocks`, no Event Mode and no
+/// Scheduled Execution, so an importer instantiates it without Event Mode and the model
+/// samples inside fmi3DoStep. The binary and the instantiation token are the same. Built
+/// once per model and kept for the process.
+pub fn without_clocks(model: &'static ModelMeta) -> &'static ModelMeta {
+    use wafer_fmu::description::{Known, VarMeta};
+    static BUILT: std::sync::Mutex<Vec<&'static ModelMeta>> = std::sync::Mutex::new(Vec::new());
+    if model.clocks.is_empty() {
+        return model;
+    }
+    let mut built = BUILT.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some(m) = built.iter().find(|m| m.model_identifier == model.model_identifier) {
+        return m;
+    }
+    let variables: Vec<VarMeta> = model
+        .variables
+        .iter()
+        .map(|v| {
+            let dependencies: Vec<_> =
+                v.dependencies.iter().copied().filter(|(k, _)| !matches!(k, Known::Clock(_))).collect();
+            VarMeta { clocks: &[], dependencies: Box::leak(dependencies.into_boxed_slice()), ..v.clone() }
+        })
+        .collect();
+    let m: &'static ModelMeta = Box::leak(Box::new(ModelMeta {
+        clocks: &[],
+        variables: Box::leak(variables.into_boxed_slice()),
+        ..model.clone()
+    }));
+    built.push(m);
+    m
 }
 
 impl ExportOptions {
@@ -604,6 +640,8 @@ pub fn export_with(
             })
             .collect();
         for model in ModelMeta::all() {
+            let model =
+                if opts.no_clocks && version == FmiVersion::V3 { without_clocks(model) } else { model };
             let overrides = cfg.of(model.model_identifier);
             let notices = model_notices(model.model_identifier, &overrides)?;
             let doc = html::render_for(model, &overrides, Some(experiment), version, &notices);
