@@ -23,12 +23,14 @@
 //! inside `fmi3DoStep`: the three interfaces give the same values bit for bit. A tick is
 //! activated once, in order: an activation at another time than the next tick (within the
 //! model's tolerance, [`Tick`]; a tick that went by in a step has run there) is refused
-//! with the tick's index and instant, and so is a clock set twice before its update. A constant clock's interval is the value of its
-//! interval parameter that the description states (the start value, or the exporter's
-//! override in the archive's resources); `fmi3ExitInitializationMode` refuses another value
-//! set by the importer, and `fmi3SetInterval*`/`fmi3SetShift*` are refused. Without Event
-//! Mode (`eventModeUsed = false`) the clocks are not used: the model samples inside
-//! `fmi3DoStep`, as an FMI 2.0 instance does.
+//! with the tick's index and instant, and so is a clock set twice before its update.
+//!
+//! A constant clock's interval is the value of its interval parameter that the description
+//! states (the start value, or the exporter's override in the archive's resources);
+//! `fmi3ExitInitializationMode` refuses another value set by the importer, and
+//! `fmi3SetInterval*`/`fmi3SetShift*` are refused. Without Event Mode (`eventModeUsed =
+//! false`) the clocks are not used: the model samples inside `fmi3DoStep`, as an FMI 2.0
+//! instance does.
 
 use super::{mask, CallResult, Component, FsmState, Instance, Refusal};
 use crate::description::{decimal_fraction, fmi3_vr, ClockMeta, VarStore};
