@@ -64,22 +64,6 @@ pub(super) fn refuse(c: fmi3Instance, function: &'static str, why: &str) -> fmi3
     call(c, function, mask::ANY, |_| Err(Refusal::error(format!("{function}: {why}"))))
 }
 
-pub(super) const NO_EVENT_MODE: &str = "this FMU has no Event Mode (hasEventMode=\"false\"): fmi3ExitInitializationMode enters Step Mode and fmi3DoStep never needs event handling";
-
-/// The refusal of an Event Mode function of Co-Simulation on an instance without it: the
-/// model has no clocks (no Event Mode at all), or it was instantiated with
-/// `eventModeUsed = false`.
-pub(super) fn no_event_mode(i: &dyn Component, function: &str) -> Refusal {
-    Refusal::error(if i.meta().clocks.is_empty() {
-        format!("{function}: {NO_EVENT_MODE}")
-    } else {
-        format!(
-            "{function}: this instance was instantiated with eventModeUsed = false: fmi3ExitInitializationMode entered Step Mode and {} samples inside fmi3DoStep (instantiate with eventModeUsed = true for Event Mode and its clock)",
-            i.meta().model_identifier
-        )
-    })
-}
-
 /// The value array of a scalar accessor: `nValues` must equal `nValueReferences` (every
 /// variable of these models is a scalar).
 #[inline]
@@ -1204,9 +1188,7 @@ pub extern "C" fn fmi3EnterStepMode(c: fmi3Instance) -> fmi3Status {
     call(c, "fmi3EnterStepMode", mask::ANY, |i| {
         let f = "fmi3EnterStepMode";
         co_simulation_only(i, f)?;
-        if i.clocking() != Clocking::EventMode {
-            return Err(no_event_mode(i, f));
-        }
+        // Refused, with the reason, without Event Mode (`Clocks`).
         i.enter_step_mode()
     })
 }

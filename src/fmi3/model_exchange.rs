@@ -20,11 +20,11 @@
 
 #![allow(unsafe_code, non_snake_case, clippy::missing_safety_doc)]
 
-use super::api::{call, create, instantiate_as, no_event_mode};
+use super::api::{call, create, instantiate_as};
 use super::types::*;
 use crate::description::ModelMeta;
 use crate::fmi2::api::{null, register, slice, slice_mut};
-use crate::fmi2::instance::{mask, CallResult, Clocking, Component, Refusal};
+use crate::fmi2::instance::{mask, CallResult, Component, Refusal};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::ptr;
 
@@ -167,10 +167,8 @@ pub extern "C" fn fmi3EnterEventMode(c: fmi3Instance) -> fmi3Status {
     call(c, "fmi3EnterEventMode", mask::ANY, |i| {
         let f = "fmi3EnterEventMode";
         if !i.is_model_exchange() {
-            // Co-Simulation: with Event Mode (a clocked model), from Step Mode.
-            if i.clocking() != Clocking::EventMode {
-                return Err(no_event_mode(i, f));
-            }
+            // Co-Simulation: with Event Mode (a clocked model), from Step Mode; refused, with
+            // the reason, without it (`Clocks`).
             return i.enter_event_mode_cs();
         }
         i.check_state(f, mask::ENTER_EVENT_MODE3)?;
@@ -206,13 +204,12 @@ pub unsafe extern "C" fn fmi3UpdateDiscreteStates(
             i.check_state(f, mask::NEW_DISCRETE_STATES)?;
             // One update settles the sample and hold: no further iteration, no state reset.
             i.new_discrete_states()?
-        } else if i.clocking() == Clocking::EventMode {
-            // Co-Simulation with Event Mode: the partitions of the clocks set active; the
-            // clocks are input clocks, so the FMU announces no time event of its own.
+        } else {
+            // Co-Simulation with Event Mode: the partitions of the clocks set active (refused
+            // without Event Mode); the clocks are input clocks, so the FMU announces no time
+            // event of its own.
             i.update_clocked()?;
             None
-        } else {
-            return Err(no_event_mode(i, f));
         };
         // SAFETY: all six checked non-NULL above; the host promises writable values.
         unsafe {

@@ -196,11 +196,16 @@ impl<M: Model> Instance<M> {
         )))
     }
 
-    /// The refusal of a clock function on an instance that does not use the clocks.
+    /// The refusal of a clock or Event Mode function on an instance that does not use the
+    /// clocks: a model without any (no Event Mode in Co-Simulation either), a Model Exchange
+    /// instance, or one instantiated with `eventModeUsed = false`.
     fn clocks_unused(&self, function: &str) -> Refusal {
         let meta = Self::meta_of();
         Refusal::error(if meta.clocks.is_empty() {
-            format!("{function}: {} has no clocks", meta.model_identifier)
+            format!(
+                "{function}: {} has no clocks and no Event Mode (hasEventMode=\"false\"): fmi3ExitInitializationMode enters Step Mode and fmi3DoStep never needs event handling",
+                meta.model_identifier
+            )
         } else if self.model_exchange {
             format!("{function}: this Model Exchange instance does not use the clocks")
         } else {
