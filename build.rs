@@ -451,6 +451,8 @@ fn generate_model(
         let _ = writeln!(set.entry(kind).or_default(), "            {vr} => self.{f} = value,");
     }
     let mut clock_meta = String::new();
+    // The instance keeps the active clocks as the bits of a u32.
+    assert!(file.clock.len() <= 32, "{model}: more than 32 clocks");
     for c in &file.clock {
         let what = format!("{model}.{}", c.name);
         assert_eq!(c.causality, "input", "{what}: only input clocks are supported");
